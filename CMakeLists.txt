@@ -1,0 +1,42 @@
+cmake_minimum_required(VERSION 3.20)
+project(deltamap VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(DELTAMAP_BUILD_TESTS "Build the GoogleTest suites" ON)
+option(DELTAMAP_BUILD_BENCHMARKS "Build the benchmarks under tests/bench" ON)
+option(DELTAMAP_WERROR "Treat warnings as errors" OFF)
+option(DELTAMAP_NATIVE "Compile everything with -march=native (not portable)" OFF)
+option(DELTAMAP_AVX2_KERNELS "Build the runtime-dispatched AVX2/FMA GEMM kernel" ON)
+
+add_compile_options(-Wall -Wextra -Wpedantic)
+if(DELTAMAP_WERROR)
+  add_compile_options(-Werror)
+endif()
+if(DELTAMAP_NATIVE)
+  add_compile_options(-march=native)
+endif()
+
+find_package(Threads REQUIRED)
+find_package(Eigen3 3.4 CONFIG REQUIRED)
+find_package(flann CONFIG REQUIRED)
+find_package(OpenMP REQUIRED COMPONENTS CXX)
+
+add_subdirectory(index)
+add_subdirectory(storage)
+add_subdirectory(api)
+add_subdirectory(server)
+add_subdirectory(clients)
+
+if(DELTAMAP_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest CONFIG REQUIRED)
+  add_subdirectory(tests)
+endif()

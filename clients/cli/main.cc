@@ -1,0 +1,258 @@
+// deltamap: the command-line client. Offline subcommands (describe, match,
+// eval, synth) link index/ and work on local .npy files.
+#include <cstdio>
+#include <cstdlib>
+#include <iostream>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "deltamap/clients/offline.h"
+#include "deltamap/index/npy.h"
+#include "deltamap/index/synthetic.h"
+
+namespace dm = deltamap;
+namespace di = deltamap::index;
+namespace dc = deltamap::clients;
+
+namespace {
+
+const char* kUsage = R"(usage: deltamap <command> [options]
+
+offline commands (local files, no server):
+  describe --op raw|smooth|delta [-L 16] [--reference-compat] IN.npy OUT.npy
+      compute per-frame descriptors; OUT holds one row per centre frame
+  match REF.npy QUERY.npy [options] --out matches.csv
+      --op raw|smooth|delta   descriptor (default delta)
+      -L N                    filter length, even (default 16)
+      --pca K                 PCA components fitted on the reference (default off)
+      --seqmatch LS           sequence length (default 1 = single frame)
+      --causal                SeqMatch window ends at the query frame (streaming semantics)
+      --velocity              search slopes 0.8..1.2 as well as 1
+      --min-pairs N           shortest truncated diagonal scored (default 1)
+      --index exact|flann|kdtree|linear   search backend (default exact)
+      --checks N              FLANN checks (default 256)
+      --candidates K          top-K per frame for candidate SeqMatch and recall@K (default 10)
+      --seqmatch-mode auto|full|candidates
+      --reference-compat      the published code's zero padding and zero-sum fallback
+      --verbose               timings on stderr
+  eval matches.csv [--radius 1,5,10,20] [--recall-k 1,5,10]
+                   [--ref-positions R.npy --query-positions Q.npy]  (N x 2, radius in metres)
+                   [--by-ratio] [--pr-csv pr.csv] [--pr-svg pr.svg] [--json]
+  synth --out-dir DIR [--frames 2000] [--dim 64] [--seed 7] [--speed 0.8,1.2]
+      write a synthetic reference/query pair with positions (ref.npy, query.npy,
+      ref_positions.npy, query_positions.npy)
+)";
+
+[[noreturn]] void Fail(const std::string& msg) {
+  std::fprintf(stderr, "deltamap: %s\n", msg.c_str());
+  std::exit(1);
+}
+
+void FailIf(const dm::Status& s) {
+  if (!s.ok()) Fail(s.message());
+}
+
+struct Args {
+  std::vector<std::string> positional;
+  std::map<std::string, std::string> values;
+  std::map<std::string, bool> flags;
+};
+
+Args Parse(int argc, char** argv, int start, const std::vector<std::string>& with_value,
+           const std::vector<std::string>& flags) {
+  Args a;
+  for (int i = start; i < argc; ++i) {
+    std::string s = argv[i];
+    if (s.size() > 1 && s[0] == '-') {
+      std::string key = s, val;
+      const auto eq = s.find('=');
+      if (eq != std::string::npos) {
+        key = s.substr(0, eq);
+        val = s.substr(eq + 1);
+      }
+      bool known_value = false, known_flag = false;
+      for (const auto& w : with_value) known_value |= (w == key);
+      for (const auto& f : flags) known_flag |= (f == key);
+      if (known_value) {
+        if (eq == std::string::npos) {
+          if (i + 1 >= argc) Fail("option " + key + " needs a value");
+          val = argv[++i];
+        }
+        a.values[key] = val;
+      } else if (known_flag) {
+        a.flags[key] = true;
+      } else {
+        Fail("unknown option " + key + " (see deltamap --help)");
+      }
+    } else {
+      a.positional.push_back(s);
+    }
+  }
+  return a;
+}
+
+long ToInt(const std::string& name, const std::string& v) {
+  char* end = nullptr;
+  const long x = std::strtol(v.c_str(), &end, 10);
+  if (!end || *end || v.empty()) Fail("option " + name + " expects an integer, got '" + v + "'");
+  return x;
+}
+
+std::vector<double> ToDoubles(const std::string& name, const std::string& v) {
+  std::vector<double> out;
+  size_t p = 0;
+  while (p <= v.size()) {
+    size_t e = v.find(',', p);
+    if (e == std::string::npos) e = v.size();
+    const std::string t = v.substr(p, e - p);
+    char* end = nullptr;
+    const double x = std::strtod(t.c_str(), &end);
+    if (t.empty() || !end || *end) Fail("option " + name + " expects numbers separated by commas, got '" + v + "'");
+    out.push_back(x);
+    p = e + 1;
+  }
+  return out;
+}
+
+di::DescriptorOptions DescriptorFrom(const Args& a) {
+  di::DescriptorOptions d;
+  if (a.values.count("--op")) {
+    auto op = di::ParseDescriptorOp(a.values.at("--op"));
+    FailIf(op.status());
+    d.op = *op;
+  }
+  if (a.values.count("-L")) d.length = static_cast<int>(ToInt("-L", a.values.at("-L")));
+  if (a.flags.count("--reference-compat")) d.mode = di::DescriptorMode::kReferenceCompat;
+  FailIf(di::ValidateLength(d.op, d.length));
+  return d;
+}
+
+int Describe(int argc, char** argv) {
+  Args a = Parse(argc, argv, 2, {"--op", "-L"}, {"--reference-compat"});
+  if (a.positional.size() != 2) Fail("describe needs IN.npy and OUT.npy");
+  const di::DescriptorOptions d = DescriptorFrom(a);
+  auto in = dc::ReadNpyFile(a.positional[0]);
+  FailIf(in.status());
+  auto seq = di::ComputeDescriptors(in->view(), d);
+  FailIf(seq.status());
+  FailIf(dc::WriteFile(a.positional[1], di::EncodeNpy(seq->vectors.view())));
+  std::fprintf(stderr, "deltamap: %zu frames -> %zu %s descriptors, first centre frame %lld%s\n", in->rows(),
+               seq->vectors.rows(), di::DescriptorOpName(d.op), static_cast<long long>(seq->first_centre),
+               seq->fallback_frames ? (", " + std::to_string(seq->fallback_frames) + " zero-sum fallbacks").c_str() : "");
+  return 0;
+}
+
+int Match(int argc, char** argv) {
+  Args a = Parse(argc, argv, 2,
+                 {"--op", "-L", "--pca", "--seqmatch", "--min-pairs", "--index", "--checks", "--candidates",
+                  "--seqmatch-mode", "--out"},
+                 {"--reference-compat", "--causal", "--velocity", "--verbose"});
+  if (a.positional.size() != 2) Fail("match needs REF.npy and QUERY.npy");
+  dc::MatchOptions o;
+  o.descriptor = DescriptorFrom(a);
+  if (a.values.count("--pca")) o.pca_components = static_cast<int>(ToInt("--pca", a.values.at("--pca")));
+  if (a.values.count("--seqmatch")) o.seqmatch.length = static_cast<int>(ToInt("--seqmatch", a.values.at("--seqmatch")));
+  if (a.values.count("--min-pairs")) o.seqmatch.min_pairs = static_cast<int>(ToInt("--min-pairs", a.values.at("--min-pairs")));
+  if (a.flags.count("--causal")) o.seqmatch.alignment = di::SeqAlignment::kCausal;
+  if (a.flags.count("--velocity")) o.seqmatch.velocity_search = true;
+  if (a.values.count("--index")) {
+    auto t = di::ParseIndexType(a.values.at("--index"));
+    FailIf(t.status());
+    o.index.type = *t;
+  }
+  if (a.values.count("--checks")) o.index.checks = static_cast<int>(ToInt("--checks", a.values.at("--checks")));
+  if (a.values.count("--candidates")) o.candidates = static_cast<int>(ToInt("--candidates", a.values.at("--candidates")));
+  if (o.candidates < 1) Fail("--candidates must be >= 1");
+  if (a.values.count("--seqmatch-mode")) {
+    const std::string m = a.values.at("--seqmatch-mode");
+    if (m == "auto") o.seq_mode = dc::MatchOptions::SeqMode::kAuto;
+    else if (m == "full") o.seq_mode = dc::MatchOptions::SeqMode::kFull;
+    else if (m == "candidates") o.seq_mode = dc::MatchOptions::SeqMode::kCandidates;
+    else Fail("--seqmatch-mode must be auto, full or candidates");
+  }
+  o.verbose = a.flags.count("--verbose") > 0;
+  auto ref = dc::ReadNpyFile(a.positional[0]);
+  FailIf(ref.status());
+  auto qry = dc::ReadNpyFile(a.positional[1]);
+  FailIf(qry.status());
+  auto rep = dc::MatchTraverses(*ref, *qry, o);
+  FailIf(rep.status());
+  const std::string csv = dc::MatchesToCsv(rep->rows);
+  if (a.values.count("--out")) FailIf(dc::WriteFile(a.values.at("--out"), csv));
+  else std::fwrite(csv.data(), 1, csv.size(), stdout);
+  if (o.verbose) {
+    std::fprintf(stderr,
+                 "deltamap: %zu x %zu vs %zu x %zu, index %s; descriptors %.3fs, pca %.3fs (explained %.3f), "
+                 "search %.3fs, seqmatch %.3fs\n",
+                 ref->rows(), ref->dim(), qry->rows(), qry->dim(), rep->index_description.c_str(),
+                 rep->seconds_descriptors, rep->seconds_pca, rep->explained_variance, rep->seconds_search,
+                 rep->seconds_seqmatch);
+  }
+  return 0;
+}
+
+int Eval(int argc, char** argv) {
+  Args a = Parse(argc, argv, 2,
+                 {"--radius", "--recall-k", "--ref-positions", "--query-positions", "--pr-csv", "--pr-svg"},
+                 {"--by-ratio", "--json"});
+  if (a.positional.size() != 1) Fail("eval needs one matches.csv");
+  dc::EvalOptions o;
+  if (a.values.count("--radius")) o.radii = ToDoubles("--radius", a.values.at("--radius"));
+  if (a.values.count("--recall-k")) {
+    o.recall_k.clear();
+    for (double k : ToDoubles("--recall-k", a.values.at("--recall-k"))) {
+      if (k < 1) Fail("--recall-k values must be >= 1");
+      o.recall_k.push_back(static_cast<size_t>(k));
+    }
+  }
+  if (a.values.count("--ref-positions")) o.ref_positions = a.values.at("--ref-positions");
+  if (a.values.count("--query-positions")) o.query_positions = a.values.at("--query-positions");
+  if (a.values.count("--pr-csv")) o.pr_csv = a.values.at("--pr-csv");
+  if (a.values.count("--pr-svg")) o.pr_svg = a.values.at("--pr-svg");
+  o.threshold_by_ratio = a.flags.count("--by-ratio") > 0;
+  o.json = a.flags.count("--json") > 0;
+  FailIf(dc::RunEval(a.positional[0], o, std::cout));
+  return 0;
+}
+
+int Synth(int argc, char** argv) {
+  Args a = Parse(argc, argv, 2, {"--out-dir", "--frames", "--dim", "--seed", "--speed"}, {});
+  if (!a.values.count("--out-dir")) Fail("synth needs --out-dir DIR");
+  di::SyntheticOptions o;
+  if (a.values.count("--frames")) o.reference_frames = static_cast<size_t>(ToInt("--frames", a.values.at("--frames")));
+  if (a.values.count("--dim")) o.dim = static_cast<size_t>(ToInt("--dim", a.values.at("--dim")));
+  if (a.values.count("--seed")) o.seed = static_cast<uint64_t>(ToInt("--seed", a.values.at("--seed")));
+  if (a.values.count("--speed")) {
+    auto v = ToDoubles("--speed", a.values.at("--speed"));
+    if (v.size() != 2 || v[0] <= 0 || v[1] < v[0]) Fail("--speed takes MIN,MAX with 0 < MIN <= MAX");
+    o.speed_min = v[0];
+    o.speed_max = v[1];
+  }
+  if (o.reference_frames < 32 || o.dim < 2) Fail("synth needs --frames >= 32 and --dim >= 2");
+  const di::SyntheticPair p = di::MakeSyntheticPair(o);
+  const std::string d = a.values.at("--out-dir");
+  FailIf(dc::WriteFile(d + "/ref.npy", di::EncodeNpy(p.reference.view())));
+  FailIf(dc::WriteFile(d + "/query.npy", di::EncodeNpy(p.query.view())));
+  FailIf(dc::WriteFile(d + "/ref_positions.npy", di::EncodeNpyDoubles(p.reference_xy, p.reference.rows(), 2)));
+  FailIf(dc::WriteFile(d + "/query_positions.npy", di::EncodeNpyDoubles(p.query_xy, p.query.rows(), 2)));
+  std::fprintf(stderr, "deltamap: wrote %zu reference and %zu query frames of dim %zu to %s\n", p.reference.rows(),
+               p.query.rows(), o.dim, d.c_str());
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h" ||
+      std::string(argv[1]) == "help") {
+    std::fputs(kUsage, argc < 2 ? stderr : stdout);
+    return argc < 2 ? 2 : 0;
+  }
+  const std::string cmd = argv[1];
+  if (cmd == "describe") return Describe(argc, argv);
+  if (cmd == "match") return Match(argc, argv);
+  if (cmd == "eval") return Eval(argc, argv);
+  if (cmd == "synth") return Synth(argc, argv);
+  Fail("unknown command '" + cmd + "' (see deltamap --help)");
+}

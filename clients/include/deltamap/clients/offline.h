@@ -1,0 +1,81 @@
+// Offline subcommands of the `deltamap` CLI. They link index/ directly and
+// read and write local files; nothing here talks HTTP. Each returns a Status
+// whose message is the one line the CLI prints on failure.
+#pragma once
+
+#include <cstdint>
+#include <iosfwd>
+#include <string>
+#include <vector>
+
+#include "deltamap/base/status.h"
+#include "deltamap/index/descriptors.h"
+#include "deltamap/index/eval.h"
+#include "deltamap/index/matrix.h"
+#include "deltamap/index/nn_index.h"
+#include "deltamap/index/seqmatch.h"
+
+namespace deltamap::clients {
+
+// Whole-file helpers.
+Result<std::string> ReadFile(const std::string& path);
+Status WriteFile(const std::string& path, const std::string& bytes);
+Result<index::Matrix> ReadNpyFile(const std::string& path);
+
+inline index::SeqMatchOptions SingleFrame() {
+  index::SeqMatchOptions s;
+  s.length = 1;
+  return s;
+}
+
+struct MatchOptions {
+  index::DescriptorOptions descriptor;  // op, L, mode
+  int pca_components = 0;               // 0 = no PCA
+  index::SeqMatchOptions seqmatch = SingleFrame();  // length 1 = no SeqMatch
+  index::IndexOptions index;
+  int candidates = 10;  // top-K per frame for candidate SeqMatch / recall@K
+  enum class SeqMode { kAuto, kFull, kCandidates } seq_mode = SeqMode::kAuto;
+  bool verbose = false;
+};
+
+struct MatchRow {
+  int64_t query = 0;
+  int64_t match = -1;
+  double distance = 0;              // sequence score (or single-frame distance)
+  double single_frame_distance = 0;
+  double ratio = 1;
+  std::vector<int64_t> ranked;
+};
+
+struct MatchReport {
+  std::vector<MatchRow> rows;  // one per query frame, in frame order
+  std::string index_description;
+  double explained_variance = 0;  // with PCA
+  double seconds_descriptors = 0, seconds_pca = 0, seconds_search = 0, seconds_seqmatch = 0;
+};
+
+// The whole offline pipeline on in-memory traverses.
+Result<MatchReport> MatchTraverses(const index::Matrix& ref, const index::Matrix& qry, const MatchOptions& opts);
+
+// CSV: query,match,distance,single_frame_distance,ratio,ranked (ranked is ';'-separated).
+std::string MatchesToCsv(const std::vector<MatchRow>& rows);
+Result<std::vector<index::MatchRecord>> ParseMatchesCsv(const std::string& text, bool threshold_by_ratio);
+
+struct EvalOptions {
+  std::vector<double> radii = {1, 5, 10, 20};
+  std::vector<size_t> recall_k = {1, 5, 10};
+  std::string ref_positions, query_positions;  // .npy N x 2; empty = frame identity
+  bool threshold_by_ratio = false;
+  std::string pr_csv, pr_svg;  // outputs (empty = skip)
+  bool json = false;
+};
+Status RunEval(const std::string& matches_csv, const EvalOptions& opts, std::ostream& out);
+
+// SVG line chart of one or more PR curves (recall on x, precision on y).
+struct PrSeries {
+  std::string label;
+  std::vector<index::PrPoint> points;
+};
+std::string PrCurvesSvg(const std::vector<PrSeries>& series, const std::string& title);
+
+}  // namespace deltamap::clients

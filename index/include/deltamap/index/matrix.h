@@ -1,0 +1,95 @@
+// Descriptor matrices: row-major float32, rows x dim.
+//
+// Matrix owns its buffer (one contiguous std::vector<float>). MatrixView is a
+// non-owning, read-only window onto rows x dim floats with a row stride, the
+// shape of faiss's batch-first search APIs. A view is valid only while the
+// buffer it points into is alive and not resized. Both are thread-compatible;
+// concurrent reads of one object are safe.
+#pragma once
+
+#include <cassert>
+#include <cstddef>
+#include <cstdint>
+#include <span>
+#include <vector>
+
+namespace deltamap::index {
+
+class MatrixView {
+ public:
+  MatrixView() = default;
+  // REQUIRES: data points to at least (rows-1)*stride + dim floats.
+  MatrixView(const float* data, size_t rows, size_t dim, size_t stride)
+      : data_(data), rows_(rows), dim_(dim), stride_(stride) {}
+  MatrixView(const float* data, size_t rows, size_t dim) : MatrixView(data, rows, dim, dim) {}
+
+  size_t rows() const { return rows_; }
+  size_t dim() const { return dim_; }
+  size_t stride() const { return stride_; }
+  bool empty() const { return rows_ == 0; }
+  const float* data() const { return data_; }
+  const float* row(size_t r) const { assert(r < rows_); return data_ + r * stride_; }
+  std::span<const float> row_span(size_t r) const { return {row(r), dim_}; }
+  float at(size_t r, size_t c) const { assert(c < dim_); return row(r)[c]; }
+  // Rows [begin, begin + count).
+  MatrixView Slice(size_t begin, size_t count) const {
+    assert(begin + count <= rows_);
+    return MatrixView(data_ + begin * stride_, count, dim_, stride_);
+  }
+  bool contiguous() const { return stride_ == dim_; }
+
+ private:
+  const float* data_ = nullptr;
+  size_t rows_ = 0;
+  size_t dim_ = 0;
+  size_t stride_ = 0;
+};
+
+class Matrix {
+ public:
+  Matrix() = default;
+  Matrix(size_t rows, size_t dim, float fill = 0.0f) : rows_(rows), dim_(dim), data_(rows * dim, fill) {}
+  Matrix(size_t rows, size_t dim, std::vector<float> data) : rows_(rows), dim_(dim), data_(std::move(data)) {
+    assert(data_.size() == rows * dim);
+  }
+  // Deep copy of a view.
+  static Matrix FromView(MatrixView v);
+
+  size_t rows() const { return rows_; }
+  size_t dim() const { return dim_; }
+  bool empty() const { return rows_ == 0; }
+  float* data() { return data_.data(); }
+  const float* data() const { return data_.data(); }
+  float* row(size_t r) { assert(r < rows_); return data_.data() + r * dim_; }
+  const float* row(size_t r) const { assert(r < rows_); return data_.data() + r * dim_; }
+  float& at(size_t r, size_t c) { return data_[r * dim_ + c]; }
+  float at(size_t r, size_t c) const { return data_[r * dim_ + c]; }
+  MatrixView view() const { return MatrixView(data_.data(), rows_, dim_); }
+  operator MatrixView() const { return view(); }  // NOLINT: views are cheap
+  std::vector<float>& storage() { return data_; }
+  const std::vector<float>& storage() const { return data_; }
+  // Appends rows; REQUIRES: v.dim() == dim() or this matrix is empty.
+  void AppendRows(MatrixView v);
+  void Resize(size_t rows, size_t dim) { rows_ = rows; dim_ = dim; data_.assign(rows * dim, 0.0f); }
+
+ private:
+  size_t rows_ = 0;
+  size_t dim_ = 0;
+  std::vector<float> data_;
+};
+
+// Returns the index of the first row containing NaN or Inf, or -1 if all finite.
+int64_t FirstNonFiniteRow(MatrixView m);
+
+// L2-normalises every row in place. Rows with norm <= eps are left as they
+// are (all-zero rows stay zero, so their cosine to anything is 0, never NaN).
+void NormalizeRows(Matrix* m, float eps = 1e-12f);
+Matrix NormalizedCopy(MatrixView m, float eps = 1e-12f);
+
+}  // namespace deltamap::index
+
+namespace deltamap::index {
+// Threads used by the dense kernels (GEMM in exact search, PCA, multi-delta).
+// Process-wide; call once at startup. threads <= 0 keeps the default (all cores).
+void SetGemmThreads(int threads);
+}  // namespace deltamap::index

@@ -1,0 +1,78 @@
+// Nearest-neighbour search over L2-normalised vectors by cosine distance.
+//
+// One interface, two families: exact (blocked GEMM, the oracle) and FLANN
+// (L2 on unit vectors, where cosine distance = d^2 / 2). Every index owns a
+// normalised copy of its vectors (vectors()), which SeqMatch uses to score
+// candidate diagonals exactly. Search() is const and safe to call from many
+// threads at once; building is done once, in the factory.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "deltamap/base/status.h"
+#include "deltamap/index/matrix.h"
+
+namespace deltamap::index {
+
+// n queries x k results, row-major. Distances are cosine distances
+// (1 - cos), ascending; ties broken by smaller id. Missing slots: id -1, +inf.
+struct Neighbors {
+  size_t queries = 0;
+  size_t k = 0;
+  std::vector<int64_t> ids;
+  std::vector<float> distances;
+  int64_t id(size_t q, size_t j) const { return ids[q * k + j]; }
+  float distance(size_t q, size_t j) const { return distances[q * k + j]; }
+};
+
+enum class IndexType { kExact, kFlannKMeans, kFlannKdTree, kFlannLinear };
+Result<IndexType> ParseIndexType(const std::string& name);  // exact|flann|kmeans|kdtree|linear
+const char* IndexTypeName(IndexType t);
+
+struct IndexOptions {
+  IndexType type = IndexType::kExact;
+  // FLANN k-means: branching factor and Lloyd iterations. Default: 32, 11 (FLANN's).
+  int branching = 32;
+  int iterations = 11;
+  // FLANN KD-tree: number of randomised trees. Default: 4.
+  int trees = 4;
+  // Leaves FLANN checks per query. Higher = better recall, slower. Default: 256,
+  // which measured recall@1 >= 0.95 on route-like data (docs/performance.md).
+  int checks = 256;
+  // Extra results FLANN retrieves before exact re-ranking. Default: 0.
+  int rerank_extra = 0;
+};
+
+class NnIndex {
+ public:
+  virtual ~NnIndex() = default;
+  size_t size() const { return vectors_.rows(); }
+  size_t dim() const { return vectors_.dim(); }
+  // The stored, L2-normalised vectors; valid for the index's lifetime.
+  MatrixView vectors() const { return vectors_.view(); }
+  virtual IndexType type() const = 0;
+  virtual std::string Describe() const = 0;
+  // REQUIRES: queries L2-normalised (Search normalises a copy when asked).
+  // Errors: kInvalidArgument for a dimension mismatch or k == 0.
+  virtual Status Search(MatrixView queries, size_t k, Neighbors* out) const = 0;
+
+ protected:
+  explicit NnIndex(Matrix normalised) : vectors_(std::move(normalised)) {}
+  Matrix vectors_;  // declared before any FLANN member: FLANN keeps pointers into it
+};
+
+// Builds an index over a normalised copy of `data` (rows are L2-normalised).
+Result<std::unique_ptr<NnIndex>> BuildIndex(MatrixView data, const IndexOptions& opts);
+
+// Cosine distances between every row of a (n x d) and b (m x d), both
+// normalised: out is n x m, row-major, 1 - a_i . b_j.
+Status CosineDistanceMatrix(MatrixView a, MatrixView b, Matrix* out);
+
+// Fraction of queries whose top-1 id from `approx` equals `exact`'s
+// (or has the same distance, within 1e-6, to count exact ties).
+double RecallAt1(const Neighbors& approx, const Neighbors& exact);
+
+}  // namespace deltamap::index

@@ -1,0 +1,50 @@
+// .npy codec on in-memory bytes (no file I/O): NumPy format 1.0/2.0/3.0.
+//
+// Accepted dtypes: '<f4', '<f8', '<f2', '|u1' (and '>f4', '>f8'), all
+// converted to float32 (positions may be read as double). C order only.
+// Every malformed input gives kInvalidArgument (kUnsupported for a dtype or
+// layout we do not take) with a message naming the problem: bad magic,
+// oversized header, object dtype, fortran order, wrong rank, truncated or
+// trailing data.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "deltamap/base/status.h"
+#include "deltamap/index/matrix.h"
+
+namespace deltamap::index {
+
+struct NpyHeader {
+  std::string descr;
+  bool fortran_order = false;
+  std::vector<uint64_t> shape;
+  size_t data_offset = 0;  // bytes before the array data
+  size_t item_size = 0;
+};
+
+struct NpyLimits {
+  size_t max_header_bytes = 16384;
+  uint64_t max_rows = uint64_t{1} << 40;
+  uint64_t max_dim = 1u << 20;
+  // 0 = any rank-2 shape; else the required number of columns.
+  uint64_t expect_dim = 0;
+};
+
+// Parses and validates the header only (what a server needs before reading a body).
+Result<NpyHeader> ParseNpyHeader(std::string_view bytes, const NpyLimits& limits = {});
+// Parses a whole rank-2 array. A rank-1 array is rejected (wrong rank).
+Result<Matrix> ParseNpyMatrix(std::string_view bytes, const NpyLimits& limits = {});
+// Same, keeping double precision (for positions).
+Result<std::vector<double>> ParseNpyDoubles(std::string_view bytes, uint64_t expect_cols, uint64_t* rows);
+// True if bytes start with the .npy magic.
+bool LooksLikeNpy(std::string_view bytes);
+
+// Encodes rows x dim float32 ('<f4', C order, format 1.0, 64-byte aligned).
+std::string EncodeNpy(MatrixView m);
+std::string EncodeNpyDoubles(const std::vector<double>& v, uint64_t rows, uint64_t cols);
+
+}  // namespace deltamap::index

@@ -1,0 +1,118 @@
+// The only translation unit that includes FLANN.
+#include <flann/flann.hpp>
+
+#include <algorithm>
+#include <limits>
+#include <mutex>
+
+#include "index_internal.h"
+
+namespace deltamap::index {
+namespace {
+
+void QuietFlannOnce() {
+  static std::once_flag once;
+  std::call_once(once, [] { flann::log_verbosity(flann::FLANN_LOG_NONE); });  // FLANN logs to stdout
+}
+
+class FlannIndex final : public NnIndex {
+ public:
+  FlannIndex(Matrix v, const IndexOptions& opts) : NnIndex(std::move(v)), opts_(opts) {}
+
+  Status Build() {
+    QuietFlannOnce();
+    try {
+      flann::Matrix<float> data(vectors_.data(), vectors_.rows(), vectors_.dim());
+      flann::IndexParams params;
+      switch (opts_.type) {
+        case IndexType::kFlannKMeans:
+          params = flann::KMeansIndexParams(opts_.branching, opts_.iterations, flann::FLANN_CENTERS_RANDOM);
+          break;
+        case IndexType::kFlannKdTree:
+          params = flann::KDTreeIndexParams(opts_.trees);
+          break;
+        case IndexType::kFlannLinear:
+          params = flann::LinearIndexParams();
+          break;
+        default:
+          return Status::InvalidArgument("not a FLANN index type");
+      }
+      index_ = std::make_unique<flann::Index<flann::L2<float>>>(data, params);
+      index_->buildIndex();
+    } catch (const std::exception& e) {
+      return Status::Internal(std::string("FLANN build failed: ") + e.what());
+    }
+    return Status::Ok();
+  }
+
+  IndexType type() const override { return opts_.type; }
+  std::string Describe() const override {
+    std::string s = std::string("flann-") + IndexTypeName(opts_.type) + "(";
+    if (opts_.type == IndexType::kFlannKMeans) {
+      s += "branching=" + std::to_string(opts_.branching) + ",iterations=" + std::to_string(opts_.iterations) + ",";
+    } else if (opts_.type == IndexType::kFlannKdTree) {
+      s += "trees=" + std::to_string(opts_.trees) + ",";
+    }
+    return s + "checks=" + std::to_string(opts_.checks) + ")";
+  }
+
+  Status Search(MatrixView q, size_t k, Neighbors* out) const override {
+    DELTAMAP_RETURN_IF_ERROR(CheckSearchArgs(*this, q, k));
+    PrepareNeighbors(q.rows(), k, out);
+    if (q.rows() == 0 || size() == 0) return Status::Ok();
+    const size_t kk = std::min(size(), k + static_cast<size_t>(std::max(0, opts_.rerank_extra)));
+    Matrix qcopy;
+    MatrixView qv = q;
+    if (!q.contiguous()) {  // FLANN wants a dense buffer
+      qcopy = Matrix::FromView(q);
+      qv = qcopy.view();
+    }
+    std::vector<size_t> idx(q.rows() * kk);
+    std::vector<float> dist(q.rows() * kk);
+    try {
+      flann::Matrix<float> fq(const_cast<float*>(qv.data()), qv.rows(), qv.dim());
+      flann::Matrix<size_t> fi(idx.data(), q.rows(), kk);
+      flann::Matrix<float> fd(dist.data(), q.rows(), kk);
+      flann::SearchParams sp(opts_.type == IndexType::kFlannLinear ? flann::FLANN_CHECKS_UNLIMITED : opts_.checks);
+      sp.cores = 1;  // concurrency comes from the callers' thread pool
+      index_->knnSearch(fq, fi, fd, kk, sp);
+    } catch (const std::exception& e) {
+      return Status::Internal(std::string("FLANN search failed: ") + e.what());
+    }
+    // Re-score exactly (1 - dot) and order by (distance, id) like the exact index.
+    std::vector<std::pair<float, int64_t>> cand;
+    for (size_t i = 0; i < q.rows(); ++i) {
+      cand.clear();
+      const float* qr = qv.row(i);
+      for (size_t j = 0; j < kk; ++j) {
+        const size_t id = idx[i * kk + j];
+        if (id >= size()) continue;  // FLANN leaves garbage in unfilled slots
+        const float* v = vectors_.row(id);
+        double dot = 0.0;
+        for (size_t c = 0; c < dim(); ++c) dot += static_cast<double>(qr[c]) * v[c];
+        cand.emplace_back(static_cast<float>(1.0 - dot), static_cast<int64_t>(id));
+      }
+      std::sort(cand.begin(), cand.end());
+      cand.erase(std::unique(cand.begin(), cand.end()), cand.end());
+      for (size_t j = 0; j < std::min(k, cand.size()); ++j) {
+        out->distances[i * k + j] = cand[j].first;
+        out->ids[i * k + j] = cand[j].second;
+      }
+    }
+    return Status::Ok();
+  }
+
+ private:
+  IndexOptions opts_;
+  std::unique_ptr<flann::Index<flann::L2<float>>> index_;  // after vectors_ (in the base): destroyed first
+};
+
+}  // namespace
+
+Result<std::unique_ptr<NnIndex>> MakeFlannIndex(Matrix normalised, const IndexOptions& opts) {
+  auto idx = std::make_unique<FlannIndex>(std::move(normalised), opts);
+  DELTAMAP_RETURN_IF_ERROR(idx->Build());
+  return std::unique_ptr<NnIndex>(std::move(idx));
+}
+
+}  // namespace deltamap::index

@@ -1,0 +1,21 @@
+// Internal: C = A * B^T for row-major float matrices, the one GEMM shape the
+// index needs (cosine similarities of L2-normalised rows). Dispatches at run
+// time to an AVX2/FMA build of the same Eigen code when the CPU supports it
+// (kernels/gemm_avx2.cc, a hidden-visibility shared library so its Eigen
+// instantiations never mix with the portable ones), else to the portable one.
+#pragma once
+
+#include <cstddef>
+
+#include "deltamap/index/matrix.h"
+
+namespace deltamap::index {
+
+// c has a.rows() x b.rows() entries with row stride ldc.
+// REQUIRES: a.dim() == b.dim(). Safe to call concurrently.
+void SgemmNT(MatrixView a, MatrixView b, float* c, size_t ldc);
+
+// "avx2-fma" or "portable": which kernel SgemmNT uses on this machine.
+const char* GemmKernelName();
+
+}  // namespace deltamap::index

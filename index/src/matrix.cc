@@ -1,0 +1,51 @@
+#include "deltamap/index/matrix.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace deltamap::index {
+
+Matrix Matrix::FromView(MatrixView v) {
+  Matrix m(v.rows(), v.dim());
+  for (size_t r = 0; r < v.rows(); ++r) std::copy(v.row(r), v.row(r) + v.dim(), m.row(r));
+  return m;
+}
+
+void Matrix::AppendRows(MatrixView v) {
+  if (v.rows() == 0) return;
+  if (rows_ == 0 && data_.empty()) dim_ = v.dim();
+  assert(v.dim() == dim_);
+  data_.reserve(data_.size() + v.rows() * dim_);
+  for (size_t r = 0; r < v.rows(); ++r) data_.insert(data_.end(), v.row(r), v.row(r) + dim_);
+  rows_ += v.rows();
+}
+
+int64_t FirstNonFiniteRow(MatrixView m) {
+  for (size_t r = 0; r < m.rows(); ++r) {
+    const float* p = m.row(r);
+    for (size_t c = 0; c < m.dim(); ++c) {
+      if (!std::isfinite(p[c])) return static_cast<int64_t>(r);
+    }
+  }
+  return -1;
+}
+
+void NormalizeRows(Matrix* m, float eps) {
+  for (size_t r = 0; r < m->rows(); ++r) {
+    float* p = m->row(r);
+    double ss = 0.0;
+    for (size_t c = 0; c < m->dim(); ++c) ss += static_cast<double>(p[c]) * p[c];
+    const double norm = std::sqrt(ss);
+    if (norm <= eps) continue;
+    const float inv = static_cast<float>(1.0 / norm);
+    for (size_t c = 0; c < m->dim(); ++c) p[c] *= inv;
+  }
+}
+
+Matrix NormalizedCopy(MatrixView v, float eps) {
+  Matrix m = Matrix::FromView(v);
+  NormalizeRows(&m, eps);
+  return m;
+}
+
+}  // namespace deltamap::index

@@ -1,0 +1,256 @@
+#include "deltamap/index/seqmatch.h"
+
+#include <algorithm>
+#include <cmath>
+#include <unordered_map>
+
+namespace deltamap::index {
+namespace {
+
+constexpr float kInf = std::numeric_limits<float>::infinity();
+
+struct Geometry {
+  int64_t n_ref = 0;
+  int64_t n_q = 0;
+  int klo = 0, khi = 0;
+  int min_pairs = 1;
+  std::vector<double> velocities;
+  std::vector<int64_t> seg_begin, seg_end;  // per reference row
+};
+
+std::vector<double> Velocities(const SeqMatchOptions& o) {
+  if (!o.velocity_search) return {1.0};
+  std::vector<double> v;
+  const int n = static_cast<int>(std::lround((o.v_max - o.v_min) / o.v_step)) + 1;
+  bool has_one = false;
+  for (int i = 0; i < n; ++i) {
+    const double x = o.v_min + i * o.v_step;
+    if (std::fabs(x - 1.0) < 1e-9) has_one = true;
+    v.push_back(std::fabs(x - 1.0) < 1e-9 ? 1.0 : x);
+  }
+  if (!has_one) v.push_back(1.0);
+  return v;
+}
+
+Geometry MakeGeometry(int64_t n_ref, int64_t n_q, const SeqMatchOptions& o, SegmentStarts segs) {
+  Geometry g;
+  g.n_ref = n_ref;
+  g.n_q = n_q;
+  if (o.alignment == SeqAlignment::kCentred) {
+    g.klo = -(o.length / 2);
+    g.khi = o.length - o.length / 2 - 1;
+  } else {
+    g.klo = -(o.length - 1);
+    g.khi = 0;
+  }
+  g.min_pairs = std::max(1, o.min_pairs);
+  g.velocities = Velocities(o);
+  g.seg_begin.resize(static_cast<size_t>(n_ref));
+  g.seg_end.resize(static_cast<size_t>(n_ref));
+  std::vector<int64_t> starts(segs.begin(), segs.end());
+  if (starts.empty() || starts[0] != 0) starts.insert(starts.begin(), 0);
+  for (size_t s = 0; s < starts.size(); ++s) {
+    const int64_t b = std::clamp<int64_t>(starts[s], 0, n_ref);
+    const int64_t e = (s + 1 < starts.size()) ? std::clamp<int64_t>(starts[s + 1], b, n_ref) : n_ref;
+    for (int64_t r = b; r < e; ++r) {
+      g.seg_begin[static_cast<size_t>(r)] = b;
+      g.seg_end[static_cast<size_t>(r)] = e;
+    }
+  }
+  return g;
+}
+
+inline int64_t Offset(int k, double v) { return v == 1.0 ? k : static_cast<int64_t>(std::lround(k * v)); }
+
+// Mean of d(ref row, query row) along diagonal (i, j) with slope v, or +inf.
+// `has_query(jj)` tells whether query row jj is available.
+template <typename DistFn, typename HasQuery>
+float ScoreDiagonal(const Geometry& g, int64_t i, int64_t j, double v, DistFn&& d, HasQuery&& has_query) {
+  const int64_t sb = g.seg_begin[static_cast<size_t>(i)], se = g.seg_end[static_cast<size_t>(i)];
+  double sum = 0.0;
+  int count = 0;
+  for (int k = g.klo; k <= g.khi; ++k) {
+    const int64_t jj = j + k;
+    if (!has_query(jj)) continue;
+    const int64_t ii = i + Offset(k, v);
+    if (ii < sb || ii >= se) continue;
+    sum += d(ii, jj);
+    ++count;
+  }
+  if (count < g.min_pairs) return kInf;
+  return static_cast<float>(sum / count);
+}
+
+// Picks best, top-K and ratio from (reference, score) pairs.
+void Finish(std::vector<std::pair<float, int64_t>>& scored, const std::vector<float>& velocity_of,
+            const SeqMatchOptions& o, SeqMatch* m, int64_t* ranked) {
+  std::vector<std::pair<float, int64_t>> finite;
+  finite.reserve(scored.size());
+  for (auto& p : scored) if (std::isfinite(p.first)) finite.push_back(p);
+  const size_t k = static_cast<size_t>(std::max(1, o.top_k));
+  for (size_t r = 0; r < k; ++r) ranked[r] = -1;
+  if (finite.empty()) return;
+  const size_t keep = std::min(k, finite.size());
+  std::partial_sort(finite.begin(), finite.begin() + static_cast<long>(keep), finite.end());
+  for (size_t r = 0; r < keep; ++r) ranked[r] = finite[r].second;
+  m->ref = finite[0].second;
+  m->score = finite[0].first;
+  m->velocity = velocity_of.empty() ? 1.0f : velocity_of[0];
+  const int64_t half = o.ratio_window / 2;
+  float outside = 2.0f;  // the largest possible cosine distance
+  for (auto& p : finite) {
+    if (std::llabs(p.second - m->ref) > half) outside = std::min(outside, p.first);
+  }
+  m->ratio = outside > 0.0f ? std::min(1.0f, m->score / outside) : 1.0f;
+}
+
+}  // namespace
+
+Status ValidateSeqMatchOptions(const SeqMatchOptions& o) {
+  if (o.length < 1) return Status::InvalidArgument("SeqMatch length must be >= 1");
+  if (o.length > 10000) return Status::InvalidArgument("SeqMatch length must be <= 10000");
+  if (o.min_pairs < 1 || o.min_pairs > o.length) {
+    return Status::InvalidArgument("SeqMatch min_pairs must be in [1, length]");
+  }
+  if (o.top_k < 1) return Status::InvalidArgument("top_k must be >= 1");
+  if (o.ratio_window < 0) return Status::InvalidArgument("ratio_window must be >= 0");
+  if (o.velocity_search && !(o.v_min > 0 && o.v_min <= 1.0 && o.v_max >= 1.0 && o.v_step > 0 &&
+                             (o.v_max - o.v_min) / o.v_step <= 100)) {
+    return Status::InvalidArgument("velocity range must satisfy 0 < v_min <= 1 <= v_max, step > 0, <= 101 slopes");
+  }
+  return Status::Ok();
+}
+
+Result<SeqMatchResult> SeqMatchFull(const Matrix& dist, const SeqMatchOptions& opts, SegmentStarts segments) {
+  DELTAMAP_RETURN_IF_ERROR(ValidateSeqMatchOptions(opts));
+  const int64_t n_ref = static_cast<int64_t>(dist.rows()), n_q = static_cast<int64_t>(dist.dim());
+  const Geometry g = MakeGeometry(n_ref, n_q, opts, segments);
+  SeqMatchResult res;
+  res.top_k = static_cast<size_t>(opts.top_k);
+  res.matches.resize(static_cast<size_t>(n_q));
+  res.ranked.assign(static_cast<size_t>(n_q) * res.top_k, -1);
+  auto d = [&](int64_t i, int64_t j) { return static_cast<double>(dist.at(static_cast<size_t>(i), static_cast<size_t>(j))); };
+  auto has_q = [&](int64_t jj) { return jj >= 0 && jj < n_q; };
+#pragma omp parallel for schedule(dynamic, 16)
+  for (int64_t j = 0; j < n_q; ++j) {
+    std::vector<std::pair<float, int64_t>> scored(static_cast<size_t>(n_ref));
+    std::vector<float> best_v(static_cast<size_t>(n_ref), 1.0f);
+    float single = kInf;
+    for (int64_t i = 0; i < n_ref; ++i) single = std::min(single, static_cast<float>(d(i, j)));
+    for (int64_t i = 0; i < n_ref; ++i) {
+      float best = kInf;
+      for (double v : g.velocities) {
+        const float s = ScoreDiagonal(g, i, j, v, d, has_q);
+        if (s < best) {
+          best = s;
+          best_v[static_cast<size_t>(i)] = static_cast<float>(v);
+        }
+      }
+      scored[static_cast<size_t>(i)] = {best, i};
+    }
+    SeqMatch& m = res.matches[static_cast<size_t>(j)];
+    Finish(scored, {}, opts, &m, &res.ranked[static_cast<size_t>(j) * res.top_k]);
+    if (m.ref >= 0) m.velocity = best_v[static_cast<size_t>(m.ref)];
+    m.single_frame_score = single;
+  }
+  return res;
+}
+
+namespace {
+
+// Candidate diagonal starts for the window around query j, deduplicated, each
+// scored exactly; shared by the batch and streaming forms.
+template <typename DistFn, typename HasQuery, typename IdsAt>
+void ScoreCandidates(const Geometry& g, int64_t j, DistFn&& d, HasQuery&& has_q, IdsAt&& ids_at,
+                     const SeqMatchOptions& opts, SeqMatch* m, int64_t* ranked) {
+  std::unordered_map<int64_t, std::pair<float, float>> best;  // ref -> (score, velocity)
+  for (int k = g.klo; k <= g.khi; ++k) {
+    const int64_t jj = j + k;
+    if (!has_q(jj)) continue;
+    for (int64_t r : ids_at(jj)) {
+      if (r < 0 || r >= g.n_ref) continue;
+      for (double v : g.velocities) {
+        const int64_t i = r - Offset(k, v);
+        if (i < 0 || i >= g.n_ref) continue;
+        auto it = best.find(i);
+        if (it != best.end() && it->second.second == static_cast<float>(v)) continue;
+        const float s = ScoreDiagonal(g, i, j, v, d, has_q);
+        if (it == best.end()) {
+          best.emplace(i, std::make_pair(s, static_cast<float>(v)));
+        } else if (s < it->second.first) {
+          it->second = {s, static_cast<float>(v)};
+        }
+      }
+    }
+  }
+  std::vector<std::pair<float, int64_t>> scored;
+  scored.reserve(best.size());
+  for (auto& [i, sv] : best) scored.emplace_back(sv.first, i);
+  Finish(scored, {}, opts, m, ranked);
+  if (m->ref >= 0) m->velocity = best[m->ref].second;
+}
+
+double CosDist(const float* a, const float* b, size_t dim) {
+  double dot = 0.0;
+  for (size_t c = 0; c < dim; ++c) dot += static_cast<double>(a[c]) * b[c];
+  return 1.0 - dot;
+}
+
+}  // namespace
+
+Result<SeqMatchResult> SeqMatchCandidates(MatrixView ref, MatrixView qry, const Neighbors& knn,
+                                          const SeqMatchOptions& opts, SegmentStarts segments) {
+  DELTAMAP_RETURN_IF_ERROR(ValidateSeqMatchOptions(opts));
+  if (ref.dim() != qry.dim()) return Status::InvalidArgument("reference and query dimensions differ");
+  if (knn.queries != qry.rows()) return Status::InvalidArgument("need one top-K list per query row");
+  const int64_t n_q = static_cast<int64_t>(qry.rows());
+  const Geometry g = MakeGeometry(static_cast<int64_t>(ref.rows()), n_q, opts, segments);
+  SeqMatchResult res;
+  res.top_k = static_cast<size_t>(opts.top_k);
+  res.matches.resize(static_cast<size_t>(n_q));
+  res.ranked.assign(static_cast<size_t>(n_q) * res.top_k, -1);
+  auto d = [&](int64_t i, int64_t jj) {
+    return CosDist(ref.row(static_cast<size_t>(i)), qry.row(static_cast<size_t>(jj)), ref.dim());
+  };
+  auto has_q = [&](int64_t jj) { return jj >= 0 && jj < n_q; };
+  auto ids_at = [&](int64_t jj) {
+    return std::span<const int64_t>(&knn.ids[static_cast<size_t>(jj) * knn.k], knn.k);
+  };
+#pragma omp parallel for schedule(dynamic, 64)
+  for (int64_t j = 0; j < n_q; ++j) {
+    SeqMatch& m = res.matches[static_cast<size_t>(j)];
+    ScoreCandidates(g, j, d, has_q, ids_at, opts, &m, &res.ranked[static_cast<size_t>(j) * res.top_k]);
+    m.single_frame_score = knn.distance(static_cast<size_t>(j), 0);
+  }
+  return res;
+}
+
+CausalSeqMatcher::CausalSeqMatcher(MatrixView ref, const SeqMatchOptions& opts, std::vector<int64_t> segments)
+    : ref_(ref), opts_(opts), segments_(std::move(segments)) {
+  opts_.alignment = SeqAlignment::kCausal;
+  assert(ValidateSeqMatchOptions(opts_).ok());
+}
+
+SeqMatch CausalSeqMatcher::Push(const float* q, std::span<const int64_t> ids, std::span<const float> dists) {
+  Frame f;
+  f.q.assign(q, q + ref_.dim());
+  f.ids.assign(ids.begin(), ids.end());
+  f.best = dists.empty() ? kInf : dists[0];
+  frames_.push_back(std::move(f));
+  while (frames_.size() > static_cast<size_t>(opts_.length)) frames_.pop_front();
+  // Local query coordinates: the newest frame is j = history-1, the oldest 0.
+  const int64_t n_local = static_cast<int64_t>(frames_.size());
+  const Geometry g = MakeGeometry(static_cast<int64_t>(ref_.rows()), n_local, opts_, segments_);
+  auto d = [&](int64_t i, int64_t jj) {
+    return CosDist(ref_.row(static_cast<size_t>(i)), frames_[static_cast<size_t>(jj)].q.data(), ref_.dim());
+  };
+  auto has_q = [&](int64_t jj) { return jj >= 0 && jj < n_local; };
+  auto ids_at = [&](int64_t jj) { return std::span<const int64_t>(frames_[static_cast<size_t>(jj)].ids); };
+  SeqMatch m;
+  std::vector<int64_t> ranked(static_cast<size_t>(std::max(1, opts_.top_k)));
+  ScoreCandidates(g, n_local - 1, d, has_q, ids_at, opts_, &m, ranked.data());
+  m.single_frame_score = frames_.back().best;
+  return m;
+}
+
+}  // namespace deltamap::index
