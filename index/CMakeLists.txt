@@ -23,14 +23,20 @@ set_target_properties(deltamap_index PROPERTIES POSITION_INDEPENDENT_CODE ON)
 target_link_libraries(deltamap_index INTERFACE OpenMP::OpenMP_CXX)
 
 if(DELTAMAP_AVX2_KERNELS AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
-  # The same Eigen GEMM built for AVX2/FMA, in its own shared library with
-  # hidden visibility so its Eigen instantiations cannot replace the portable
-  # ones at link time. Used only when the CPU reports avx2 and fma.
-  add_library(deltamap_gemm_avx2 SHARED src/kernels/gemm_avx2.cc)
-  target_compile_options(deltamap_gemm_avx2 PRIVATE -mavx2 -mfma -fvisibility=hidden -fvisibility-inlines-hidden)
-  target_compile_definitions(deltamap_gemm_avx2 PRIVATE EIGEN_NO_DEBUG)
-  target_link_libraries(deltamap_gemm_avx2 PRIVATE Eigen3::Eigen OpenMP::OpenMP_CXX)
-  target_link_options(deltamap_gemm_avx2 PRIVATE -Wl,-Bsymbolic)
-  target_link_libraries(deltamap_index PUBLIC deltamap_gemm_avx2)
+  # The same Eigen GEMM built for AVX2/FMA and for AVX-512, each in its own
+  # shared library with hidden visibility, so their Eigen instantiations can
+  # never replace the portable ones (or each other) at link time. gemm.cc
+  # picks one at run time from CPUID; the default build stays portable.
+  foreach(isa avx2 avx512)
+    add_library(deltamap_gemm_${isa} SHARED src/kernels/gemm_${isa}.cc)
+    target_compile_options(deltamap_gemm_${isa} PRIVATE -fvisibility=hidden -fvisibility-inlines-hidden)
+    target_compile_definitions(deltamap_gemm_${isa} PRIVATE EIGEN_NO_DEBUG)
+    target_link_libraries(deltamap_gemm_${isa} PRIVATE Eigen3::Eigen OpenMP::OpenMP_CXX)
+    target_link_options(deltamap_gemm_${isa} PRIVATE -Wl,-Bsymbolic)
+    target_link_libraries(deltamap_index PUBLIC deltamap_gemm_${isa})
+  endforeach()
+  target_compile_options(deltamap_gemm_avx2 PRIVATE -mavx2 -mfma)
+  # GCC 12's own avx512fintrin.h trips -Wmaybe-uninitialized inside Eigen's kernels.
+  target_compile_options(deltamap_gemm_avx512 PRIVATE -mavx512f -mavx512dq -mavx512vl -mfma -Wno-maybe-uninitialized)
   target_compile_definitions(deltamap_index PRIVATE DELTAMAP_HAVE_AVX2_KERNEL=1)
 endif()

@@ -176,7 +176,8 @@ int Match(int argc, char** argv) {
   FailIf(ref.status());
   auto qry = dc::ReadNpyFile(a.positional[1]);
   FailIf(qry.status());
-  auto rep = dc::MatchTraverses(*ref, *qry, o);
+  const size_t ref_rows = ref->rows(), ref_dim = ref->dim(), qry_rows = qry->rows(), qry_dim = qry->dim();
+  auto rep = dc::MatchTraverses(std::move(ref).value(), std::move(qry).value(), o);
   FailIf(rep.status());
   const std::string csv = dc::MatchesToCsv(rep->rows);
   if (a.values.count("--out")) FailIf(dc::WriteFile(a.values.at("--out"), csv));
@@ -185,7 +186,7 @@ int Match(int argc, char** argv) {
     std::fprintf(stderr,
                  "deltamap: %zu x %zu vs %zu x %zu, index %s; descriptors %.3fs, pca %.3fs (explained %.3f), "
                  "search %.3fs, seqmatch %.3fs\n",
-                 ref->rows(), ref->dim(), qry->rows(), qry->dim(), rep->index_description.c_str(),
+                 ref_rows, ref_dim, qry_rows, qry_dim, rep->index_description.c_str(),
                  rep->seconds_descriptors, rep->seconds_pca, rep->explained_variance, rep->seconds_search,
                  rep->seconds_seqmatch);
   }

@@ -28,8 +28,7 @@ std::string FormatDouble(double v) {
 
 }  // namespace
 
-Result<MatchReport> MatchTraverses(const index::Matrix& ref_frames, const index::Matrix& qry_frames,
-                                   const MatchOptions& opts) {
+Result<MatchReport> MatchTraverses(index::Matrix ref_frames, index::Matrix qry_frames, const MatchOptions& opts) {
   if (ref_frames.dim() != qry_frames.dim()) {
     return Status::InvalidArgument("reference has dimension " + std::to_string(ref_frames.dim()) +
                                    " but query has " + std::to_string(qry_frames.dim()));
@@ -39,8 +38,11 @@ Result<MatchReport> MatchTraverses(const index::Matrix& ref_frames, const index:
   auto t0 = Clock::now();
   auto ref_r = index::ComputeDescriptors(ref_frames.view(), opts.descriptor);
   if (!ref_r.ok()) return Status(ref_r.status().code(), "reference: " + ref_r.status().message());
+  ref_frames.Clear();
   auto qry_r = index::ComputeDescriptors(qry_frames.view(), opts.descriptor);
   if (!qry_r.ok()) return Status(qry_r.status().code(), "query: " + qry_r.status().message());
+  const int64_t n_qry_frames = static_cast<int64_t>(qry_frames.rows());
+  qry_frames.Clear();
   index::Sequence ref = std::move(ref_r).value(), qry = std::move(qry_r).value();
   report.seconds_descriptors = Since(t0);
 
@@ -60,7 +62,7 @@ Result<MatchReport> MatchTraverses(const index::Matrix& ref_frames, const index:
   index::NormalizeRows(&qry.vectors);
 
   t0 = Clock::now();
-  DELTAMAP_ASSIGN_OR_RETURN(auto idx, index::BuildIndex(ref.vectors.view(), opts.index));
+  DELTAMAP_ASSIGN_OR_RETURN(auto idx, index::BuildIndex(std::move(ref.vectors), opts.index));
   report.index_description = idx->Describe();
   const bool seq = opts.seqmatch.length > 1;
   const size_t n_ref = idx->size(), n_q = qry.vectors.rows();
@@ -121,7 +123,6 @@ Result<MatchReport> MatchTraverses(const index::Matrix& ref_frames, const index:
   }
 
   // One row per query frame; frames without a vector (boundaries) get no match.
-  const int64_t n_qry_frames = static_cast<int64_t>(qry_frames.rows());
   report.rows.resize(static_cast<size_t>(n_qry_frames));
   for (int64_t f = 0; f < n_qry_frames; ++f) {
     MatchRow& row = report.rows[static_cast<size_t>(f)];

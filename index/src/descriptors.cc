@@ -49,100 +49,44 @@ int64_t OutputCount(int64_t n, const DescriptorOptions& opts) {
 
 namespace {
 
-// Published-code delta: zero padding, N outputs, exact zero-sum fallback.
-// Computed in double so the fallback test sees what numpy sees.
-void CompatDelta(MatrixView x, int L, Sequence* out) {
+// Sliding window sums for outputs t in [t_begin, t_end):
+//   future(t) = sum of x_s for s in [t, t+l-1], past(t) = sum for s in [t-l, t-1],
+// with frames outside [0, N) counting as zero (the published code's padding).
+// Sums are kept in double; each block of kChunk outputs starts from an exact
+// re-sum, so rounding cannot drift, and blocks run in parallel.
+// emit(t, future, past, out_row) writes output t - t_begin.
+template <typename Emit>
+void WindowSums(MatrixView x, int l, int64_t t_begin, int64_t t_end, Matrix* out, Emit&& emit) {
+  constexpr int64_t kChunk = 128;
   const int64_t n = static_cast<int64_t>(x.rows());
   const size_t d = x.dim();
-  const int l = L / 2;
-  const double inv = 1.0 / l;
-  out->vectors.Resize(x.rows(), d);
-  std::vector<double> acc(d);
-  for (int64_t t = 0; t < n; ++t) {
-    std::fill(acc.begin(), acc.end(), 0.0);
-    for (int k = 0; k < l; ++k) {  // future half, including t
-      const int64_t s = t + k;
-      if (s >= n) break;
+  const int64_t chunks = (t_end - t_begin + kChunk - 1) / kChunk;
+#pragma omp parallel
+  {
+    std::vector<double> fut(d), past(d);
+    auto add = [&](std::vector<double>& acc, int64_t s, double sign) {
+      if (s < 0 || s >= n) return;
       const float* r = x.row(static_cast<size_t>(s));
-      for (size_t j = 0; j < d; ++j) acc[j] += r[j];
-    }
-    for (int k = 1; k <= l; ++k) {  // past half
-      const int64_t s = t - k;
-      if (s < 0) break;
-      const float* r = x.row(static_cast<size_t>(s));
-      for (size_t j = 0; j < d; ++j) acc[j] -= r[j];
-    }
-    double sum = 0.0;
-    for (size_t j = 0; j < d; ++j) {
-      acc[j] *= inv;
-      sum += acc[j];
-    }
-    float* o = out->vectors.row(static_cast<size_t>(t));
-    if (sum == 0.0) {  // the published "forced fix": swap in the raw frame
-      const float* r = x.row(static_cast<size_t>(t));
-      std::copy(r, r + d, o);
-      ++out->fallback_frames;
-    } else {
-      for (size_t j = 0; j < d; ++j) o[j] = static_cast<float>(acc[j]);
-    }
-  }
-  out->first_centre = 0;
-}
-
-// Published-code smoothing: moving mean over [t-l, t+l-1], zero padded, divisor L.
-void CompatSmooth(MatrixView x, int L, Sequence* out) {
-  const int64_t n = static_cast<int64_t>(x.rows());
-  const size_t d = x.dim();
-  const int l = L / 2;
-  out->vectors.Resize(x.rows(), d);
-  std::vector<double> acc(d);
-  for (int64_t t = 0; t < n; ++t) {
-    std::fill(acc.begin(), acc.end(), 0.0);
-    for (int64_t s = std::max<int64_t>(0, t - l); s <= std::min<int64_t>(n - 1, t + l - 1); ++s) {
-      const float* r = x.row(static_cast<size_t>(s));
-      for (size_t j = 0; j < d; ++j) acc[j] += r[j];
-    }
-    float* o = out->vectors.row(static_cast<size_t>(t));
-    for (size_t j = 0; j < d; ++j) o[j] = static_cast<float>(acc[j] / L);
-  }
-  out->first_centre = 0;
-}
-
-// Full-window delta/smooth for centres l .. N-l with running double sums over
-// the input matrix, re-summed from scratch every kResum centres.
-void FullWindow(MatrixView x, int L, bool delta, Sequence* out) {
-  constexpr int64_t kResum = 128;
-  const int64_t n = static_cast<int64_t>(x.rows());
-  const size_t d = x.dim();
-  const int l = L / 2;
-  const int64_t count = n - L + 1;
-  out->vectors.Resize(static_cast<size_t>(count), d);
-  out->first_centre = l;
-  std::vector<double> s_new(d), s_old(d);  // [c, c+l-1] and [c-l, c-1]
-  auto add = [&](std::vector<double>& s, int64_t row, double sign) {
-    const float* r = x.row(static_cast<size_t>(row));
-    for (size_t j = 0; j < d; ++j) s[j] += sign * r[j];
-  };
-  for (int64_t i = 0; i < count; ++i) {
-    const int64_t c = i + l;
-    if (i % kResum == 0) {
-      std::fill(s_new.begin(), s_new.end(), 0.0);
-      std::fill(s_old.begin(), s_old.end(), 0.0);
+      for (size_t j = 0; j < d; ++j) acc[j] += sign * r[j];
+    };
+#pragma omp for schedule(static)
+    for (int64_t c = 0; c < chunks; ++c) {
+      const int64_t b = t_begin + c * kChunk, e = std::min(t_end, b + kChunk);
+      std::fill(fut.begin(), fut.end(), 0.0);
+      std::fill(past.begin(), past.end(), 0.0);
       for (int k = 0; k < l; ++k) {
-        add(s_new, c + k, 1.0);
-        add(s_old, c - l + k, 1.0);
+        add(fut, b + k, 1.0);
+        add(past, b - l + k, 1.0);
       }
-    } else {
-      add(s_new, c + l - 1, 1.0);
-      add(s_new, c - 1, -1.0);
-      add(s_old, c - 1, 1.0);
-      add(s_old, c - l - 1, -1.0);
-    }
-    float* o = out->vectors.row(static_cast<size_t>(i));
-    if (delta) {
-      for (size_t j = 0; j < d; ++j) o[j] = static_cast<float>((s_new[j] - s_old[j]) / l);
-    } else {
-      for (size_t j = 0; j < d; ++j) o[j] = static_cast<float>((s_new[j] + s_old[j]) / L);
+      for (int64_t t = b; t < e; ++t) {
+        if (t > b) {  // slide from t-1 to t
+          add(fut, t - 1, -1.0);
+          add(fut, t + l - 1, 1.0);
+          add(past, t - 1, 1.0);
+          add(past, t - 1 - l, -1.0);
+        }
+        emit(t, fut, past, out->row(static_cast<size_t>(t - t_begin)));
+      }
     }
   }
 }
@@ -166,12 +110,40 @@ Result<Sequence> ComputeDescriptors(MatrixView frames, const DescriptorOptions& 
                                    " frames, fewer than the filter length L=" + std::to_string(opts.length));
   }
   const bool delta = opts.op == DescriptorOp::kDelta;
-  if (opts.mode == DescriptorMode::kReferenceCompat) {
-    if (delta) CompatDelta(frames, opts.length, &out);
-    else CompatSmooth(frames, opts.length, &out);
+  const bool compat = opts.mode == DescriptorMode::kReferenceCompat;
+  const int L = opts.length, l = L / 2;
+  const int64_t n = static_cast<int64_t>(frames.rows());
+  const size_t d = frames.dim();
+  // Published code: N outputs, zero padded. Default: full windows only, centres l .. N-l.
+  const int64_t t_begin = compat ? 0 : l, t_end = compat ? n : n - l + 1;
+  out.first_centre = t_begin;
+  out.vectors.Resize(static_cast<size_t>(t_end - t_begin), d);
+  std::vector<char> fell_back(static_cast<size_t>(t_end - t_begin), 0);
+  if (delta) {
+    const double inv = 1.0 / l;
+    WindowSums(frames, l, t_begin, t_end, &out.vectors,
+               [&](int64_t t, const std::vector<double>& fut, const std::vector<double>& past, float* o) {
+                 if (compat) {
+                   // The published "forced fix": a delta whose components sum to
+                   // exactly zero is replaced by the raw frame.
+                   double sum = 0.0;
+                   for (size_t j = 0; j < d; ++j) sum += (fut[j] - past[j]) * inv;
+                   if (sum == 0.0) {
+                     const float* r = frames.row(static_cast<size_t>(t));
+                     std::copy(r, r + d, o);
+                     fell_back[static_cast<size_t>(t - t_begin)] = 1;
+                     return;
+                   }
+                 }
+                 for (size_t j = 0; j < d; ++j) o[j] = static_cast<float>((fut[j] - past[j]) * inv);
+               });
   } else {
-    FullWindow(frames, opts.length, delta, &out);
+    WindowSums(frames, l, t_begin, t_end, &out.vectors,
+               [&](int64_t, const std::vector<double>& fut, const std::vector<double>& past, float* o) {
+                 for (size_t j = 0; j < d; ++j) o[j] = static_cast<float>((fut[j] + past[j]) / L);
+               });
   }
+  for (char f : fell_back) out.fallback_frames += f;
   return out;
 }
 

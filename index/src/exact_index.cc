@@ -107,12 +107,17 @@ const char* IndexTypeName(IndexType t) {
   return "?";
 }
 
-Result<std::unique_ptr<NnIndex>> BuildIndex(MatrixView data, const IndexOptions& opts) {
+Result<std::unique_ptr<NnIndex>> BuildIndex(Matrix&& data, const IndexOptions& opts) {
   if (data.dim() == 0) return Status::InvalidArgument("index vectors have dimension 0");
-  if (FirstNonFiniteRow(data) >= 0) return Status::InvalidArgument("index vectors contain NaN or Inf");
-  Matrix v = NormalizedCopy(data);
+  if (FirstNonFiniteRow(data.view()) >= 0) return Status::InvalidArgument("index vectors contain NaN or Inf");
+  Matrix v = std::move(data);
+  NormalizeRows(&v);
   if (opts.type == IndexType::kExact) return MakeExactIndex(std::move(v));
   return MakeFlannIndex(std::move(v), opts);
+}
+
+Result<std::unique_ptr<NnIndex>> BuildIndex(MatrixView data, const IndexOptions& opts) {
+  return BuildIndex(Matrix::FromView(data), opts);
 }
 
 Status CosineDistanceMatrix(MatrixView a, MatrixView b, Matrix* out) {

@@ -1,22 +1,43 @@
 #include "gemm.h"
 
+#include <cstdlib>
+#include <string>
+
 #include "kernels/gemm_kernel.inc"
 
 #ifdef DELTAMAP_HAVE_AVX2_KERNEL
 extern "C" void deltamap_sgemm_nt_avx2(const float* a, long m, long lda, const float* b, long n, long ldb,
                                        long k, float* c, long ldc);
 extern "C" void deltamap_set_threads_avx2(int threads);
+extern "C" void deltamap_sgemm_nt_avx512(const float* a, long m, long lda, const float* b, long n, long ldb,
+                                         long k, float* c, long ldc);
+extern "C" void deltamap_set_threads_avx512(int threads);
 #endif
 
 namespace deltamap::index {
 namespace {
-bool UseAvx2() {
+enum class Kernel { kPortable, kAvx2, kAvx512 };
+
+Kernel Detect() {
 #ifdef DELTAMAP_HAVE_AVX2_KERNEL
-  static const bool ok = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-  return ok;
-#else
-  return false;
+  if (const char* f = std::getenv("DELTAMAP_GEMM_KERNEL")) {  // for benchmarks: portable|avx2|avx512
+    const std::string s = f;
+    if (s == "portable") return Kernel::kPortable;
+    if (s == "avx2") return Kernel::kAvx2;
+  }
+  __builtin_cpu_init();
+  if (__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
+      __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("fma")) {
+    return Kernel::kAvx512;
+  }
+  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) return Kernel::kAvx2;
 #endif
+  return Kernel::kPortable;
+}
+
+Kernel Active() {
+  static const Kernel k = Detect();
+  return k;
 }
 }  // namespace
 
@@ -25,19 +46,27 @@ void SetGemmThreads(int threads) {
   Eigen::setNbThreads(threads);
 #ifdef DELTAMAP_HAVE_AVX2_KERNEL
   deltamap_set_threads_avx2(threads);
+  deltamap_set_threads_avx512(threads);
 #endif
 }
 
-const char* GemmKernelName() { return UseAvx2() ? "avx2-fma" : "portable"; }
+const char* GemmKernelName() {
+  switch (Active()) {
+    case Kernel::kAvx512: return "avx512";
+    case Kernel::kAvx2: return "avx2-fma";
+    default: return "portable";
+  }
+}
 
 void SgemmNT(MatrixView a, MatrixView b, float* c, size_t ldc) {
   assert(a.dim() == b.dim());
   if (a.rows() == 0 || b.rows() == 0) return;
 #ifdef DELTAMAP_HAVE_AVX2_KERNEL
-  if (UseAvx2()) {
-    deltamap_sgemm_nt_avx2(a.data(), static_cast<long>(a.rows()), static_cast<long>(a.stride()), b.data(),
-                           static_cast<long>(b.rows()), static_cast<long>(b.stride()),
-                           static_cast<long>(a.dim()), c, static_cast<long>(ldc));
+  const Kernel kernel = Active();
+  if (kernel != Kernel::kPortable) {
+    auto fn = kernel == Kernel::kAvx512 ? deltamap_sgemm_nt_avx512 : deltamap_sgemm_nt_avx2;
+    fn(a.data(), static_cast<long>(a.rows()), static_cast<long>(a.stride()), b.data(), static_cast<long>(b.rows()),
+       static_cast<long>(b.stride()), static_cast<long>(a.dim()), c, static_cast<long>(ldc));
     return;
   }
 #endif

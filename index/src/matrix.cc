@@ -2,8 +2,36 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <new>
+
+#include <sys/mman.h>
 
 namespace deltamap::index {
+
+namespace internal {
+namespace {
+constexpr size_t kHuge = size_t{2} << 20;
+constexpr size_t kLargeThreshold = size_t{4} << 20;
+}  // namespace
+
+void* AllocateLarge(size_t bytes) {
+  if (bytes < kLargeThreshold) {
+    void* p = std::malloc(bytes ? bytes : 1);
+    if (!p) throw std::bad_alloc();
+    return p;
+  }
+  const size_t rounded = (bytes + kHuge - 1) / kHuge * kHuge;
+  void* p = std::aligned_alloc(kHuge, rounded);
+  if (!p) throw std::bad_alloc();
+#ifdef MADV_HUGEPAGE
+  madvise(p, rounded, MADV_HUGEPAGE);  // advisory; failure is harmless
+#endif
+  return p;
+}
+
+void FreeLarge(void* p, size_t) { std::free(p); }
+}  // namespace internal
 
 Matrix Matrix::FromView(MatrixView v) {
   Matrix m(v.rows(), v.dim());

@@ -8,9 +8,9 @@ namespace deltamap::index {
 namespace {
 
 // OU route on an integer grid 0..m-1, each row dim floats.
-std::vector<float> MakeRoute(size_t m, size_t dim, double rho, std::mt19937_64& rng) {
+FloatBuffer MakeRoute(size_t m, size_t dim, double rho, std::mt19937_64& rng) {
   std::normal_distribution<float> g(0.0f, 1.0f);
-  std::vector<float> p(m * dim);
+  FloatBuffer p(m * dim);
   const float innov = static_cast<float>(std::sqrt(1.0 - rho * rho));
   for (size_t c = 0; c < dim; ++c) p[c] = g(rng);
   for (size_t i = 1; i < m; ++i) {
@@ -21,7 +21,7 @@ std::vector<float> MakeRoute(size_t m, size_t dim, double rho, std::mt19937_64& 
   return p;
 }
 
-void RouteAt(const std::vector<float>& p, size_t m, size_t dim, double s, float* out) {
+void RouteAt(const FloatBuffer& p, size_t m, size_t dim, double s, float* out) {
   if (s < 0) s = 0;
   if (s > static_cast<double>(m - 1)) s = static_cast<double>(m - 1);
   const size_t i0 = static_cast<size_t>(std::floor(s));
@@ -36,7 +36,7 @@ SyntheticPair MakeSyntheticPair(const SyntheticOptions& o) {
   std::mt19937_64 rng(o.seed);
   std::normal_distribution<float> g(0.0f, 1.0f);
   const size_t m = o.reference_frames, d = o.dim;
-  const std::vector<float> route = MakeRoute(m, d, o.correlation, rng);
+  const FloatBuffer route = MakeRoute(m, d, o.correlation, rng);
   std::vector<float> b(d), c(d), gain(d);
   for (size_t k = 0; k < d; ++k) {
     b[k] = static_cast<float>(o.appearance) * g(rng);
@@ -76,8 +76,7 @@ SyntheticPair MakeSyntheticPair(const SyntheticOptions& o) {
 
 Matrix MakeSyntheticTraverse(size_t n, size_t dim, double correlation, uint64_t seed) {
   std::mt19937_64 rng(seed);
-  std::vector<float> route = MakeRoute(n, dim, correlation, rng);
-  return Matrix(n, dim, std::move(route));
+  return Matrix(n, dim, MakeRoute(n, dim, correlation, rng));
 }
 
 }  // namespace deltamap::index

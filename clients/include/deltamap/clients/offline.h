@@ -54,8 +54,9 @@ struct MatchReport {
   double seconds_descriptors = 0, seconds_pca = 0, seconds_search = 0, seconds_seqmatch = 0;
 };
 
-// The whole offline pipeline on in-memory traverses.
-Result<MatchReport> MatchTraverses(const index::Matrix& ref, const index::Matrix& qry, const MatchOptions& opts);
+// The whole offline pipeline on in-memory traverses. Takes the raw frames by
+// value and frees each side as soon as its descriptors exist, to bound peak memory.
+Result<MatchReport> MatchTraverses(index::Matrix ref, index::Matrix qry, const MatchOptions& opts);
 
 // CSV: query,match,distance,single_frame_distance,ratio,ranked (ranked is ';'-separated).
 std::string MatchesToCsv(const std::vector<MatchRow>& rows);

@@ -15,6 +15,27 @@
 
 namespace deltamap::index {
 
+namespace internal {
+void* AllocateLarge(size_t bytes);
+void FreeLarge(void* p, size_t bytes);
+}  // namespace internal
+
+// Allocator for descriptor buffers: blocks of 4 MiB and more are 2 MiB
+// aligned and marked for transparent huge pages, which cuts page faults on
+// multi-hundred-MB matrices by ~500x.
+template <typename T>
+struct LargeAllocator {
+  using value_type = T;
+  LargeAllocator() = default;
+  template <typename U>
+  LargeAllocator(const LargeAllocator<U>&) {}  // NOLINT
+  T* allocate(size_t n) { return static_cast<T*>(internal::AllocateLarge(n * sizeof(T))); }
+  void deallocate(T* p, size_t n) { internal::FreeLarge(p, n * sizeof(T)); }
+  template <typename U>
+  bool operator==(const LargeAllocator<U>&) const { return true; }
+};
+using FloatBuffer = std::vector<float, LargeAllocator<float>>;
+
 class MatrixView {
  public:
   MatrixView() = default;
@@ -49,7 +70,7 @@ class Matrix {
  public:
   Matrix() = default;
   Matrix(size_t rows, size_t dim, float fill = 0.0f) : rows_(rows), dim_(dim), data_(rows * dim, fill) {}
-  Matrix(size_t rows, size_t dim, std::vector<float> data) : rows_(rows), dim_(dim), data_(std::move(data)) {
+  Matrix(size_t rows, size_t dim, FloatBuffer data) : rows_(rows), dim_(dim), data_(std::move(data)) {
     assert(data_.size() == rows * dim);
   }
   // Deep copy of a view.
@@ -66,16 +87,24 @@ class Matrix {
   float at(size_t r, size_t c) const { return data_[r * dim_ + c]; }
   MatrixView view() const { return MatrixView(data_.data(), rows_, dim_); }
   operator MatrixView() const { return view(); }  // NOLINT: views are cheap
-  std::vector<float>& storage() { return data_; }
-  const std::vector<float>& storage() const { return data_; }
+  FloatBuffer& storage() { return data_; }
+  const FloatBuffer& storage() const { return data_; }
   // Appends rows; REQUIRES: v.dim() == dim() or this matrix is empty.
   void AppendRows(MatrixView v);
-  void Resize(size_t rows, size_t dim) { rows_ = rows; dim_ = dim; data_.assign(rows * dim, 0.0f); }
+  // Zero-filled rows x dim; releases the old buffer first.
+  void Resize(size_t rows, size_t dim) {
+    FloatBuffer().swap(data_);
+    rows_ = rows;
+    dim_ = dim;
+    data_.assign(rows * dim, 0.0f);
+  }
+  // Frees the buffer (rows() becomes 0).
+  void Clear() { Resize(0, 0); }
 
  private:
   size_t rows_ = 0;
   size_t dim_ = 0;
-  std::vector<float> data_;
+  FloatBuffer data_;
 };
 
 // Returns the index of the first row containing NaN or Inf, or -1 if all finite.

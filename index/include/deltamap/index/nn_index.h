@@ -66,6 +66,8 @@ class NnIndex {
 
 // Builds an index over a normalised copy of `data` (rows are L2-normalised).
 Result<std::unique_ptr<NnIndex>> BuildIndex(MatrixView data, const IndexOptions& opts);
+// Same, taking ownership of `data` and normalising it in place (no copy).
+Result<std::unique_ptr<NnIndex>> BuildIndex(Matrix&& data, const IndexOptions& opts);
 
 // Cosine distances between every row of a (n x d) and b (m x d), both
 // normalised: out is n x m, row-major, 1 - a_i . b_j.
