@@ -40,6 +40,7 @@ offline commands (local files, no server):
                    [--ref-positions R.npy --query-positions Q.npy]  (N x 2, radius in metres)
                    [--by-ratio] [--pr-csv pr.csv] [--pr-svg pr.svg] [--json]
   synth --out-dir DIR [--frames 2000] [--dim 64] [--seed 7] [--speed 0.8,1.2]
+        [--offset 3] [--noise 2] [--correlation 0.9]
       write a synthetic reference/query pair with positions (ref.npy, query.npy,
       ref_positions.npy, query_positions.npy)
 )";
@@ -218,7 +219,8 @@ int Eval(int argc, char** argv) {
 }
 
 int Synth(int argc, char** argv) {
-  Args a = Parse(argc, argv, 2, {"--out-dir", "--frames", "--dim", "--seed", "--speed"}, {});
+  Args a = Parse(argc, argv, 2,
+                 {"--out-dir", "--frames", "--dim", "--seed", "--speed", "--offset", "--noise", "--correlation"}, {});
   if (!a.values.count("--out-dir")) Fail("synth needs --out-dir DIR");
   di::SyntheticOptions o;
   if (a.values.count("--frames")) o.reference_frames = static_cast<size_t>(ToInt("--frames", a.values.at("--frames")));
@@ -230,6 +232,12 @@ int Synth(int argc, char** argv) {
     o.speed_min = v[0];
     o.speed_max = v[1];
   }
+  auto real = [&](const char* k, double* v) {
+    if (a.values.count(k)) *v = ToDoubles(k, a.values.at(k)).at(0);
+  };
+  real("--offset", &o.offset);
+  real("--noise", &o.query_noise);
+  real("--correlation", &o.correlation);
   if (o.reference_frames < 32 || o.dim < 2) Fail("synth needs --frames >= 32 and --dim >= 2");
   const di::SyntheticPair p = di::MakeSyntheticPair(o);
   const std::string d = a.values.at("--out-dir");

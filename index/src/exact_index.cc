@@ -34,7 +34,8 @@ class ExactIndex final : public NnIndex {
   IndexType type() const override { return IndexType::kExact; }
   std::string Describe() const override { return std::string("exact(gemm=") + GemmKernelName() + ")"; }
 
-  Status Search(MatrixView q, size_t k, Neighbors* out) const override {
+  using NnIndex::Search;
+  Status Search(MatrixView q, size_t k, Neighbors* out, int /*checks*/) const override {
     DELTAMAP_RETURN_IF_ERROR(CheckSearchArgs(*this, q, k));
     PrepareNeighbors(q.rows(), k, out);
     const size_t n = size();

@@ -56,7 +56,8 @@ class FlannIndex final : public NnIndex {
     return s + "checks=" + std::to_string(opts_.checks) + ")";
   }
 
-  Status Search(MatrixView q, size_t k, Neighbors* out) const override {
+  using NnIndex::Search;
+  Status Search(MatrixView q, size_t k, Neighbors* out, int checks) const override {
     DELTAMAP_RETURN_IF_ERROR(CheckSearchArgs(*this, q, k));
     PrepareNeighbors(q.rows(), k, out);
     if (q.rows() == 0 || size() == 0) return Status::Ok();
@@ -73,7 +74,8 @@ class FlannIndex final : public NnIndex {
       flann::Matrix<float> fq(const_cast<float*>(qv.data()), qv.rows(), qv.dim());
       flann::Matrix<size_t> fi(idx.data(), q.rows(), kk);
       flann::Matrix<float> fd(dist.data(), q.rows(), kk);
-      flann::SearchParams sp(opts_.type == IndexType::kFlannLinear ? flann::FLANN_CHECKS_UNLIMITED : opts_.checks);
+      const int budget = checks > 0 ? checks : opts_.checks;
+      flann::SearchParams sp(opts_.type == IndexType::kFlannLinear ? flann::FLANN_CHECKS_UNLIMITED : budget);
       sp.cores = 1;  // concurrency comes from the callers' thread pool
       index_->knnSearch(fq, fi, fd, kk, sp);
     } catch (const std::exception& e) {

@@ -36,7 +36,13 @@ SyntheticPair MakeSyntheticPair(const SyntheticOptions& o) {
   std::mt19937_64 rng(o.seed);
   std::normal_distribution<float> g(0.0f, 1.0f);
   const size_t m = o.reference_frames, d = o.dim;
-  const FloatBuffer route = MakeRoute(m, d, o.correlation, rng);
+  FloatBuffer route = MakeRoute(m, d, o.correlation, rng);
+  if (o.spectrum_decay != 0.0) {
+    std::vector<float> sc(d);
+    for (size_t k = 0; k < d; ++k) sc[k] = static_cast<float>(std::pow(1.0 + static_cast<double>(k), -o.spectrum_decay));
+    for (size_t i = 0; i < m; ++i)
+      for (size_t k = 0; k < d; ++k) route[i * d + k] *= sc[k];
+  }
   std::vector<float> b(d), c(d), gain(d);
   for (size_t k = 0; k < d; ++k) {
     b[k] = static_cast<float>(o.appearance) * g(rng);

@@ -1,1 +1,5 @@
-
+# Benchmarks: built by default, never run by ctest. See docs/performance.md.
+foreach(b bench_flann bench_pca)
+  add_executable(${b} ${b}.cc)
+  target_link_libraries(${b} PRIVATE deltamap_index)
+endforeach()

@@ -1,1 +1,9 @@
-
+add_executable(deltamap_index_tests
+  descriptors_test.cc
+  eval_test.cc
+  npy_test.cc
+  pca_test.cc
+  search_test.cc
+  seqmatch_test.cc)
+target_link_libraries(deltamap_index_tests PRIVATE deltamap_index GTest::gtest_main)
+gtest_discover_tests(deltamap_index_tests DISCOVERY_TIMEOUT 60)

@@ -39,9 +39,10 @@ struct IndexOptions {
   int iterations = 11;
   // FLANN KD-tree: number of randomised trees. Default: 4.
   int trees = 4;
-  // Leaves FLANN checks per query. Higher = better recall, slower. Default: 256,
-  // which measured recall@1 >= 0.95 on route-like data (docs/performance.md).
-  int checks = 256;
+  // Leaves FLANN checks per query. Higher = better recall, slower. Default: 128,
+  // which measured recall@1 0.98 against exact on route-like data at 100k
+  // frames (docs/performance.md); noisier queries need more.
+  int checks = 128;
   // Extra results FLANN retrieves before exact re-ranking. Default: 0.
   int rerank_extra = 0;
 };
@@ -55,9 +56,12 @@ class NnIndex {
   MatrixView vectors() const { return vectors_.view(); }
   virtual IndexType type() const = 0;
   virtual std::string Describe() const = 0;
-  // REQUIRES: queries L2-normalised (Search normalises a copy when asked).
+  // Top-k of each query row. REQUIRES: queries L2-normalised.
   // Errors: kInvalidArgument for a dimension mismatch or k == 0.
-  virtual Status Search(MatrixView queries, size_t k, Neighbors* out) const = 0;
+  Status Search(MatrixView queries, size_t k, Neighbors* out) const { return Search(queries, k, out, 0); }
+  // Same with a per-call search budget: FLANN leaves to check (0 = the
+  // index's IndexOptions::checks). Ignored by exact search.
+  virtual Status Search(MatrixView queries, size_t k, Neighbors* out, int checks) const = 0;
 
  protected:
   explicit NnIndex(Matrix normalised) : vectors_(std::move(normalised)) {}

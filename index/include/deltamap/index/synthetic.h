@@ -23,13 +23,17 @@ struct SyntheticOptions {
   double correlation = 0.9;   // OU coefficient per frame; closer to 1 = smoother route
   double appearance = 2.0;    // scale of the shared appearance b relative to p
   double ref_noise = 0.15;    // per-frame noise, reference
-  double query_noise = 0.3;   // per-frame noise, query
-  double offset = 1.5;        // condition offset c, per-dimension std
+  double query_noise = 2.0;   // per-frame noise, query
+  double offset = 3.0;        // condition offset c, per-dimension std
   double gain_spread = 0.3;   // condition gains g = 1 + gain_spread * N(0,1)
-  double speed_min = 1.0;     // query speed range (reference frames per query frame)
-  double speed_max = 1.0;
+  double speed_min = 0.8;     // query speed range (reference frames per query frame)
+  double speed_max = 1.2;
   double speed_period = 400;  // query frames per full speed cycle
   double frame_spacing_m = 5.0;  // metres between reference frames, for positions
+  // Route variation in dimension c is scaled by (1 + c)^-spectrum_decay, the
+  // decaying spectrum of PCA-reduced descriptors. 0 = white (every dimension
+  // equal, the hardest case for trees).
+  double spectrum_decay = 0.0;
   uint64_t seed = 7;
 };
 

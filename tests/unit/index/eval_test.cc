@@ -1,0 +1,91 @@
+#include "deltamap/index/eval.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+namespace deltamap::index {
+namespace {
+
+// ALGORITHM.md §6.1: errors [0,0,3,0,0,4], distances [.10,.20,.25,.30,.50,.60], r = 1.
+std::vector<MatchRecord> Example() {
+  const int64_t err[] = {0, 0, 3, 0, 0, 4};
+  const double dist[] = {.10, .20, .25, .30, .50, .60};
+  std::vector<MatchRecord> recs;
+  for (int64_t j = 0; j < 6; ++j) {
+    MatchRecord r;
+    r.query = j;
+    r.ref = j + err[j];
+    r.distance = dist[j];
+    recs.push_back(r);
+  }
+  return recs;
+}
+
+TEST(EvalTest, PublishedExample) {
+  const auto recs = Example();
+  const GroundTruth gt = GroundTruth::Identity();
+  EXPECT_NEAR(TopOneAccuracy(recs, gt, 1), 4.0 / 6.0, 1e-12);
+  EXPECT_NEAR(RecallAt100Precision(recs, gt, 1), 0.5, 1e-12);
+  const auto curve = PrCurve(recs, gt, 1);
+  const double want[6][3] = {{.10, 1, .25}, {.20, 1, .5}, {.25, 2.0 / 3, .5},
+                             {.30, .75, .75}, {.50, .8, 1}, {.60, 2.0 / 3, 1}};
+  ASSERT_EQ(curve.size(), 6u);
+  for (size_t i = 0; i < 6; ++i) {
+    EXPECT_NEAR(curve[i].threshold, want[i][0], 1e-12);
+    EXPECT_NEAR(curve[i].precision, want[i][1], 1e-12) << i;
+    EXPECT_NEAR(curve[i].recall, want[i][2], 1e-12) << i;
+  }
+  // Step-wise area: .25*1 + .25*1 + 0 + .25*.75 + .25*.8
+  EXPECT_NEAR(PrArea(curve), 0.25 + 0.25 + 0.1875 + 0.2, 1e-12);
+  EXPECT_NEAR(TopOneAccuracy(recs, gt, 3), 5.0 / 6.0, 1e-12);
+}
+
+TEST(EvalTest, TiesArePessimisticForRecallAt100Precision) {
+  auto recs = Example();
+  recs[2].distance = 0.10;  // the wrong match ties the best correct one
+  EXPECT_NEAR(RecallAt100Precision(recs, GroundTruth::Identity(), 1), 0.0, 1e-12);
+}
+
+TEST(EvalTest, UnmatchedQueriesCountAsWrong) {
+  auto recs = Example();
+  recs[0].ref = -1;
+  recs[0].distance = std::numeric_limits<double>::infinity();
+  EXPECT_NEAR(TopOneAccuracy(recs, GroundTruth::Identity(), 1), 3.0 / 6.0, 1e-12);
+}
+
+TEST(EvalTest, RecallAtKUsesRankedLists) {
+  std::vector<MatchRecord> recs(2);
+  recs[0].query = 10;
+  recs[0].ref = 30;
+  recs[0].ranked = {30, 20, 10};
+  recs[1].query = 5;
+  recs[1].ref = 50;
+  recs[1].ranked = {50, 60, 70};
+  const GroundTruth gt = GroundTruth::Identity();
+  EXPECT_NEAR(RecallAtK(recs, gt, 0, 1), 0.0, 1e-12);
+  EXPECT_NEAR(RecallAtK(recs, gt, 0, 3), 0.5, 1e-12);
+  EXPECT_NEAR(RecallAtK(recs, gt, 10, 2), 0.5, 1e-12);
+}
+
+TEST(EvalTest, PositionsGiveMetricRadius) {
+  // Reference frames 10 m apart on a line; the query is offset by 3 m.
+  std::vector<double> ref, qry;
+  for (int i = 0; i < 5; ++i) {
+    ref.insert(ref.end(), {10.0 * i, 0.0});
+    qry.insert(qry.end(), {10.0 * i + 3.0, 4.0});  // 5 m from its own reference frame
+  }
+  auto gt = GroundTruth::Positions(ref, qry);
+  ASSERT_TRUE(gt.ok());
+  EXPECT_NEAR(gt->Error(2, 2), 5.0, 1e-12);
+  EXPECT_NEAR(gt->Error(2, 3), std::hypot(7.0, 4.0), 1e-12);
+  std::vector<MatchRecord> recs(2);
+  recs[0].query = 1; recs[0].ref = 1; recs[0].distance = .1;
+  recs[1].query = 2; recs[1].ref = 3; recs[1].distance = .2;
+  EXPECT_NEAR(TopOneAccuracy(recs, *gt, 5.0), 0.5, 1e-12);
+  EXPECT_NEAR(TopOneAccuracy(recs, *gt, 8.1), 1.0, 1e-12);
+  EXPECT_FALSE(GroundTruth::Positions({1, 2, 3}, {1, 2}).ok());
+}
+
+}  // namespace
+}  // namespace deltamap::index

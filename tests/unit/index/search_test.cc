@@ -1,0 +1,144 @@
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "deltamap/index/descriptors.h"
+#include "deltamap/index/nn_index.h"
+#include "deltamap/index/pca.h"
+#include "deltamap/index/synthetic.h"
+#include "../../testing/test_util.h"
+
+namespace deltamap::index {
+namespace {
+
+// Brute-force oracle in double precision.
+std::vector<std::pair<double, int64_t>> Oracle(const Matrix& ref, const float* q, size_t k) {
+  std::vector<std::pair<double, int64_t>> all;
+  for (size_t i = 0; i < ref.rows(); ++i) {
+    double dot = 0, nr = 0, nq = 0;
+    for (size_t c = 0; c < ref.dim(); ++c) {
+      dot += ref.at(i, c) * q[c];
+      nr += ref.at(i, c) * ref.at(i, c);
+      nq += q[c] * q[c];
+    }
+    all.emplace_back(1.0 - dot / std::sqrt(nr * nq), static_cast<int64_t>(i));
+  }
+  std::sort(all.begin(), all.end());
+  all.resize(k);
+  return all;
+}
+
+TEST(ExactIndexTest, MatchesBruteForceTopK) {
+  Matrix ref = deltamap::testing::Gaussian(9000, 24, 1);  // > one 8192-row block
+  Matrix q = NormalizedCopy(deltamap::testing::Gaussian(300, 24, 2));
+  IndexOptions o;
+  auto idx = BuildIndex(ref, o);
+  ASSERT_OK(idx.status());
+  Neighbors nn;
+  ASSERT_OK((*idx)->Search(q, 5, &nn));
+  for (size_t i = 0; i < q.rows(); ++i) {
+    const auto want = Oracle(ref, q.row(i), 5);
+    for (size_t j = 0; j < 5; ++j) {
+      EXPECT_EQ(nn.id(i, j), want[j].second) << "query " << i << " rank " << j;
+      EXPECT_NEAR(nn.distance(i, j), want[j].first, 1e-5);
+    }
+  }
+}
+
+TEST(ExactIndexTest, BadArgumentsAreErrors) {
+  auto idx = BuildIndex(deltamap::testing::Gaussian(10, 8, 1), IndexOptions{});
+  ASSERT_OK(idx.status());
+  Neighbors nn;
+  Matrix wrong(3, 7);
+  EXPECT_EQ((*idx)->Search(wrong, 1, &nn).code(), StatusCode::kInvalidArgument);
+  Matrix ok(3, 8);
+  EXPECT_EQ((*idx)->Search(ok, 0, &nn).code(), StatusCode::kInvalidArgument);
+  ASSERT_OK((*idx)->Search(ok, 20, &nn));  // k > size: padded with -1 / inf
+  EXPECT_EQ(nn.id(0, 15), -1);
+  EXPECT_TRUE(std::isinf(nn.distance(0, 15)));
+  Matrix nan(2, 8);
+  nan.at(1, 3) = std::nanf("");
+  EXPECT_EQ(BuildIndex(nan, IndexOptions{}).status().code(), StatusCode::kInvalidArgument);
+}
+
+// Route-like data: PCA-reduced, normalised deltas of two synthetic traverses.
+struct RouteData {
+  Matrix ref, qry;
+};
+RouteData MakeRouteData(size_t frames, size_t dim_in, int k) {
+  SyntheticOptions so;
+  so.reference_frames = frames;
+  so.dim = dim_in;
+  so.query_noise = 0.2;  // queries near the route, as after a good condition-invariant encoding
+  so.appearance = 0.0;
+  so.offset = 0.0;
+  SyntheticPair p = MakeSyntheticPair(so);
+  DescriptorOptions d;
+  d.length = 8;
+  auto r = ComputeDescriptors(p.reference, d);
+  auto q = ComputeDescriptors(p.query, d);
+  PcaOptions po;
+  po.components = k;
+  auto pca = Pca::Fit(r->vectors, po);
+  RouteData out;
+  EXPECT_TRUE(pca->Project(r->vectors, &out.ref).ok());
+  EXPECT_TRUE(pca->Project(q->vectors, &out.qry).ok());
+  NormalizeRows(&out.qry);
+  return out;
+}
+
+TEST(FlannIndexTest, DefaultKMeansRecallAtLeast95PercentOfExact) {
+  const RouteData d = MakeRouteData(20000, 128, 64);
+  auto exact = BuildIndex(d.ref, IndexOptions{});
+  ASSERT_OK(exact.status());
+  IndexOptions fo;
+  fo.type = IndexType::kFlannKMeans;  // defaults otherwise
+  auto flann = BuildIndex(d.ref, fo);
+  ASSERT_OK(flann.status());
+  Neighbors e, a;
+  ASSERT_OK((*exact)->Search(d.qry, 1, &e));
+  ASSERT_OK((*flann)->Search(d.qry, 1, &a));
+  const double recall = RecallAt1(a, e);
+  EXPECT_GE(recall, 0.95) << (*flann)->Describe();
+  // Distances are exact cosine distances of the returned ids.
+  for (size_t i = 0; i < 50; ++i) {
+    const int64_t id = a.id(i, 0);
+    ASSERT_GE(id, 0);
+    double dot = 0;
+    for (size_t c = 0; c < d.ref.dim(); ++c) dot += (*flann)->vectors().at(id, c) * d.qry.at(i, c);
+    EXPECT_NEAR(a.distance(i, 0), 1.0 - dot, 1e-5);
+  }
+}
+
+TEST(FlannIndexTest, LinearIndexIsExact) {
+  const RouteData d = MakeRouteData(3000, 32, 16);
+  IndexOptions lo;
+  lo.type = IndexType::kFlannLinear;
+  auto lin = BuildIndex(d.ref, lo);
+  auto exact = BuildIndex(d.ref, IndexOptions{});
+  ASSERT_OK(lin.status());
+  Neighbors e, a;
+  ASSERT_OK((*exact)->Search(d.qry, 3, &e));
+  ASSERT_OK((*lin)->Search(d.qry, 3, &a));
+  EXPECT_GE(RecallAt1(a, e), 0.999);
+}
+
+TEST(DistanceMatrixTest, IsOneMinusDot) {
+  Matrix a = NormalizedCopy(deltamap::testing::Gaussian(7, 5, 1));
+  Matrix b = NormalizedCopy(deltamap::testing::Gaussian(9, 5, 2));
+  Matrix d;
+  ASSERT_OK(CosineDistanceMatrix(a, b, &d));
+  ASSERT_EQ(d.rows(), 7u);
+  ASSERT_EQ(d.dim(), 9u);
+  for (size_t i = 0; i < 7; ++i) {
+    for (size_t j = 0; j < 9; ++j) {
+      double dot = 0;
+      for (size_t c = 0; c < 5; ++c) dot += a.at(i, c) * b.at(j, c);
+      EXPECT_NEAR(d.at(i, j), 1.0 - dot, 1e-6);
+    }
+  }
+}
+
+}  // namespace
+}  // namespace deltamap::index
