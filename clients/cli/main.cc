@@ -31,7 +31,7 @@ offline commands (local files, no server):
       --velocity              search slopes 0.8..1.2 as well as 1
       --min-pairs N           shortest truncated diagonal scored (default 1)
       --index exact|flann|kdtree|linear   search backend (default exact)
-      --checks N              FLANN checks (default 256)
+      --checks N              FLANN checks (default: auto, clamp(N_ref/1000, 128, 4096))
       --candidates K          top-K per frame for candidate SeqMatch and recall@K (default 10)
       --seqmatch-mode auto|full|candidates
       --reference-compat      the published code's zero padding and zero-sum fallback

@@ -17,7 +17,9 @@ void QuietFlannOnce() {
 
 class FlannIndex final : public NnIndex {
  public:
-  FlannIndex(Matrix v, const IndexOptions& opts) : NnIndex(std::move(v)), opts_(opts) {}
+  FlannIndex(Matrix v, const IndexOptions& opts) : NnIndex(std::move(v)), opts_(opts) {
+    opts_.checks = ResolveChecks(opts, size());
+  }
 
   Status Build() {
     QuietFlannOnce();
@@ -110,6 +112,11 @@ class FlannIndex final : public NnIndex {
 };
 
 }  // namespace
+
+int ResolveChecks(const IndexOptions& opts, size_t size) {
+  if (opts.checks > 0) return opts.checks;
+  return static_cast<int>(std::clamp<size_t>(size / 1000, 128, 4096));
+}
 
 Result<std::unique_ptr<NnIndex>> MakeFlannIndex(Matrix normalised, const IndexOptions& opts) {
   auto idx = std::make_unique<FlannIndex>(std::move(normalised), opts);

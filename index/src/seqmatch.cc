@@ -82,11 +82,11 @@ float ScoreDiagonal(const Geometry& g, int64_t i, int64_t j, double v, DistFn&& 
 }
 
 // Picks best, top-K and ratio from (reference, score) pairs.
-void Finish(std::vector<std::pair<float, int64_t>>& scored, const std::vector<float>& velocity_of,
-            const SeqMatchOptions& o, SeqMatch* m, int64_t* ranked) {
+void Finish(const std::vector<std::pair<float, int64_t>>& scored, const SeqMatchOptions& o, SeqMatch* m,
+            int64_t* ranked) {
   std::vector<std::pair<float, int64_t>> finite;
   finite.reserve(scored.size());
-  for (auto& p : scored) if (std::isfinite(p.first)) finite.push_back(p);
+  for (const auto& p : scored) if (std::isfinite(p.first)) finite.push_back(p);
   const size_t k = static_cast<size_t>(std::max(1, o.top_k));
   for (size_t r = 0; r < k; ++r) ranked[r] = -1;
   if (finite.empty()) return;
@@ -95,7 +95,6 @@ void Finish(std::vector<std::pair<float, int64_t>>& scored, const std::vector<fl
   for (size_t r = 0; r < keep; ++r) ranked[r] = finite[r].second;
   m->ref = finite[0].second;
   m->score = finite[0].first;
-  m->velocity = velocity_of.empty() ? 1.0f : velocity_of[0];
   const int64_t half = o.ratio_window / 2;
   float outside = 2.0f;  // the largest possible cosine distance
   for (auto& p : finite) {
@@ -149,7 +148,7 @@ Result<SeqMatchResult> SeqMatchFull(const Matrix& dist, const SeqMatchOptions& o
       scored[static_cast<size_t>(i)] = {best, i};
     }
     SeqMatch& m = res.matches[static_cast<size_t>(j)];
-    Finish(scored, {}, opts, &m, &res.ranked[static_cast<size_t>(j) * res.top_k]);
+    Finish(scored, opts, &m, &res.ranked[static_cast<size_t>(j) * res.top_k]);
     if (m.ref >= 0) m.velocity = best_v[static_cast<size_t>(m.ref)];
     m.single_frame_score = single;
   }
@@ -186,7 +185,7 @@ void ScoreCandidates(const Geometry& g, int64_t j, DistFn&& d, HasQuery&& has_q,
   std::vector<std::pair<float, int64_t>> scored;
   scored.reserve(best.size());
   for (auto& [i, sv] : best) scored.emplace_back(sv.first, i);
-  Finish(scored, {}, opts, m, ranked);
+  Finish(scored, opts, m, ranked);
   if (m->ref >= 0) m->velocity = best[m->ref].second;
 }
 

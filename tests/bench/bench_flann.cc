@@ -24,6 +24,7 @@ int main(int argc, char** argv) {
   const size_t nq = std::stoul(bench::Flag(argc, argv, "--queries", "2000"));
   const int repeats = std::stoi(bench::Flag(argc, argv, "--repeats", "3"));
   const std::string only = bench::Flag(argc, argv, "--only", "");
+  const int only_branching = std::stoi(bench::Flag(argc, argv, "--branching", "0"));
   SetGemmThreads(1);
 
   SyntheticOptions so;
@@ -84,6 +85,7 @@ int main(int argc, char** argv) {
     if (c.type == IndexType::kFlannKMeans) o.branching = c.branching_or_trees;
     else o.trees = c.branching_or_trees;
     if (!only.empty() && only != IndexTypeName(c.type)) continue;
+    if (only_branching && c.type == IndexType::kFlannKMeans && c.branching_or_trees != only_branching) continue;
     t0 = bench::Now();
     auto idx = BuildIndex(ref->vectors, o);
     const double build = bench::Now() - t0;

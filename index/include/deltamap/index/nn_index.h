@@ -39,10 +39,11 @@ struct IndexOptions {
   int iterations = 11;
   // FLANN KD-tree: number of randomised trees. Default: 4.
   int trees = 4;
-  // Leaves FLANN checks per query. Higher = better recall, slower. Default: 128,
-  // which measured recall@1 0.98 against exact on route-like data at 100k
-  // frames (docs/performance.md); noisier queries need more.
-  int checks = 128;
+  // Leaves FLANN checks per query. Higher = better recall, slower.
+  // Default 0 = auto: clamp(size / 1000, 128, 4096), which measured recall@1
+  // 0.985 at 100k and 0.979 at 1M frames against exact on route-like data
+  // (docs/performance.md); a fixed 128 fell to 0.73 at 1M.
+  int checks = 0;
   // Extra results FLANN retrieves before exact re-ranking. Default: 0.
   int rerank_extra = 0;
 };
@@ -70,6 +71,8 @@ class NnIndex {
 
 // Builds an index over a normalised copy of `data` (rows are L2-normalised).
 Result<std::unique_ptr<NnIndex>> BuildIndex(MatrixView data, const IndexOptions& opts);
+// The FLANN checks that `opts` resolves to for an index of `size` vectors.
+int ResolveChecks(const IndexOptions& opts, size_t size);
 // Same, taking ownership of `data` and normalising it in place (no copy).
 Result<std::unique_ptr<NnIndex>> BuildIndex(Matrix&& data, const IndexOptions& opts);
 

@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# Installs deltamap's Debian 12 build dependencies and builds it (Release)
+# into ./build. Idempotent; run as root or with sudo available.
+#   DELTAMAP_BUILD_DIR   build directory (default: build)
+#   DELTAMAP_SKIP_APT=1  skip the package install (dependencies already present)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+PACKAGES=(cmake g++ make libflann-dev liblz4-dev libeigen3-dev libboost-dev librocksdb-dev
+          nlohmann-json3-dev prometheus-cpp-dev libgtest-dev libgmock-dev)
+
+if [[ "${DELTAMAP_SKIP_APT:-0}" != 1 ]]; then
+  SUDO=""
+  if [[ "$(id -u)" != 0 ]]; then SUDO="sudo"; fi
+  export DEBIAN_FRONTEND=noninteractive
+  $SUDO apt-get update -qq
+  $SUDO apt-get install -y -qq --no-install-recommends "${PACKAGES[@]}" >/dev/null
+fi
+
+BUILD_DIR="${DELTAMAP_BUILD_DIR:-build}"
+cmake -S . -B "$BUILD_DIR" -DCMAKE_BUILD_TYPE=Release >/dev/null
+cmake --build "$BUILD_DIR" -j"$(nproc)"
