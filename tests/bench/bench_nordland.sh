@@ -50,9 +50,10 @@ run "delta L=4 + SeqMatch 10, default mode" "" --index exact --op delta -L 4 --s
 run "delta L=4 + SeqMatch 10, causal, default mode" "" --index exact --op delta -L 4 --seqmatch 10 --causal
 run "delta L=4 + SeqMatch 10, FLANN candidates" "" --reference-compat --index flann --op delta -L 4 --seqmatch 10
 
-if python3 -c "import numpy" 2>/dev/null; then
+PY="${PYTHON:-python3}"
+if "$PY" -c "import numpy" 2>/dev/null; then
   : > "$TMP/p"
-  for _ in $(seq "$RUNS"); do python3 "$HERE/nordland_numpy_baseline.py" "$REF" "$QRY" 16 >> "$TMP/p"; done
+  for _ in $(seq "$RUNS"); do "$PY" "$HERE/nordland_numpy_baseline.py" "$REF" "$QRY" 16 >> "$TMP/p"; done
   printf "| delta L=16, numpy re-implementation of the published code (baseline) | %s | %s | %.0f |\n" \
     "$(awk 'NR==1{print $1}' "$TMP/p")" "$(awk '{print $2}' "$TMP/p" | median)" "$(awk '{print $3}' "$TMP/p" | median)"
 fi
