@@ -1,5 +1,5 @@
-# Map store (RocksDB). Filled in by the map-store issue; until then the
-# library carries only the component's identity so the layering is wired.
-add_library(deltamap_storage STATIC src/storage_info.cc)
+# RocksDB engine and key layout of the map store (docs/storage_format.md).
+find_package(RocksDB CONFIG REQUIRED)
+add_library(deltamap_storage STATIC src/kv_store.cc)
 target_include_directories(deltamap_storage PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(deltamap_storage PUBLIC deltamap_base)
+target_link_libraries(deltamap_storage PUBLIC deltamap_base PRIVATE RocksDB::rocksdb-shared Threads::Threads)

@@ -1,8 +1,11 @@
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <cstring>
 #include <limits>
 
 #include "deltamap/index/nn_index.h"
+#include "deltamap/base/bytes.h"
 #include "gemm.h"
 #include "index_internal.h"
 
@@ -33,6 +36,10 @@ class ExactIndex final : public NnIndex {
   explicit ExactIndex(Matrix v) : NnIndex(std::move(v)) {}
   IndexType type() const override { return IndexType::kExact; }
   std::string Describe() const override { return std::string("exact(gemm=") + GemmKernelName() + ")"; }
+
+  Result<std::string> SerializeStructure() const override {
+    return EncodeBlob(HeaderFor(*this, IndexOptions{}), std::string_view());
+  }
 
   using NnIndex::Search;
   Status Search(MatrixView q, size_t k, Neighbors* out, int /*checks*/) const override {
@@ -106,6 +113,112 @@ const char* IndexTypeName(IndexType t) {
     case IndexType::kFlannLinear: return "linear";
   }
   return "?";
+}
+
+namespace {
+constexpr char kBlobMagic[8] = {'D', 'M', 'I', 'D', 'X', 0, 0, 1};
+constexpr uint32_t kBlobVersion = 1;
+}  // namespace
+
+uint32_t VectorsFingerprint(MatrixView v) {
+  ByteWriter w;
+  w.Put<uint64_t>(v.rows());
+  w.Put<uint64_t>(v.dim());
+  uint32_t crc = Crc32(w.str().data(), w.str().size());
+  const size_t step = std::max<size_t>(1, v.rows() / 4096);
+  for (size_t r = 0; r < v.rows(); r += step) crc = Crc32(v.row(r), v.dim() * sizeof(float), crc);
+  return crc;
+}
+
+BlobHeader HeaderFor(const NnIndex& index, const IndexOptions& opts) {
+  BlobHeader h;
+  h.type = static_cast<uint32_t>(index.type());
+  if (index.type() == IndexType::kFlannKMeans) {
+    h.branching = opts.branching;
+    h.iterations = opts.iterations;
+  } else if (index.type() == IndexType::kFlannKdTree) {
+    h.trees = opts.trees;
+  }
+  h.rows = index.size();
+  h.dim = index.dim();
+  h.fingerprint = VectorsFingerprint(index.vectors());
+  return h;
+}
+
+std::string EncodeBlob(const BlobHeader& h, std::string_view payload) {
+  ByteWriter w;
+  w.Raw(kBlobMagic, sizeof(kBlobMagic));
+  w.Put<uint32_t>(kBlobVersion);
+  char flann_version[16] = {0};
+  std::snprintf(flann_version, sizeof(flann_version), "%s", FlannVersion());
+  w.Raw(flann_version, sizeof(flann_version));
+  w.Put<uint32_t>(h.type);
+  w.Put<int32_t>(h.branching);
+  w.Put<int32_t>(h.iterations);
+  w.Put<int32_t>(h.trees);
+  w.Put<uint64_t>(h.rows);
+  w.Put<uint64_t>(h.dim);
+  w.Put<uint32_t>(h.fingerprint);
+  w.Put<uint64_t>(payload.size());
+  w.Put<uint32_t>(Crc32(payload.data(), payload.size()));
+  w.Put<uint32_t>(Crc32(w.str().data(), w.str().size()));  // header CRC
+  w.Raw(payload.data(), payload.size());
+  return w.Take();
+}
+
+Result<std::string_view> DecodeBlob(std::string_view blob, BlobHeader* h) {
+  constexpr size_t kHeader = 8 + 4 + 16 + 4 * 4 + 8 + 8 + 4 + 8 + 4 + 4;
+  if (blob.size() < kHeader) return Status::Corruption("index blob shorter than its header");
+  ByteReader r(blob);
+  char magic[8], flann_version[16];
+  uint32_t version, payload_crc, header_crc;
+  uint64_t payload_len;
+  r.Raw(magic, 8);
+  if (std::memcmp(magic, kBlobMagic, 8) != 0) return Status::Corruption("index blob: bad magic");
+  r.Get(&version);
+  r.Raw(flann_version, 16);
+  r.Get(&h->type);
+  r.Get(&h->branching);
+  r.Get(&h->iterations);
+  r.Get(&h->trees);
+  r.Get(&h->rows);
+  r.Get(&h->dim);
+  r.Get(&h->fingerprint);
+  r.Get(&payload_len);
+  r.Get(&payload_crc);
+  const size_t crc_at = r.pos();
+  r.Get(&header_crc);
+  if (Crc32(blob.data(), crc_at) != header_crc) return Status::Corruption("index blob: header checksum mismatch");
+  if (version != kBlobVersion) return Status::Corruption("index blob: format version " + std::to_string(version));
+  flann_version[15] = 0;
+  if (std::string(flann_version) != FlannVersion()) {
+    return Status::Corruption(std::string("index blob written by FLANN ") + flann_version + ", this build has " +
+                              FlannVersion());
+  }
+  if (payload_len != r.remaining()) return Status::Corruption("index blob: payload length mismatch (truncated?)");
+  const std::string_view payload = blob.substr(r.pos());
+  if (Crc32(payload.data(), payload.size()) != payload_crc) return Status::Corruption("index blob: payload checksum mismatch");
+  return payload;
+}
+
+Result<std::unique_ptr<NnIndex>> LoadIndex(Matrix&& normalised, const IndexOptions& opts, std::string_view blob) {
+  BlobHeader h;
+  DELTAMAP_ASSIGN_OR_RETURN(std::string_view payload, DecodeBlob(blob, &h));
+  if (h.type != static_cast<uint32_t>(opts.type)) return Status::Corruption("index blob: index type differs from the map's");
+  if ((opts.type == IndexType::kFlannKMeans && (h.branching != opts.branching || h.iterations != opts.iterations)) ||
+      (opts.type == IndexType::kFlannKdTree && h.trees != opts.trees)) {
+    return Status::Corruption("index blob: index parameters differ from the map's");
+  }
+  if (h.rows != normalised.rows() || h.dim != normalised.dim()) {
+    return Status::Corruption("index blob: built over " + std::to_string(h.rows) + " x " + std::to_string(h.dim) +
+                              " vectors, the map has " + std::to_string(normalised.rows()) + " x " +
+                              std::to_string(normalised.dim()));
+  }
+  if (h.fingerprint != VectorsFingerprint(normalised.view())) {
+    return Status::Corruption("index blob: built over different vectors");
+  }
+  if (opts.type == IndexType::kExact) return MakeExactIndex(std::move(normalised));
+  return LoadFlannIndex(std::move(normalised), opts, payload);
 }
 
 Result<std::unique_ptr<NnIndex>> BuildIndex(Matrix&& data, const IndexOptions& opts) {

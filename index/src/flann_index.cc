@@ -2,6 +2,8 @@
 #include <flann/flann.hpp>
 
 #include <algorithm>
+#include <cstdio>
+#include <cstdlib>
 #include <limits>
 #include <mutex>
 
@@ -25,26 +27,48 @@ class FlannIndex final : public NnIndex {
     QuietFlannOnce();
     try {
       flann::Matrix<float> data(vectors_.data(), vectors_.rows(), vectors_.dim());
-      flann::IndexParams params;
-      switch (opts_.type) {
-        case IndexType::kFlannKMeans:
-          params = flann::KMeansIndexParams(opts_.branching, opts_.iterations, flann::FLANN_CENTERS_RANDOM);
-          break;
-        case IndexType::kFlannKdTree:
-          params = flann::KDTreeIndexParams(opts_.trees);
-          break;
-        case IndexType::kFlannLinear:
-          params = flann::LinearIndexParams();
-          break;
-        default:
-          return Status::InvalidArgument("not a FLANN index type");
-      }
-      index_ = std::make_unique<flann::Index<flann::L2<float>>>(data, params);
+      if (opts_.type == IndexType::kExact) return Status::InvalidArgument("not a FLANN index type");
+      index_ = MakeConcrete(data, ParamsFor(opts_));
       index_->buildIndex();
     } catch (const std::exception& e) {
       return Status::Internal(std::string("FLANN build failed: ") + e.what());
     }
     return Status::Ok();
+  }
+
+  Status Load(std::string_view payload) {
+    QuietFlannOnce();
+    FILE* f = fmemopen(const_cast<char*>(payload.data()), payload.size(), "rb");
+    if (!f) return Status::Internal("fmemopen failed");
+    try {
+      flann::Matrix<float> data(vectors_.data(), vectors_.rows(), vectors_.dim());
+      index_ = MakeConcrete(data, ParamsFor(opts_));
+      index_->loadIndex(f);
+    } catch (const std::exception& e) {
+      std::fclose(f);
+      return Status::Corruption(std::string("FLANN could not load the index: ") + e.what());
+    }
+    std::fclose(f);
+    if (index_->size() != size()) return Status::Corruption("FLANN index size differs from the vectors");
+    return Status::Ok();
+  }
+
+  Result<std::string> SerializeStructure() const override {
+    char* buf = nullptr;
+    size_t len = 0;
+    FILE* f = open_memstream(&buf, &len);
+    if (!f) return Status::Internal("open_memstream failed");
+    try {
+      index_->saveIndex(f);
+    } catch (const std::exception& e) {
+      std::fclose(f);
+      std::free(buf);
+      return Status::Internal(std::string("FLANN could not save the index: ") + e.what());
+    }
+    std::fclose(f);
+    std::string payload(buf, len);
+    std::free(buf);
+    return EncodeBlob(HeaderFor(*this, opts_), payload);
   }
 
   IndexType type() const override { return opts_.type; }
@@ -108,7 +132,22 @@ class FlannIndex final : public NnIndex {
 
  private:
   IndexOptions opts_;
-  std::unique_ptr<flann::Index<flann::L2<float>>> index_;  // after vectors_ (in the base): destroyed first
+  using Concrete = flann::NNIndex<flann::L2<float>>;
+  static flann::IndexParams ParamsFor(const IndexOptions& o) {
+    switch (o.type) {
+      case IndexType::kFlannKMeans: return flann::KMeansIndexParams(o.branching, o.iterations, flann::FLANN_CENTERS_RANDOM);
+      case IndexType::kFlannKdTree: return flann::KDTreeIndexParams(o.trees);
+      default: return flann::LinearIndexParams();
+    }
+  }
+  std::unique_ptr<Concrete> MakeConcrete(const flann::Matrix<float>& data, const flann::IndexParams& p) const {
+    switch (opts_.type) {
+      case IndexType::kFlannKMeans: return std::make_unique<flann::KMeansIndex<flann::L2<float>>>(data, p);
+      case IndexType::kFlannKdTree: return std::make_unique<flann::KDTreeIndex<flann::L2<float>>>(data, p);
+      default: return std::make_unique<flann::LinearIndex<flann::L2<float>>>(data, p);
+    }
+  }
+  std::unique_ptr<Concrete> index_;  // after vectors_ (in the base): destroyed first
 };
 
 }  // namespace
@@ -116,6 +155,14 @@ class FlannIndex final : public NnIndex {
 int ResolveChecks(const IndexOptions& opts, size_t size) {
   if (opts.checks > 0) return opts.checks;
   return static_cast<int>(std::clamp<size_t>(size / 1000, 128, 4096));
+}
+
+const char* FlannVersion() { return FLANN_VERSION_; }
+
+Result<std::unique_ptr<NnIndex>> LoadFlannIndex(Matrix normalised, const IndexOptions& opts, std::string_view payload) {
+  auto idx = std::make_unique<FlannIndex>(std::move(normalised), opts);
+  DELTAMAP_RETURN_IF_ERROR(idx->Load(payload));
+  return std::unique_ptr<NnIndex>(std::move(idx));
 }
 
 Result<std::unique_ptr<NnIndex>> MakeFlannIndex(Matrix normalised, const IndexOptions& opts) {

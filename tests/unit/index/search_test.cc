@@ -142,3 +142,67 @@ TEST(DistanceMatrixTest, IsOneMinusDot) {
 
 }  // namespace
 }  // namespace deltamap::index
+
+namespace deltamap::index {
+namespace {
+
+class IndexBlobTest : public ::testing::TestWithParam<IndexType> {};
+
+TEST_P(IndexBlobTest, RoundTripGivesIdenticalResults) {
+  const RouteData d = MakeRouteData(20000, 64, 32);
+  IndexOptions o;
+  o.type = GetParam();
+  auto built = BuildIndex(d.ref, o);
+  ASSERT_OK(built.status());
+  auto blob = (*built)->SerializeStructure();
+  ASSERT_OK(blob.status());
+  if (GetParam() != IndexType::kExact) {
+    EXPECT_GT(blob->size(), size_t{64} << 10);  // past FLANN's abort threshold
+  }
+  auto loaded = LoadIndex(NormalizedCopy(d.ref), o, *blob);
+  ASSERT_OK(loaded.status());
+  Neighbors a, b;
+  ASSERT_OK((*built)->Search(d.qry, 3, &a));
+  ASSERT_OK((*loaded)->Search(d.qry, 3, &b));
+  EXPECT_EQ(a.ids, b.ids);
+  EXPECT_EQ(a.distances, b.distances);
+}
+
+TEST_P(IndexBlobTest, DamagedBlobsAreCorruptionNeverACrash) {
+  const RouteData d = MakeRouteData(20000, 64, 32);
+  IndexOptions o;
+  o.type = GetParam();
+  auto built = BuildIndex(d.ref, o);
+  ASSERT_OK(built.status());
+  const std::string blob = *(*built)->SerializeStructure();
+  std::vector<std::string> bad;
+  for (size_t cut : {size_t{0}, size_t{10}, size_t{79}, blob.size() / 2, blob.size() - 1}) {
+    if (cut < blob.size()) bad.push_back(blob.substr(0, cut));
+  }
+  for (size_t pos : {size_t{2}, size_t{40}, blob.size() / 3, blob.size() - 2}) {
+    if (pos >= blob.size()) continue;
+    std::string f = blob;
+    f[pos] ^= 0x04;
+    bad.push_back(f);
+  }
+  for (const auto& b : bad) {
+    auto r = LoadIndex(NormalizedCopy(d.ref), o, b);
+    ASSERT_FALSE(r.ok());
+    EXPECT_EQ(r.status().code(), StatusCode::kCorruption) << r.status().ToString();
+  }
+  // Right bytes, wrong vectors or parameters.
+  Matrix other = NormalizedCopy(d.ref);
+  other.at(0, 0) += 0.5f;
+  EXPECT_EQ(LoadIndex(std::move(other), o, blob).status().code(), StatusCode::kCorruption);
+  if (GetParam() == IndexType::kFlannKMeans) {
+    IndexOptions p = o;
+    p.branching = 16;
+    EXPECT_EQ(LoadIndex(NormalizedCopy(d.ref), p, blob).status().code(), StatusCode::kCorruption);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Types, IndexBlobTest,
+                         ::testing::Values(IndexType::kExact, IndexType::kFlannKMeans, IndexType::kFlannKdTree));
+
+}  // namespace
+}  // namespace deltamap::index

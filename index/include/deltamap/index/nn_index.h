@@ -10,6 +10,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "deltamap/base/status.h"
@@ -63,6 +64,11 @@ class NnIndex {
   // Same with a per-call search budget: FLANN leaves to check (0 = the
   // index's IndexOptions::checks). Ignored by exact search.
   virtual Status Search(MatrixView queries, size_t k, Neighbors* out, int checks) const = 0;
+  // The index structure as self-validating bytes (docs/storage_format.md):
+  // a header (format version, FLANN version, type and parameters, rows, dim,
+  // a fingerprint of the vectors, payload length and CRC-32) and, for FLANN,
+  // FLANN's own serialisation. The vectors themselves are not included.
+  virtual Result<std::string> SerializeStructure() const = 0;
 
  protected:
   explicit NnIndex(Matrix normalised) : vectors_(std::move(normalised)) {}
@@ -71,6 +77,17 @@ class NnIndex {
 
 // Builds an index over a normalised copy of `data` (rows are L2-normalised).
 Result<std::unique_ptr<NnIndex>> BuildIndex(MatrixView data, const IndexOptions& opts);
+// Rebuilds an index over `normalised` (the same vectors it was built on) from
+// SerializeStructure() bytes. The header is checked against `opts` and the
+// vectors before FLANN sees a byte: FLANN aborts the process on some damaged
+// inputs (LIBRARY-NOTES §2.3). Any mismatch or damage is kCorruption, and the
+// caller should rebuild with BuildIndex.
+Result<std::unique_ptr<NnIndex>> LoadIndex(Matrix&& normalised, const IndexOptions& opts, std::string_view blob);
+
+// A cheap fingerprint of a vector set: CRC-32 over its shape and about 4096
+// evenly spaced rows.
+uint32_t VectorsFingerprint(MatrixView v);
+
 // The FLANN checks that `opts` resolves to for an index of `size` vectors.
 int ResolveChecks(const IndexOptions& opts, size_t size);
 // Same, taking ownership of `data` and normalising it in place (no copy).

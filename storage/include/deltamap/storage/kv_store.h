@@ -1,0 +1,114 @@
+// KvStore: the RocksDB engine behind the map store, with the column families
+// of docs/storage_format.md. It knows keys and bytes, never what a map is.
+//
+// Every Write() of a Batch is atomic across column families (one WAL).
+// Readers see either all of a batch or none of it. Open() takes RocksDB's
+// directory lock: a second process (or a second Open in this process) gets
+// kUnavailable naming the lock, at once, instead of blocking. Close() (also
+// run by the destructor) releases iterators, column family handles and the DB
+// in the order Debian's assert-enabled RocksDB requires. All methods are safe
+// to call from many threads.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+
+#include "deltamap/base/status.h"
+
+namespace deltamap::storage {
+
+enum class Cf : int {
+  kMeta = 0,     // map records and counters (small, JSON values)
+  kVectors = 1,  // reduced, normalised vectors: one key per frame
+  kBlobs = 2,    // PCA models, index blobs, positions (integrated BlobDB)
+  kStaging = 3,  // raw chunks of traverses being uploaded
+};
+
+struct StoreOptions {
+  std::string path;
+  bool create_if_missing = true;
+  // fsync the WAL on commit batches (Write(..., sync=true)). Default: true.
+  bool sync_commits = true;
+  // Memtable budget per column family, bytes. Default: 64 MiB.
+  size_t write_buffer_size = size_t{64} << 20;
+};
+
+class KvStore {
+ public:
+  class Batch {
+   public:
+    Batch();
+    ~Batch();
+    Batch(Batch&&) noexcept;
+    Batch& operator=(Batch&&) noexcept;
+    void Put(Cf cf, std::string_view key, std::string_view value);
+    void Delete(Cf cf, std::string_view key);
+    // Deletes keys in [begin, end).
+    void DeleteRange(Cf cf, std::string_view begin, std::string_view end);
+    size_t ApproximateBytes() const;
+    size_t Count() const;
+    void Clear();
+
+   private:
+    friend class KvStore;
+    struct Impl;
+    std::unique_ptr<Impl> impl_;
+  };
+
+  static Result<std::unique_ptr<KvStore>> Open(const StoreOptions& opts);
+  ~KvStore();
+  KvStore(const KvStore&) = delete;
+  KvStore& operator=(const KvStore&) = delete;
+
+  Status Write(Batch& batch, bool sync);
+  // nullopt when the key does not exist.
+  Result<std::optional<std::string>> Get(Cf cf, std::string_view key) const;
+  // Visits keys in [begin, end) in byte order; fn returns false to stop.
+  // Any engine error (including checksum failures) is returned as kCorruption
+  // or kInternal.
+  Status Scan(Cf cf, std::string_view begin, std::string_view end,
+              const std::function<bool(std::string_view key, std::string_view value)>& fn) const;
+  // Consistent on-disk copy (hard links where possible) into a new directory.
+  // Opening that directory with Open() restores it.
+  Status Checkpoint(const std::string& dir);
+  Status Flush();
+  Status Close();
+  const std::string& path() const { return path_; }
+  // rocksdb.live-sst-files-size summed over column families.
+  uint64_t LiveSstBytes() const;
+
+ private:
+  KvStore();
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+  std::string path_;
+};
+
+// Big-endian fixed-width encodings, so byte order equals numeric order.
+void AppendBe32(std::string* out, uint32_t v);
+void AppendBe64(std::string* out, uint64_t v);
+uint32_t ReadBe32(const char* p);
+uint64_t ReadBe64(const char* p);
+
+// Keys of docs/storage_format.md.
+namespace keys {
+std::string MapRecord(std::string_view map_name);        // meta:  'M' name
+std::string MapRecordEnd();                               // end of the 'M' range
+std::string Counter(std::string_view name);               // meta:  'C' name
+std::string Vector(uint32_t map, uint32_t traverse, uint64_t row);  // vectors
+std::string VectorsOfTraverse(uint32_t map, uint32_t traverse);     // prefix
+std::string VectorsOfMap(uint32_t map);                             // prefix
+std::string Blob(uint32_t map, char kind, uint32_t traverse);       // blobs: 'P' pca, 'I' index, 'X' positions
+std::string BlobsOfMap(uint32_t map);                               // prefix
+std::string Staging(uint32_t map, std::string_view traverse, uint64_t offset);
+std::string StagingOfTraverse(uint32_t map, std::string_view traverse);  // prefix
+std::string StagingOfMap(uint32_t map);                                  // prefix
+// The smallest key greater than every key with this prefix.
+std::string PrefixEnd(std::string prefix);
+}  // namespace keys
+
+}  // namespace deltamap::storage

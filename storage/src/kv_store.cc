@@ -1,0 +1,262 @@
+// The only translation unit that includes RocksDB.
+#include "deltamap/storage/kv_store.h"
+
+#include <rocksdb/db.h>
+#include <rocksdb/options.h>
+#include <rocksdb/slice_transform.h>
+#include <rocksdb/table.h>
+#include <rocksdb/utilities/checkpoint.h>
+#include <rocksdb/write_batch.h>
+
+#include <mutex>
+#include <tuple>
+#include <vector>
+
+namespace deltamap::storage {
+namespace {
+
+const char* const kCfNames[] = {"meta", "vectors", "blobs", "staging"};
+constexpr int kNumCf = 4;
+
+Status FromRocks(const rocksdb::Status& s, const std::string& what) {
+  if (s.ok()) return Status::Ok();
+  const std::string msg = what + ": " + s.ToString();
+  if (s.IsCorruption()) return Status::Corruption(msg);
+  if (s.IsNotFound()) return Status::NotFound(msg);
+  if (s.IsIOError() && s.ToString().find("lock") != std::string::npos) {
+    return Status::Unavailable(msg + " (is another deltamapd using this data directory?)");
+  }
+  if (s.IsBusy() || s.IsTimedOut() || s.IsTryAgain()) return Status::Unavailable(msg);
+  if (s.IsNoSpace()) return Status::ResourceExhausted(msg);
+  return Status::Internal(msg);
+}
+
+}  // namespace
+
+// Operations are recorded with a column family index and bound to handles at
+// Write(), so a Batch can be built without a store.
+struct KvStore::Batch::Impl {
+  std::vector<std::tuple<char, int, std::string, std::string>> ops;  // 'P', 'D', 'R'
+  size_t bytes = 0;
+};
+
+KvStore::Batch::Batch() : impl_(std::make_unique<Impl>()) {}
+KvStore::Batch::~Batch() = default;
+KvStore::Batch::Batch(Batch&&) noexcept = default;
+KvStore::Batch& KvStore::Batch::operator=(Batch&&) noexcept = default;
+
+void KvStore::Batch::Put(Cf cf, std::string_view k, std::string_view v) {
+  impl_->ops.emplace_back('P', static_cast<int>(cf), std::string(k), std::string(v));
+  impl_->bytes += k.size() + v.size();
+}
+void KvStore::Batch::Delete(Cf cf, std::string_view k) {
+  impl_->ops.emplace_back('D', static_cast<int>(cf), std::string(k), std::string());
+  impl_->bytes += k.size();
+}
+void KvStore::Batch::DeleteRange(Cf cf, std::string_view b, std::string_view e) {
+  impl_->ops.emplace_back('R', static_cast<int>(cf), std::string(b), std::string(e));
+  impl_->bytes += b.size() + e.size();
+}
+size_t KvStore::Batch::ApproximateBytes() const { return impl_->bytes; }
+size_t KvStore::Batch::Count() const { return impl_->ops.size(); }
+void KvStore::Batch::Clear() {
+  impl_->ops.clear();
+  impl_->bytes = 0;
+}
+
+struct KvStore::Impl {
+  std::mutex close_mu;
+  rocksdb::DB* db = nullptr;
+  std::vector<rocksdb::ColumnFamilyHandle*> handles;  // [default, meta, vectors, blobs, staging]
+  rocksdb::ColumnFamilyHandle* cf(Cf c) const { return handles[static_cast<size_t>(c) + 1]; }
+};
+
+KvStore::KvStore() : impl_(std::make_unique<Impl>()) {}
+KvStore::~KvStore() { (void)Close(); }
+
+Result<std::unique_ptr<KvStore>> KvStore::Open(const StoreOptions& opts) {
+  if (opts.path.empty()) return Status::InvalidArgument("store path is empty");
+  rocksdb::DBOptions dbo;
+  dbo.create_if_missing = opts.create_if_missing;
+  dbo.create_missing_column_families = true;
+  dbo.max_background_jobs = 2;
+  dbo.paranoid_checks = true;
+  rocksdb::ColumnFamilyOptions base;
+  base.write_buffer_size = opts.write_buffer_size;
+  std::vector<rocksdb::ColumnFamilyDescriptor> cfs;
+  cfs.emplace_back(rocksdb::kDefaultColumnFamilyName, base);
+  for (int i = 0; i < kNumCf; ++i) {
+    rocksdb::ColumnFamilyOptions o = base;
+    if (i == static_cast<int>(Cf::kVectors) || i == static_cast<int>(Cf::kStaging)) {
+      o.compression = rocksdb::kNoCompression;  // float data does not compress
+    } else if (i == static_cast<int>(Cf::kBlobs)) {
+      o.enable_blob_files = true;  // integrated BlobDB for large values
+      o.min_blob_size = 4096;
+      o.blob_compression_type = rocksdb::kLZ4Compression;
+      o.enable_blob_garbage_collection = true;
+    }
+    cfs.emplace_back(kCfNames[i], o);
+  }
+  auto store = std::unique_ptr<KvStore>(new KvStore());
+  store->path_ = opts.path;
+  rocksdb::Status s = rocksdb::DB::Open(dbo, opts.path, cfs, &store->impl_->handles, &store->impl_->db);
+  if (!s.ok()) {
+    store->impl_->db = nullptr;
+    store->impl_->handles.clear();
+    return FromRocks(s, "opening store at '" + opts.path + "'");
+  }
+  return store;
+}
+
+Status KvStore::Write(Batch& batch, bool sync) {
+  if (!impl_->db) return Status::Unavailable("store is closed");
+  rocksdb::WriteBatch wb;
+  for (auto& [op, cf, a, b] : batch.impl_->ops) {
+    auto* h = impl_->cf(static_cast<Cf>(cf));
+    rocksdb::Status s;
+    if (op == 'P') s = wb.Put(h, a, b);
+    else if (op == 'D') s = wb.Delete(h, a);
+    else s = wb.DeleteRange(h, a, b);
+    if (!s.ok()) return FromRocks(s, "building write batch");
+  }
+  rocksdb::WriteOptions wo;
+  wo.sync = sync;
+  return FromRocks(impl_->db->Write(wo, &wb), "write");
+}
+
+Result<std::optional<std::string>> KvStore::Get(Cf cf, std::string_view key) const {
+  if (!impl_->db) return Status::Unavailable("store is closed");
+  std::string v;
+  rocksdb::ReadOptions ro;
+  ro.verify_checksums = true;
+  rocksdb::Status s = impl_->db->Get(ro, impl_->cf(cf), rocksdb::Slice(key.data(), key.size()), &v);
+  if (s.IsNotFound()) return std::optional<std::string>();
+  if (!s.ok()) return FromRocks(s, "get");
+  return std::optional<std::string>(std::move(v));
+}
+
+Status KvStore::Scan(Cf cf, std::string_view begin, std::string_view end,
+                     const std::function<bool(std::string_view, std::string_view)>& fn) const {
+  if (!impl_->db) return Status::Unavailable("store is closed");
+  rocksdb::ReadOptions ro;
+  ro.verify_checksums = true;
+  rocksdb::Slice upper(end.data(), end.size());
+  if (!end.empty()) ro.iterate_upper_bound = &upper;
+  std::unique_ptr<rocksdb::Iterator> it(impl_->db->NewIterator(ro, impl_->cf(cf)));
+  for (it->Seek(rocksdb::Slice(begin.data(), begin.size())); it->Valid(); it->Next()) {
+    const rocksdb::Slice k = it->key(), v = it->value();
+    if (!fn(std::string_view(k.data(), k.size()), std::string_view(v.data(), v.size()))) break;
+  }
+  const rocksdb::Status s = it->status();
+  it.reset();  // iterators must die before the DB (LIBRARY-NOTES §3)
+  return FromRocks(s, "scan");
+}
+
+Status KvStore::Checkpoint(const std::string& dir) {
+  if (!impl_->db) return Status::Unavailable("store is closed");
+  rocksdb::Checkpoint* cp = nullptr;
+  rocksdb::Status s = rocksdb::Checkpoint::Create(impl_->db, &cp);
+  if (!s.ok()) return FromRocks(s, "checkpoint");
+  std::unique_ptr<rocksdb::Checkpoint> owned(cp);
+  return FromRocks(owned->CreateCheckpoint(dir), "checkpoint into '" + dir + "'");
+}
+
+Status KvStore::Flush() {
+  if (!impl_->db) return Status::Unavailable("store is closed");
+  rocksdb::FlushOptions fo;
+  std::vector<rocksdb::ColumnFamilyHandle*> hs(impl_->handles.begin(), impl_->handles.end());
+  DELTAMAP_RETURN_IF_ERROR(FromRocks(impl_->db->Flush(fo, hs), "flush"));
+  return FromRocks(impl_->db->FlushWAL(true), "flush WAL");
+}
+
+Status KvStore::Close() {
+  std::lock_guard<std::mutex> lock(impl_->close_mu);
+  if (!impl_->db) return Status::Ok();
+  (void)impl_->db->FlushWAL(true);
+  for (auto* h : impl_->handles) (void)impl_->db->DestroyColumnFamilyHandle(h);
+  impl_->handles.clear();
+  const rocksdb::Status s = impl_->db->Close();
+  delete impl_->db;
+  impl_->db = nullptr;
+  return FromRocks(s, "close");
+}
+
+uint64_t KvStore::LiveSstBytes() const {
+  if (!impl_->db) return 0;
+  uint64_t total = 0;
+  for (auto* h : impl_->handles) {
+    uint64_t v = 0;
+    if (impl_->db->GetIntProperty(h, "rocksdb.live-sst-files-size", &v)) total += v;
+  }
+  return total;
+}
+
+void AppendBe32(std::string* out, uint32_t v) {
+  for (int i = 3; i >= 0; --i) out->push_back(static_cast<char>((v >> (8 * i)) & 0xFF));
+}
+void AppendBe64(std::string* out, uint64_t v) {
+  for (int i = 7; i >= 0; --i) out->push_back(static_cast<char>((v >> (8 * i)) & 0xFF));
+}
+uint32_t ReadBe32(const char* p) {
+  uint32_t v = 0;
+  for (int i = 0; i < 4; ++i) v = (v << 8) | static_cast<unsigned char>(p[i]);
+  return v;
+}
+uint64_t ReadBe64(const char* p) {
+  uint64_t v = 0;
+  for (int i = 0; i < 8; ++i) v = (v << 8) | static_cast<unsigned char>(p[i]);
+  return v;
+}
+
+namespace keys {
+std::string MapRecord(std::string_view name) { return "M" + std::string(name); }
+std::string MapRecordEnd() { return "N"; }
+std::string Counter(std::string_view name) { return "C" + std::string(name); }
+std::string VectorsOfMap(uint32_t map) {
+  std::string k;
+  AppendBe32(&k, map);
+  return k;
+}
+std::string VectorsOfTraverse(uint32_t map, uint32_t traverse) {
+  std::string k = VectorsOfMap(map);
+  AppendBe32(&k, traverse);
+  return k;
+}
+std::string Vector(uint32_t map, uint32_t traverse, uint64_t row) {
+  std::string k = VectorsOfTraverse(map, traverse);
+  AppendBe64(&k, row);
+  return k;
+}
+std::string BlobsOfMap(uint32_t map) { return VectorsOfMap(map); }
+std::string Blob(uint32_t map, char kind, uint32_t traverse) {
+  std::string k = BlobsOfMap(map);
+  k.push_back(kind);
+  AppendBe32(&k, traverse);
+  return k;
+}
+std::string StagingOfMap(uint32_t map) { return VectorsOfMap(map); }
+std::string StagingOfTraverse(uint32_t map, std::string_view traverse) {
+  std::string k = StagingOfMap(map);
+  k.push_back(static_cast<char>(traverse.size()));
+  k.append(traverse);
+  return k;
+}
+std::string Staging(uint32_t map, std::string_view traverse, uint64_t offset) {
+  std::string k = StagingOfTraverse(map, traverse);
+  AppendBe64(&k, offset);
+  return k;
+}
+std::string PrefixEnd(std::string p) {
+  while (!p.empty()) {
+    unsigned char c = static_cast<unsigned char>(p.back());
+    if (c != 0xFF) {
+      p.back() = static_cast<char>(c + 1);
+      return p;
+    }
+    p.pop_back();
+  }
+  return p;  // empty = no upper bound
+}
+}  // namespace keys
+
+}  // namespace deltamap::storage
