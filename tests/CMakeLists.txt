@@ -1,5 +1,6 @@
 include(GoogleTest)
 add_subdirectory(unit/index)
+add_subdirectory(unit/api)
 add_subdirectory(cli)
 if(DELTAMAP_BUILD_BENCHMARKS)
   add_subdirectory(bench)

@@ -65,6 +65,9 @@ void NormalizeRows(Matrix* m, float eps) {
     for (size_t c = 0; c < m->dim(); ++c) ss += static_cast<double>(p[c]) * p[c];
     const double norm = std::sqrt(ss);
     if (norm <= eps) continue;
+    // Already unit length (to float precision): leave the bytes alone, so
+    // normalising stored vectors again is a no-op (index fingerprints rely on it).
+    if (std::fabs(norm - 1.0) <= 2e-6) continue;
     const float inv = static_cast<float>(1.0 / norm);
     for (size_t c = 0; c < m->dim(); ++c) p[c] *= inv;
   }

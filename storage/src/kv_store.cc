@@ -87,8 +87,16 @@ Result<std::unique_ptr<KvStore>> KvStore::Open(const StoreOptions& opts) {
   cfs.emplace_back(rocksdb::kDefaultColumnFamilyName, base);
   for (int i = 0; i < kNumCf; ++i) {
     rocksdb::ColumnFamilyOptions o = base;
-    if (i == static_cast<int>(Cf::kVectors) || i == static_cast<int>(Cf::kStaging)) {
+    if (i == static_cast<int>(Cf::kVectors)) {
       o.compression = rocksdb::kNoCompression;  // float data does not compress
+    } else if (i == static_cast<int>(Cf::kStaging)) {
+      // Raw chunks are large and short-lived: keep them out of the LSM tree
+      // (BlobDB), so compaction moves keys, not gigabytes of floats.
+      o.compression = rocksdb::kNoCompression;
+      o.enable_blob_files = true;
+      o.min_blob_size = 1024;
+      o.blob_compression_type = rocksdb::kNoCompression;
+      o.enable_blob_garbage_collection = true;
     } else if (i == static_cast<int>(Cf::kBlobs)) {
       o.enable_blob_files = true;  // integrated BlobDB for large values
       o.min_blob_size = 4096;
@@ -209,9 +217,17 @@ uint64_t ReadBe64(const char* p) {
 }
 
 namespace keys {
-std::string MapRecord(std::string_view name) { return "M" + std::string(name); }
+std::string MapRecord(std::string_view name) {
+  std::string k(1, 'M');
+  k.append(name);
+  return k;
+}
 std::string MapRecordEnd() { return "N"; }
-std::string Counter(std::string_view name) { return "C" + std::string(name); }
+std::string Counter(std::string_view name) {
+  std::string k(1, 'C');
+  k.append(name);
+  return k;
+}
 std::string VectorsOfMap(uint32_t map) {
   std::string k;
   AppendBe32(&k, map);

@@ -1,0 +1,353 @@
+#include "deltamap/api/map_store.h"
+
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstring>
+
+#include "deltamap/storage/kv_store.h"
+#include "store_test_util.h"
+
+namespace deltamap::api {
+namespace {
+
+using testing::Pair;
+using testing::SmallConfig;
+using testing::TempDir;
+using testing::Upload;
+
+std::unique_ptr<MapStore> OpenStore(const std::string& path, std::vector<std::string>* events = nullptr) {
+  MapStoreOptions o;
+  o.path = path;
+  if (events) {
+    o.log = [events](const std::string& ev, const std::string& map, const std::string& detail) {
+      events->push_back(ev + " " + map + " " + detail);
+    };
+  }
+  auto s = MapStore::Open(o);
+  EXPECT_TRUE(s.ok()) << s.status().ToString();
+  return s.ok() ? std::move(s).value() : nullptr;
+}
+
+TEST(MapStoreTest, CreateIsIdempotentAndConflictsAreRejected) {
+  TempDir d;
+  auto s = OpenStore(d.path());
+  bool created = false;
+  ASSERT_OK(s->CreateMap("nordland", SmallConfig(32), &created));
+  EXPECT_TRUE(created);
+  ASSERT_OK(s->CreateMap("nordland", SmallConfig(32), &created));
+  EXPECT_FALSE(created);
+  EXPECT_EQ(s->CreateMap("nordland", SmallConfig(64), &created).code(), StatusCode::kAlreadyExists);
+  EXPECT_EQ(s->CreateMap("bad name!", SmallConfig(32), &created).code(), StatusCode::kInvalidArgument);
+  MapConfig odd = SmallConfig(32);
+  odd.delta_length = 5;
+  EXPECT_EQ(s->CreateMap("odd", odd, &created).code(), StatusCode::kInvalidArgument);
+  auto st = s->GetStatus("nordland");
+  ASSERT_OK(st.status());
+  EXPECT_EQ(st->state, MapState::kEmpty);
+  EXPECT_EQ(s->GetStatus("nope").status().code(), StatusCode::kNotFound);
+}
+
+TEST(MapStoreTest, ChunkedCommitEqualsOfflinePipeline) {
+  TempDir d;
+  auto s = OpenStore(d.path());
+  const auto p = Pair(700, 32, 1);
+  ASSERT_OK(s->CreateMap("m", SmallConfig(32), nullptr));
+  // Uneven chunks: the delta window must be carried across boundaries.
+  const size_t sizes[] = {3, 100, 1, 250, 7};
+  size_t off = 0, i = 0;
+  while (off < p.reference.rows()) {
+    const size_t n = std::min(sizes[i++ % 5], p.reference.rows() - off);
+    auto r = s->PutChunk("m", "ref", off, p.reference.view().Slice(off, n));
+    ASSERT_OK(r.status());
+    EXPECT_FALSE(r->duplicate);
+    EXPECT_EQ(r->contiguous, off + n);
+    off += n;
+  }
+  EXPECT_EQ(s->GetStatus("m")->state, MapState::kIngesting);
+  std::vector<std::string> phases;
+  auto st = s->Commit("m", "ref", [&](const std::string& ph, double) {
+    if (phases.empty() || phases.back() != ph) phases.push_back(ph);
+  });
+  ASSERT_OK(st.status());
+  EXPECT_EQ(st->state, MapState::kReady);
+  EXPECT_EQ(phases, (std::vector<std::string>{"pca", "project", "index", "commit", "done"}));
+  auto snap = s->Snapshot("m");
+  ASSERT_TRUE(snap);
+  EXPECT_EQ(snap->generation, 1u);
+  EXPECT_EQ(snap->stored_dim, 16u);
+  ASSERT_EQ(snap->rows(), 700u - 8 + 1);
+  EXPECT_EQ(snap->traverses[0].first_centre, 4);
+  // Offline: batch deltas, the map's PCA, normalise.
+  index::DescriptorOptions dopt;
+  dopt.length = 8;
+  auto deltas = index::ComputeDescriptors(p.reference.view(), dopt);
+  ASSERT_OK(deltas.status());
+  index::Matrix want;
+  ASSERT_OK(snap->pca->Project(deltas->vectors.view(), &want));
+  index::NormalizeRows(&want);
+  double worst = 0;
+  for (size_t r = 0; r < want.rows(); ++r)
+    for (size_t c = 0; c < 16; ++c) worst = std::max(worst, std::fabs(double(want.at(r, c)) - snap->index->vectors().at(r, c)));
+  EXPECT_LT(worst, 1e-4);
+  EXPECT_GT(st->explained_variance, 0.0);
+}
+
+TEST(MapStoreTest, ChunkRetriesConflictsAndGaps) {
+  TempDir d;
+  auto s = OpenStore(d.path());
+  const auto p = Pair(300, 16, 2);
+  ASSERT_OK(s->CreateMap("m", SmallConfig(16), nullptr));
+  const auto c0 = p.reference.view().Slice(0, 100);
+  ASSERT_OK(s->PutChunk("m", "t", 0, c0).status());
+  auto again = s->PutChunk("m", "t", 0, c0);
+  ASSERT_OK(again.status());
+  EXPECT_TRUE(again->duplicate);
+  EXPECT_EQ(s->PutChunk("m", "t", 0, p.reference.view().Slice(1, 100)).status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_EQ(s->PutChunk("m", "t", 50, p.reference.view().Slice(50, 100)).status().code(), StatusCode::kFailedPrecondition);
+  ASSERT_OK(s->PutChunk("m", "t", 200, p.reference.view().Slice(200, 100)).status());
+  auto gap = s->Commit("m", "t");
+  ASSERT_FALSE(gap.ok());
+  EXPECT_EQ(gap.status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_NE(gap.status().message().find("gap at frame 100"), std::string::npos) << gap.status().message();
+  index::Matrix wrong(10, 15);
+  EXPECT_EQ(s->PutChunk("m", "t", 100, wrong.view()).status().code(), StatusCode::kInvalidArgument);
+  index::Matrix nan = index::Matrix::FromView(p.reference.view().Slice(100, 100));
+  nan.at(3, 2) = std::nanf("");
+  auto r = s->PutChunk("m", "t", 100, nan.view());
+  EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(r.status().message().find("frame 103"), std::string::npos);
+  EXPECT_EQ(s->PutChunk("nope", "t", 0, c0).status().code(), StatusCode::kNotFound);
+  ASSERT_OK(s->PutChunk("m", "t", 100, p.reference.view().Slice(100, 100)).status());
+  ASSERT_OK(s->Commit("m", "t").status());
+  EXPECT_EQ(s->Snapshot("m")->rows(), 300u - 7);
+  EXPECT_EQ(s->Commit("m", "t").status().code(), StatusCode::kAlreadyExists);
+}
+
+TEST(MapStoreTest, RestartServesTheSameGenerationAndResults) {
+  for (IndexChoice choice : {IndexChoice::kExact, IndexChoice::kFlann}) {
+    TempDir d;
+    const auto p = Pair(3000, 32, 3);
+    index::Neighbors before, after;
+    index::Matrix q = index::NormalizedCopy(::deltamap::testing::Gaussian(50, 16, 4));
+    std::vector<float> vectors_before;
+    {
+      auto s = OpenStore(d.path());
+      ASSERT_OK(s->CreateMap("m", SmallConfig(32, choice), nullptr));
+      ASSERT_OK(Upload(*s, "m", "ref", p.reference, 512));
+      auto snap = s->Snapshot("m");
+      ASSERT_OK(snap->index->Search(q.view(), 5, &before));
+      vectors_before.assign(snap->index->vectors().data(), snap->index->vectors().data() + snap->rows() * 16);
+    }
+    std::vector<std::string> events;
+    auto s = OpenStore(d.path(), &events);
+    auto snap = s->Snapshot("m");
+    ASSERT_TRUE(snap);
+    EXPECT_EQ(snap->generation, 1u);
+    ASSERT_OK(snap->index->Search(q.view(), 5, &after));
+    EXPECT_EQ(before.ids, after.ids);
+    EXPECT_EQ(std::vector<float>(snap->index->vectors().data(), snap->index->vectors().data() + snap->rows() * 16),
+              vectors_before);
+    EXPECT_TRUE(events.empty()) << events[0];  // the index came from its blob, no rebuild
+    EXPECT_EQ(snap->index->type(), choice == IndexChoice::kFlann ? index::IndexType::kFlannKMeans : index::IndexType::kExact);
+  }
+}
+
+TEST(MapStoreTest, SeveralTraversesShareThePcaAndNeverMix) {
+  TempDir d;
+  auto s = OpenStore(d.path());
+  const auto p = Pair(600, 32, 5);
+  ASSERT_OK(s->CreateMap("m", SmallConfig(32), nullptr));
+  ASSERT_OK(Upload(*s, "m", "summer", p.reference, 200));
+  const auto pca1 = s->Snapshot("m")->pca;
+  ASSERT_OK(Upload(*s, "m", "winter", p.query, 150));
+  auto snap = s->Snapshot("m");
+  EXPECT_EQ(snap->pca, pca1);  // the same model, not refitted
+  ASSERT_EQ(snap->traverses.size(), 2u);
+  EXPECT_EQ(snap->segment_starts, (std::vector<int64_t>{0, 593}));
+  EXPECT_EQ(snap->rows(), 593u + p.query.rows() - 7);
+  auto loc = snap->Locate(593);
+  EXPECT_EQ(loc.first, 1u);
+  EXPECT_EQ(loc.second, 4);
+  EXPECT_EQ(snap->generation, 2u);
+  ASSERT_OK(s->DeleteTraverse("m", "summer"));
+  snap = s->Snapshot("m");
+  EXPECT_EQ(snap->traverses.size(), 1u);
+  EXPECT_EQ(snap->traverses[0].name, "winter");
+  EXPECT_EQ(snap->generation, 3u);
+  s.reset();
+  s = OpenStore(d.path());
+  snap = s->Snapshot("m");
+  ASSERT_TRUE(snap);
+  EXPECT_EQ(snap->traverses.size(), 1u);
+  EXPECT_EQ(snap->rows(), p.query.rows() - 7);
+  ASSERT_OK(s->DeleteMap("m"));
+  EXPECT_FALSE(s->Snapshot("m"));
+  s.reset();
+  s = OpenStore(d.path());
+  EXPECT_EQ(s->GetStatus("m").status().code(), StatusCode::kNotFound);
+  EXPECT_TRUE(s->List().empty());
+}
+
+TEST(MapStoreTest, PositionsPersist) {
+  TempDir d;
+  const auto p = Pair(300, 16, 6);
+  {
+    auto s = OpenStore(d.path());
+    ASSERT_OK(s->CreateMap("m", SmallConfig(16), nullptr));
+    ASSERT_OK(Upload(*s, "m", "ref", p.reference, 100));
+    EXPECT_EQ(s->PutPositions("m", "ref", {1, 2, 3}).code(), StatusCode::kInvalidArgument);
+    ASSERT_OK(s->PutPositions("m", "ref", p.reference_xy));
+  }
+  auto s = OpenStore(d.path());
+  auto snap = s->Snapshot("m");
+  ASSERT_TRUE(snap);
+  EXPECT_EQ(snap->positions[0], p.reference_xy);
+  EXPECT_TRUE(snap->traverses[0].has_positions);
+}
+
+TEST(MapStoreTest, BackupRestores) {
+  TempDir d;
+  const auto p = Pair(400, 16, 7);
+  auto s = OpenStore(d.path());
+  ASSERT_OK(s->CreateMap("m", SmallConfig(16), nullptr));
+  ASSERT_OK(Upload(*s, "m", "ref", p.reference, 100));
+  ASSERT_OK(s->Backup(d.path("backup")));
+  ASSERT_OK(s->DeleteMap("m"));  // the live store changes; the backup must not
+  s.reset();
+  auto b = OpenStore(d.path("backup"));
+  auto snap = b->Snapshot("m");
+  ASSERT_TRUE(snap);
+  EXPECT_EQ(snap->rows(), 393u);
+}
+
+// Damages an index blob between two opens.
+void TamperBlob(const std::string& path, uint32_t map_id, const std::function<void(std::string*)>& f) {
+  storage::StoreOptions so;
+  so.path = path;
+  auto kv = storage::KvStore::Open(so);
+  ASSERT_OK(kv.status());
+  auto blob = (*kv)->Get(storage::Cf::kBlobs, storage::keys::Blob(map_id, 'I', 0));
+  ASSERT_OK(blob.status());
+  ASSERT_TRUE(blob->has_value());
+  std::string v = **blob;
+  f(&v);
+  storage::KvStore::Batch b;
+  b.Put(storage::Cf::kBlobs, storage::keys::Blob(map_id, 'I', 0), v);
+  ASSERT_OK((*kv)->Write(b, true));
+}
+
+TEST(MapStoreTest, DamagedIndexBlobIsRebuiltNotFatal) {
+  const std::vector<std::function<void(std::string*)>> damage = {
+      [](std::string* v) { v->resize(v->size() / 2); },
+      [](std::string* v) { (*v)[v->size() * 2 / 3] ^= 0x20; },
+      [](std::string* v) { (*v)[10] ^= 0x01; },
+      [](std::string* v) { v->clear(); },
+  };
+  for (size_t i = 0; i < damage.size(); ++i) {
+    TempDir d;
+    const auto p = Pair(20000, 16, 8);
+    index::Neighbors before, after;
+    index::Matrix q = index::NormalizedCopy(::deltamap::testing::Gaussian(20, 16, 9));
+    uint32_t id;
+    {
+      auto s = OpenStore(d.path());
+      ASSERT_OK(s->CreateMap("m", SmallConfig(16, IndexChoice::kFlann), nullptr));
+      ASSERT_OK(s->CreateMap("other", SmallConfig(16), nullptr));
+      ASSERT_OK(Upload(*s, "m", "ref", p.reference, 4096));
+      id = s->Snapshot("m")->id;
+    }
+    TamperBlob(d.path(), id, damage[i]);  // > 64 KiB blobs: FLANN itself would abort on these
+    std::vector<std::string> events;
+    auto s = OpenStore(d.path(), &events);
+    auto snap = s->Snapshot("m");
+    ASSERT_TRUE(snap) << "damage " << i;
+    ASSERT_EQ(events.size(), 1u);
+    EXPECT_EQ(events[0].rfind("index_rebuilt m", 0), 0u) << events[0];
+    ASSERT_OK(snap->index->Search(q.view(), 1, &after));
+    EXPECT_EQ(s->GetStatus("m")->state, MapState::kReady);
+    s.reset();
+    events.clear();
+    s = OpenStore(d.path(), &events);  // the rebuilt blob was stored
+    EXPECT_TRUE(events.empty()) << "damage " << i << ": " << events[0];
+  }
+}
+
+TEST(MapStoreTest, CorruptVectorRecordFailsOnlyThatMap) {
+  TempDir d;
+  const auto p = Pair(400, 16, 10);
+  uint32_t bad_id = 0;
+  {
+    auto s = OpenStore(d.path());
+    ASSERT_OK(s->CreateMap("bad", SmallConfig(16), nullptr));
+    ASSERT_OK(s->CreateMap("good", SmallConfig(16), nullptr));
+    ASSERT_OK(Upload(*s, "bad", "ref", p.reference, 100));
+    ASSERT_OK(Upload(*s, "good", "ref", p.reference, 100));
+    bad_id = s->Snapshot("bad")->id;
+  }
+  {
+    storage::StoreOptions so;
+    so.path = d.path();
+    auto kv = storage::KvStore::Open(so);
+    ASSERT_OK(kv.status());
+    storage::KvStore::Batch b;
+    b.Put(storage::Cf::kVectors, storage::keys::Vector(bad_id, 0, 17), "short");
+    ASSERT_OK((*kv)->Write(b, true));
+  }
+  std::vector<std::string> events;
+  auto s = OpenStore(d.path(), &events);
+  auto bad = s->GetStatus("bad");
+  ASSERT_OK(bad.status());
+  EXPECT_EQ(bad->state, MapState::kFailed);
+  EXPECT_NE(bad->message.find("vector record 17"), std::string::npos) << bad->message;
+  EXPECT_FALSE(s->Snapshot("bad"));
+  EXPECT_EQ(s->PutChunk("bad", "x", 0, p.reference.view().Slice(0, 10)).status().code(), StatusCode::kFailedPrecondition);
+  auto good = s->Snapshot("good");
+  ASSERT_TRUE(good);
+  index::Neighbors nn;
+  ASSERT_OK(good->index->Search(good->index->vectors().Slice(0, 5), 1, &nn));
+  EXPECT_EQ(nn.id(3, 0), 3);
+  // The failed map can be deleted and recreated.
+  ASSERT_OK(s->DeleteMap("bad"));
+  ASSERT_OK(s->CreateMap("bad", SmallConfig(16), nullptr));
+}
+
+TEST(MapStoreTest, SecondProcessGetsALockErrorNotAHang) {
+  TempDir d;
+  { auto s = OpenStore(d.path()); }
+  int to_child[2], to_parent[2];
+  ASSERT_EQ(pipe(to_child), 0);
+  ASSERT_EQ(pipe(to_parent), 0);
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    MapStoreOptions o;
+    o.path = d.path();
+    auto s = MapStore::Open(o);
+    char c = s.ok() ? 'k' : 'e';
+    (void)!write(to_parent[1], &c, 1);
+    (void)!read(to_child[0], &c, 1);  // hold the store until told
+    _exit(0);
+  }
+  char c = 0;
+  ASSERT_EQ(read(to_parent[0], &c, 1), 1);
+  ASSERT_EQ(c, 'k');
+  MapStoreOptions o;
+  o.path = d.path();
+  const auto t0 = std::chrono::steady_clock::now();
+  auto second = MapStore::Open(o);
+  const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  (void)!write(to_child[1], "x", 1);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  ASSERT_FALSE(second.ok());
+  EXPECT_EQ(second.status().code(), StatusCode::kUnavailable);
+  EXPECT_NE(second.status().message().find("lock"), std::string::npos) << second.status().message();
+  EXPECT_LT(secs, 5.0);
+}
+
+}  // namespace
+}  // namespace deltamap::api

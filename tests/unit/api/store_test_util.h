@@ -1,0 +1,62 @@
+// Helpers for map store tests: temp dirs and traverse upload.
+#pragma once
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <filesystem>
+#include <string>
+
+#include "deltamap/api/map_store.h"
+#include "deltamap/index/synthetic.h"
+#include "../../testing/test_util.h"
+
+namespace deltamap::api::testing {
+
+class TempDir {
+ public:
+  TempDir() {
+    static std::atomic<int> n{0};
+    path_ = std::filesystem::temp_directory_path() /
+            ("deltamap_store_" + std::to_string(::getpid()) + "_" + std::to_string(n++));
+    std::filesystem::remove_all(path_);
+    std::filesystem::create_directories(path_);
+  }
+  ~TempDir() { std::filesystem::remove_all(path_); }
+  std::string path(const std::string& sub = "db") const { return (path_ / sub).string(); }
+
+ private:
+  std::filesystem::path path_;
+};
+
+// Uploads frames in chunks of `chunk` rows and commits.
+inline Status Upload(MapStore& s, const std::string& map, const std::string& trav, const index::Matrix& frames,
+                     size_t chunk, bool commit = true) {
+  for (size_t off = 0; off < frames.rows(); off += chunk) {
+    const size_t n = std::min(chunk, frames.rows() - off);
+    auto r = s.PutChunk(map, trav, off, frames.view().Slice(off, n));
+    if (!r.ok()) return r.status();
+  }
+  if (!commit) return Status::Ok();
+  return s.Commit(map, trav).status();
+}
+
+inline MapConfig SmallConfig(uint32_t dim, IndexChoice idx = IndexChoice::kExact) {
+  MapConfig c;
+  c.dim = dim;
+  c.delta_length = 8;
+  c.pca_components = 16;
+  c.index = idx;
+  return c;
+}
+
+inline index::SyntheticPair Pair(size_t frames, size_t dim, uint64_t seed) {
+  index::SyntheticOptions o;
+  o.reference_frames = frames;
+  o.dim = dim;
+  o.seed = seed;
+  return index::MakeSyntheticPair(o);
+}
+
+}  // namespace deltamap::api::testing
