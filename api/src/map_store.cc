@@ -173,33 +173,33 @@ Result<Record> DecodeRecord(std::string_view bytes) {
   return r;
 }
 
-// Staging chunk value: be32 rows, be32 dim, be32 crc(payload), float32 payload.
-std::string EncodeChunk(index::MatrixView m, uint32_t* crc_out) {
+// Staging chunk value: be32 rows, be32 dim, be64 Hash64(payload), float32 payload.
+constexpr size_t kChunkHead = 16;
+std::string EncodeChunk(index::MatrixView m, uint64_t* hash_out) {
   std::string v;
   storage::AppendBe32(&v, static_cast<uint32_t>(m.rows()));
   storage::AppendBe32(&v, static_cast<uint32_t>(m.dim()));
-  storage::AppendBe32(&v, 0);
-  const size_t head = v.size();
-  v.resize(head + m.rows() * m.dim() * sizeof(float));
-  for (size_t r = 0; r < m.rows(); ++r) std::memcpy(&v[head + r * m.dim() * 4], m.row(r), m.dim() * 4);
-  const uint32_t crc = Crc32(v.data() + head, v.size() - head);
-  for (int i = 0; i < 4; ++i) v[8 + i] = static_cast<char>((crc >> (8 * (3 - i))) & 0xFF);
-  *crc_out = crc;
+  storage::AppendBe64(&v, 0);
+  v.resize(kChunkHead + m.rows() * m.dim() * sizeof(float));
+  for (size_t r = 0; r < m.rows(); ++r) std::memcpy(&v[kChunkHead + r * m.dim() * 4], m.row(r), m.dim() * 4);
+  const uint64_t h = Hash64(v.data() + kChunkHead, v.size() - kChunkHead);
+  for (int i = 0; i < 8; ++i) v[8 + i] = static_cast<char>((h >> (8 * (7 - i))) & 0xFF);
+  *hash_out = h;
   return v;
 }
 
 Status DecodeChunk(std::string_view v, uint32_t dim, index::Matrix* out) {
-  if (v.size() < 12) return Status::Corruption("staged chunk too short");
+  if (v.size() < kChunkHead) return Status::Corruption("staged chunk too short");
   const uint32_t rows = storage::ReadBe32(v.data()), d = storage::ReadBe32(v.data() + 4);
-  const uint32_t crc = storage::ReadBe32(v.data() + 8);
-  if (d != dim || v.size() != 12 + static_cast<size_t>(rows) * d * 4) return Status::Corruption("staged chunk has a bad shape");
-  if (Crc32(v.data() + 12, v.size() - 12) != crc) return Status::Corruption("staged chunk checksum mismatch");
+  const uint64_t h = storage::ReadBe64(v.data() + 8);
+  if (d != dim || v.size() != kChunkHead + static_cast<size_t>(rows) * d * 4) return Status::Corruption("staged chunk has a bad shape");
+  if (Hash64(v.data() + kChunkHead, v.size() - kChunkHead) != h) return Status::Corruption("staged chunk checksum mismatch");
   out->Resize(rows, d);
-  std::memcpy(out->data(), v.data() + 12, v.size() - 12);
+  std::memcpy(out->data(), v.data() + kChunkHead, v.size() - kChunkHead);
   return Status::Ok();
 }
 
-// Staging manifest entry (meta CF): 'S' be32 map, u8 len, traverse, be64 offset -> be32 rows, be32 crc.
+// Staging manifest entry (meta CF): 'S' be32 map, u8 len, traverse, be64 offset -> be32 rows, be64 hash.
 std::string ManifestPrefix(uint32_t map) {
   std::string k = "S";
   storage::AppendBe32(&k, map);
@@ -219,7 +219,7 @@ std::string ManifestKey(uint32_t map, const std::string& t, uint64_t offset) {
 
 struct ChunkMeta {
   uint64_t rows;
-  uint32_t crc;
+  uint64_t hash;
 };
 using Manifest = std::map<uint64_t, ChunkMeta>;  // offset -> chunk
 
@@ -381,11 +381,12 @@ struct MapStore::Impl {
     std::unique_ptr<index::NnIndex> idx;
     std::string why = "no index blob";
     if (blob) {
-      auto loaded = index::LoadIndex(index::Matrix::FromView(vectors.view()), snap->index_options, *blob);
+      auto loaded = index::LoadIndex(std::move(vectors), snap->index_options, *blob);
       if (loaded.ok()) idx = std::move(loaded).value();
       else why = loaded.status().message();
     }
     if (!idx) {
+      if (vectors.rows() == 0) DELTAMAP_RETURN_IF_ERROR(LoadVectors(r, &vectors));  // consumed by the failed load
       // A bad blob is a cache miss: rebuild from the stored vectors, never hand it to FLANN.
       Log("index_rebuilt", name, why);
       DELTAMAP_ASSIGN_OR_RETURN(idx, index::BuildIndex(std::move(vectors), snap->index_options));
@@ -442,14 +443,14 @@ Result<std::unique_ptr<MapStore>> MapStore::Open(const MapStoreOptions& opts) {
   }
   // Staging manifests.
   DELTAMAP_RETURN_IF_ERROR(I.kv->Scan(Cf::kMeta, "S", "T", [&](std::string_view k, std::string_view v) {
-    if (k.size() < 6 || v.size() != 8) return true;
+    if (k.size() < 6 || v.size() != 12) return true;
     const uint32_t map = storage::ReadBe32(k.data() + 1);
     const size_t len = static_cast<unsigned char>(k[5]);
     if (k.size() != 6 + len + 8) return true;
     auto it = by_id.find(map);
     if (it == by_id.end()) return true;
     const std::string t(k.substr(6, len));
-    it->second->staging[t][storage::ReadBe64(k.data() + 6 + len)] = {storage::ReadBe32(v.data()), storage::ReadBe32(v.data() + 4)};
+    it->second->staging[t][storage::ReadBe64(k.data() + 6 + len)] = {storage::ReadBe32(v.data()), storage::ReadBe64(v.data() + 4)};
     return true;
   }));
   // Orphans: vectors of traverse ids that no committed record references
@@ -573,8 +574,8 @@ Result<ChunkResult> MapStore::PutChunk(const std::string& map, const std::string
   for (const auto& t : e->record.traverses) {
     if (t.name == traverse) return Status::AlreadyExists("traverse '" + traverse + "' is already committed; delete it first");
   }
-  uint32_t crc = 0;
-  const std::string value = EncodeChunk(frames, &crc);
+  uint64_t hash = 0;
+  std::string value = EncodeChunk(frames, &hash);
   Manifest current;
   {
     std::lock_guard<std::mutex> l(I.mu);
@@ -586,7 +587,7 @@ Result<ChunkResult> MapStore::PutChunk(const std::string& map, const std::string
   res.rows = frames.rows();
   auto same = current.find(offset);
   if (same != current.end()) {
-    if (same->second.rows == frames.rows() && same->second.crc == crc) {
+    if (same->second.rows == frames.rows() && same->second.hash == hash) {
       res.duplicate = true;
       res.contiguous = Contiguous(current);
       return res;
@@ -607,14 +608,17 @@ Result<ChunkResult> MapStore::PutChunk(const std::string& map, const std::string
     }
   }
   KvStore::Batch b;
-  b.Put(Cf::kStaging, keys::Staging(e->record.id, traverse, offset), value);
+  b.Put(Cf::kStaging, keys::Staging(e->record.id, traverse, offset), std::move(value));
   std::string mv;
   storage::AppendBe32(&mv, static_cast<uint32_t>(frames.rows()));
-  storage::AppendBe32(&mv, crc);
+  storage::AppendBe64(&mv, hash);
   b.Put(Cf::kMeta, ManifestKey(e->record.id, traverse, offset), mv);
-  DELTAMAP_RETURN_IF_ERROR(I.kv->Write(b, false));  // survives a process crash; commit batches sync
+  // No WAL: staged chunks are a resumable cache of the upload. A chunk lost in
+  // a crash is lost with its manifest entry (atomic flush), so the status
+  // says what to re-send; commits are WAL-logged and fsynced.
+  DELTAMAP_RETURN_IF_ERROR(I.kv->WriteNoWal(b));
   std::lock_guard<std::mutex> l(I.mu);
-  e->staging[traverse][offset] = {frames.rows(), crc};
+  e->staging[traverse][offset] = {frames.rows(), hash};
   res.contiguous = Contiguous(e->staging[traverse]);
   return res;
 }
@@ -701,11 +705,12 @@ Result<MapStatus> MapStore::Commit(const std::string& map, const std::string& tr
   auto for_chunks = [&](const std::function<Status(uint64_t offset, const index::Matrix&)>& fn,
                         const std::vector<uint64_t>* only) -> Status {
     index::Matrix chunk;
+    std::string value;
     for (const auto& [off, c] : manifest) {
       if (only && !std::binary_search(only->begin(), only->end(), off)) continue;
-      DELTAMAP_ASSIGN_OR_RETURN(auto v, I.kv->Get(Cf::kStaging, keys::Staging(id, traverse, off)));
-      if (!v) return Status::Corruption("staged chunk at offset " + std::to_string(off) + " is missing");
-      DELTAMAP_RETURN_IF_ERROR(DecodeChunk(*v, static_cast<uint32_t>(D), &chunk));
+      DELTAMAP_ASSIGN_OR_RETURN(bool found, I.kv->GetInto(Cf::kStaging, keys::Staging(id, traverse, off), &value));
+      if (!found) return Status::Corruption("staged chunk at offset " + std::to_string(off) + " is missing");
+      DELTAMAP_RETURN_IF_ERROR(DecodeChunk(value, static_cast<uint32_t>(D), &chunk));
       DELTAMAP_RETURN_IF_ERROR(fn(off, chunk));
     }
     return Status::Ok();
@@ -730,39 +735,39 @@ Result<MapStatus> MapStore::Commit(const std::string& map, const std::string& tr
         for (size_t i = 0; i < want && i < offs.size(); ++i) pick.push_back(offs[i * offs.size() / std::min(want, offs.size())]);
         std::sort(pick.begin(), pick.end());
         pick.erase(std::unique(pick.begin(), pick.end()), pick.end());
-        index::Matrix sample;
-        // Contiguous picked chunks are joined so windows span them.
-        index::Matrix run;
-        uint64_t run_end = 0;
-        auto flush_run = [&]() -> Status {
-          if (run.rows() >= static_cast<size_t>(cfg.descriptor == index::DescriptorOp::kRaw ? 1 : cfg.delta_length)) {
-            DELTAMAP_ASSIGN_OR_RETURN(index::Sequence s, index::ComputeDescriptors(run.view(), dopt));
-            sample.AppendRows(s.vectors.view());
-          }
-          run.Clear();
-          return Status::Ok();
-        };
+        // Each run of contiguous picked chunks streams through its own
+        // descriptor window straight into a preallocated sample.
+        uint64_t capacity = 0;
+        for (uint64_t o : pick) capacity += manifest.at(o).rows;
+        index::Matrix sample(capacity, D);
+        size_t filled = 0;
+        uint64_t run_end = UINT64_MAX;
+        std::unique_ptr<DescriptorStream> run;
         DELTAMAP_RETURN_IF_ERROR(for_chunks(
             [&](uint64_t off, const index::Matrix& c) -> Status {
-              if (off != run_end) DELTAMAP_RETURN_IF_ERROR(flush_run());
-              run.AppendRows(c.view());
+              if (off != run_end) run = std::make_unique<DescriptorStream>(cfg.descriptor, D, cfg.delta_length);
+              for (size_t r = 0; r < c.rows(); ++r) {
+                if (run->Push(c.row(r), sample.row(filled))) ++filled;
+              }
               run_end = off + c.rows();
               return Status::Ok();
             },
             &pick));
-        DELTAMAP_RETURN_IF_ERROR(flush_run());
-        if (sample.rows() > I.opts.pca_sample_rows) {  // thin evenly
-          index::Matrix thin(I.opts.pca_sample_rows, D);
-          for (size_t i = 0; i < thin.rows(); ++i) {
-            const size_t src = i * sample.rows() / thin.rows();
-            std::copy(sample.row(src), sample.row(src) + D, thin.row(i));
+        if (filled < 2) return Status::InvalidArgument("not enough frames to fit the PCA");
+        if (filled > I.opts.pca_sample_rows) {  // thin evenly, in place (rows only move down)
+          const size_t keep = I.opts.pca_sample_rows;
+          for (size_t i = 0; i < keep; ++i) {
+            const size_t src = i * filled / keep;
+            if (src != i) std::memcpy(sample.row(i), sample.row(src), D * sizeof(float));
           }
-          sample = std::move(thin);
+          filled = keep;
         }
+        const index::MatrixView sample_view = sample.view().Slice(0, filled);
+        set_phase("pca", 0.5);  // sample gathered; fitting
         index::PcaOptions po;
-        po.components = static_cast<int>(std::min<size_t>(static_cast<size_t>(cfg.pca_components), sample.rows()));
-        if (po.components < 1) return Status::InvalidArgument("not enough frames to fit the PCA");
-        DELTAMAP_ASSIGN_OR_RETURN(index::Pca fitted, index::Pca::Fit(sample.view(), po));
+        po.components = static_cast<int>(std::min<size_t>(static_cast<size_t>(cfg.pca_components), filled));
+        DELTAMAP_ASSIGN_OR_RETURN(index::Pca fitted, index::Pca::Fit(sample_view, po));
+        sample.Clear();
         pca_blob = fitted.Serialize();
         pca = std::make_shared<index::Pca>(std::move(fitted));
         k = static_cast<uint32_t>(pca->components());
@@ -773,7 +778,11 @@ Result<MapStatus> MapStore::Commit(const std::string& map, const std::string& tr
     // 2. Descriptors in the reduced space, window carried across chunks.
     set_phase("project", 0.0);
     const uint32_t trav_id = e->record.next_traverse;
-    index::Matrix new_rows(out_rows, k);
+    // The new generation's vectors: the old rows, then this traverse's, built
+    // in place (one allocation: page faults cost ~1 s per GB on these VMs).
+    const uint64_t old_rows = old && old->index ? old->index->size() : 0;
+    index::Matrix all(old_rows + out_rows, k);
+    if (old_rows) std::memcpy(all.data(), old->index->vectors().data(), old_rows * k * sizeof(float));
     DescriptorStream stream(cfg.descriptor, k, cfg.delta_length);
     uint64_t produced = 0, seen = 0;
     KvStore::Batch batch;
@@ -788,7 +797,7 @@ Result<MapStatus> MapStore::Commit(const std::string& map, const std::string& tr
           }
           for (size_t r = 0; r < src->rows(); ++r) {
             if (!stream.Push(src->row(r), out.data())) continue;
-            float* dst = new_rows.row(produced);
+            float* dst = all.row(old_rows + produced);
             const std::vector<float>* pm = pca ? &pca->projected_mean() : nullptr;
             double ss = 0;
             for (size_t i = 0; i < k; ++i) {
@@ -809,11 +818,6 @@ Result<MapStatus> MapStore::Commit(const std::string& map, const std::string& tr
     if (produced != out_rows) return Status::Internal("descriptor stream produced an unexpected number of rows");
     // 3. Index over every traverse of the new generation.
     set_phase("index", 0.0);
-    const uint64_t old_rows = old && old->index ? old->index->size() : 0;
-    index::Matrix all(old_rows + out_rows, k);
-    if (old_rows) std::memcpy(all.data(), old->index->vectors().data(), old_rows * k * sizeof(float));
-    std::memcpy(all.data() + old_rows * k, new_rows.data(), out_rows * k * sizeof(float));
-    new_rows.Clear();
     const index::IndexOptions iopt = I.ResolveIndex(cfg, all.rows());
     DELTAMAP_ASSIGN_OR_RETURN(auto idx, index::BuildIndex(std::move(all), iopt));
     DELTAMAP_ASSIGN_OR_RETURN(std::string blob, idx->SerializeStructure());
@@ -821,7 +825,7 @@ Result<MapStatus> MapStore::Commit(const std::string& map, const std::string& tr
     // traverse id no committed record references yet (invisible until 5).
     set_phase("commit", 0.0);
     for (uint64_t r = 0; r < out_rows; ++r) {
-      batch.Put(Cf::kVectors, keys::Vector(id, trav_id, r), VectorValue(idx->vectors().row(old_rows + r), k));
+      batch.Put(Cf::kVectors, keys::Vector(id, trav_id, r), std::string(VectorValue(idx->vectors().row(old_rows + r), k)));
       if (batch.Count() >= I.opts.write_batch_rows) {
         DELTAMAP_RETURN_IF_ERROR(I.kv->Write(batch, false));
         batch.Clear();
@@ -854,6 +858,7 @@ Result<MapStatus> MapStore::Commit(const std::string& map, const std::string& tr
     const std::string mp = ManifestTraverse(id, traverse);
     pub.DeleteRange(Cf::kMeta, mp, keys::PrefixEnd(mp));
     DELTAMAP_RETURN_IF_ERROR(I.kv->Write(pub, I.opts.sync));
+    (void)I.kv->Flush();  // retire the WAL of the upload, so a restart does not replay it
     // 6. Swap the serving snapshot.
     auto snap = std::make_shared<MapSnapshot>();
     snap->name = map;

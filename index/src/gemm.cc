@@ -12,6 +12,10 @@ extern "C" void deltamap_set_threads_avx2(int threads);
 extern "C" void deltamap_sgemm_nt_avx512(const float* a, long m, long lda, const float* b, long n, long ldb,
                                          long k, float* c, long ldc);
 extern "C" void deltamap_set_threads_avx512(int threads);
+extern "C" void deltamap_sgemm_general_avx2(int, int, float, const float*, long, long, long, const float*, long, long,
+                                            long, float*, long);
+extern "C" void deltamap_sgemm_general_avx512(int, int, float, const float*, long, long, long, const float*, long, long,
+                                              long, float*, long);
 #endif
 
 namespace deltamap::index {
@@ -73,6 +77,23 @@ void SgemmNT(MatrixView a, MatrixView b, float* c, size_t ldc) {
   GemmBody(a.data(), static_cast<long>(a.rows()), static_cast<long>(a.stride()), b.data(),
            static_cast<long>(b.rows()), static_cast<long>(b.stride()), static_cast<long>(a.dim()), c,
            static_cast<long>(ldc));
+}
+
+void Sgemm(bool ta, bool tb, float beta, MatrixView a, MatrixView b, float* c, size_t ldc) {
+  const long ar = static_cast<long>(a.rows()), ac = static_cast<long>(a.dim());
+  const long br = static_cast<long>(b.rows()), bc = static_cast<long>(b.dim());
+  assert((ta ? ar : ac) == (tb ? bc : br));
+#ifdef DELTAMAP_HAVE_AVX2_KERNEL
+  const Kernel kernel = Active();
+  if (kernel != Kernel::kPortable) {
+    auto fn = kernel == Kernel::kAvx512 ? deltamap_sgemm_general_avx512 : deltamap_sgemm_general_avx2;
+    fn(ta, tb, beta, a.data(), ar, ac, static_cast<long>(a.stride()), b.data(), br, bc, static_cast<long>(b.stride()), c,
+       static_cast<long>(ldc));
+    return;
+  }
+#endif
+  GemmGeneral(ta, tb, beta, a.data(), ar, ac, static_cast<long>(a.stride()), b.data(), br, bc,
+              static_cast<long>(b.stride()), c, static_cast<long>(ldc));
 }
 
 }  // namespace deltamap::index

@@ -15,6 +15,10 @@ namespace deltamap::index {
 // REQUIRES: a.dim() == b.dim(). Safe to call concurrently.
 void SgemmNT(MatrixView a, MatrixView b, float* c, size_t ldc);
 
+// General form: C = beta * C + op(A) * op(B), op = transpose when ta / tb.
+// A and B are row-major views; C has row stride ldc.
+void Sgemm(bool ta, bool tb, float beta, MatrixView a, MatrixView b, float* c, size_t ldc);
+
 // "avx2-fma" or "portable": which kernel SgemmNT uses on this machine.
 const char* GemmKernelName();
 

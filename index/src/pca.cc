@@ -27,11 +27,33 @@ void CentredBlock(MatrixView x, const std::vector<float>& mean, size_t begin, si
   }
 }
 
-// Orthonormal basis of the columns of y (thin QR).
+MatrixView ViewOf(const MatF& m) {
+  return MatrixView(m.data(), static_cast<size_t>(m.rows()), static_cast<size_t>(m.cols()));
+}
+
+// Orthonormal basis of the columns of y (n x p, n >> p). CholeskyQR2: two
+// rounds of Q = Y R^-1 with R = chol(Y^T Y); the Gram products run on the
+// SIMD GEMM and cost 2np^2 instead of Householder's serial reflections.
+// Falls back to Householder QR when the Gram matrix is not positive definite.
 MatF Orthonormalize(const MatF& y) {
-  Eigen::MatrixXf dense = y;  // column-major for the QR
-  Eigen::HouseholderQR<Eigen::MatrixXf> qr(dense);
-  Eigen::MatrixXf q = qr.householderQ() * Eigen::MatrixXf::Identity(dense.rows(), dense.cols());
+  MatF q = y;
+  const long p = y.cols();
+  for (int round = 0; round < 2; ++round) {
+    MatF gram(p, p);
+    Sgemm(true, false, 0.0f, ViewOf(q), ViewOf(q), gram.data(), static_cast<size_t>(p));
+    Eigen::LLT<Eigen::MatrixXd> llt(gram.cast<double>());
+    if (llt.info() != Eigen::Success) {
+      Eigen::MatrixXf dense = y;  // column-major for the QR
+      Eigen::HouseholderQR<Eigen::MatrixXf> qr(dense);
+      return qr.householderQ() * Eigen::MatrixXf::Identity(dense.rows(), dense.cols());
+    }
+    // Q <- Q R^-1, with R = L^T: solve row-wise, R^-1 is small (p x p).
+    const Eigen::MatrixXd rinv = llt.matrixU().solve(Eigen::MatrixXd::Identity(p, p));
+    const MatF rinv_f = rinv.cast<float>();
+    MatF next(q.rows(), p);
+    Sgemm(false, false, 0.0f, ViewOf(q), ViewOf(rinv_f), next.data(), static_cast<size_t>(p));
+    q = std::move(next);
+  }
   return q;
 }
 
@@ -115,11 +137,13 @@ Result<Pca> Pca::Fit(MatrixView x, const PcaOptions& opts) {
       MatF omega(static_cast<long>(d), static_cast<long>(p));
       for (long i = 0; i < omega.size(); ++i) omega.data()[i] = gauss(rng);
       MatF y(static_cast<long>(n), static_cast<long>(p));
+      // The two big products go through the run-time dispatched SIMD GEMM.
+      auto view = [](const MatF& m) { return ViewOf(m); };
       auto range_pass = [&](const MatF& basis_dp) {  // y = Xc * basis
         for (size_t b = 0; b < n; b += kBlockRows) {
           const size_t cnt = std::min(kBlockRows, n - b);
           CentredBlock(x, pca.mean_, b, cnt, &block);
-          y.middleRows(static_cast<long>(b), static_cast<long>(cnt)).noalias() = block * basis_dp;
+          Sgemm(false, false, 0.0f, view(block), view(basis_dp), y.data() + b * p, p);
         }
       };
       auto corange_pass = [&](const MatF& q_np) {  // z = Xc^T * q, d x p
@@ -127,7 +151,7 @@ Result<Pca> Pca::Fit(MatrixView x, const PcaOptions& opts) {
         for (size_t b = 0; b < n; b += kBlockRows) {
           const size_t cnt = std::min(kBlockRows, n - b);
           CentredBlock(x, pca.mean_, b, cnt, &block);
-          z.noalias() += block.transpose() * q_np.middleRows(static_cast<long>(b), static_cast<long>(cnt));
+          Sgemm(true, false, 1.0f, view(block), view(q_np).Slice(b, cnt), z.data(), p);
         }
         return z;
       };

@@ -49,6 +49,10 @@ void KvStore::Batch::Put(Cf cf, std::string_view k, std::string_view v) {
   impl_->ops.emplace_back('P', static_cast<int>(cf), std::string(k), std::string(v));
   impl_->bytes += k.size() + v.size();
 }
+void KvStore::Batch::Put(Cf cf, std::string&& k, std::string&& v) {
+  impl_->bytes += k.size() + v.size();
+  impl_->ops.emplace_back('P', static_cast<int>(cf), std::move(k), std::move(v));
+}
 void KvStore::Batch::Delete(Cf cf, std::string_view k) {
   impl_->ops.emplace_back('D', static_cast<int>(cf), std::string(k), std::string());
   impl_->bytes += k.size();
@@ -81,6 +85,12 @@ Result<std::unique_ptr<KvStore>> KvStore::Open(const StoreOptions& opts) {
   dbo.create_missing_column_families = true;
   dbo.max_background_jobs = 2;
   dbo.paranoid_checks = true;
+  // With several column families, one that is rarely written (meta) would
+  // otherwise pin every WAL file since its last flush, and a restart after a
+  // large upload would replay gigabytes. Bound the WAL: older logs force a flush.
+  dbo.max_total_wal_size = uint64_t{256} << 20;
+  // WriteNoWal batches span CFs (chunk + manifest): flush all CFs together.
+  dbo.atomic_flush = true;
   rocksdb::ColumnFamilyOptions base;
   base.write_buffer_size = opts.write_buffer_size;
   std::vector<rocksdb::ColumnFamilyDescriptor> cfs;
@@ -116,7 +126,10 @@ Result<std::unique_ptr<KvStore>> KvStore::Open(const StoreOptions& opts) {
   return store;
 }
 
-Status KvStore::Write(Batch& batch, bool sync) {
+Status KvStore::WriteNoWal(Batch& batch) { return WriteImpl(batch, false, true); }
+Status KvStore::Write(Batch& batch, bool sync) { return WriteImpl(batch, sync, false); }
+
+Status KvStore::WriteImpl(Batch& batch, bool sync, bool no_wal) {
   if (!impl_->db) return Status::Unavailable("store is closed");
   rocksdb::WriteBatch wb;
   for (auto& [op, cf, a, b] : batch.impl_->ops) {
@@ -129,6 +142,7 @@ Status KvStore::Write(Batch& batch, bool sync) {
   }
   rocksdb::WriteOptions wo;
   wo.sync = sync;
+  wo.disableWAL = no_wal;
   return FromRocks(impl_->db->Write(wo, &wb), "write");
 }
 
@@ -141,6 +155,19 @@ Result<std::optional<std::string>> KvStore::Get(Cf cf, std::string_view key) con
   if (s.IsNotFound()) return std::optional<std::string>();
   if (!s.ok()) return FromRocks(s, "get");
   return std::optional<std::string>(std::move(v));
+}
+
+Result<bool> KvStore::GetInto(Cf cf, std::string_view key, std::string* value) const {
+  if (!impl_->db) return Status::Unavailable("store is closed");
+  rocksdb::ReadOptions ro;
+  // Large staged chunks carry their own 64-bit hash, checked by the caller;
+  // RocksDB's per-block checksums stay on for everything else.
+  ro.verify_checksums = cf != Cf::kStaging;
+  ro.fill_cache = cf != Cf::kStaging;
+  rocksdb::Status s = impl_->db->Get(ro, impl_->cf(cf), rocksdb::Slice(key.data(), key.size()), value);
+  if (s.IsNotFound()) return false;
+  if (!s.ok()) return FromRocks(s, "get");
+  return true;
 }
 
 Status KvStore::Scan(Cf cf, std::string_view begin, std::string_view end,

@@ -10,3 +10,9 @@ extern "C" __attribute__((visibility("default"))) void deltamap_sgemm_nt_avx2(
 extern "C" __attribute__((visibility("default"))) void deltamap_set_threads_avx2(int threads) {
   Eigen::setNbThreads(threads);
 }
+
+extern "C" __attribute__((visibility("default"))) void deltamap_sgemm_general_avx2(
+    int ta, int tb, float beta, const float* a, long a_rows, long a_cols, long lda, const float* b, long b_rows,
+    long b_cols, long ldb, float* c, long ldc) {
+  GemmGeneral(ta, tb, beta, a, a_rows, a_cols, lda, b, b_rows, b_cols, ldb, c, ldc);
+}

@@ -14,4 +14,19 @@ inline void GemmBody(const float* a, long m, long lda, const float* b, long n, l
   OutMap C(c, m, n, Eigen::OuterStride<>(ldc));
   C.noalias() = A * B.transpose();
 }
+// C = beta * C + op(A) * op(B); A is a_rows x a_cols row-major (op = transpose
+// when ta), likewise B.
+inline void GemmGeneral(int ta, int tb, float beta, const float* a, long a_rows, long a_cols, long lda, const float* b,
+                        long b_rows, long b_cols, long ldb, float* c, long ldc) {
+  RowMajorMap A(a, a_rows, a_cols, Eigen::OuterStride<>(lda));
+  RowMajorMap B(b, b_rows, b_cols, Eigen::OuterStride<>(ldb));
+  const long m = ta ? a_cols : a_rows, n = tb ? b_rows : b_cols;
+  OutMap C(c, m, n, Eigen::OuterStride<>(ldc));
+  if (beta == 0.0f) C.setZero();
+  else if (beta != 1.0f) C *= beta;
+  if (!ta && !tb) C.noalias() += A * B;
+  else if (ta && !tb) C.noalias() += A.transpose() * B;
+  else if (!ta && tb) C.noalias() += A * B.transpose();
+  else C.noalias() += A.transpose() * B.transpose();
+}
 }  // namespace

@@ -1,3 +1,3 @@
 add_executable(deltamap_api_tests map_store_test.cc crash_test.cc)
 target_link_libraries(deltamap_api_tests PRIVATE deltamap_api GTest::gtest_main)
-gtest_discover_tests(deltamap_api_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+gtest_discover_tests(deltamap_api_tests DISCOVERY_TIMEOUT 60 TEST_FILTER "-CrashChild.*" PROPERTIES TIMEOUT 600)

@@ -73,6 +73,21 @@ class Matrix {
   Matrix(size_t rows, size_t dim, FloatBuffer data) : rows_(rows), dim_(dim), data_(std::move(data)) {
     assert(data_.size() == rows * dim);
   }
+  Matrix(const Matrix&) = default;
+  Matrix& operator=(const Matrix&) = default;
+  // A moved-from matrix is empty (0 x 0), never a shape without data.
+  Matrix(Matrix&& o) noexcept : rows_(o.rows_), dim_(o.dim_), data_(std::move(o.data_)) {
+    o.rows_ = o.dim_ = 0;
+    o.data_.clear();
+  }
+  Matrix& operator=(Matrix&& o) noexcept {
+    rows_ = o.rows_;
+    dim_ = o.dim_;
+    data_ = std::move(o.data_);
+    o.rows_ = o.dim_ = 0;
+    o.data_.clear();
+    return *this;
+  }
   // Deep copy of a view.
   static Matrix FromView(MatrixView v);
 
@@ -91,9 +106,11 @@ class Matrix {
   const FloatBuffer& storage() const { return data_; }
   // Appends rows; REQUIRES: v.dim() == dim() or this matrix is empty.
   void AppendRows(MatrixView v);
-  // Zero-filled rows x dim; releases the old buffer first.
+  // Zero-filled rows x dim. Reuses the buffer when the element count is
+  // unchanged (no page faults for repeated same-size chunks), else releases
+  // it first.
   void Resize(size_t rows, size_t dim) {
-    FloatBuffer().swap(data_);
+    if (rows * dim != data_.size()) FloatBuffer().swap(data_);
     rows_ = rows;
     dim_ = dim;
     data_.assign(rows * dim, 0.0f);

@@ -46,6 +46,7 @@ class KvStore {
     Batch(Batch&&) noexcept;
     Batch& operator=(Batch&&) noexcept;
     void Put(Cf cf, std::string_view key, std::string_view value);
+    void Put(Cf cf, std::string&& key, std::string&& value);  // no copy of large values
     void Delete(Cf cf, std::string_view key);
     // Deletes keys in [begin, end).
     void DeleteRange(Cf cf, std::string_view begin, std::string_view end);
@@ -65,8 +66,14 @@ class KvStore {
   KvStore& operator=(const KvStore&) = delete;
 
   Status Write(Batch& batch, bool sync);
+  // Write without the WAL: faster for bulk data that may be lost in a crash
+  // (staging). Column families are flushed atomically (atomic_flush), so a
+  // batch spanning several of them survives or is lost as a whole.
+  Status WriteNoWal(Batch& batch);
   // nullopt when the key does not exist.
   Result<std::optional<std::string>> Get(Cf cf, std::string_view key) const;
+  // Same into a caller-owned buffer (its capacity is reused); false = not found.
+  Result<bool> GetInto(Cf cf, std::string_view key, std::string* value) const;
   // Visits keys in [begin, end) in byte order; fn returns false to stop.
   // Any engine error (including checksum failures) is returned as kCorruption
   // or kInternal.
@@ -83,6 +90,7 @@ class KvStore {
 
  private:
   KvStore();
+  Status WriteImpl(Batch& batch, bool sync, bool no_wal);
   struct Impl;
   std::unique_ptr<Impl> impl_;
   std::string path_;

@@ -1,0 +1,200 @@
+// Map store at scale: chunked ingest of a synthetic D-dimensional traverse
+// (default 1M x 4096, k = 128), then, in a separate invocation, open-to-ready
+// and the resident memory of the served map.
+//
+//   bench_store ingest --dir DIR [--n 1000000] [--dim 4096] [--k 128] [--chunk 1000] [--index auto|exact|flann]
+//   bench_store open --dir DIR
+//
+// `ingest` reports upload (PutChunk) and commit time by phase, frames/s over
+// upload + descriptors/projection/normalisation + vector writes (the index
+// build is reported on its own line), the index's recall@1 against exact
+// search on 2000 stored vectors with noise, and peak RSS. Frame generation is
+// excluded from every timing. `open` reports open-to-ready seconds and the
+// process's resident memory once the map is served.
+#include <cmath>
+#include <cstdio>
+#include <map>
+#include <random>
+#include <string>
+
+#include "bench_common.h"
+#include "deltamap/api/map_store.h"
+
+using namespace deltamap;
+
+namespace {
+
+double RssMb() {
+  std::ifstream f("/proc/self/status");
+  std::string line;
+  while (std::getline(f, line)) {
+    if (line.rfind("VmRSS:", 0) == 0) return std::atof(line.c_str() + 6) / 1024.0;
+  }
+  return 0;
+}
+
+// A route in D dims: an OU process, generated chunk by chunk (xorshift +
+// Box-Muller, cheap enough for 4G values).
+class RouteGenerator {
+ public:
+  RouteGenerator(size_t dim, uint64_t seed) : dim_(dim), state_(dim, 0.0f), s_(seed | 1) {}
+  void Next(index::Matrix* out, size_t rows) {
+    out->Resize(rows, dim_);
+    const float rho = 0.95f, innov = std::sqrt(1 - rho * rho);
+    for (size_t r = 0; r < rows; ++r) {
+      float* o = out->row(r);
+      for (size_t c = 0; c < dim_; ++c) {
+        state_[c] = rho * state_[c] + innov * Gauss();
+        o[c] = state_[c];
+      }
+    }
+  }
+
+ private:
+  float Uniform() {
+    s_ ^= s_ << 13;
+    s_ ^= s_ >> 7;
+    s_ ^= s_ << 17;
+    return (static_cast<float>(s_ >> 40) + 0.5f) * (1.0f / 16777216.0f);
+  }
+  float Gauss() {
+    if (has_spare_) {
+      has_spare_ = false;
+      return spare_;
+    }
+    const float u = Uniform(), v = Uniform();
+    const float r = std::sqrt(-2.0f * std::log(u)), a = 6.2831853f * v;
+    spare_ = r * std::sin(a);
+    has_spare_ = true;
+    return r * std::cos(a);
+  }
+  size_t dim_;
+  std::vector<float> state_;
+  uint64_t s_;
+  bool has_spare_ = false;
+  float spare_ = 0;
+};
+
+int Ingest(int argc, char** argv) {
+  const std::string dir = bench::Flag(argc, argv, "--dir", "");
+  const size_t n = std::stoul(bench::Flag(argc, argv, "--n", "1000000"));
+  const size_t dim = std::stoul(bench::Flag(argc, argv, "--dim", "4096"));
+  const int k = std::stoi(bench::Flag(argc, argv, "--k", "128"));
+  const size_t chunk = std::stoul(bench::Flag(argc, argv, "--chunk", "1000"));
+  auto choice = api::ParseIndexChoice(bench::Flag(argc, argv, "--index", "auto"));
+  if (dir.empty() || !choice.ok()) {
+    std::fprintf(stderr, "usage: bench_store ingest --dir DIR [...]\n");
+    return 2;
+  }
+  api::MapStoreOptions o;
+  o.path = dir;
+  auto store = api::MapStore::Open(o);
+  if (!store.ok()) {
+    std::fprintf(stderr, "%s\n", store.status().ToString().c_str());
+    return 1;
+  }
+  api::MapConfig cfg;
+  cfg.dim = static_cast<uint32_t>(dim);
+  cfg.delta_length = 4;
+  cfg.pca_components = k;
+  cfg.index = *choice;
+  if (auto s = (*store)->CreateMap("bench", cfg, nullptr); !s.ok()) {
+    std::fprintf(stderr, "%s\n", s.ToString().c_str());
+    return 1;
+  }
+  std::printf("ingest %zu x %zu frames, k=%d, chunks of %zu, index %s\n", n, dim, k, chunk, api::IndexChoiceName(*choice));
+  RouteGenerator gen(dim, 99);
+  index::Matrix frames;
+  double upload = 0;
+  for (size_t off = 0; off < n; off += chunk) {
+    const size_t rows = std::min(chunk, n - off);
+    gen.Next(&frames, rows);
+    const double t0 = bench::Now();
+    auto r = (*store)->PutChunk("bench", "ref", off, frames.view());
+    upload += bench::Now() - t0;
+    if (!r.ok()) {
+      std::fprintf(stderr, "%s\n", r.status().ToString().c_str());
+      return 1;
+    }
+  }
+  frames.Clear();
+  std::map<std::string, double> phase_start, phase_secs;
+  std::string current;
+  double last = bench::Now();
+  const double c0 = last;
+  auto st = (*store)->Commit("bench", "ref", [&](const std::string& phase_name, double f) {
+    const std::string phase = phase_name == "pca" ? (f < 0.5 ? "pca-sample" : "pca-fit") : phase_name;
+    if (phase != current) {
+      const double now = bench::Now();
+      if (!current.empty()) phase_secs[current] += now - last;
+      current = phase;
+      last = now;
+    }
+  });
+  const double commit = bench::Now() - c0;
+  if (!st.ok()) {
+    std::fprintf(stderr, "%s\n", st.status().ToString().c_str());
+    return 1;
+  }
+  const double index_build = phase_secs["index"];
+  const double ingest = upload + commit - index_build;
+  std::printf("upload (PutChunk)        %8.2f s\n", upload);
+  for (const auto& [p, s] : phase_secs) std::printf("commit phase %-10s  %8.2f s\n", p.c_str(), s);
+  std::printf("commit total             %8.2f s\n", commit);
+  std::printf("ingest throughput        %8.0f frames/s  (upload + commit without the index build)\n",
+              static_cast<double>(n) / ingest);
+  std::printf("index build              %8.2f s  (%s)\n", index_build, st->index_description.c_str());
+  // Recall of the served index against exact search.
+  auto snap = (*store)->Snapshot("bench");
+  const size_t nq = 2000;
+  index::Matrix q(nq, snap->stored_dim);
+  std::mt19937 rng(7);
+  std::normal_distribution<float> g(0.0f, 0.02f);
+  for (size_t i = 0; i < nq; ++i) {
+    const size_t r = i * (snap->rows() - 1) / (nq - 1);
+    for (size_t c = 0; c < q.dim(); ++c) q.at(i, c) = snap->index->vectors().at(r, c) + g(rng);
+  }
+  index::NormalizeRows(&q);
+  auto exact = index::BuildIndex(snap->index->vectors(), index::IndexOptions{});
+  index::Neighbors a, e;
+  double ts = bench::Now();
+  if (!snap->index->Search(q.view(), 1, &a).ok() || !(*exact)->Search(q.view(), 1, &e).ok()) return 1;
+  ts = bench::Now() - ts;
+  std::printf("recall@1 vs exact        %8.3f  (2000 stored vectors + noise)\n", index::RecallAt1(a, e));
+  std::printf("explained variance       %8.3f\n", st->explained_variance);
+  std::printf("peak RSS                 %8.0f MB\n", bench::PeakRssMb());
+  return 0;
+}
+
+int Open(int argc, char** argv) {
+  const std::string dir = bench::Flag(argc, argv, "--dir", "");
+  const double rss0 = RssMb();
+  const double t0 = bench::Now();
+  api::MapStoreOptions o;
+  o.path = dir;
+  auto store = api::MapStore::Open(o);
+  const double secs = bench::Now() - t0;
+  if (!store.ok()) {
+    std::fprintf(stderr, "%s\n", store.status().ToString().c_str());
+    return 1;
+  }
+  for (const auto& s : (*store)->List()) {
+    std::printf("map %s: %s, %llu frames, k=%u, %s\n", s.name.c_str(), api::MapStateName(s.state),
+                static_cast<unsigned long long>(s.frames), s.stored_dim, s.index_description.c_str());
+    const double bound = 1.5 * static_cast<double>(s.frames) * s.stored_dim * 4 / 1048576.0 + 100;
+    std::printf("open to ready            %8.2f s\n", secs);
+    std::printf("resident memory          %8.0f MB (process before open: %.0f MB; bound 1.5*N*k*4 + 100 MB = %.0f MB)\n",
+                RssMb(), rss0, bound);
+  }
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const std::string cmd = argc > 1 ? argv[1] : "";
+  if (cmd == "ingest") return Ingest(argc, argv);
+  if (cmd == "open") return Open(argc, argv);
+  std::fprintf(stderr, "usage: bench_store ingest|open --dir DIR [...]\n");
+  return 2;
+}
