@@ -2,6 +2,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include <malloc.h>
+
 #include <algorithm>
 #include <atomic>
 #include <cmath>
@@ -498,6 +500,7 @@ Result<std::unique_ptr<MapStore>> MapStore::Open(const MapStoreOptions& opts) {
     e->snapshot = std::move(snap).value();
     e->state = MapState::kReady;  // StateOf refines it (empty / ingesting / ready)
   }
+  malloc_trim(0);  // loading freed blobs and scan buffers: give the pages back
   return ms;
 }
 

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "deltamap/clients/offline.h"
+#include "deltamap/clients/store_commands.h"
 #include "deltamap/index/npy.h"
 #include "deltamap/index/synthetic.h"
 
@@ -39,6 +40,15 @@ offline commands (local files, no server):
   eval matches.csv [--radius 1,5,10,20] [--recall-k 1,5,10]
                    [--ref-positions R.npy --query-positions Q.npy]  (N x 2, radius in metres)
                    [--by-ratio] [--pr-csv pr.csv] [--pr-svg pr.svg] [--json]
+  store <command> --data-dir DIR ...   offline administration of a map store
+      (the embedded RocksDB a deltamapd serves; not while a server holds it)
+    create MAP --dim D [--op delta] [-L 4] [--pca 128] [--seqmatch 10] [--index auto|exact|flann]
+    ingest MAP TRAVERSE frames.npy [--chunk 4096]   chunked, resumable, then commit
+    positions MAP TRAVERSE positions.npy            N x 2
+    status [MAP]
+    delete MAP [TRAVERSE]
+    backup OUT_DIR                                  consistent checkpoint; open it with --data-dir
+    match MAP query.npy [--seqmatch LS] [--candidates K] [--causal] [--out matches.csv]
   synth --out-dir DIR [--frames 2000] [--dim 64] [--seed 7] [--speed 0.8,1.2]
         [--offset 3] [--noise 2] [--correlation 0.9]
       write a synthetic reference/query pair with positions (ref.npy, query.npy,
@@ -250,6 +260,66 @@ int Synth(int argc, char** argv) {
   return 0;
 }
 
+int Store(int argc, char** argv) {
+  if (argc < 3) Fail("store needs a command (create, ingest, positions, status, delete, backup, match)");
+  const std::string sub = argv[2];
+  Args a = Parse(argc, argv, 3,
+                 {"--data-dir", "--dim", "--op", "-L", "--pca", "--seqmatch", "--index", "--chunk", "--candidates", "--out"},
+                 {"--causal"});
+  const std::string dir = a.values.count("--data-dir") ? a.values.at("--data-dir") : "";
+  if (dir.empty()) Fail("store " + sub + " needs --data-dir DIR");
+  auto need = [&](size_t n, const char* what) {
+    if (a.positional.size() != n) Fail("store " + sub + " needs " + what);
+  };
+  if (sub == "create") {
+    need(1, "MAP");
+    deltamap::api::MapConfig cfg;
+    if (!a.values.count("--dim")) Fail("store create needs --dim D");
+    cfg.dim = static_cast<uint32_t>(ToInt("--dim", a.values.at("--dim")));
+    if (a.values.count("--op")) {
+      auto op = di::ParseDescriptorOp(a.values.at("--op"));
+      FailIf(op.status());
+      cfg.descriptor = *op;
+    }
+    if (a.values.count("-L")) cfg.delta_length = static_cast<int>(ToInt("-L", a.values.at("-L")));
+    if (a.values.count("--pca")) cfg.pca_components = static_cast<int>(ToInt("--pca", a.values.at("--pca")));
+    if (a.values.count("--seqmatch")) cfg.seqmatch_length = static_cast<int>(ToInt("--seqmatch", a.values.at("--seqmatch")));
+    if (a.values.count("--index")) {
+      auto c = deltamap::api::ParseIndexChoice(a.values.at("--index"));
+      FailIf(c.status());
+      cfg.index = *c;
+    }
+    FailIf(dc::StoreCreate(dir, a.positional[0], cfg, std::cout));
+  } else if (sub == "ingest") {
+    need(3, "MAP TRAVERSE frames.npy");
+    const size_t chunk = a.values.count("--chunk") ? static_cast<size_t>(ToInt("--chunk", a.values.at("--chunk"))) : 4096;
+    FailIf(dc::StoreIngest(dir, a.positional[0], a.positional[1], a.positional[2], chunk, std::cout));
+  } else if (sub == "positions") {
+    need(3, "MAP TRAVERSE positions.npy");
+    FailIf(dc::StorePositions(dir, a.positional[0], a.positional[1], a.positional[2], std::cout));
+  } else if (sub == "status") {
+    if (a.positional.size() > 1) Fail("store status takes at most one MAP");
+    FailIf(dc::StoreStatus(dir, a.positional.empty() ? "" : a.positional[0], std::cout));
+  } else if (sub == "delete") {
+    if (a.positional.empty() || a.positional.size() > 2) Fail("store delete needs MAP [TRAVERSE]");
+    FailIf(dc::StoreDelete(dir, a.positional[0], a.positional.size() > 1 ? a.positional[1] : "", std::cout));
+  } else if (sub == "backup") {
+    need(1, "OUT_DIR");
+    FailIf(dc::StoreBackup(dir, a.positional[0], std::cout));
+  } else if (sub == "match") {
+    need(2, "MAP query.npy");
+    deltamap::api::MatchParams p;
+    if (a.values.count("--seqmatch")) p.seqmatch_length = static_cast<int>(ToInt("--seqmatch", a.values.at("--seqmatch")));
+    if (a.values.count("--candidates")) p.candidates = static_cast<int>(ToInt("--candidates", a.values.at("--candidates")));
+    p.causal = a.flags.count("--causal") > 0;
+    FailIf(dc::StoreMatch(dir, a.positional[0], a.positional[1], p, a.values.count("--out") ? a.values.at("--out") : "",
+                          std::cout));
+  } else {
+    Fail("unknown store command '" + sub + "'");
+  }
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -263,5 +333,6 @@ int main(int argc, char** argv) {
   if (cmd == "match") return Match(argc, argv);
   if (cmd == "eval") return Eval(argc, argv);
   if (cmd == "synth") return Synth(argc, argv);
+  if (cmd == "store") return Store(argc, argv);
   Fail("unknown command '" + cmd + "' (see deltamap --help)");
 }

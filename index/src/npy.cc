@@ -176,6 +176,19 @@ Result<Matrix> ParseNpyMatrix(std::string_view b, const NpyLimits& limits) {
   return m;
 }
 
+void ConvertNpyRows(const NpyHeader& h, const char* data, size_t rows, Matrix* out) {
+  const size_t cols = h.shape.size() == 2 ? h.shape[1] : 0;
+  out->Resize(rows, cols);
+  const size_t n = rows * cols;
+  if (h.descr == "<f4") {
+    std::memcpy(out->data(), data, n * 4);
+  } else if (h.descr == "|u1") {
+    for (size_t i = 0; i < n; ++i) out->data()[i] = static_cast<unsigned char>(data[i]);
+  } else {
+    for (size_t i = 0; i < n; ++i) out->data()[i] = static_cast<float>(ItemAt(data, h.descr, i));
+  }
+}
+
 Result<std::vector<double>> ParseNpyDoubles(std::string_view b, uint64_t expect_cols, uint64_t* rows) {
   NpyLimits limits;
   limits.expect_dim = expect_cols;

@@ -175,6 +175,8 @@ Status KvStore::Scan(Cf cf, std::string_view begin, std::string_view end,
   if (!impl_->db) return Status::Unavailable("store is closed");
   rocksdb::ReadOptions ro;
   ro.verify_checksums = true;
+  // Bulk scans (loading a map's vectors) would only evict useful blocks.
+  ro.fill_cache = cf == Cf::kMeta || cf == Cf::kBlobs;
   rocksdb::Slice upper(end.data(), end.size());
   if (!end.empty()) ro.iterate_upper_bound = &upper;
   std::unique_ptr<rocksdb::Iterator> it(impl_->db->NewIterator(ro, impl_->cf(cf)));

@@ -1,5 +1,5 @@
-add_executable(deltamap_clients_tests pipeline_test.cc cli_test.cc)
-target_link_libraries(deltamap_clients_tests PRIVATE deltamap_clients GTest::gtest_main)
+add_executable(deltamap_clients_tests pipeline_test.cc cli_test.cc store_cli_test.cc)
+target_link_libraries(deltamap_clients_tests PRIVATE deltamap_clients deltamap_api GTest::gtest_main)
 target_compile_definitions(deltamap_clients_tests PRIVATE DELTAMAP_CLI="$<TARGET_FILE:deltamap>")
 add_dependencies(deltamap_clients_tests deltamap)
 gtest_discover_tests(deltamap_clients_tests DISCOVERY_TIMEOUT 60)

@@ -40,6 +40,11 @@ Result<NpyHeader> ParseNpyHeader(std::string_view bytes, const NpyLimits& limits
 Result<Matrix> ParseNpyMatrix(std::string_view bytes, const NpyLimits& limits = {});
 // Same, keeping double precision (for positions).
 Result<std::vector<double>> ParseNpyDoubles(std::string_view bytes, uint64_t expect_cols, uint64_t* rows);
+// Converts `rows` rows of raw array data (as laid out after the header) to
+// float32. REQUIRES: h validated by ParseNpyHeader, 2-D, data holds
+// rows * shape[1] * item_size bytes.
+void ConvertNpyRows(const NpyHeader& h, const char* data, size_t rows, Matrix* out);
+
 // True if bytes start with the .npy magic.
 bool LooksLikeNpy(std::string_view bytes);
 

@@ -1,0 +1,38 @@
+// Matching a query traverse against a served map generation: the query's
+// descriptors (kDefault mode, the map's L), the map's PCA (centred with the
+// reference mean), L2 normalisation, top-K search on the map's index and
+// candidate SeqMatch whose diagonals never cross the map's traverses.
+// Pure function of its inputs; safe to call concurrently on one snapshot.
+#pragma once
+
+#include <cstdint>
+#include <limits>
+#include <vector>
+
+#include "deltamap/api/map_store.h"
+#include "deltamap/index/seqmatch.h"
+
+namespace deltamap::api {
+
+struct MatchParams {
+  int seqmatch_length = 0;  // 0 = the map's default; 1 = single frame
+  int candidates = 10;      // top-K per frame voted onto diagonals
+  bool causal = false;      // SeqMatch window ends at the query frame (as a session)
+};
+
+struct FrameMatch {
+  int64_t query_frame = 0;
+  int64_t row = -1;         // index row of the match, -1 = none (boundary frame)
+  int64_t traverse = -1;    // index into MapSnapshot::traverses
+  int64_t frame = -1;       // frame number within that traverse
+  float score = std::numeric_limits<float>::infinity();
+  float single_frame_score = std::numeric_limits<float>::infinity();
+  float ratio = 1.0f;
+  std::vector<int64_t> ranked_rows;  // top-K index rows, best first
+};
+
+// One FrameMatch per query frame, in order. Errors: dimension mismatch,
+// non-finite frames, fewer frames than L.
+Result<std::vector<FrameMatch>> MatchQuery(const MapSnapshot& map, index::MatrixView frames, const MatchParams& params);
+
+}  // namespace deltamap::api

@@ -1,0 +1,72 @@
+#include "deltamap/api/matcher.h"
+
+namespace deltamap::api {
+
+Result<std::vector<FrameMatch>> MatchQuery(const MapSnapshot& map, index::MatrixView frames, const MatchParams& params) {
+  if (!map.index) return Status::FailedPrecondition("map '" + map.name + "' has no committed traverse");
+  if (frames.dim() != map.config.dim) {
+    return Status::InvalidArgument("dimension mismatch: map '" + map.name + "' takes " + std::to_string(map.config.dim) +
+                                   "-D descriptors, query has " + std::to_string(frames.dim()));
+  }
+  if (params.candidates < 1 || params.candidates > 1000) return Status::InvalidArgument("candidates must be in [1, 1000]");
+  index::DescriptorOptions dopt;
+  dopt.op = map.config.descriptor;
+  dopt.length = map.config.delta_length;
+  DELTAMAP_ASSIGN_OR_RETURN(index::Sequence seq, index::ComputeDescriptors(frames, dopt));
+  index::Matrix q;
+  if (map.pca) {
+    DELTAMAP_RETURN_IF_ERROR(map.pca->Project(seq.vectors.view(), &q));
+  } else {
+    q = std::move(seq.vectors);
+  }
+  index::NormalizeRows(&q);
+  index::Neighbors nn;
+  const size_t k = static_cast<size_t>(params.candidates);
+  DELTAMAP_RETURN_IF_ERROR(map.index->Search(q.view(), k, &nn));
+  index::SeqMatchOptions so;
+  so.length = params.seqmatch_length > 0 ? params.seqmatch_length : map.config.seqmatch_length;
+  so.alignment = params.causal ? index::SeqAlignment::kCausal : index::SeqAlignment::kCentred;
+  so.top_k = params.candidates;
+  std::vector<index::SeqMatch> matches;
+  std::vector<int64_t> ranked;
+  if (so.length > 1) {
+    DELTAMAP_ASSIGN_OR_RETURN(index::SeqMatchResult r,
+                              index::SeqMatchCandidates(map.index->vectors(), q.view(), nn, so, map.segment_starts));
+    matches = std::move(r.matches);
+    ranked = std::move(r.ranked);
+  } else {
+    matches.resize(q.rows());
+    for (size_t j = 0; j < q.rows(); ++j) {
+      matches[j].ref = nn.id(j, 0);
+      matches[j].score = matches[j].single_frame_score = nn.distance(j, 0);
+      matches[j].ratio = 1.0f;
+      for (size_t r = 1; r < k; ++r) {  // best outside +-5 frames, as SeqMatch's ratio
+        if (nn.id(j, r) >= 0 && std::llabs(nn.id(j, r) - nn.id(j, 0)) > 5 && nn.distance(j, r) > 0) {
+          matches[j].ratio = std::min(1.0f, nn.distance(j, 0) / nn.distance(j, r));
+          break;
+        }
+      }
+    }
+    ranked = nn.ids;
+  }
+  std::vector<FrameMatch> out(frames.rows());
+  for (size_t f = 0; f < out.size(); ++f) out[f].query_frame = static_cast<int64_t>(f);
+  for (size_t j = 0; j < q.rows(); ++j) {
+    FrameMatch& m = out[static_cast<size_t>(seq.centre(j))];
+    const index::SeqMatch& s = matches[j];
+    if (s.ref < 0) continue;
+    m.row = s.ref;
+    auto [t, fr] = map.Locate(static_cast<uint64_t>(s.ref));
+    m.traverse = static_cast<int64_t>(t);
+    m.frame = fr;
+    m.score = s.score;
+    m.single_frame_score = s.single_frame_score;
+    m.ratio = s.ratio;
+    for (size_t r = 0; r < k; ++r) {
+      if (ranked[j * k + r] >= 0) m.ranked_rows.push_back(ranked[j * k + r]);
+    }
+  }
+  return out;
+}
+
+}  // namespace deltamap::api

@@ -1,0 +1,236 @@
+// `deltamap store ...`: offline administration of a map store directory
+// (the embedded RocksDB a deltamapd serves). Links api/; never talks HTTP.
+// The store directory must not be open by a running server (RocksDB's lock).
+#include "deltamap/clients/store_commands.h"
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <iostream>
+
+#include "deltamap/api/map_store.h"
+#include "deltamap/api/matcher.h"
+#include "deltamap/clients/offline.h"
+#include "deltamap/index/npy.h"
+
+namespace deltamap::clients {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+Result<std::unique_ptr<api::MapStore>> OpenStore(const std::string& dir) {
+  if (dir.empty()) return Status::InvalidArgument("--data-dir is required");
+  api::MapStoreOptions o;
+  o.path = dir;
+  o.log = [](const std::string& ev, const std::string& map, const std::string& detail) {
+    std::fprintf(stderr, "deltamap: store event %s%s%s: %s\n", ev.c_str(), map.empty() ? "" : " ", map.c_str(),
+                 detail.c_str());
+  };
+  return api::MapStore::Open(o);
+}
+
+// Streams the rows of a .npy file in chunks without loading it whole.
+class NpyRowReader {
+ public:
+  static Result<std::unique_ptr<NpyRowReader>> Open(const std::string& path) {
+    std::unique_ptr<NpyRowReader> r(new NpyRowReader());
+    r->f_ = std::fopen(path.c_str(), "rb");
+    if (!r->f_) return Status::NotFound("cannot open '" + path + "': " + std::strerror(errno));
+    std::string head(65536 + 16, '\0');
+    head.resize(std::fread(head.data(), 1, head.size(), r->f_));
+    auto h = index::ParseNpyHeader(head);
+    if (!h.ok()) return Status(h.status().code(), path + ": " + h.status().message());
+    r->h_ = std::move(h).value();
+    if (r->h_.shape.size() != 2) return Status::InvalidArgument(path + ": wrong rank: expected a 2-D array (frames, dim)");
+    std::fseek(r->f_, 0, SEEK_END);
+    const long size = std::ftell(r->f_);
+    const uint64_t need = r->h_.shape[0] * r->h_.shape[1] * r->h_.item_size;
+    if (static_cast<uint64_t>(size) - r->h_.data_offset != need) {
+      return Status::InvalidArgument(path + ": invalid .npy: data size does not match the shape (truncated or trailing data)");
+    }
+    std::fseek(r->f_, static_cast<long>(r->h_.data_offset), SEEK_SET);
+    return r;
+  }
+  ~NpyRowReader() {
+    if (f_) std::fclose(f_);
+  }
+  uint64_t rows() const { return h_.shape[0]; }
+  uint64_t dim() const { return h_.shape[1]; }
+  Status Next(size_t n, index::Matrix* out) {
+    buf_.resize(n * dim() * h_.item_size);
+    if (std::fread(buf_.data(), 1, buf_.size(), f_) != buf_.size()) return Status::Internal("short read");
+    index::ConvertNpyRows(h_, buf_.data(), n, out);
+    return Status::Ok();
+  }
+
+ private:
+  NpyRowReader() = default;
+  std::FILE* f_ = nullptr;
+  index::NpyHeader h_;
+  std::string buf_;
+};
+
+std::string Fmt(const char* f, double v) {
+  char b[64];
+  std::snprintf(b, sizeof(b), f, v);
+  return b;
+}
+
+void PrintStatus(const api::MapStatus& s, std::ostream& out) {
+  out << "map " << s.name << ": " << api::MapStateName(s.state) << ", generation " << s.generation << ", "
+      << s.frames << " vectors of dim " << s.stored_dim << " (input " << s.config.dim << "-D, "
+      << index::DescriptorOpName(s.config.descriptor) << " L=" << s.config.delta_length << ", pca "
+      << s.config.pca_components << ", seqmatch " << s.config.seqmatch_length << ", index "
+      << api::IndexChoiceName(s.config.index) << (s.index_description.empty() ? "" : " = " + s.index_description)
+      << ")";
+  if (s.explained_variance > 0) out << ", PCA explained variance " << Fmt("%.3f", s.explained_variance);
+  out << "\n";
+  if (!s.message.empty()) out << "  message: " << s.message << "\n";
+  for (const auto& t : s.traverses) {
+    out << "  traverse " << t.name << ": " << t.frames << " frames, " << t.rows << " vectors (centres " << t.first_centre
+        << ".." << t.first_centre + static_cast<int64_t>(t.rows) - 1 << ")" << (t.has_positions ? ", positions" : "")
+        << "\n";
+  }
+  for (const auto& [t, n] : s.staging) out << "  staging " << t << ": " << n << " contiguous frames\n";
+}
+
+}  // namespace
+
+Status StoreCreate(const std::string& dir, const std::string& map, const api::MapConfig& cfg, std::ostream& out) {
+  DELTAMAP_ASSIGN_OR_RETURN(auto store, OpenStore(dir));
+  bool created = false;
+  DELTAMAP_RETURN_IF_ERROR(store->CreateMap(map, cfg, &created));
+  out << (created ? "created" : "exists, same configuration:") << " map " << map << "\n";
+  return Status::Ok();
+}
+
+Status StoreIngest(const std::string& dir, const std::string& map, const std::string& traverse, const std::string& npy,
+                   size_t chunk, std::ostream& out) {
+  if (chunk == 0) return Status::InvalidArgument("--chunk must be >= 1");
+  DELTAMAP_ASSIGN_OR_RETURN(auto store, OpenStore(dir));
+  DELTAMAP_ASSIGN_OR_RETURN(auto reader, NpyRowReader::Open(npy));
+  const bool tty = isatty(STDERR_FILENO);
+  // Resume: skip what is already staged for this traverse.
+  uint64_t start = 0;
+  DELTAMAP_ASSIGN_OR_RETURN(api::MapStatus st, store->GetStatus(map));
+  for (const auto& [t, n] : st.staging) {
+    if (t == traverse) start = n;
+  }
+  if (start > reader->rows()) return Status::FailedPrecondition("more frames are staged than the file has");
+  if (start) {
+    // Position the reader after the staged prefix by reading through it.
+    index::Matrix skip;
+    for (uint64_t off = 0; off < start; off += chunk) DELTAMAP_RETURN_IF_ERROR(reader->Next(std::min<uint64_t>(chunk, start - off), &skip));
+    std::fprintf(stderr, "deltamap: resuming %s/%s at frame %llu\n", map.c_str(), traverse.c_str(),
+                 static_cast<unsigned long long>(start));
+  }
+  const auto t0 = Clock::now();
+  index::Matrix rows;
+  for (uint64_t off = start; off < reader->rows(); off += chunk) {
+    const size_t n = static_cast<size_t>(std::min<uint64_t>(chunk, reader->rows() - off));
+    DELTAMAP_RETURN_IF_ERROR(reader->Next(n, &rows));
+    auto r = store->PutChunk(map, traverse, off, rows.view());
+    if (!r.ok()) return r.status();
+    if (tty) {
+      const double secs = std::chrono::duration<double>(Clock::now() - t0).count();
+      const double done = static_cast<double>(off + n - start), rate = done / std::max(secs, 1e-9);
+      std::fprintf(stderr, "\rupload %llu/%llu frames  %.0f frames/s  ETA %.0f s   ",
+                   static_cast<unsigned long long>(off + n), static_cast<unsigned long long>(reader->rows()), rate,
+                   static_cast<double>(reader->rows() - off - n) / std::max(rate, 1e-9));
+    }
+  }
+  if (tty) std::fprintf(stderr, "\n");
+  std::string last_phase;
+  auto res = store->Commit(map, traverse, [&](const std::string& phase, double f) {
+    if (!tty) return;
+    if (phase != last_phase && !last_phase.empty()) std::fprintf(stderr, "\n");
+    last_phase = phase;
+    std::fprintf(stderr, "\rbuild %-8s %3.0f%%", phase.c_str(), 100.0 * f);
+  });
+  if (tty) std::fprintf(stderr, "\n");
+  if (!res.ok()) return res.status();
+  const double secs = std::chrono::duration<double>(Clock::now() - t0).count();
+  out << "committed " << map << "/" << traverse << ": " << reader->rows() << " frames in " << Fmt("%.2f", secs) << " s\n";
+  PrintStatus(*res, out);
+  return Status::Ok();
+}
+
+Status StorePositions(const std::string& dir, const std::string& map, const std::string& traverse, const std::string& npy,
+                      std::ostream& out) {
+  DELTAMAP_ASSIGN_OR_RETURN(auto store, OpenStore(dir));
+  DELTAMAP_ASSIGN_OR_RETURN(std::string bytes, ReadFile(npy));
+  uint64_t rows = 0;
+  auto xy = index::ParseNpyDoubles(bytes, 2, &rows);
+  if (!xy.ok()) return Status(xy.status().code(), npy + ": " + xy.status().message());
+  DELTAMAP_RETURN_IF_ERROR(store->PutPositions(map, traverse, std::move(xy).value()));
+  out << "stored " << rows << " positions for " << map << "/" << traverse << "\n";
+  return Status::Ok();
+}
+
+Status StoreStatus(const std::string& dir, const std::string& map, std::ostream& out) {
+  DELTAMAP_ASSIGN_OR_RETURN(auto store, OpenStore(dir));
+  if (!map.empty()) {
+    DELTAMAP_ASSIGN_OR_RETURN(api::MapStatus s, store->GetStatus(map));
+    PrintStatus(s, out);
+    return Status::Ok();
+  }
+  const auto all = store->List();
+  if (all.empty()) out << "no maps in " << dir << "\n";
+  for (const auto& s : all) PrintStatus(s, out);
+  return Status::Ok();
+}
+
+Status StoreDelete(const std::string& dir, const std::string& map, const std::string& traverse, std::ostream& out) {
+  DELTAMAP_ASSIGN_OR_RETURN(auto store, OpenStore(dir));
+  if (traverse.empty()) {
+    DELTAMAP_RETURN_IF_ERROR(store->DeleteMap(map));
+    out << "deleted map " << map << "\n";
+  } else {
+    DELTAMAP_RETURN_IF_ERROR(store->DeleteTraverse(map, traverse));
+    out << "deleted traverse " << map << "/" << traverse << "\n";
+  }
+  return Status::Ok();
+}
+
+Status StoreBackup(const std::string& dir, const std::string& to, std::ostream& out) {
+  DELTAMAP_ASSIGN_OR_RETURN(auto store, OpenStore(dir));
+  DELTAMAP_RETURN_IF_ERROR(store->Backup(to));
+  out << "backup of " << dir << " written to " << to << " (open it with --data-dir " << to << ")\n";
+  return Status::Ok();
+}
+
+Status StoreMatch(const std::string& dir, const std::string& map, const std::string& query_npy,
+                  const api::MatchParams& params, const std::string& out_csv, std::ostream& out) {
+  DELTAMAP_ASSIGN_OR_RETURN(auto store, OpenStore(dir));
+  auto snap = store->Snapshot(map);
+  if (!snap) {
+    DELTAMAP_ASSIGN_OR_RETURN(api::MapStatus s, store->GetStatus(map));
+    return Status::FailedPrecondition("map '" + map + "' is " + api::MapStateName(s.state) + ", not ready" +
+                                      (s.message.empty() ? "" : ": " + s.message));
+  }
+  DELTAMAP_ASSIGN_OR_RETURN(index::Matrix q, ReadNpyFile(query_npy));
+  DELTAMAP_ASSIGN_OR_RETURN(auto matches, api::MatchQuery(*snap, q.view(), params));
+  std::vector<MatchRow> rows;
+  for (const auto& m : matches) {
+    MatchRow r;
+    r.query = m.query_frame;
+    r.match = m.frame;
+    r.distance = m.score;
+    r.single_frame_distance = m.single_frame_score;
+    r.ratio = m.ratio;
+    for (int64_t row : m.ranked_rows) r.ranked.push_back(snap->Locate(static_cast<uint64_t>(row)).second);
+    rows.push_back(std::move(r));
+  }
+  std::string csv = MatchesToCsv(rows);
+  if (out_csv.empty()) {
+    out << csv;
+  } else {
+    DELTAMAP_RETURN_IF_ERROR(WriteFile(out_csv, csv));
+  }
+  return Status::Ok();
+}
+
+}  // namespace deltamap::clients
