@@ -136,7 +136,7 @@ std::string EncodeRecord(const Record& r) {
   json t = json::array();
   for (const auto& ti : r.traverses) {
     t.push_back({{"id", ti.id}, {"name", ti.name}, {"frames", ti.frames}, {"first_centre", ti.first_centre},
-                 {"rows", ti.rows}, {"has_positions", ti.has_positions}});
+                 {"rows", ti.rows}, {"has_positions", ti.has_positions}, {"has_frame_ids", ti.has_frame_ids}});
   }
   json j = {{"format", kRecordFormat}, {"id", r.id},           {"config", ConfigToJson(r.config)},
             {"generation", r.generation}, {"stored_dim", r.stored_dim}, {"next_traverse", r.next_traverse},
@@ -165,6 +165,7 @@ Result<Record> DecodeRecord(std::string_view bytes) {
       ti.first_centre = t.at("first_centre").get<int64_t>();
       ti.rows = t.at("rows").get<uint64_t>();
       ti.has_positions = t.at("has_positions").get<bool>();
+      ti.has_frame_ids = t.value("has_frame_ids", false);
       ti.row_offset = off;
       off += ti.rows;
       r.traverses.push_back(ti);
@@ -375,6 +376,14 @@ struct MapStore::Impl {
         std::memcpy(xy.data(), pb->data(), pb->size());
       }
       snap->positions.push_back(std::move(xy));
+      std::vector<double> ids;
+      if (t.has_frame_ids) {
+        DELTAMAP_ASSIGN_OR_RETURN(auto fb, kv->Get(Cf::kBlobs, keys::Blob(r.id, 'F', t.id)));
+        if (!fb || fb->size() != t.frames * 8) return Status::Corruption("frame ids of '" + t.name + "' are damaged");
+        ids.resize(t.frames);
+        std::memcpy(ids.data(), fb->data(), fb->size());
+      }
+      snap->frame_ids.push_back(std::move(ids));
     }
     index::Matrix vectors;
     DELTAMAP_RETURN_IF_ERROR(LoadVectors(r, &vectors));
@@ -876,6 +885,8 @@ Result<MapStatus> MapStore::Commit(const std::string& map, const std::string& tr
     snap->index_options = iopt;
     snap->positions = old ? old->positions : std::vector<std::vector<double>>();
     snap->positions.resize(rec.traverses.size());
+    snap->frame_ids = old ? old->frame_ids : std::vector<std::vector<double>>();
+    snap->frame_ids.resize(rec.traverses.size());
     std::lock_guard<std::mutex> l(I.mu);
     e->record = std::move(rec);
     e->snapshot = std::move(snap);
@@ -957,6 +968,7 @@ Status MapStore::DeleteTraverse(const std::string& map, const std::string& trave
     const std::string vp = keys::VectorsOfTraverse(id, pos->id);
     b.DeleteRange(Cf::kVectors, vp, keys::PrefixEnd(vp));
     b.Delete(Cf::kBlobs, keys::Blob(id, 'X', pos->id));
+    b.Delete(Cf::kBlobs, keys::Blob(id, 'F', pos->id));
     DELTAMAP_RETURN_IF_ERROR(I.kv->Write(b, I.opts.sync));
     auto snap = std::make_shared<MapSnapshot>(*old);
     snap->generation = rec.generation;
@@ -964,6 +976,7 @@ Status MapStore::DeleteTraverse(const std::string& map, const std::string& trave
     snap->segment_starts.clear();
     for (const auto& t : rec.traverses) snap->segment_starts.push_back(static_cast<int64_t>(t.row_offset));
     snap->positions.erase(snap->positions.begin() + static_cast<long>(gone));
+    if (gone < snap->frame_ids.size()) snap->frame_ids.erase(snap->frame_ids.begin() + static_cast<long>(gone));
     snap->index = std::move(idx);
     snap->index_options = iopt;
     std::lock_guard<std::mutex> l(I.mu);
@@ -978,8 +991,12 @@ Status MapStore::DeleteTraverse(const std::string& map, const std::string& trave
   return st;
 }
 
-Status MapStore::PutPositions(const std::string& map, const std::string& traverse, std::vector<double> xy) {
-  Impl& I = *impl_;
+namespace {
+enum class Attr { kPositions, kFrameIds };
+}  // namespace
+
+static Status PutFrameAttribute(MapStore::Impl& I, const std::string& map, const std::string& traverse,
+                                std::vector<double> values, Attr attr) {
   DELTAMAP_ASSIGN_OR_RETURN(auto e, I.Require(map));
   std::lock_guard<std::mutex> w(e->write_mu);
   if (e->deleted) return Status::NotFound("map '" + map + "' does not exist");
@@ -988,28 +1005,43 @@ Status MapStore::PutPositions(const std::string& map, const std::string& travers
   if (pos == e->record.traverses.end()) {
     return Status::NotFound("traverse '" + traverse + "' is not committed in map '" + map + "'");
   }
-  if (xy.size() != pos->frames * 2) {
-    return Status::InvalidArgument("positions must be " + std::to_string(pos->frames) + " x 2 (one per frame), got " +
-                                   std::to_string(xy.size() / 2) + " rows");
+  const size_t width = attr == Attr::kPositions ? 2 : 1;
+  const char* what = attr == Attr::kPositions ? "positions" : "frame ids";
+  if (values.size() != pos->frames * width) {
+    return Status::InvalidArgument(std::string(what) + " must be " + std::to_string(pos->frames) + " x " +
+                                   std::to_string(width) + " (one per frame), got " + std::to_string(values.size() / width) +
+                                   " rows");
   }
-  for (double v : xy) if (!std::isfinite(v)) return Status::InvalidArgument("positions contain NaN or Inf");
+  for (double v : values) {
+    if (!std::isfinite(v)) return Status::InvalidArgument(std::string(what) + " contain NaN or Inf");
+  }
   Record rec = e->record;
   const size_t t = static_cast<size_t>(pos - e->record.traverses.begin());
-  rec.traverses[t].has_positions = true;
+  (attr == Attr::kPositions ? rec.traverses[t].has_positions : rec.traverses[t].has_frame_ids) = true;
   rec.generation += 1;
   KvStore::Batch b;
   b.Put(Cf::kMeta, keys::MapRecord(map), EncodeRecord(rec));
-  b.Put(Cf::kBlobs, keys::Blob(rec.id, 'X', pos->id),
-        std::string_view(reinterpret_cast<const char*>(xy.data()), xy.size() * sizeof(double)));
+  b.Put(Cf::kBlobs, keys::Blob(rec.id, attr == Attr::kPositions ? 'X' : 'F', pos->id),
+        std::string_view(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(double)));
   DELTAMAP_RETURN_IF_ERROR(I.kv->Write(b, I.opts.sync));
   std::lock_guard<std::mutex> l(I.mu);
   auto snap = std::make_shared<MapSnapshot>(*e->snapshot);
   snap->generation = rec.generation;
   snap->traverses = rec.traverses;
-  snap->positions[t] = std::move(xy);
+  auto& slot = attr == Attr::kPositions ? snap->positions : snap->frame_ids;
+  slot.resize(rec.traverses.size());
+  slot[t] = std::move(values);
   e->record = std::move(rec);
   e->snapshot = std::move(snap);
   return Status::Ok();
+}
+
+Status MapStore::PutPositions(const std::string& map, const std::string& traverse, std::vector<double> xy) {
+  return PutFrameAttribute(*impl_, map, traverse, std::move(xy), Attr::kPositions);
+}
+
+Status MapStore::PutFrameIds(const std::string& map, const std::string& traverse, std::vector<double> ids) {
+  return PutFrameAttribute(*impl_, map, traverse, std::move(ids), Attr::kFrameIds);
 }
 
 std::shared_ptr<const MapSnapshot> MapStore::Snapshot(const std::string& map) const {

@@ -45,6 +45,7 @@ offline commands (local files, no server):
     create MAP --dim D [--op delta] [-L 4] [--pca 128] [--seqmatch 10] [--index auto|exact|flann]
     ingest MAP TRAVERSE frames.npy [--chunk 4096]   chunked, resumable, then commit
     positions MAP TRAVERSE positions.npy            N x 2
+    frame-ids MAP TRAVERSE ids.npy                  N x 1 external frame ids or timestamps
     status [MAP]
     delete MAP [TRAVERSE]
     backup OUT_DIR                                  consistent checkpoint; open it with --data-dir
@@ -297,6 +298,9 @@ int Store(int argc, char** argv) {
   } else if (sub == "positions") {
     need(3, "MAP TRAVERSE positions.npy");
     FailIf(dc::StorePositions(dir, a.positional[0], a.positional[1], a.positional[2], std::cout));
+  } else if (sub == "frame-ids") {
+    need(3, "MAP TRAVERSE ids.npy");
+    FailIf(dc::StoreFrameIds(dir, a.positional[0], a.positional[1], a.positional[2], std::cout));
   } else if (sub == "status") {
     if (a.positional.size() > 1) Fail("store status takes at most one MAP");
     FailIf(dc::StoreStatus(dir, a.positional.empty() ? "" : a.positional[0], std::cout));

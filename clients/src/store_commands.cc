@@ -92,7 +92,7 @@ void PrintStatus(const api::MapStatus& s, std::ostream& out) {
   for (const auto& t : s.traverses) {
     out << "  traverse " << t.name << ": " << t.frames << " frames, " << t.rows << " vectors (centres " << t.first_centre
         << ".." << t.first_centre + static_cast<int64_t>(t.rows) - 1 << ")" << (t.has_positions ? ", positions" : "")
-        << "\n";
+        << (t.has_frame_ids ? ", frame ids" : "") << "\n";
   }
   for (const auto& [t, n] : s.staging) out << "  staging " << t << ": " << n << " contiguous frames\n";
 }
@@ -167,6 +167,18 @@ Status StorePositions(const std::string& dir, const std::string& map, const std:
   if (!xy.ok()) return Status(xy.status().code(), npy + ": " + xy.status().message());
   DELTAMAP_RETURN_IF_ERROR(store->PutPositions(map, traverse, std::move(xy).value()));
   out << "stored " << rows << " positions for " << map << "/" << traverse << "\n";
+  return Status::Ok();
+}
+
+Status StoreFrameIds(const std::string& dir, const std::string& map, const std::string& traverse,
+                     const std::string& npy, std::ostream& out) {
+  DELTAMAP_ASSIGN_OR_RETURN(auto store, OpenStore(dir));
+  DELTAMAP_ASSIGN_OR_RETURN(std::string bytes, ReadFile(npy));
+  uint64_t rows = 0;
+  auto ids = index::ParseNpyDoubles(bytes, 1, &rows);
+  if (!ids.ok()) return Status(ids.status().code(), npy + ": " + ids.status().message());
+  DELTAMAP_RETURN_IF_ERROR(store->PutFrameIds(map, traverse, std::move(ids).value()));
+  out << "stored " << rows << " frame ids for " << map << "/" << traverse << "\n";
   return Status::Ok();
 }
 

@@ -49,7 +49,8 @@ MapConfig ConfigA() {
 void Workload(MapStore& s, const std::function<void(const std::string&)>& mark) {
   auto upload = [&](const std::string& map, int t) {
     const index::Matrix& f = Data().traverses[static_cast<size_t>(t)];
-    const std::string name = "t" + std::to_string(t);
+    std::string name(1, 't');
+    name += std::to_string(t);
     for (size_t off = 0; off < f.rows(); off += 100) {
       mark("chunk");
       auto r = s.PutChunk(map, name, off, f.view().Slice(off, std::min<size_t>(100, f.rows() - off)));

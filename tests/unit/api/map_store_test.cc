@@ -192,7 +192,7 @@ TEST(MapStoreTest, SeveralTraversesShareThePcaAndNeverMix) {
   EXPECT_TRUE(s->List().empty());
 }
 
-TEST(MapStoreTest, PositionsPersist) {
+TEST(MapStoreTest, PositionsAndFrameIdsPersist) {
   TempDir d;
   const auto p = Pair(300, 16, 6);
   {
@@ -201,12 +201,20 @@ TEST(MapStoreTest, PositionsPersist) {
     ASSERT_OK(Upload(*s, "m", "ref", p.reference, 100));
     EXPECT_EQ(s->PutPositions("m", "ref", {1, 2, 3}).code(), StatusCode::kInvalidArgument);
     ASSERT_OK(s->PutPositions("m", "ref", p.reference_xy));
+    std::vector<double> ids(p.reference.rows());
+    for (size_t i = 0; i < ids.size(); ++i) ids[i] = 1.7e9 + 0.1 * static_cast<double>(i);  // timestamps
+    EXPECT_EQ(s->PutFrameIds("m", "ref", std::vector<double>(5)).code(), StatusCode::kInvalidArgument);
+    EXPECT_EQ(s->PutFrameIds("m", "nope", ids).code(), StatusCode::kNotFound);
+    ASSERT_OK(s->PutFrameIds("m", "ref", ids));
   }
   auto s = OpenStore(d.path());
   auto snap = s->Snapshot("m");
   ASSERT_TRUE(snap);
   EXPECT_EQ(snap->positions[0], p.reference_xy);
   EXPECT_TRUE(snap->traverses[0].has_positions);
+  ASSERT_EQ(snap->frame_ids[0].size(), p.reference.rows());
+  EXPECT_DOUBLE_EQ(snap->frame_ids[0][10], 1.7e9 + 1.0);
+  EXPECT_EQ(snap->generation, 3u);  // commit, positions, frame ids
 }
 
 TEST(MapStoreTest, BackupRestores) {

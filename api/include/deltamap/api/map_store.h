@@ -56,6 +56,7 @@ struct TraverseInfo {
   uint64_t rows = 0;          // stored vectors
   uint64_t row_offset = 0;    // first row of this traverse in the map's index
   bool has_positions = false;
+  bool has_frame_ids = false;
 };
 
 // One immutable generation of a map, ready to search.
@@ -70,6 +71,7 @@ struct MapSnapshot {
   std::shared_ptr<const index::NnIndex> index;  // null when the map has no traverse
   std::vector<int64_t> segment_starts;          // row offset of each traverse
   std::vector<std::vector<double>> positions;   // per traverse: frames x 2, or empty
+  std::vector<std::vector<double>> frame_ids;   // per traverse: one external id / timestamp per frame, or empty
   index::IndexOptions index_options;            // resolved type and parameters
 
   // Traverse index and frame number of an index row. REQUIRES row < total rows.
@@ -140,6 +142,9 @@ class MapStore {
   Status DeleteTraverse(const std::string& map, const std::string& traverse);
   // N x 2 positions (x, y or lat, lon) of a committed traverse, N = its frames.
   Status PutPositions(const std::string& map, const std::string& traverse, std::vector<double> xy);
+  // One external frame id or timestamp per frame (float64: integers up to
+  // 2^53 are exact) of a committed traverse.
+  Status PutFrameIds(const std::string& map, const std::string& traverse, std::vector<double> ids);
 
   // The serving generation, or null (unknown map, failed, or nothing committed).
   std::shared_ptr<const MapSnapshot> Snapshot(const std::string& map) const;
@@ -150,9 +155,10 @@ class MapStore {
   Status Backup(const std::string& dir);
   Status Close();
 
+  struct Impl;  // defined in map_store.cc
+
  private:
   MapStore();
-  struct Impl;
   std::unique_ptr<Impl> impl_;
 };
 

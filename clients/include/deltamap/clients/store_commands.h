@@ -20,6 +20,9 @@ Status StoreIngest(const std::string& dir, const std::string& map, const std::st
                    size_t chunk, std::ostream& out);
 Status StorePositions(const std::string& dir, const std::string& map, const std::string& traverse,
                       const std::string& npy, std::ostream& out);
+// N x 1 external frame ids or timestamps (any accepted dtype, kept as float64).
+Status StoreFrameIds(const std::string& dir, const std::string& map, const std::string& traverse,
+                     const std::string& npy, std::ostream& out);
 Status StoreStatus(const std::string& dir, const std::string& map, std::ostream& out);  // map empty = all
 Status StoreDelete(const std::string& dir, const std::string& map, const std::string& traverse, std::ostream& out);
 Status StoreBackup(const std::string& dir, const std::string& to, std::ostream& out);
