@@ -836,16 +836,19 @@ Result<MapStatus> MapStore::Commit(const std::string& map, const std::string& tr
     // 4. The new traverse's vectors, exactly as the index holds them, under a
     // traverse id no committed record references yet (invisible until 5).
     set_phase("commit", 0.0);
+    // They skip the WAL and are flushed to SST files before the publishing
+    // batch, so the record can never be durable without its vectors.
     for (uint64_t r = 0; r < out_rows; ++r) {
       batch.Put(Cf::kVectors, keys::Vector(id, trav_id, r), std::string(VectorValue(idx->vectors().row(old_rows + r), k)));
       if (batch.Count() >= I.opts.write_batch_rows) {
-        DELTAMAP_RETURN_IF_ERROR(I.kv->Write(batch, false));
+        DELTAMAP_RETURN_IF_ERROR(I.kv->WriteNoWal(batch));
         batch.Clear();
         set_phase("commit", static_cast<double>(r) / static_cast<double>(out_rows));
       }
     }
-    if (batch.Count()) DELTAMAP_RETURN_IF_ERROR(I.kv->Write(batch, false));
+    if (batch.Count()) DELTAMAP_RETURN_IF_ERROR(I.kv->WriteNoWal(batch));
     batch.Clear();
+    DELTAMAP_RETURN_IF_ERROR(I.kv->Flush());
     // 5. Publish: one atomic batch.
     set_phase("commit", 0.0);
     Record rec = e->record;
@@ -870,7 +873,7 @@ Result<MapStatus> MapStore::Commit(const std::string& map, const std::string& tr
     const std::string mp = ManifestTraverse(id, traverse);
     pub.DeleteRange(Cf::kMeta, mp, keys::PrefixEnd(mp));
     DELTAMAP_RETURN_IF_ERROR(I.kv->Write(pub, I.opts.sync));
-    (void)I.kv->Flush();  // retire the WAL of the upload, so a restart does not replay it
+    (void)I.kv->Flush();  // retire the WAL, so a restart replays nothing
     // 6. Swap the serving snapshot.
     auto snap = std::make_shared<MapSnapshot>();
     snap->name = map;
