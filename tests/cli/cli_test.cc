@@ -9,26 +9,14 @@
 #include <fstream>
 #include <string>
 
+#include "../testing/shell.h"
+
 namespace {
 
 namespace fs = std::filesystem;
 
-struct ProcResult {
-  int code;
-  std::string out;
-};
-
-ProcResult Sh(const std::string& cmd) {
-  ProcResult r{0, ""};
-  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
-  if (!p) return {-1, "popen failed"};
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
-  const int st = pclose(p);
-  r.code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  return r;
-}
+using ProcResult = deltamap::testing::ShellResult;
+ProcResult Sh(const std::string& cmd) { return deltamap::testing::RunShell(cmd); }
 
 class CliTest : public ::testing::Test {
  protected:

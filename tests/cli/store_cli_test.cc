@@ -9,6 +9,7 @@
 
 #include "deltamap/api/map_store.h"
 #include "deltamap/clients/offline.h"
+#include "../testing/shell.h"
 #include "../testing/test_util.h"
 
 namespace {
@@ -16,13 +17,8 @@ namespace {
 namespace fs = std::filesystem;
 
 std::pair<int, std::string> Sh(const std::string& cmd) {
-  std::string out;
-  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
-  const int st = pclose(p);
-  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, out};
+  auto r = deltamap::testing::RunShell(cmd);
+  return {r.code, r.out};
 }
 
 class StoreCliTest : public ::testing::Test {

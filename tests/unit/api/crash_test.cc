@@ -45,8 +45,10 @@ MapConfig ConfigA() {
   return c;
 }
 
-// The workload; `mark` is called before each step with its name.
-void Workload(MapStore& s, const std::function<void(const std::string&)>& mark) {
+// The workload; `mark` is called before each step with its name. Chunks
+// arrive 1 ms apart, as over a network, so an upload spans real time and the
+// kills land in it too (a local PutChunk alone takes microseconds).
+void Workload(MapStore& s, const std::function<void(const std::string&)>& mark, bool paced = true) {
   auto upload = [&](const std::string& map, int t) {
     const index::Matrix& f = Data().traverses[static_cast<size_t>(t)];
     std::string name(1, 't');
@@ -55,6 +57,7 @@ void Workload(MapStore& s, const std::function<void(const std::string&)>& mark) 
       mark("chunk");
       auto r = s.PutChunk(map, name, off, f.view().Slice(off, std::min<size_t>(100, f.rows() - off)));
       if (!r.ok()) std::abort();
+      if (paced) std::this_thread::sleep_for(std::chrono::milliseconds(1));
     }
     mark("commit");
     if (!s.Commit(map, name).ok()) std::abort();
@@ -139,14 +142,17 @@ TEST(CrashSafetyTest, EveryKillLeavesACompleteGeneration) {
     valid["a"].push_back({});
     valid["b"].push_back({});
     const auto t0 = std::chrono::steady_clock::now();
-    Workload(**s, [&](const std::string& m) {
+    Workload(
+        **s,
+        [&](const std::string& m) {
       if (m != "chunk" && m != "create") {  // after a commit / rebuild: record the states
         for (const char* name : {"a", "b"}) {
           auto snap = (*s)->Snapshot(name);
           if (snap && (valid[name].empty() || Observe(*snap) != valid[name].back())) valid[name].push_back(Observe(*snap));
         }
       }
-    });
+        },
+        /*paced=*/false);
     total_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     (void)total_s;
     for (const char* name : {"a", "b"}) {
@@ -177,10 +183,23 @@ TEST(CrashSafetyTest, EveryKillLeavesACompleteGeneration) {
   std::map<size_t, int> generations_seen;
   constexpr int kKills = 60;
   std::mt19937 rng(4242);
+  // Every step that is not a chunk gets kills of its own (the rebuild three),
+  // the rest are spread evenly over the chunk steps.
+  std::vector<size_t> targets, chunk_steps;
+  for (size_t i = 0; i + 1 < timeline.size(); ++i) {
+    if (timeline[i].name == "chunk") {
+      chunk_steps.push_back(i);
+    } else {
+      for (int r = 0; r < (timeline[i].name == "rebuild" ? 3 : 1); ++r) targets.push_back(i);
+    }
+  }
+  ASSERT_LT(targets.size(), static_cast<size_t>(kKills));
+  const size_t fill = static_cast<size_t>(kKills) - targets.size();
+  for (size_t i = 0; i < fill; ++i) targets.push_back(chunk_steps[i * chunk_steps.size() / fill]);
   for (int i = 0; i < kKills; ++i) {
     TempDir d;
     const std::string dir = d.path("");
-    const size_t step = static_cast<size_t>(i) * (timeline.size() - 1) / kKills;
+    const size_t step = targets[static_cast<size_t>(i)];
     const double begin = timeline[step].t, end = timeline[step + 1].t;
     const double at = begin + std::uniform_real_distribution<double>(0.0, 1.0)(rng) * (end - begin);
     const double t_fork = Now();
@@ -225,7 +244,7 @@ TEST(CrashSafetyTest, EveryKillLeavesACompleteGeneration) {
   std::cout << "[ kills    ] " << summary << "\n";
   EXPECT_GE(killed_in["chunk"], 1) << summary;
   EXPECT_GE(killed_in["commit"], 1) << summary;
-  EXPECT_GE(killed_in["rebuild"] + killed_in["commit"], 2) << summary;
+  EXPECT_GE(killed_in["rebuild"], 1) << summary;
   EXPECT_GE(generations_seen.size(), 3u);  // kills landed across several generations
 }
 

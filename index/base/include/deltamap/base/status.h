@@ -16,7 +16,8 @@ namespace deltamap {
 
 enum class StatusCode {
   kOk = 0,
-  kInvalidArgument,     // bad user input: HTTP 400 / 422
+  kInvalidArgument,     // malformed input: HTTP 400
+  kUnprocessable,       // well-formed input with invalid content (wrong dim, NaN): HTTP 422
   kNotFound,            // HTTP 404
   kAlreadyExists,       // HTTP 409
   kFailedPrecondition,  // wrong state (map building, sequence gap): HTTP 409
@@ -39,6 +40,9 @@ class [[nodiscard]] Status {
   static Status Ok() { return Status(); }
   static Status InvalidArgument(std::string m) { return {StatusCode::kInvalidArgument, std::move(m)}; }
   static Status NotFound(std::string m) { return {StatusCode::kNotFound, std::move(m)}; }
+  static Status Unprocessable(std::string m) { return {StatusCode::kUnprocessable, std::move(m)}; }
+  static Status Unauthenticated(std::string m) { return {StatusCode::kUnauthenticated, std::move(m)}; }
+  static Status PermissionDenied(std::string m) { return {StatusCode::kPermissionDenied, std::move(m)}; }
   static Status AlreadyExists(std::string m) { return {StatusCode::kAlreadyExists, std::move(m)}; }
   static Status FailedPrecondition(std::string m) { return {StatusCode::kFailedPrecondition, std::move(m)}; }
   static Status ResourceExhausted(std::string m) { return {StatusCode::kResourceExhausted, std::move(m)}; }

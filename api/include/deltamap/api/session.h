@@ -1,0 +1,138 @@
+// Vehicle sessions: a rolling window per vehicle on one map generation.
+//
+// A session pins the map snapshot it was opened on (a later commit does not
+// change a running session). Each posted frame is projected with the map's
+// PCA (no centring: the delta kernel cancels the mean), pushed through a
+// streaming delta in the reduced space (L x k floats of state), L2-normalised,
+// searched (top-K) and fed to a causal SeqMatch whose window ends at the
+// newest delta. Memory per session: L x k floats plus Ls query vectors and Ls
+// top-K lists.
+//
+// Batches carry the sequence number of their first frame. A batch equal to
+// the last one applied (same seq and length) gets the same answer again
+// without being re-applied, so a vehicle can retry after a timeout; any
+// other seq than the next expected one is kFailedPrecondition naming the
+// expected seq. SessionManager is thread-safe; one session's batches are
+// serialised.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "deltamap/api/map_store.h"
+#include "deltamap/index/descriptors.h"
+#include "deltamap/index/seqmatch.h"
+
+namespace deltamap::api {
+
+struct SessionOptions {
+  int seqmatch_length = 0;  // 0 = the map's default
+  int candidates = 10;      // top-K per frame
+  float max_ratio = 1.0f;   // matches with a larger distinctiveness ratio are "no_match". Default: 1 (keep all)
+};
+
+enum class FrameStatus { kWarmingUp, kMatched, kNoMatch };
+const char* FrameStatusName(FrameStatus s);
+
+struct FrameResult {
+  uint64_t seq = 0;
+  FrameStatus status = FrameStatus::kWarmingUp;
+  int64_t centre = -1;  // query frame the delta stands for (seq - (l - 1)), -1 while warming up
+  bool has_match = false;
+  int64_t traverse = -1;  // index into the map's traverses
+  std::string traverse_name;
+  int64_t frame = -1;     // reference frame matched to `centre`
+  bool has_position = false;
+  double x = 0, y = 0;
+  float score = 0, single_frame_score = 0, ratio = 1;
+  // Where the vehicle is now: the matched frame advanced by the lag between
+  // the centre and the newest frame, scaled by the winning slope.
+  int64_t current_frame_estimate = -1;
+};
+
+// The per-frame pipeline of a session, usable on its own (the batch "causal
+// reference" and the session share it, so they agree frame for frame).
+class FrameStream {
+ public:
+  FrameStream(std::shared_ptr<const MapSnapshot> map, const SessionOptions& opts);
+  // REQUIRES frame has map->config.dim floats, all finite.
+  FrameResult Push(const float* frame, uint64_t seq);
+  size_t state_floats() const;
+  size_t dim() const { return map_->config.dim; }
+
+ private:
+  std::shared_ptr<const MapSnapshot> map_;
+  SessionOptions opts_;
+  int lag_ = 0;
+  std::unique_ptr<index::StreamingDelta> delta_;
+  std::unique_ptr<index::StreamingSmooth> smooth_;
+  std::unique_ptr<index::CausalSeqMatcher> matcher_;
+  std::vector<float> projected_, out_;
+  index::Neighbors nn_;
+};
+
+struct SessionInfo {
+  std::string id, map;
+  uint64_t generation = 0;
+  uint64_t next_seq = 0;
+  uint64_t frames = 0;
+  double idle_seconds = 0;
+  double expires_in_s = 0;
+  SessionOptions options;
+};
+
+struct SessionLimits {
+  size_t max_sessions = 1024;
+  double idle_ttl_s = 300;
+  size_t max_batch_frames = 1000;
+};
+
+class SessionManager {
+ public:
+  using Clock = std::function<double()>;  // seconds, monotonic
+  SessionManager(const MapStore& store, SessionLimits limits, Clock clock = {});
+
+  // kNotFound (unknown map), kFailedPrecondition (map not ready),
+  // kResourceExhausted (session cap: retry after *retry_after_s).
+  Result<SessionInfo> Open(const std::string& map, const SessionOptions& opts, double* retry_after_s = nullptr);
+  // Frames [seq, seq + rows). See the header comment for retries and gaps;
+  // *expected_seq is set on a gap.
+  Result<std::vector<FrameResult>> Post(const std::string& id, uint64_t seq, index::MatrixView frames,
+                                        uint64_t* expected_seq = nullptr);
+  Result<SessionInfo> Get(const std::string& id);
+  Status Close(const std::string& id);
+  // Drops sessions idle longer than the TTL; returns how many.
+  size_t Expire();
+  size_t size() const;
+  uint64_t evictions() const;
+
+ private:
+  struct Session {
+    std::string id, map;
+    SessionOptions opts;
+    std::unique_ptr<FrameStream> stream;
+    uint64_t generation = 0;
+    uint64_t next_seq = 0;
+    uint64_t last_seq = UINT64_MAX;
+    size_t last_rows = 0;
+    std::vector<FrameResult> last_results;
+    double last_used = 0;
+    std::mutex mu;
+  };
+  double Now() const;
+  const MapStore& store_;
+  SessionLimits limits_;
+  Clock clock_;
+  mutable std::mutex mu_;
+  std::map<std::string, std::shared_ptr<Session>> sessions_;
+  uint64_t evictions_ = 0;
+  uint64_t counter_ = 0;
+};
+
+}  // namespace deltamap::api

@@ -1,0 +1,235 @@
+#include "deltamap/api/session.h"
+
+#include <chrono>
+#include <cmath>
+#include <random>
+
+namespace deltamap::api {
+
+const char* FrameStatusName(FrameStatus s) {
+  switch (s) {
+    case FrameStatus::kWarmingUp: return "warming_up";
+    case FrameStatus::kMatched: return "matched";
+    case FrameStatus::kNoMatch: return "no_match";
+  }
+  return "?";
+}
+
+FrameStream::FrameStream(std::shared_ptr<const MapSnapshot> map, const SessionOptions& opts)
+    : map_(std::move(map)), opts_(opts) {
+  const size_t k = map_->stored_dim;
+  const int L = map_->config.delta_length;
+  if (map_->config.descriptor == index::DescriptorOp::kDelta) {
+    delta_ = std::make_unique<index::StreamingDelta>(k, L);
+    lag_ = L / 2 - 1;
+  } else if (map_->config.descriptor == index::DescriptorOp::kSmooth) {
+    smooth_ = std::make_unique<index::StreamingSmooth>(k, L);
+    lag_ = L / 2 - 1;
+  }
+  index::SeqMatchOptions so;
+  so.length = opts_.seqmatch_length > 0 ? opts_.seqmatch_length : map_->config.seqmatch_length;
+  so.alignment = index::SeqAlignment::kCausal;
+  so.top_k = 1;
+  matcher_ = std::make_unique<index::CausalSeqMatcher>(map_->index->vectors(), so, map_->segment_starts);
+  projected_.resize(k);
+  out_.resize(k);
+}
+
+size_t FrameStream::state_floats() const {
+  return static_cast<size_t>(map_->config.delta_length) * map_->stored_dim;
+}
+
+FrameResult FrameStream::Push(const float* frame, uint64_t seq) {
+  FrameResult r;
+  r.seq = seq;
+  const size_t k = map_->stored_dim;
+  const index::Pca* pca = map_->pca.get();
+  if (pca) {
+    // One row at a time through the same kernel call, so a frame's projection
+    // never depends on how the vehicle batched it.
+    index::Matrix one;
+    (void)pca->ProjectNoCentre(index::MatrixView(frame, 1, map_->config.dim), &one);
+    std::copy(one.data(), one.data() + k, projected_.begin());
+  } else {
+    std::copy(frame, frame + k, projected_.begin());
+  }
+  bool have = true;
+  if (delta_) have = delta_->Push(projected_.data(), out_.data()).has_value();
+  else if (smooth_) have = smooth_->Push(projected_.data(), out_.data()).has_value();
+  else out_ = projected_;
+  if (!have) return r;  // warming up
+  r.centre = static_cast<int64_t>(seq) - lag_;
+  double ss = 0;
+  for (size_t i = 0; i < k; ++i) {
+    if (pca) out_[i] -= pca->projected_mean()[i];
+    ss += static_cast<double>(out_[i]) * out_[i];
+  }
+  if (ss > 1e-24) {
+    const float inv = static_cast<float>(1.0 / std::sqrt(ss));
+    for (float& v : out_) v *= inv;
+  }
+  const size_t K = static_cast<size_t>(opts_.candidates);
+  if (!map_->index->Search(index::MatrixView(out_.data(), 1, k), K, &nn_).ok()) {
+    r.status = FrameStatus::kNoMatch;
+    return r;
+  }
+  const index::SeqMatch m = matcher_->Push(out_.data(), nn_.ids, nn_.distances);
+  if (m.ref < 0) {
+    r.status = FrameStatus::kNoMatch;
+    return r;
+  }
+  auto [t, fr] = map_->Locate(static_cast<uint64_t>(m.ref));
+  const TraverseInfo& ti = map_->traverses[t];
+  r.has_match = true;
+  r.traverse = static_cast<int64_t>(t);
+  r.traverse_name = ti.name;
+  r.frame = fr;
+  r.score = m.score;
+  r.single_frame_score = m.single_frame_score;
+  r.ratio = m.ratio;
+  r.status = m.ratio <= opts_.max_ratio ? FrameStatus::kMatched : FrameStatus::kNoMatch;
+  if (t < map_->positions.size() && !map_->positions[t].empty()) {
+    r.has_position = true;
+    r.x = map_->positions[t][2 * static_cast<size_t>(fr)];
+    r.y = map_->positions[t][2 * static_cast<size_t>(fr) + 1];
+  }
+  const int64_t ahead = static_cast<int64_t>(std::lround(lag_ * static_cast<double>(m.velocity)));
+  r.current_frame_estimate = std::min<int64_t>(fr + ahead, static_cast<int64_t>(ti.frames) - 1);
+  return r;
+}
+
+SessionManager::SessionManager(const MapStore& store, SessionLimits limits, Clock clock)
+    : store_(store), limits_(limits), clock_(std::move(clock)) {}
+
+double SessionManager::Now() const {
+  if (clock_) return clock_();
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+Result<SessionInfo> SessionManager::Open(const std::string& map, const SessionOptions& opts, double* retry_after_s) {
+  if (opts.seqmatch_length < 0 || opts.seqmatch_length > 1000) return Status::InvalidArgument("seqmatch_length must be in [0, 1000]");
+  if (opts.candidates < 1 || opts.candidates > 1000) return Status::InvalidArgument("candidates must be in [1, 1000]");
+  if (!(opts.max_ratio > 0) || opts.max_ratio > 1.0f) return Status::InvalidArgument("max_ratio must be in (0, 1]");
+  DELTAMAP_ASSIGN_OR_RETURN(MapStatus st, store_.GetStatus(map));
+  auto snap = store_.Snapshot(map);
+  if (!snap) {
+    return Status::FailedPrecondition("map '" + map + "' is " + MapStateName(st.state) + "; sessions need a ready map");
+  }
+  Expire();
+  std::lock_guard<std::mutex> l(mu_);
+  if (sessions_.size() >= limits_.max_sessions) {
+    if (retry_after_s) *retry_after_s = std::max(1.0, limits_.idle_ttl_s / 10);
+    return Status::ResourceExhausted("too many sessions (" + std::to_string(limits_.max_sessions) + ")");
+  }
+  auto s = std::make_shared<Session>();
+  std::random_device rd;
+  char buf[40];
+  std::snprintf(buf, sizeof(buf), "s-%08x%08x-%llu", rd(), rd(), static_cast<unsigned long long>(++counter_));
+  s->id = buf;
+  s->map = map;
+  s->opts = opts;
+  s->generation = snap->generation;
+  s->stream = std::make_unique<FrameStream>(snap, opts);
+  s->last_used = Now();
+  sessions_[s->id] = s;
+  SessionInfo info;
+  info.id = s->id;
+  info.map = map;
+  info.generation = s->generation;
+  info.expires_in_s = limits_.idle_ttl_s;
+  info.options = opts;
+  return info;
+}
+
+Result<std::vector<FrameResult>> SessionManager::Post(const std::string& id, uint64_t seq, index::MatrixView frames,
+                                                      uint64_t* expected_seq) {
+  std::shared_ptr<Session> s;
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    auto it = sessions_.find(id);
+    if (it == sessions_.end()) return Status::NotFound("session '" + id + "' does not exist (or expired)");
+    s = it->second;
+  }
+  std::lock_guard<std::mutex> sl(s->mu);
+  s->last_used = Now();
+  if (frames.rows() == 0) return Status::InvalidArgument("batch has no frames");
+  if (frames.rows() > limits_.max_batch_frames) {
+    return Status::ResourceExhausted("batch of " + std::to_string(frames.rows()) + " frames exceeds the limit of " +
+                                     std::to_string(limits_.max_batch_frames));
+  }
+  if (seq == s->last_seq && frames.rows() == s->last_rows) return s->last_results;  // a retry
+  if (seq != s->next_seq) {
+    if (expected_seq) *expected_seq = s->next_seq;
+    return Status::FailedPrecondition("expected seq " + std::to_string(s->next_seq) + ", got " + std::to_string(seq) +
+                                      (seq < s->next_seq ? " (already applied)" : " (gap)"));
+  }
+  if (frames.dim() != s->stream->dim()) {
+    return Status::InvalidArgument("dimension mismatch: map '" + s->map + "' takes " + std::to_string(s->stream->dim()) +
+                                   "-D descriptors, batch has " + std::to_string(frames.dim()));
+  }
+  const int64_t bad = index::FirstNonFiniteRow(frames);
+  if (bad >= 0) return Status::InvalidArgument("frame " + std::to_string(seq + static_cast<uint64_t>(bad)) + " contains NaN or Inf");
+  std::vector<FrameResult> out;
+  out.reserve(frames.rows());
+  for (size_t r = 0; r < frames.rows(); ++r) out.push_back(s->stream->Push(frames.row(r), seq + r));
+  s->last_seq = seq;
+  s->last_rows = frames.rows();
+  s->last_results = out;
+  s->next_seq = seq + frames.rows();
+  return out;
+}
+
+Result<SessionInfo> SessionManager::Get(const std::string& id) {
+  std::shared_ptr<Session> s;
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    auto it = sessions_.find(id);
+    if (it == sessions_.end()) return Status::NotFound("session '" + id + "' does not exist (or expired)");
+    s = it->second;
+  }
+  std::lock_guard<std::mutex> sl(s->mu);
+  SessionInfo info;
+  info.id = s->id;
+  info.map = s->map;
+  info.generation = s->generation;
+  info.next_seq = s->next_seq;
+  info.frames = s->next_seq;
+  info.idle_seconds = Now() - s->last_used;
+  info.expires_in_s = std::max(0.0, limits_.idle_ttl_s - info.idle_seconds);
+  info.options = s->opts;
+  return info;
+}
+
+Status SessionManager::Close(const std::string& id) {
+  std::lock_guard<std::mutex> l(mu_);
+  if (sessions_.erase(id) == 0) return Status::NotFound("session '" + id + "' does not exist (or expired)");
+  return Status::Ok();
+}
+
+size_t SessionManager::Expire() {
+  const double now = Now();
+  std::lock_guard<std::mutex> l(mu_);
+  size_t n = 0;
+  for (auto it = sessions_.begin(); it != sessions_.end();) {
+    if (now - it->second->last_used > limits_.idle_ttl_s) {
+      it = sessions_.erase(it);
+      ++n;
+    } else {
+      ++it;
+    }
+  }
+  evictions_ += n;
+  return n;
+}
+
+size_t SessionManager::size() const {
+  std::lock_guard<std::mutex> l(mu_);
+  return sessions_.size();
+}
+
+uint64_t SessionManager::evictions() const {
+  std::lock_guard<std::mutex> l(mu_);
+  return evictions_;
+}
+
+}  // namespace deltamap::api

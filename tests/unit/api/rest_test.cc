@@ -1,0 +1,211 @@
+// The REST surface without sockets: RestApi::Handle on plain structs.
+#include "deltamap/api/rest.h"
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <chrono>
+#include <thread>
+
+#include "deltamap/index/npy.h"
+#include "store_test_util.h"
+
+namespace deltamap::api {
+namespace {
+
+using nlohmann::json;
+using testing::Pair;
+using testing::TempDir;
+
+HttpRequest Req(const std::string& method, const std::string& path, std::string body = "",
+                std::map<std::string, std::string> query = {}, std::map<std::string, std::string> headers = {}) {
+  HttpRequest r;
+  r.method = method;
+  r.path = path;
+  r.body = std::move(body);
+  r.query = std::move(query);
+  r.headers = std::move(headers);
+  r.request_id = "req-1";
+  return r;
+}
+
+json Body(const HttpResponse& r) { return json::parse(r.body, nullptr, false); }
+
+struct Fixture {
+  TempDir dir;
+  std::unique_ptr<MapStore> store;
+  std::unique_ptr<SessionManager> sessions;
+  std::unique_ptr<RestApi> api;
+  index::SyntheticPair pair = Pair(800, 32, 41);
+  explicit Fixture(RestOptions o = {}) {
+    MapStoreOptions so;
+    so.path = dir.path();
+    store = std::move(MapStore::Open(so)).value();
+    sessions = std::make_unique<SessionManager>(*store, SessionLimits{});
+    api = std::make_unique<RestApi>(*store, *sessions, o);
+  }
+  HttpResponse Call(const HttpRequest& r) { return api->Handle(r); }
+  void WaitReady(const std::string& map) {
+    for (int i = 0; i < 600; ++i) {
+      auto s = store->GetStatus(map);
+      if (s.ok() && s->state == MapState::kReady) return;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    FAIL() << "map " << map << " never became ready";
+  }
+  void CreateAndUpload() {
+    auto c = Call(Req("PUT", "/v1/maps/m", R"({"dim": 32, "delta_length": 8, "pca_components": 16})"));
+    ASSERT_EQ(c.status, 201) << c.body;
+    auto u = Call(Req("PUT", "/v1/maps/m/traverses/ref", index::EncodeNpy(pair.reference.view()),
+                      {}, {{"content-type", "application/x-npy"}}));
+    ASSERT_EQ(u.status, 202) << u.body;
+    WaitReady("m");
+  }
+};
+
+TEST(RestTest, MapLifecycleAndIdempotentCreate) {
+  Fixture f;
+  f.CreateAndUpload();
+  auto again = f.Call(Req("PUT", "/v1/maps/m", R"({"dim": 32, "delta_length": 8, "pca_components": 16})"));
+  EXPECT_EQ(again.status, 200);
+  auto conflict = f.Call(Req("PUT", "/v1/maps/m", R"({"dim": 64})"));
+  EXPECT_EQ(conflict.status, 409);
+  auto st = f.Call(Req("GET", "/v1/maps/m"));
+  ASSERT_EQ(st.status, 200);
+  const json s = Body(st);
+  EXPECT_EQ(s["state"], "ready");
+  EXPECT_EQ(s["frames"], 793);
+  EXPECT_EQ(s["traverses"][0]["name"], "ref");
+  EXPECT_EQ(s["config"]["delta_length"], 8);
+  EXPECT_GT(s["explained_variance"].get<double>(), 0.0);
+  EXPECT_EQ(Body(f.Call(Req("GET", "/v1/maps")))["maps"].size(), 1u);
+  EXPECT_EQ(f.Call(Req("DELETE", "/v1/maps/m")).status, 200);
+  EXPECT_EQ(f.Call(Req("GET", "/v1/maps/m")).status, 404);
+}
+
+TEST(RestTest, ChunkedUploadWithRetryThenCommit) {
+  Fixture f;
+  ASSERT_EQ(f.Call(Req("PUT", "/v1/maps/m", R"({"dim": 32, "delta_length": 8, "pca_components": 16})")).status, 201);
+  for (size_t off = 0; off < 800; off += 300) {
+    const std::string body = index::EncodeNpy(f.pair.reference.view().Slice(off, std::min<size_t>(300, 800 - off)));
+    auto r = f.Call(Req("POST", "/v1/maps/m/traverses/ref/chunks", body, {{"offset", std::to_string(off)}}));
+    ASSERT_EQ(r.status, 200) << r.body;
+    EXPECT_FALSE(Body(r)["duplicate"].get<bool>());
+    if (off == 300) {  // a retried chunk is acknowledged, not stored twice
+      auto dup = f.Call(Req("POST", "/v1/maps/m/traverses/ref/chunks", body, {{"offset", "300"}}));
+      EXPECT_TRUE(Body(dup)["duplicate"].get<bool>());
+    }
+  }
+  EXPECT_EQ(f.Call(Req("POST", "/v1/maps/m/traverses/ref/commit")).status, 202);
+  f.WaitReady("m");
+  EXPECT_EQ(Body(f.Call(Req("GET", "/v1/maps/m")))["frames"], 793);
+}
+
+TEST(RestTest, SessionStreamsAndRetries) {
+  Fixture f;
+  f.CreateAndUpload();
+  auto open = f.Call(Req("POST", "/v1/maps/m/sessions", R"({"seqmatch_length": 10})"));
+  ASSERT_EQ(open.status, 201) << open.body;
+  const std::string id = Body(open)["session_id"];
+  json all = json::array();
+  for (size_t off = 0; off < 100; off += 10) {
+    auto r = f.Call(Req("POST", "/v1/sessions/" + id + "/frames", index::EncodeNpy(f.pair.query.view().Slice(off, 10)),
+                        {{"seq", std::to_string(off)}}));
+    ASSERT_EQ(r.status, 200) << r.body;
+    const json b = Body(r);
+    for (const auto& fr : b["frames"]) all.push_back(fr);
+  }
+  EXPECT_EQ(all[0]["status"], "warming_up");
+  EXPECT_EQ(all[50]["status"], "matched");
+  EXPECT_EQ(all[50]["centre"], 47);
+  EXPECT_TRUE(all[50]["match"].contains("single_frame_score"));
+  // JSON batch with seq in the body.
+  json batch = {{"seq", 100}, {"descriptors", json::array()}};
+  for (size_t r = 100; r < 103; ++r) {
+    json row = json::array();
+    for (size_t c = 0; c < 32; ++c) row.push_back(f.pair.query.at(r, c));
+    batch["descriptors"].push_back(row);
+  }
+  EXPECT_EQ(f.Call(Req("POST", "/v1/sessions/" + id + "/frames", batch.dump(), {}, {{"content-type", "application/json"}})).status, 200);
+  auto gap = f.Call(Req("POST", "/v1/sessions/" + id + "/frames", index::EncodeNpy(f.pair.query.view().Slice(110, 5)),
+                        {{"seq", "110"}}));
+  EXPECT_EQ(gap.status, 409);
+  EXPECT_EQ(Body(gap)["error"]["expected_seq"], 103);
+  EXPECT_EQ(Body(f.Call(Req("GET", "/v1/sessions/" + id)))["next_seq"], 103);
+  EXPECT_EQ(f.Call(Req("DELETE", "/v1/sessions/" + id)).status, 200);
+  EXPECT_EQ(f.Call(Req("GET", "/v1/sessions/" + id)).status, 404);
+}
+
+TEST(RestTest, BadInputGetsItsStatusAndAJsonError) {
+  Fixture f;
+  f.CreateAndUpload();
+  const std::string sid = Body(f.Call(Req("POST", "/v1/maps/m/sessions")))["session_id"];
+  index::Matrix nan = index::Matrix::FromView(f.pair.query.view().Slice(0, 4));
+  nan.at(1, 1) = std::nanf("");
+  std::string truncated = index::EncodeNpy(f.pair.query.view().Slice(0, 4));
+  truncated.resize(truncated.size() - 7);
+  std::string object_npy = index::EncodeNpy(f.pair.query.view().Slice(0, 2));
+  object_npy.replace(object_npy.find("'<f4'"), 5, "'|O' ");  // same header length, pickled dtype
+  struct Case {
+    HttpRequest req;
+    int status;
+    const char* code;
+  };
+  const std::vector<Case> cases = {
+      {Req("POST", "/v1/sessions/" + sid + "/frames", index::EncodeNpy(nan.view()), {{"seq", "0"}}), 422, "Unprocessable"},
+      {Req("POST", "/v1/sessions/" + sid + "/frames", index::EncodeNpy(index::Matrix(3, 31).view()), {{"seq", "0"}}), 422, "Unprocessable"},
+      {Req("POST", "/v1/sessions/" + sid + "/frames", "", {{"seq", "0"}}), 400, "InvalidArgument"},
+      {Req("POST", "/v1/sessions/" + sid + "/frames", truncated, {{"seq", "0"}}), 400, "InvalidArgument"},
+      {Req("POST", "/v1/sessions/" + sid + "/frames", object_npy, {{"seq", "0"}}), 415, "Unsupported"},
+      {Req("POST", "/v1/sessions/" + sid + "/frames", "{not json", {{"seq", "0"}}, {{"content-type", "application/json"}}), 400, "InvalidArgument"},
+      {Req("PUT", "/v1/maps/x", "{\"dim\": "), 400, "InvalidArgument"},
+      {Req("GET", "/v1/maps/nope"), 404, "NotFound"},
+      {Req("POST", "/v1/sessions/nope/frames", index::EncodeNpy(f.pair.query.view().Slice(0, 2)), {{"seq", "0"}}), 404, "NotFound"},
+      {Req("POST", "/v1/maps/nope/sessions"), 404, "NotFound"},
+      {Req("GET", "/v1/nothing"), 404, "NotFound"},
+      {Req("POST", "/v1/maps/m/traverses/t/chunks", index::EncodeNpy(f.pair.query.view().Slice(0, 2))), 400, "InvalidArgument"},
+      {Req("POST", "/v1/maps/m/traverses/t/chunks", "abc", {{"offset", "0"}}, {{"content-type", "text/plain"}}), 415, "Unsupported"},
+  };
+  for (const auto& c : cases) {
+    auto r = f.Call(c.req);
+    EXPECT_EQ(r.status, c.status) << c.req.method << " " << c.req.path << ": " << r.body;
+    const json b = Body(r);
+    ASSERT_TRUE(b.contains("error")) << r.body;
+    EXPECT_EQ(b["error"]["code"], c.code) << r.body;
+    EXPECT_EQ(b["error"]["request_id"], "req-1");
+    EXPECT_FALSE(b["error"]["message"].get<std::string>().empty());
+  }
+  // A session on a map still building.
+  ASSERT_EQ(f.Call(Req("PUT", "/v1/maps/b", R"({"dim": 32})")).status, 201);
+  EXPECT_EQ(f.Call(Req("POST", "/v1/maps/b/sessions")).status, 409);
+  // The server still serves and the stored map is unchanged.
+  EXPECT_EQ(Body(f.Call(Req("GET", "/v1/maps/m")))["frames"], 793);
+  EXPECT_EQ(f.Call(Req("GET", "/livez")).status, 200);
+}
+
+TEST(RestTest, KeysSeparateAdminAndVehicle) {
+  RestOptions o;
+  o.admin_key = "adm";
+  o.vehicle_key = "veh";
+  Fixture f(o);
+  auto h = [](const std::string& k) { return std::map<std::string, std::string>{{"authorization", "Bearer " + k}}; };
+  EXPECT_EQ(f.Call(Req("PUT", "/v1/maps/m", R"({"dim": 32})")).status, 401);
+  EXPECT_EQ(f.Call(Req("PUT", "/v1/maps/m", R"({"dim": 32})", {}, h("wrong"))).status, 401);
+  EXPECT_EQ(f.Call(Req("PUT", "/v1/maps/m", R"({"dim": 32})", {}, h("veh"))).status, 403);
+  EXPECT_EQ(f.Call(Req("PUT", "/v1/maps/m", R"({"dim": 32})", {}, h("adm"))).status, 201);
+  EXPECT_EQ(f.Call(Req("GET", "/v1/maps/m", "", {}, h("veh"))).status, 200);
+  EXPECT_EQ(f.Call(Req("GET", "/livez")).status, 200);  // probes stay open
+  EXPECT_EQ(f.Call(Req("GET", "/readyz")).status, 200);
+}
+
+TEST(RestTest, RoutesAndBodyLimits) {
+  Fixture f;
+  EXPECT_EQ(RestApi::RouteOf("POST", "/v1/sessions/abc/frames"), "/v1/sessions/{id}/frames");
+  EXPECT_EQ(RestApi::RouteOf("GET", "/v1/x"), "unmatched");
+  EXPECT_GT(f.api->BodyLimit("PUT", "/v1/maps/m/traverses/t"), f.api->BodyLimit("POST", "/v1/sessions/s/frames"));
+  EXPECT_EQ(f.Call(Req("DELETE", "/livez")).status, 405);
+  EXPECT_GE(RestApi::Routes().size(), 19u);
+}
+
+}  // namespace
+}  // namespace deltamap::api

@@ -1,0 +1,193 @@
+#include "deltamap/api/session.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "deltamap/api/matcher.h"
+#include "store_test_util.h"
+
+namespace deltamap::api {
+namespace {
+
+using testing::Pair;
+using testing::TempDir;
+using testing::Upload;
+
+struct Fixture {
+  TempDir dir;
+  std::unique_ptr<MapStore> store;
+  index::SyntheticPair pair;
+  Fixture() : pair(Pair(1500, 48, 31)) {
+    MapStoreOptions o;
+    o.path = dir.path();
+    store = std::move(MapStore::Open(o)).value();
+    MapConfig c = testing::SmallConfig(48);
+    c.seqmatch_length = 10;
+    EXPECT_TRUE(store->CreateMap("m", c, nullptr).ok());
+    EXPECT_TRUE(Upload(*store, "m", "ref", pair.reference, 256).ok());
+    EXPECT_TRUE(store->PutPositions("m", "ref", pair.reference_xy).ok());
+  }
+};
+
+std::vector<FrameResult> Stream(SessionManager& sm, const std::string& id, const index::Matrix& q, size_t batch) {
+  std::vector<FrameResult> all;
+  for (size_t off = 0; off < q.rows(); off += batch) {
+    auto r = sm.Post(id, off, q.view().Slice(off, std::min(batch, q.rows() - off)));
+    EXPECT_TRUE(r.ok()) << r.status().ToString();
+    if (!r.ok()) break;
+    all.insert(all.end(), r->begin(), r->end());
+  }
+  return all;
+}
+
+TEST(SessionTest, BatchSizesDoNotChangeMatchesAndAgreeWithTheBatchPath) {
+  Fixture f;
+  SessionManager sm(*f.store, SessionLimits{});
+  std::vector<std::vector<FrameResult>> runs;
+  for (size_t batch : {1, 7, 10}) {
+    auto s = sm.Open("m", SessionOptions{});
+    ASSERT_OK(s.status());
+    runs.push_back(Stream(sm, s->id, f.pair.query, batch));
+  }
+  ASSERT_EQ(runs[0].size(), f.pair.query.rows());
+  for (size_t j = 0; j < runs[0].size(); ++j) {
+    for (int r = 1; r < 3; ++r) {
+      ASSERT_EQ(runs[r][j].status, runs[0][j].status) << "frame " << j;
+      ASSERT_EQ(runs[r][j].frame, runs[0][j].frame) << "frame " << j;
+      ASSERT_EQ(runs[r][j].score, runs[0][j].score) << "frame " << j;
+      ASSERT_EQ(runs[r][j].centre, runs[0][j].centre);
+    }
+  }
+  // Warm-up and the centre-index convention: L = 8, lag l - 1 = 3.
+  for (size_t j = 0; j < 7; ++j) EXPECT_EQ(runs[0][j].status, FrameStatus::kWarmingUp) << j;
+  EXPECT_EQ(runs[0][7].centre, 4);
+  EXPECT_EQ(runs[0][100].centre, 97);
+  // The batch path (batch deltas, causal candidate SeqMatch) agrees frame for frame,
+  // up to float rounding between a streamed and a batch delta.
+  MatchParams p;
+  p.causal = true;
+  auto batch = MatchQuery(*f.store->Snapshot("m"), f.pair.query.view(), p);
+  ASSERT_OK(batch.status());
+  size_t same = 0, compared = 0;
+  for (const auto& r : runs[0]) {
+    if (r.centre < 0) continue;
+    ++compared;
+    same += (*batch)[static_cast<size_t>(r.centre)].frame == r.frame;
+  }
+  EXPECT_GT(compared, f.pair.query.rows() - 10);
+  EXPECT_GE(same, compared * 99 / 100) << same << " of " << compared;
+  // The stream localises as well as the batch path, and its estimate of where
+  // the vehicle is *now* (l - 1 frames past the centre) is about as good as
+  // the match at the centre.
+  size_t ok = 0, batch_ok = 0, now_ok = 0, n = 0;
+  for (const auto& r : runs[0]) {
+    if (!r.has_match) continue;
+    ++n;
+    const auto& b = (*batch)[static_cast<size_t>(r.centre)];
+    ok += std::llabs(r.frame - f.pair.ground_truth[static_cast<size_t>(r.centre)]) <= 2;
+    batch_ok += std::llabs(b.frame - f.pair.ground_truth[static_cast<size_t>(r.centre)]) <= 2;
+    now_ok += std::llabs(r.current_frame_estimate - f.pair.ground_truth[r.seq]) <= 2;
+    EXPECT_TRUE(r.has_position);
+  }
+  const double acc = static_cast<double>(ok) / n, acc_batch = static_cast<double>(batch_ok) / n;
+  EXPECT_NEAR(acc, acc_batch, 0.01);
+  EXPECT_GT(acc, 0.7);  // measured 0.82 (k = 16 of a flat 48-D spectrum loses signal)
+  EXPECT_GT(static_cast<double>(now_ok) / n, acc - 0.05);
+}
+
+TEST(SessionTest, RetriesAreIdempotentAndGapsAreRefused) {
+  Fixture f;
+  SessionManager sm(*f.store, SessionLimits{});
+  auto s = sm.Open("m", SessionOptions{});
+  ASSERT_OK(s.status());
+  const auto q = f.pair.query.view();
+  auto a = sm.Post(s->id, 0, q.Slice(0, 10));
+  ASSERT_OK(a.status());
+  auto b = sm.Post(s->id, 10, q.Slice(10, 10));
+  ASSERT_OK(b.status());
+  auto retry = sm.Post(s->id, 10, q.Slice(10, 10));  // the vehicle timed out and resends
+  ASSERT_OK(retry.status());
+  ASSERT_EQ(retry->size(), b->size());
+  for (size_t i = 0; i < b->size(); ++i) EXPECT_EQ((*retry)[i].frame, (*b)[i].frame);
+  EXPECT_EQ(sm.Get(s->id)->next_seq, 20u);  // not re-applied
+  uint64_t expected = 0;
+  auto gap = sm.Post(s->id, 25, q.Slice(25, 5), &expected);
+  EXPECT_EQ(gap.status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_EQ(expected, 20u);
+  EXPECT_NE(gap.status().message().find("expected seq 20"), std::string::npos);
+  EXPECT_EQ(sm.Post(s->id, 0, q.Slice(0, 10), &expected).status().code(), StatusCode::kFailedPrecondition);
+  ASSERT_OK(sm.Post(s->id, 20, q.Slice(20, 5)).status());
+}
+
+TEST(SessionTest, BadInputAndUnknowns) {
+  Fixture f;
+  SessionManager sm(*f.store, SessionLimits{});
+  EXPECT_EQ(sm.Open("nope", SessionOptions{}).status().code(), StatusCode::kNotFound);
+  ASSERT_OK(f.store->CreateMap("empty", testing::SmallConfig(48), nullptr));
+  EXPECT_EQ(sm.Open("empty", SessionOptions{}).status().code(), StatusCode::kFailedPrecondition);
+  SessionOptions bad;
+  bad.candidates = 0;
+  EXPECT_EQ(sm.Open("m", bad).status().code(), StatusCode::kInvalidArgument);
+  auto s = sm.Open("m", SessionOptions{});
+  ASSERT_OK(s.status());
+  index::Matrix wrong(3, 47);
+  EXPECT_EQ(sm.Post(s->id, 0, wrong.view()).status().code(), StatusCode::kInvalidArgument);
+  index::Matrix nan = index::Matrix::FromView(f.pair.query.view().Slice(0, 4));
+  nan.at(2, 5) = std::nanf("");
+  auto r = sm.Post(s->id, 0, nan.view());
+  EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(r.status().message().find("frame 2"), std::string::npos);
+  EXPECT_EQ(sm.Get(s->id)->next_seq, 0u);  // nothing applied
+  EXPECT_EQ(sm.Post("s-unknown", 0, f.pair.query.view().Slice(0, 1)).status().code(), StatusCode::kNotFound);
+  index::Matrix empty(0, 48);
+  EXPECT_EQ(sm.Post(s->id, 0, empty.view()).status().code(), StatusCode::kInvalidArgument);
+  SessionLimits lim;
+  lim.max_batch_frames = 5;
+  SessionManager small(*f.store, lim);
+  auto t = small.Open("m", SessionOptions{});
+  EXPECT_EQ(small.Post(t->id, 0, f.pair.query.view().Slice(0, 6)).status().code(), StatusCode::kResourceExhausted);
+}
+
+TEST(SessionTest, IdleSessionsExpireAndTheCapIsEnforced) {
+  Fixture f;
+  double now = 1000;
+  SessionLimits lim;
+  lim.max_sessions = 2;
+  lim.idle_ttl_s = 60;
+  SessionManager sm(*f.store, lim, [&] { return now; });
+  auto a = sm.Open("m", SessionOptions{});
+  auto b = sm.Open("m", SessionOptions{});
+  ASSERT_OK(a.status());
+  ASSERT_OK(b.status());
+  double retry = 0;
+  auto c = sm.Open("m", SessionOptions{}, &retry);
+  EXPECT_EQ(c.status().code(), StatusCode::kResourceExhausted);
+  EXPECT_GT(retry, 0);
+  now += 30;
+  ASSERT_OK(sm.Post(a->id, 0, f.pair.query.view().Slice(0, 3)).status());  // a stays alive
+  now += 40;                                                             // b idle 70 s > 60 s
+  EXPECT_EQ(sm.Expire(), 1u);
+  EXPECT_EQ(sm.evictions(), 1u);
+  EXPECT_EQ(sm.Get(b->id).status().code(), StatusCode::kNotFound);
+  ASSERT_OK(sm.Get(a->id).status());
+  ASSERT_OK(sm.Open("m", SessionOptions{}).status());
+  ASSERT_OK(sm.Close(a->id));
+  EXPECT_EQ(sm.Close(a->id).code(), StatusCode::kNotFound);
+}
+
+TEST(SessionTest, SessionsKeepTheirGenerationAcrossACommit) {
+  Fixture f;
+  SessionManager sm(*f.store, SessionLimits{});
+  auto s = sm.Open("m", SessionOptions{});
+  ASSERT_OK(s.status());
+  ASSERT_OK(sm.Post(s->id, 0, f.pair.query.view().Slice(0, 20)).status());
+  ASSERT_OK(Upload(*f.store, "m", "second", f.pair.query, 300));  // generation 3
+  ASSERT_OK(sm.Post(s->id, 20, f.pair.query.view().Slice(20, 20)).status());
+  EXPECT_EQ(sm.Get(s->id)->generation, 2u);  // commit + positions; the session keeps it
+  auto fresh = sm.Open("m", SessionOptions{});
+  EXPECT_EQ(fresh->generation, 3u);
+}
+
+}  // namespace
+}  // namespace deltamap::api
