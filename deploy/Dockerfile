@@ -1,0 +1,26 @@
+# deltamapd on Debian 12, multi-stage: build with the -dev packages, run with
+# only the runtime libraries. Build from the repository root:
+#   docker build -f deploy/Dockerfile -t deltamapd .
+FROM debian:12 AS build
+RUN apt-get update && apt-get install -y --no-install-recommends \
+      cmake g++ make libflann-dev liblz4-dev libeigen3-dev libboost-dev librocksdb-dev \
+      nlohmann-json3-dev prometheus-cpp-dev libgtest-dev libgmock-dev && rm -rf /var/lib/apt/lists/*
+WORKDIR /src
+COPY . .
+RUN cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DDELTAMAP_BUILD_TESTS=OFF -DDELTAMAP_BUILD_BENCHMARKS=OFF \
+ && cmake --build build -j"$(nproc)" --target deltamapd deltamap \
+ && mkdir -p /out/lib && cp build/server/deltamapd build/clients/deltamap /out/ \
+ && cp build/index/libdeltamap_gemm_*.so /out/lib/
+
+FROM debian:12
+RUN apt-get update && apt-get install -y --no-install-recommends \
+      librocksdb7.8 libprometheus-cpp-core1.0 liblz4-1 libgomp1 && rm -rf /var/lib/apt/lists/* \
+ && useradd --system --home /var/lib/deltamap deltamap && mkdir -p /var/lib/deltamap && chown deltamap /var/lib/deltamap
+COPY --from=build /out/deltamapd /out/deltamap /usr/local/bin/
+COPY --from=build /out/lib/ /usr/local/lib/
+RUN ldconfig
+USER deltamap
+ENV DELTAMAP_DATA_DIR=/var/lib/deltamap DELTAMAP_LISTEN=0.0.0.0:8080
+EXPOSE 8080
+VOLUME /var/lib/deltamap
+ENTRYPOINT ["/usr/local/bin/deltamapd"]

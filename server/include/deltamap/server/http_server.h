@@ -1,0 +1,53 @@
+// HttpServer: Boost.Beast HTTP/1.1 in front of api::RestApi.
+//
+// One strand per connection, keep-alive, read/write timeouts. Each request's
+// header is parsed first, so a route's body limit (RestApi::BodyLimit) is
+// applied before any body byte is read: an oversized Content-Length gets 413
+// at once, and `Expect: 100-continue` (curl sends it above ~1 MB) gets its
+// interim 100 only when the body will be accepted. Handlers run on a worker
+// pool, never on I/O threads. Shutdown(): stop accepting, answer the
+// requests in flight (new ones on kept-alive connections get
+// `Connection: close`), wait up to the grace period, then stop.
+// Beast stays inside http_server.cc; this header includes none of it.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+
+#include "deltamap/api/rest.h"
+#include "deltamap/base/status.h"
+
+namespace deltamap::server {
+
+class Metrics;
+
+struct ServerOptions {
+  std::string host = "127.0.0.1";
+  uint16_t port = 8080;  // 0 = any free port (see port())
+  int io_threads = 1;
+  int workers = 2;
+  double read_timeout_s = 30;
+  double write_timeout_s = 30;
+  size_t max_header_bytes = 16384;
+  // One JSON object per line (request logs); stdout when unset.
+  std::function<void(const std::string&)> log_line;
+};
+
+class HttpServer {
+ public:
+  HttpServer(api::RestApi& api, Metrics* metrics, ServerOptions opts);
+  ~HttpServer();
+  Status Start();           // binds and starts serving
+  uint16_t port() const;    // the bound port
+  void Shutdown(double grace_s);
+  size_t in_flight() const;
+
+  struct Impl;  // defined in http_server.cc
+
+ private:
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace deltamap::server

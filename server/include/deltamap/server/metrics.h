@@ -1,0 +1,27 @@
+// Prometheus metrics of deltamapd (prometheus-cpp core, served on the API
+// port by the server). Families are created once; label sets are bounded:
+// route templates and status classes, never session or vehicle ids.
+#pragma once
+
+#include <memory>
+#include <string>
+
+namespace deltamap::server {
+
+class Metrics {
+ public:
+  Metrics();
+  ~Metrics();
+  void ObserveRequest(const std::string& route, int status, double seconds);
+  void AddFramesMatched(double n);
+  void SetSessions(double n);
+  void SetEvictions(double total);
+  void SetMapPoints(const std::string& map, double n);
+  std::string Serialize() const;  // Prometheus text format 0.0.4
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace deltamap::server

@@ -1,0 +1,325 @@
+// The only translation unit that includes Boost.Beast.
+#include "deltamap/server/http_server.h"
+
+#include <boost/asio.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <limits>
+#include <optional>
+#include <random>
+#include <thread>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "deltamap/server/metrics.h"
+
+namespace deltamap::server {
+
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace net = boost::asio;
+using tcp = net::ip::tcp;
+
+namespace {
+
+std::string Lower(std::string s) {
+  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
+
+std::string PercentDecode(const std::string& s) {
+  std::string out;
+  for (size_t i = 0; i < s.size(); ++i) {
+    if (s[i] == '%' && i + 2 < s.size() && std::isxdigit(static_cast<unsigned char>(s[i + 1])) &&
+        std::isxdigit(static_cast<unsigned char>(s[i + 2]))) {
+      out.push_back(static_cast<char>(std::stoi(s.substr(i + 1, 2), nullptr, 16)));
+      i += 2;
+    } else {
+      out.push_back(s[i] == '+' ? ' ' : s[i]);
+    }
+  }
+  return out;
+}
+
+void SplitTarget(const std::string& target, std::string* path, std::map<std::string, std::string>* query) {
+  const size_t q = target.find('?');
+  *path = PercentDecode(target.substr(0, q));
+  if (q == std::string::npos) return;
+  const std::string qs = target.substr(q + 1);
+  size_t i = 0;
+  while (i <= qs.size()) {
+    size_t e = qs.find('&', i);
+    if (e == std::string::npos) e = qs.size();
+    const std::string kv = qs.substr(i, e - i);
+    if (!kv.empty()) {
+      const size_t eq = kv.find('=');
+      (*query)[PercentDecode(kv.substr(0, eq))] = eq == std::string::npos ? "" : PercentDecode(kv.substr(eq + 1));
+    }
+    i = e + 1;
+  }
+}
+
+std::string NewRequestId() {
+  static thread_local std::mt19937_64 rng(std::random_device{}());
+  char buf[33];
+  std::snprintf(buf, sizeof(buf), "%016llx%016llx", static_cast<unsigned long long>(rng()),
+                static_cast<unsigned long long>(rng()));
+  return buf;
+}
+
+double NowS() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
+
+}  // namespace
+
+struct HttpServer::Impl {
+  api::RestApi& api;
+  Metrics* metrics;
+  ServerOptions opts;
+  net::io_context ioc;
+  std::optional<net::executor_work_guard<net::io_context::executor_type>> guard;
+  std::unique_ptr<net::thread_pool> workers;
+  tcp::acceptor acceptor;
+  std::vector<std::thread> threads;
+  std::atomic<size_t> in_flight{0};
+  std::atomic<bool> closing{false};
+  uint16_t port = 0;
+  bool started = false;
+
+  Impl(api::RestApi& a, Metrics* m, ServerOptions o)
+      : api(a), metrics(m), opts(std::move(o)), ioc(std::max(1, opts.io_threads)), acceptor(net::make_strand(ioc)) {}
+
+  void Log(const std::string& line) {
+    if (opts.log_line) opts.log_line(line);
+    else std::fprintf(stdout, "%s\n", line.c_str()), std::fflush(stdout);
+  }
+  void Accept();
+};
+
+namespace {
+
+class Conn : public std::enable_shared_from_this<Conn> {
+ public:
+  Conn(tcp::socket s, HttpServer::Impl& srv) : stream_(std::move(s)), srv_(srv) {}
+  void Run() {
+    net::dispatch(stream_.get_executor(), beast::bind_front_handler(&Conn::ReadHeader, shared_from_this()));
+  }
+
+ private:
+  using Clock = std::chrono::duration<double>;
+
+  void ReadHeader() {
+    header_.emplace();
+    header_->header_limit(static_cast<std::uint32_t>(srv_.opts.max_header_bytes));
+    // The route's own limit is applied in OnHeader; Beast's default (1 MiB)
+    // would reject a large Content-Length while parsing the header, silently.
+    // (Not boost::none: Beast 1.74 compares `len > optional`, which is true
+    // for an empty optional.)
+    header_->body_limit(std::numeric_limits<std::uint64_t>::max());
+    stream_.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(Clock(srv_.opts.read_timeout_s)));
+    http::async_read_header(stream_, buf_, *header_, beast::bind_front_handler(&Conn::OnHeader, shared_from_this()));
+  }
+
+  void OnHeader(beast::error_code ec, std::size_t) {
+    if (ec == http::error::header_limit) {
+      keep_alive_ = false;
+      return Reply(Error(431, "ResourceExhausted", "request header exceeds " + std::to_string(srv_.opts.max_header_bytes) + " bytes"));
+    }
+    if (ec) {
+      if (ec != http::error::end_of_stream && ec != net::error::eof && ec != beast::error::timeout) {
+        srv_.Log(nlohmann::json{{"level", "warn"}, {"msg", "bad request header"}, {"detail", ec.message()}}.dump());
+      }
+      return Close();
+    }
+    start_ = NowS();
+    const auto& h = header_->get();
+    method_ = std::string(h.method_string());
+    target_ = std::string(h.target());
+    request_id_ = std::string(h["X-Request-Id"]);
+    if (request_id_.empty() || request_id_.size() > 128) request_id_ = NewRequestId();
+    keep_alive_ = h.keep_alive();
+    std::string path;
+    std::map<std::string, std::string> query;
+    SplitTarget(target_, &path, &query);
+    const size_t limit = srv_.api.BodyLimit(method_, path);
+    const auto cl = header_->content_length();
+    if (cl && *cl > limit) {  // refuse before reading a byte of the body
+      keep_alive_ = false;
+      return Reply(Error(413, "ResourceExhausted", "body of " + std::to_string(*cl) + " bytes exceeds the limit of " +
+                                                       std::to_string(limit) + " bytes for " + method_ + " " + path));
+    }
+    body_.emplace(std::move(*header_));
+    body_->body_limit(limit);
+    if (beast::iequals(body_->get()[http::field::expect], "100-continue")) {
+      auto cont = std::make_shared<http::response<http::empty_body>>(http::status::continue_, 11);
+      stream_.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(Clock(srv_.opts.write_timeout_s)));
+      http::async_write(stream_, *cont, [self = shared_from_this(), cont](beast::error_code e, std::size_t) {
+        if (e) return self->Close();
+        self->ReadBody();
+      });
+      return;
+    }
+    ReadBody();
+  }
+
+  void ReadBody() {
+    stream_.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(Clock(srv_.opts.read_timeout_s)));
+    http::async_read(stream_, buf_, *body_, beast::bind_front_handler(&Conn::OnBody, shared_from_this()));
+  }
+
+  void OnBody(beast::error_code ec, std::size_t) {
+    if (ec == http::error::body_limit) {
+      keep_alive_ = false;
+      return Reply(Error(413, "ResourceExhausted", "body exceeds the limit for " + method_ + " " + target_));
+    }
+    if (ec) {
+      srv_.Log(nlohmann::json{{"level", "warn"}, {"msg", "bad request body"}, {"detail", ec.message()}}.dump());
+      return Close();
+    }
+    auto msg = body_->release();
+    api::HttpRequest req;
+    req.method = method_;
+    SplitTarget(target_, &req.path, &req.query);
+    for (const auto& f : msg) req.headers[Lower(std::string(f.name_string()))] = std::string(f.value());
+    req.body = std::move(msg.body());
+    req.request_id = request_id_;
+    bytes_in_ = req.body.size();
+    route_ = api::RestApi::RouteOf(req.method, req.path);
+    ++srv_.in_flight;
+    if (req.method == "GET" && req.path == "/metrics" && srv_.metrics) {
+      api::HttpResponse r;
+      r.content_type = "text/plain; version=0.0.4; charset=utf-8";
+      r.body = srv_.metrics->Serialize();
+      return Reply(std::move(r));
+    }
+    net::post(*srv_.workers, [self = shared_from_this(), req = std::move(req)]() mutable {
+      api::HttpResponse res = self->srv_.api.Handle(req);
+      net::post(self->stream_.get_executor(), [self, res = std::move(res)]() mutable { self->Reply(std::move(res)); });
+    });
+  }
+
+  api::HttpResponse Error(int status, const std::string& code, const std::string& message) {
+    ++srv_.in_flight;
+    api::HttpResponse r;
+    r.status = status;
+    r.body = nlohmann::json{{"error", {{"code", code}, {"message", message}, {"request_id", request_id_}}}}.dump();
+    return r;
+  }
+
+  void Reply(api::HttpResponse res) {
+    auto msg = std::make_shared<http::response<http::string_body>>(static_cast<http::status>(res.status), 11);
+    msg->set(http::field::server, "deltamapd");
+    msg->set(http::field::content_type, res.content_type);
+    msg->set("X-Request-Id", request_id_);
+    for (const auto& [k, v] : res.headers) msg->set(k, v);
+    const bool keep = keep_alive_ && !srv_.closing;
+    msg->keep_alive(keep);
+    msg->body() = std::move(res.body);
+    msg->prepare_payload();
+    const int status = res.status;
+    const size_t out = msg->body().size();
+    stream_.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(Clock(srv_.opts.write_timeout_s)));
+    http::async_write(stream_, *msg, [self = shared_from_this(), msg, keep, status, out](beast::error_code ec, std::size_t) {
+      self->Finish(status, out);
+      if (ec || !keep) return self->Close();
+      self->ReadHeader();
+    });
+  }
+
+  void Finish(int status, size_t out) {
+    const double dur = NowS() - start_;
+    if (srv_.metrics) srv_.metrics->ObserveRequest(route_.empty() ? "unmatched" : route_, status, dur);
+    nlohmann::json line = {{"ts", std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count()},
+                           {"level", status >= 500 ? "error" : "info"},
+                           {"msg", "request"},
+                           {"request_id", request_id_},
+                           {"method", method_},
+                           {"route", route_.empty() ? "unmatched" : route_},
+                           {"status", status},
+                           {"dur_ms", dur * 1000.0},
+                           {"bytes_in", bytes_in_},
+                           {"bytes_out", out}};
+    srv_.Log(line.dump());
+    route_.clear();
+    bytes_in_ = 0;
+    --srv_.in_flight;
+  }
+
+  void Close() {
+    beast::error_code ec;
+    stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+  }
+
+  beast::tcp_stream stream_;
+  beast::flat_buffer buf_;
+  HttpServer::Impl& srv_;
+  std::optional<http::request_parser<http::empty_body>> header_;
+  std::optional<http::request_parser<http::string_body>> body_;
+  std::string method_, target_, request_id_, route_;
+  bool keep_alive_ = true;
+  double start_ = 0;
+  size_t bytes_in_ = 0;
+};
+
+}  // namespace
+
+void HttpServer::Impl::Accept() {
+  acceptor.async_accept(net::make_strand(ioc), [this](beast::error_code ec, tcp::socket socket) {
+    if (closing) return;
+    if (!ec) std::make_shared<Conn>(std::move(socket), *this)->Run();
+    Accept();
+  });
+}
+
+HttpServer::HttpServer(api::RestApi& api, Metrics* metrics, ServerOptions opts)
+    : impl_(std::make_unique<Impl>(api, metrics, std::move(opts))) {}
+
+HttpServer::~HttpServer() { Shutdown(0); }
+
+Status HttpServer::Start() {
+  Impl& I = *impl_;
+  beast::error_code ec;
+  const auto addr = net::ip::make_address(I.opts.host, ec);
+  if (ec) return Status::InvalidArgument("bad listen address '" + I.opts.host + "': " + ec.message());
+  const tcp::endpoint ep(addr, I.opts.port);
+  I.acceptor.open(ep.protocol(), ec);
+  if (!ec) I.acceptor.set_option(net::socket_base::reuse_address(true), ec);
+  if (!ec) I.acceptor.bind(ep, ec);
+  if (!ec) I.acceptor.listen(net::socket_base::max_listen_connections, ec);
+  if (ec) return Status::Unavailable("cannot listen on " + I.opts.host + ":" + std::to_string(I.opts.port) + ": " + ec.message());
+  I.port = I.acceptor.local_endpoint().port();
+  I.workers = std::make_unique<net::thread_pool>(static_cast<size_t>(std::max(1, I.opts.workers)));
+  I.guard.emplace(net::make_work_guard(I.ioc));
+  I.Accept();
+  for (int i = 0; i < std::max(1, I.opts.io_threads); ++i) I.threads.emplace_back([&I] { I.ioc.run(); });
+  I.started = true;
+  return Status::Ok();
+}
+
+uint16_t HttpServer::port() const { return impl_->port; }
+size_t HttpServer::in_flight() const { return impl_->in_flight; }
+
+void HttpServer::Shutdown(double grace_s) {
+  Impl& I = *impl_;
+  if (!I.started) return;
+  I.started = false;
+  I.closing = true;
+  I.api.SetShuttingDown();
+  net::post(I.acceptor.get_executor(), [&I] {
+    beast::error_code ec;
+    I.acceptor.close(ec);
+  });
+  const double deadline = NowS() + grace_s;
+  while (I.in_flight > 0 && NowS() < deadline) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  I.workers->join();
+  I.guard.reset();
+  I.ioc.stop();
+  for (auto& t : I.threads) t.join();
+  I.threads.clear();
+}
+
+}  // namespace deltamap::server

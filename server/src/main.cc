@@ -1,0 +1,167 @@
+// deltamapd: the deltamap service. Flags override environment variables
+// (DELTAMAP_<FLAG>, e.g. DELTAMAP_DATA_DIR), which override defaults.
+#include <atomic>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <map>
+#include <string>
+#include <thread>
+
+#include <nlohmann/json.hpp>
+
+#include "deltamap/api/map_store.h"
+#include "deltamap/api/rest.h"
+#include "deltamap/api/session.h"
+#include "deltamap/server/http_server.h"
+#include "deltamap/server/metrics.h"
+#include "deltamap/server/version.h"
+
+namespace {
+
+struct Flag {
+  const char* name;
+  const char* def;
+  const char* help;
+  bool secret;
+};
+
+const Flag kFlags[] = {
+    {"data-dir", "data", "map store directory (embedded RocksDB)", false},
+    {"listen", "127.0.0.1:8080", "HOST:PORT to serve on (port 0 = any)", false},
+    {"io-threads", "1", "Beast I/O threads", false},
+    {"workers", "2", "worker threads for FLANN, Eigen and RocksDB work", false},
+    {"admin-key", "", "bearer key for map writes and deletes (empty = open)", true},
+    {"vehicle-key", "", "bearer key for sessions and matching (empty = open)", true},
+    {"session-ttl", "300", "seconds before an idle session expires", false},
+    {"max-sessions", "1024", "open sessions at most (429 with Retry-After beyond)", false},
+    {"max-batch-frames", "1000", "frames per session batch at most", false},
+    {"max-body-bytes", "268435456", "upload body limit (traverses, chunks, match)", false},
+    {"shutdown-grace", "25", "seconds to drain requests on SIGTERM", false},
+};
+
+[[noreturn]] void Die(const std::string& msg) {
+  std::fprintf(stderr, "deltamapd: %s\n", msg.c_str());
+  std::exit(2);
+}
+
+std::string EnvName(const std::string& flag) {
+  std::string e = "DELTAMAP_";
+  for (char c : flag) e.push_back(c == '-' ? '_' : static_cast<char>(std::toupper(static_cast<unsigned char>(c))));
+  return e;
+}
+
+void Log(const std::string& level, const std::string& msg, nlohmann::json extra = nlohmann::json::object()) {
+  extra["ts"] = std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+  extra["level"] = level;
+  extra["msg"] = msg;
+  std::fprintf(stdout, "%s\n", extra.dump().c_str());
+  std::fflush(stdout);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::map<std::string, std::string> cfg;
+  for (const auto& f : kFlags) {
+    const char* env = std::getenv(EnvName(f.name).c_str());
+    cfg[f.name] = env ? env : f.def;
+  }
+  for (int i = 1; i < argc; ++i) {
+    std::string a = argv[i];
+    if (a == "--help" || a == "-h") {
+      std::printf("usage: deltamapd [--flag VALUE ...]\n\n");
+      for (const auto& f : kFlags) std::printf("  --%-18s %s (env %s, default '%s')\n", f.name, f.help, EnvName(f.name).c_str(), f.def);
+      return 0;
+    }
+    if (a == "--version") {
+      std::printf("deltamapd %s\n", deltamap::server::Version());
+      return 0;
+    }
+    if (a.rfind("--", 0) != 0) Die("unexpected argument '" + a + "'");
+    std::string key = a.substr(2), val;
+    const size_t eq = key.find('=');
+    if (eq != std::string::npos) {
+      val = key.substr(eq + 1);
+      key = key.substr(0, eq);
+    } else {
+      if (i + 1 >= argc) Die("--" + key + " needs a value");
+      val = argv[++i];
+    }
+    if (!cfg.count(key)) Die("unknown flag --" + key + " (see --help)");
+    cfg[key] = val;
+  }
+  auto num = [&](const std::string& k) {
+    char* end = nullptr;
+    const double v = std::strtod(cfg[k].c_str(), &end);
+    if (!end || *end || cfg[k].empty() || v < 0) Die("--" + k + " must be a non-negative number, got '" + cfg[k] + "'");
+    return v;
+  };
+  const std::string listen = cfg["listen"];
+  const size_t colon = listen.rfind(':');
+  if (colon == std::string::npos) Die("--listen must be HOST:PORT");
+  deltamap::server::ServerOptions so;
+  so.host = listen.substr(0, colon);
+  so.port = static_cast<uint16_t>(std::stoi(listen.substr(colon + 1)));
+  so.io_threads = static_cast<int>(num("io-threads"));
+  so.workers = static_cast<int>(num("workers"));
+
+  nlohmann::json effective = nlohmann::json::object();
+  for (const auto& f : kFlags) effective[f.name] = f.secret && !cfg[f.name].empty() ? "<redacted>" : cfg[f.name];
+  Log("info", "starting deltamapd", {{"version", deltamap::server::Version()}, {"config", effective}});
+  if (cfg["admin-key"].empty() && cfg["vehicle-key"].empty()) {
+    Log("warn", "NO API KEYS CONFIGURED: every route is open to anyone who can reach " + listen +
+                    " (set --admin-key and --vehicle-key, or DELTAMAP_ADMIN_KEY / DELTAMAP_VEHICLE_KEY)");
+  }
+
+  // Signals are handled by a dedicated thread; block them everywhere else.
+  sigset_t set;
+  sigemptyset(&set);
+  sigaddset(&set, SIGTERM);
+  sigaddset(&set, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &set, nullptr);
+
+  deltamap::api::MapStoreOptions mo;
+  mo.path = cfg["data-dir"];
+  mo.log = [](const std::string& ev, const std::string& map, const std::string& detail) {
+    Log("warn", ev, {{"map", map}, {"detail", detail}});
+  };
+  auto store = deltamap::api::MapStore::Open(mo);
+  if (!store.ok()) Die(store.status().ToString());
+  deltamap::api::SessionLimits lim;
+  lim.idle_ttl_s = num("session-ttl");
+  lim.max_sessions = static_cast<size_t>(num("max-sessions"));
+  lim.max_batch_frames = static_cast<size_t>(num("max-batch-frames"));
+  deltamap::api::SessionManager sessions(**store, lim);
+  deltamap::api::RestOptions ro;
+  ro.admin_key = cfg["admin-key"];
+  ro.vehicle_key = cfg["vehicle-key"];
+  ro.max_body_bytes = static_cast<size_t>(num("max-body-bytes"));
+  ro.version = deltamap::server::Version();
+  deltamap::api::RestApi api(**store, sessions, ro);
+  deltamap::server::Metrics metrics;
+  deltamap::server::HttpServer server(api, &metrics, so);
+  if (auto s = server.Start(); !s.ok()) Die(s.ToString());
+  Log("info", "serving", {{"listen", so.host + ":" + std::to_string(server.port())}, {"data_dir", cfg["data-dir"]}});
+
+  std::atomic<bool> stop{false};
+  std::thread housekeeping([&] {
+    while (!stop) {
+      sessions.Expire();
+      metrics.SetSessions(static_cast<double>(sessions.size()));
+      metrics.SetEvictions(static_cast<double>(sessions.evictions()));
+      for (const auto& m : (*store)->List()) metrics.SetMapPoints(m.name, static_cast<double>(m.frames));
+      for (int i = 0; i < 10 && !stop; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+  });
+  int sig = 0;
+  sigwait(&set, &sig);
+  Log("info", "shutting down", {{"signal", sig}, {"grace_s", num("shutdown-grace")}});
+  server.Shutdown(num("shutdown-grace"));
+  stop = true;
+  housekeeping.join();
+  if (auto s = (*store)->Close(); !s.ok()) Log("error", "closing the store failed", {{"detail", s.ToString()}});
+  Log("info", "stopped");
+  return 0;
+}

@@ -1,0 +1,200 @@
+// deltamapd's HTTP server over real sockets on 127.0.0.1:0, with a real
+// RocksDB in a temp dir. The client is a small synchronous Beast client.
+#include <gtest/gtest.h>
+
+#include <boost/asio.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <nlohmann/json.hpp>
+
+#include <chrono>
+#include <thread>
+
+#include "deltamap/api/rest.h"
+#include "deltamap/api/session.h"
+#include "deltamap/index/npy.h"
+#include "deltamap/server/http_server.h"
+#include "deltamap/server/metrics.h"
+#include "../unit/api/store_test_util.h"
+
+namespace deltamap::server {
+namespace {
+
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace net = boost::asio;
+using tcp = net::ip::tcp;
+using nlohmann::json;
+
+struct Reply {
+  int status = 0;
+  std::string body;
+  std::map<std::string, std::string> headers;
+  json Json() const { return json::parse(body, nullptr, false); }
+};
+
+// One request on a fresh connection. `expect_continue` sends Expect: 100-continue.
+Reply Send(uint16_t port, const std::string& method, const std::string& target, const std::string& body = "",
+           const std::string& content_type = "application/octet-stream", bool expect_continue = false,
+           const std::string& fake_length = "") {
+  net::io_context ioc;
+  tcp::socket sock(ioc);
+  sock.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port));
+  std::string head = method + " " + target + " HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: " + content_type +
+                     "\r\nX-Request-Id: test-" + method + "\r\n";
+  head += "Content-Length: " + (fake_length.empty() ? std::to_string(body.size()) : fake_length) + "\r\n";
+  if (expect_continue) head += "Expect: 100-continue\r\n";
+  head += "Connection: close\r\n\r\n";
+  net::write(sock, net::buffer(head));
+  beast::flat_buffer buf;
+  if (expect_continue) {
+    http::response_parser<http::empty_body> interim;
+    http::read_header(sock, buf, interim);
+    if (interim.get().result() != http::status::continue_) {  // refused up front (e.g. 413)
+      http::response_parser<http::string_body> rest(std::move(interim));
+      beast::error_code ec;
+      http::read(sock, buf, rest, ec);
+      Reply r;
+      r.status = static_cast<int>(rest.get().result_int());
+      r.body = rest.get().body();
+      return r;
+    }
+  }
+  if (fake_length.empty()) net::write(sock, net::buffer(body));
+  http::response<http::string_body> res;
+  beast::error_code ec;
+  http::read(sock, buf, res, ec);
+  Reply r;
+  if (ec) {
+    r.status = -1;
+    r.body = "client read failed: " + ec.message();
+    return r;
+  }
+  r.status = static_cast<int>(res.result_int());
+  r.body = res.body();
+  for (const auto& f : res) r.headers[std::string(f.name_string())] = std::string(f.value());
+  return r;
+}
+
+struct Server {
+  api::testing::TempDir dir;
+  std::unique_ptr<api::MapStore> store;
+  std::unique_ptr<api::SessionManager> sessions;
+  std::unique_ptr<api::RestApi> rest;
+  Metrics metrics;
+  std::unique_ptr<HttpServer> http;
+  std::vector<std::string> logs;
+  std::mutex log_mu;
+  void Start(const std::string& path) {
+    api::MapStoreOptions o;
+    o.path = path;
+    store = std::move(api::MapStore::Open(o)).value();
+    sessions = std::make_unique<api::SessionManager>(*store, api::SessionLimits{});
+    api::RestOptions ro;
+    ro.max_small_body_bytes = 1 << 20;
+    rest = std::make_unique<api::RestApi>(*store, *sessions, ro);
+    ServerOptions so;
+    so.port = 0;
+    so.log_line = [this](const std::string& l) {
+      std::lock_guard<std::mutex> g(log_mu);
+      logs.push_back(l);
+    };
+    http = std::make_unique<HttpServer>(*rest, &metrics, so);
+    ASSERT_TRUE(http->Start().ok());
+  }
+  void Stop() {
+    http->Shutdown(5);
+    http.reset();
+    rest.reset();
+    sessions.reset();
+    store.reset();
+  }
+  uint16_t port() const { return http->port(); }
+};
+
+void WaitReady(uint16_t port, const std::string& map) {
+  for (int i = 0; i < 1000; ++i) {
+    auto r = Send(port, "GET", "/v1/maps/" + map);
+    if (r.Json()["state"] == "ready") return;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  FAIL() << "map never became ready";
+}
+
+std::vector<json> StreamSession(uint16_t port, const std::string& map, const index::Matrix& q, size_t batch) {
+  auto open = Send(port, "POST", "/v1/maps/" + map + "/sessions", "{}", "application/json");
+  EXPECT_EQ(open.status, 201) << open.body;
+  const std::string id = open.Json()["session_id"];
+  std::vector<json> frames;
+  for (size_t off = 0; off < q.rows(); off += batch) {
+    const auto r = Send(port, "POST", "/v1/sessions/" + id + "/frames?seq=" + std::to_string(off),
+                        index::EncodeNpy(q.view().Slice(off, std::min(batch, q.rows() - off))), "application/x-npy");
+    EXPECT_EQ(r.status, 200) << r.body;
+    const json body = r.Json();
+    for (const auto& f : body["frames"]) frames.push_back(f);
+  }
+  return frames;
+}
+
+TEST(ServerTest, UploadStreamRestartOverRealHttp) {
+  Server s;
+  s.Start(s.dir.path());
+  const auto pair = api::testing::Pair(1200, 48, 51);
+  const auto created = Send(s.port(), "PUT", "/v1/maps/m", R"({"dim": 48, "delta_length": 8, "pca_components": 16})",
+                            "application/json");
+  ASSERT_EQ(created.status, 201) << created.body << " " << (s.logs.empty() ? "" : s.logs.back());
+  // Whole traverse, > 1 MB so curl would send Expect: 100-continue: we do too.
+  const std::string npy = index::EncodeNpy(pair.reference.view());
+  ASSERT_GT(npy.size(), size_t{200000});
+  auto up = Send(s.port(), "PUT", "/v1/maps/m/traverses/ref", npy, "application/x-npy", /*expect_continue=*/true);
+  ASSERT_EQ(up.status, 202) << up.body;
+  EXPECT_EQ(up.headers["X-Request-Id"], "test-PUT");
+  WaitReady(s.port(), "m");
+  // Sessions in batches of 1, 7 and 10 frames match the in-process pipeline frame for frame.
+  api::FrameStream ref(s.store->Snapshot("m"), api::SessionOptions{});
+  std::vector<api::FrameResult> want;
+  for (size_t j = 0; j < 200; ++j) want.push_back(ref.Push(pair.query.row(j), j));
+  const index::Matrix q = index::Matrix::FromView(pair.query.view().Slice(0, 200));
+  for (size_t batch : {1, 7, 10}) {
+    const auto got = StreamSession(s.port(), "m", q, batch);
+    ASSERT_EQ(got.size(), want.size());
+    for (size_t j = 0; j < want.size(); ++j) {
+      ASSERT_EQ(got[j]["status"], api::FrameStatusName(want[j].status)) << "batch " << batch << " frame " << j;
+      if (want[j].has_match) {
+        ASSERT_EQ(got[j]["match"]["frame"], want[j].frame) << "batch " << batch << " frame " << j;
+        ASSERT_EQ(got[j]["centre"], want[j].centre);
+      }
+    }
+  }
+  // Oversized Content-Length: 413 before the body is sent.
+  auto big = Send(s.port(), "POST", "/v1/sessions/x/frames?seq=0", "", "application/x-npy", true, "2000000000");
+  EXPECT_EQ(big.status, 413) << big.body;
+  EXPECT_EQ(big.Json()["error"]["code"], "ResourceExhausted");
+  // Probes and metrics.
+  EXPECT_EQ(Send(s.port(), "GET", "/livez").status, 200);
+  EXPECT_EQ(Send(s.port(), "GET", "/readyz").status, 200);
+  auto m = Send(s.port(), "GET", "/metrics");
+  EXPECT_EQ(m.status, 200);
+  EXPECT_NE(m.body.find("deltamap_http_requests_total{code=\"2xx\",route=\"/v1/sessions/{id}/frames\"}"), std::string::npos)
+      << m.body.substr(0, 2000);
+  {
+    std::lock_guard<std::mutex> g(s.log_mu);
+    ASSERT_FALSE(s.logs.empty());
+    EXPECT_TRUE(json::parse(s.logs.back(), nullptr, false).contains("request_id"));
+  }
+  // Restart on the same directory: the map serves and the matches are the same.
+  const std::string path = s.dir.path();
+  s.Stop();
+  Server again;
+  again.Start(path);
+  const auto after = StreamSession(again.port(), "m", q, 10);
+  for (size_t j = 0; j < want.size(); ++j) {
+    if (want[j].has_match) {
+      ASSERT_EQ(after[j]["match"]["frame"], want[j].frame) << "frame " << j;
+    }
+  }
+  again.Stop();
+}
+
+}  // namespace
+}  // namespace deltamap::server
