@@ -36,7 +36,7 @@ struct Reply {
 // One request on a fresh connection. `expect_continue` sends Expect: 100-continue.
 Reply Send(uint16_t port, const std::string& method, const std::string& target, const std::string& body = "",
            const std::string& content_type = "application/octet-stream", bool expect_continue = false,
-           const std::string& fake_length = "") {
+           const std::string& fake_length = "", const std::string& extra_headers = "") {
   net::io_context ioc;
   tcp::socket sock(ioc);
   sock.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port));
@@ -44,6 +44,7 @@ Reply Send(uint16_t port, const std::string& method, const std::string& target, 
                      "\r\nX-Request-Id: test-" + method + "\r\n";
   head += "Content-Length: " + (fake_length.empty() ? std::to_string(body.size()) : fake_length) + "\r\n";
   if (expect_continue) head += "Expect: 100-continue\r\n";
+  head += extra_headers;
   head += "Connection: close\r\n\r\n";
   net::write(sock, net::buffer(head));
   beast::flat_buffer buf;
@@ -85,12 +86,11 @@ struct Server {
   std::unique_ptr<HttpServer> http;
   std::vector<std::string> logs;
   std::mutex log_mu;
-  void Start(const std::string& path) {
+  void Start(const std::string& path, api::RestOptions ro = {}) {
     api::MapStoreOptions o;
     o.path = path;
     store = std::move(api::MapStore::Open(o)).value();
     sessions = std::make_unique<api::SessionManager>(*store, api::SessionLimits{});
-    api::RestOptions ro;
     ro.max_small_body_bytes = 1 << 20;
     rest = std::make_unique<api::RestApi>(*store, *sessions, ro);
     ServerOptions so;
@@ -194,6 +194,103 @@ TEST(ServerTest, UploadStreamRestartOverRealHttp) {
     }
   }
   again.Stop();
+}
+
+TEST(ServerTest, ThirtyTwoConcurrentSessionsMatchTheSerialRun) {
+  Server s;
+  s.Start(s.dir.path());
+  const auto pair = api::testing::Pair(1000, 32, 61);
+  ASSERT_EQ(Send(s.port(), "PUT", "/v1/maps/m", R"({"dim": 32, "delta_length": 8, "pca_components": 16})",
+                 "application/json").status, 201);
+  ASSERT_EQ(Send(s.port(), "PUT", "/v1/maps/m/traverses/ref", index::EncodeNpy(pair.reference.view()),
+                 "application/x-npy").status, 202);
+  WaitReady(s.port(), "m");
+  const index::Matrix q = index::Matrix::FromView(pair.query.view().Slice(0, 120));
+  const auto serial = StreamSession(s.port(), "m", q, 10);
+  std::vector<std::vector<json>> results(32);
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 32; ++t) {
+    threads.emplace_back([&, t] { results[static_cast<size_t>(t)] = StreamSession(s.port(), "m", q, 10); });
+  }
+  for (auto& th : threads) th.join();
+  for (int t = 0; t < 32; ++t) {
+    ASSERT_EQ(results[static_cast<size_t>(t)].size(), serial.size()) << "session " << t;
+    for (size_t j = 0; j < serial.size(); ++j) {
+      ASSERT_EQ(results[static_cast<size_t>(t)][j]["match"], serial[j]["match"]) << "session " << t << " frame " << j;
+    }
+  }
+  s.Stop();
+}
+
+TEST(ServerTest, BadInputMatrixOverHttpLeavesTheServerServingAndTheMapIntact) {
+  Server s;
+  s.Start(s.dir.path());
+  const auto pair = api::testing::Pair(600, 32, 71);
+  ASSERT_EQ(Send(s.port(), "PUT", "/v1/maps/m", R"({"dim": 32, "delta_length": 8, "pca_components": 16})",
+                 "application/json").status, 201);
+  ASSERT_EQ(Send(s.port(), "PUT", "/v1/maps/m/traverses/ref", index::EncodeNpy(pair.reference.view()),
+                 "application/x-npy").status, 202);
+  WaitReady(s.port(), "m");
+  const std::string before = Send(s.port(), "GET", "/v1/maps/m").body;
+  const auto q = pair.query.view();
+  const std::string sid = Send(s.port(), "POST", "/v1/maps/m/sessions", "{}", "application/json").Json()["session_id"];
+  index::Matrix nan = index::Matrix::FromView(q.Slice(0, 3));
+  nan.at(1, 2) = std::numeric_limits<float>::infinity();
+  std::string truncated = index::EncodeNpy(q.Slice(0, 3));
+  truncated.resize(truncated.size() - 5);
+  std::string object_npy = index::EncodeNpy(q.Slice(0, 2));
+  object_npy.replace(object_npy.find("'<f4'"), 5, "'|O' ");
+  const std::string frames = "/v1/sessions/" + sid + "/frames?seq=";
+  struct Case {
+    std::string method, target, body, type;
+    int status;
+  };
+  const std::vector<Case> cases = {
+      {"POST", frames + "0", index::EncodeNpy(nan.view()), "application/x-npy", 422},
+      {"POST", frames + "0", index::EncodeNpy(index::Matrix(2, 31).view()), "application/x-npy", 422},
+      {"POST", frames + "0", "", "application/x-npy", 400},
+      {"POST", frames + "0", truncated, "application/x-npy", 400},
+      {"POST", frames + "0", object_npy, "application/x-npy", 415},
+      {"POST", frames + "0", "{\"seq\": 0, \"descriptors\": [[1,2", "application/json", 400},
+      {"PUT", "/v1/maps/x", "{\"dim\":", "application/json", 400},
+      {"GET", "/v1/maps/unknown", "", "application/json", 404},
+      {"POST", "/v1/sessions/unknown/frames?seq=0", index::EncodeNpy(q.Slice(0, 2)), "application/x-npy", 404},
+      {"POST", frames + "5", index::EncodeNpy(q.Slice(5, 2)), "application/x-npy", 409},
+      {"PUT", "/v1/maps/m/traverses/ref", index::EncodeNpy(q.Slice(0, 20)), "application/x-npy", 409},
+  };
+  for (const auto& c : cases) {
+    const auto r = Send(s.port(), c.method, c.target, c.body, c.type);
+    EXPECT_EQ(r.status, c.status) << c.method << " " << c.target << ": " << r.body;
+    const json b = r.Json();
+    EXPECT_TRUE(b.contains("error") && b["error"].contains("request_id")) << r.body;
+  }
+  // A 2 GB Content-Length, without and with Expect: 100-continue.
+  EXPECT_EQ(Send(s.port(), "PUT", "/v1/maps/m/traverses/big", "", "application/x-npy", false, "2000000000").status, 413);
+  EXPECT_EQ(Send(s.port(), "PUT", "/v1/maps/m/traverses/big", "", "application/x-npy", true, "2000000000").status, 413);
+  // A session on a map still empty.
+  ASSERT_EQ(Send(s.port(), "PUT", "/v1/maps/e", R"({"dim": 32})", "application/json").status, 201);
+  EXPECT_EQ(Send(s.port(), "POST", "/v1/maps/e/sessions", "{}", "application/json").status, 409);
+  // Still serving, map unchanged, and the valid batch after all of it works.
+  EXPECT_EQ(Send(s.port(), "GET", "/v1/maps/m").body, before);
+  EXPECT_EQ(Send(s.port(), "POST", frames + "0", index::EncodeNpy(q.Slice(0, 10)), "application/x-npy").status, 200);
+  s.Stop();
+}
+
+TEST(ServerTest, KeysOverHttp) {
+  Server s;
+  api::RestOptions ro;
+  ro.admin_key = "adm-secret";
+  ro.vehicle_key = "veh-secret";
+  s.Start(s.dir.path(), ro);
+  const std::string body = R"({"dim": 8})";
+  EXPECT_EQ(Send(s.port(), "PUT", "/v1/maps/m", body, "application/json").status, 401);
+  EXPECT_EQ(Send(s.port(), "PUT", "/v1/maps/m", body, "application/json", false, "", "Authorization: Bearer nope\r\n").status, 401);
+  EXPECT_EQ(Send(s.port(), "PUT", "/v1/maps/m", body, "application/json", false, "", "Authorization: Bearer veh-secret\r\n").status, 403);
+  EXPECT_EQ(Send(s.port(), "PUT", "/v1/maps/m", body, "application/json", false, "", "Authorization: Bearer adm-secret\r\n").status, 201);
+  EXPECT_EQ(Send(s.port(), "GET", "/v1/maps/m", "", "application/json", false, "", "Authorization: Bearer veh-secret\r\n").status, 200);
+  EXPECT_EQ(Send(s.port(), "GET", "/readyz").status, 200);  // probes and metrics stay open
+  EXPECT_EQ(Send(s.port(), "GET", "/metrics").status, 200);
+  s.Stop();
 }
 
 }  // namespace
