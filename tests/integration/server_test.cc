@@ -276,6 +276,38 @@ TEST(ServerTest, BadInputMatrixOverHttpLeavesTheServerServingAndTheMapIntact) {
   s.Stop();
 }
 
+TEST(ServerTest, ChunkedUploadOverHttpThenGracefulShutdown) {
+  Server s;
+  s.Start(s.dir.path());
+  const auto pair = api::testing::Pair(700, 32, 81);
+  ASSERT_EQ(Send(s.port(), "PUT", "/v1/maps/m", R"({"dim": 32, "delta_length": 8, "pca_components": 16})",
+                 "application/json").status, 201);
+  for (size_t off = 0; off < 700; off += 250) {
+    const std::string body = index::EncodeNpy(pair.reference.view().Slice(off, std::min<size_t>(250, 700 - off)));
+    const std::string target = "/v1/maps/m/traverses/ref/chunks?offset=" + std::to_string(off);
+    const auto r = Send(s.port(), "POST", target, body, "application/x-npy");
+    ASSERT_EQ(r.status, 200) << r.body;
+    const auto again = Send(s.port(), "POST", target, body, "application/x-npy");  // a retry
+    EXPECT_TRUE(again.Json()["duplicate"].get<bool>());
+  }
+  ASSERT_EQ(Send(s.port(), "POST", "/v1/maps/m/traverses/ref/commit").status, 202);
+  WaitReady(s.port(), "m");
+  EXPECT_EQ(Send(s.port(), "GET", "/v1/maps/m").Json()["frames"], 693);
+  // Shutdown: readiness flips to 503 first (RestApi), then the server stops accepting.
+  s.rest->SetShuttingDown();
+  EXPECT_EQ(Send(s.port(), "GET", "/readyz").status, 503);
+  EXPECT_EQ(Send(s.port(), "GET", "/livez").status, 200);
+  const uint16_t port = s.port();
+  s.http->Shutdown(5);
+  EXPECT_EQ(s.http->in_flight(), 0u);
+  net::io_context ioc;
+  tcp::socket sock(ioc);
+  beast::error_code ec;
+  sock.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), port), ec);
+  EXPECT_TRUE(ec) << "still accepting after shutdown";
+  s.Stop();
+}
+
 TEST(ServerTest, KeysOverHttp) {
   Server s;
   api::RestOptions ro;
