@@ -2,6 +2,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <functional>
@@ -382,7 +383,11 @@ HttpResponse RestApi::Handle(const HttpRequest& req) {
     std::lock_guard<std::mutex> l(I.builds_mu);
     ++builds_running_;
     I.builds.emplace_back([this, m, tr] {
-      (void)impl_->store.Commit(m, tr);  // failures show in the map status
+      const auto t0 = std::chrono::steady_clock::now();
+      const bool ok = impl_->store.Commit(m, tr).ok();  // failures show in the map status
+      if (ok && impl_->opts.observe) {
+        impl_->opts.observe("build_seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+      }
       --builds_running_;
     });
   };
@@ -489,7 +494,14 @@ HttpResponse RestApi::Handle(const HttpRequest& req) {
     }
     if (seq == UINT64_MAX) return Error(Status::InvalidArgument("the batch needs 'seq' (query ?seq=N or JSON field)"), rid);
     uint64_t expected = 0;
+    const auto t0 = std::chrono::steady_clock::now();
     auto r = I.sessions.Post(sid, seq, frames->view(), &expected);
+    if (r.ok() && I.opts.observe) {
+      I.opts.observe("search_seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+      double matched = 0;
+      for (const auto& f : *r) matched += f.has_match;
+      I.opts.observe("frames_matched", matched);
+    }
     if (!r.ok()) {
       ojson extra = ojson::object();
       if (r.status().code() == StatusCode::kFailedPrecondition) extra["expected_seq"] = expected;
@@ -516,8 +528,15 @@ HttpResponse RestApi::Handle(const HttpRequest& req) {
     mp.seqmatch_length = static_cast<int>(*ls);
     mp.candidates = static_cast<int>(*k);
     mp.causal = req.query.count("causal") && req.query.at("causal") != "0" && req.query.at("causal") != "false";
+    const auto t0 = std::chrono::steady_clock::now();
     auto m = MatchQuery(*snap, frames->view(), mp);
     if (!m.ok()) return Error(AsContentError(m.status()), rid);
+    if (I.opts.observe) {
+      I.opts.observe("search_seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+      double matched = 0;
+      for (const auto& f : *m) matched += f.row >= 0;
+      I.opts.observe("frames_matched", matched);
+    }
     if (req.header("accept").find("application/x-npy") != std::string::npos) {
       // N x 6 float64: query frame, traverse (-1 none), frame, score, single-frame score, ratio.
       std::vector<double> v;

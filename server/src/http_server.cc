@@ -7,6 +7,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <future>
 #include <cstdio>
 #include <limits>
 #include <optional>
@@ -309,10 +310,16 @@ void HttpServer::Shutdown(double grace_s) {
   I.started = false;
   I.closing = true;
   I.api.SetShuttingDown();
-  net::post(I.acceptor.get_executor(), [&I] {
+  // Close the acceptor on its strand and wait for it, so no connection is
+  // accepted once Shutdown has begun (ioc.stop() below could otherwise drop
+  // the posted close).
+  std::promise<void> closed;
+  net::post(I.acceptor.get_executor(), [&I, &closed] {
     beast::error_code ec;
     I.acceptor.close(ec);
+    closed.set_value();
   });
+  closed.get_future().wait_for(std::chrono::seconds(5));
   const double deadline = NowS() + grace_s;
   while (I.in_flight > 0 && NowS() < deadline) std::this_thread::sleep_for(std::chrono::milliseconds(10));
   I.workers->join();

@@ -34,6 +34,17 @@ struct Metrics::Impl {
                                      .Add({});
   prometheus::Family<prometheus::Gauge>& points =
       prometheus::BuildGauge().Name("deltamap_index_points").Help("Vectors in each map's index").Register(*reg);
+  prometheus::Histogram& search = prometheus::BuildHistogram()
+                                      .Name("deltamap_search_duration_seconds")
+                                      .Help("Search + SeqMatch time per session batch or match request")
+                                      .Register(*reg)
+                                      .Add({}, prometheus::Histogram::BucketBoundaries{0.0005, 0.001, 0.0025, 0.005, 0.01,
+                                                                                       0.02, 0.05, 0.1, 0.25, 1});
+  prometheus::Histogram& build = prometheus::BuildHistogram()
+                                     .Name("deltamap_index_build_duration_seconds")
+                                     .Help("Commit time of a traverse (descriptors, PCA, index)")
+                                     .Register(*reg)
+                                     .Add({}, prometheus::Histogram::BucketBoundaries{0.1, 0.5, 1, 5, 10, 30, 60, 120, 300});
   std::mutex mu;  // guards the label caches below
   std::map<std::pair<std::string, std::string>, prometheus::Counter*> req_by;
   std::map<std::string, prometheus::Histogram*> lat_by;
@@ -64,6 +75,9 @@ void Metrics::SetMapPoints(const std::string& map, double n) {
   std::lock_guard<std::mutex> l(impl_->mu);
   impl_->points.Add({{"map", map}}).Set(n);
 }
+
+void Metrics::ObserveSearch(double seconds) { impl_->search.Observe(seconds); }
+void Metrics::ObserveBuild(double seconds) { impl_->build.Observe(seconds); }
 
 std::string Metrics::Serialize() const {
   return prometheus::TextSerializer().Serialize(impl_->reg->Collect());

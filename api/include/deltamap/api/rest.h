@@ -12,6 +12,7 @@
 
 #include <atomic>
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 #include <string>
@@ -54,6 +55,9 @@ struct RestOptions {
   size_t max_body_bytes = size_t{256} << 20;   // uploads (whole traverse, chunks)
   size_t max_small_body_bytes = size_t{16} << 20;  // sessions, JSON config
   std::string version = "0.1.0";
+  // Observations for metrics: ("frames_matched", n), ("search_seconds", s)
+  // per session batch or match request, ("build_seconds", s) per commit.
+  std::function<void(const std::string& what, double value)> observe;
 };
 
 class RestApi {

@@ -17,6 +17,8 @@ class Metrics {
   void SetSessions(double n);
   void SetEvictions(double total);
   void SetMapPoints(const std::string& map, double n);
+  void ObserveSearch(double seconds);  // one session batch or match request
+  void ObserveBuild(double seconds);   // one commit
   std::string Serialize() const;  // Prometheus text format 0.0.4
 
  private:
