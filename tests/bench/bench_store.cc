@@ -33,48 +33,6 @@ double RssMb() {
   return 0;
 }
 
-// A route in D dims: an OU process, generated chunk by chunk (xorshift +
-// Box-Muller, cheap enough for 4G values).
-class RouteGenerator {
- public:
-  RouteGenerator(size_t dim, uint64_t seed) : dim_(dim), state_(dim, 0.0f), s_(seed | 1) {}
-  void Next(index::Matrix* out, size_t rows) {
-    out->Resize(rows, dim_);
-    const float rho = 0.95f, innov = std::sqrt(1 - rho * rho);
-    for (size_t r = 0; r < rows; ++r) {
-      float* o = out->row(r);
-      for (size_t c = 0; c < dim_; ++c) {
-        state_[c] = rho * state_[c] + innov * Gauss();
-        o[c] = state_[c];
-      }
-    }
-  }
-
- private:
-  float Uniform() {
-    s_ ^= s_ << 13;
-    s_ ^= s_ >> 7;
-    s_ ^= s_ << 17;
-    return (static_cast<float>(s_ >> 40) + 0.5f) * (1.0f / 16777216.0f);
-  }
-  float Gauss() {
-    if (has_spare_) {
-      has_spare_ = false;
-      return spare_;
-    }
-    const float u = Uniform(), v = Uniform();
-    const float r = std::sqrt(-2.0f * std::log(u)), a = 6.2831853f * v;
-    spare_ = r * std::sin(a);
-    has_spare_ = true;
-    return r * std::cos(a);
-  }
-  size_t dim_;
-  std::vector<float> state_;
-  uint64_t s_;
-  bool has_spare_ = false;
-  float spare_ = 0;
-};
-
 int Ingest(int argc, char** argv) {
   const std::string dir = bench::Flag(argc, argv, "--dir", "");
   const size_t n = std::stoul(bench::Flag(argc, argv, "--n", "1000000"));
@@ -103,7 +61,7 @@ int Ingest(int argc, char** argv) {
     return 1;
   }
   std::printf("ingest %zu x %zu frames, k=%d, chunks of %zu, index %s\n", n, dim, k, chunk, api::IndexChoiceName(*choice));
-  RouteGenerator gen(dim, 99);
+  bench::RouteGenerator gen(dim, 99);
   index::Matrix frames;
   double upload = 0;
   for (size_t off = 0; off < n; off += chunk) {
