@@ -141,15 +141,16 @@ Result<SessionInfo> SessionManager::Open(const std::string& map, const SessionOp
   return info;
 }
 
+Result<std::shared_ptr<SessionManager::Session>> SessionManager::Find(const std::string& id) const {
+  std::lock_guard<std::mutex> l(mu_);
+  auto it = sessions_.find(id);
+  if (it == sessions_.end()) return Status::NotFound("session '" + id + "' does not exist (or expired)");
+  return it->second;
+}
+
 Result<std::vector<FrameResult>> SessionManager::Post(const std::string& id, uint64_t seq, index::MatrixView frames,
                                                       uint64_t* expected_seq) {
-  std::shared_ptr<Session> s;
-  {
-    std::lock_guard<std::mutex> l(mu_);
-    auto it = sessions_.find(id);
-    if (it == sessions_.end()) return Status::NotFound("session '" + id + "' does not exist (or expired)");
-    s = it->second;
-  }
+  DELTAMAP_ASSIGN_OR_RETURN(std::shared_ptr<Session> s, Find(id));
   std::lock_guard<std::mutex> sl(s->mu);
   s->last_used = Now();
   if (frames.rows() == 0) return Status::InvalidArgument("batch has no frames");
@@ -180,13 +181,7 @@ Result<std::vector<FrameResult>> SessionManager::Post(const std::string& id, uin
 }
 
 Result<SessionInfo> SessionManager::Get(const std::string& id) {
-  std::shared_ptr<Session> s;
-  {
-    std::lock_guard<std::mutex> l(mu_);
-    auto it = sessions_.find(id);
-    if (it == sessions_.end()) return Status::NotFound("session '" + id + "' does not exist (or expired)");
-    s = it->second;
-  }
+  DELTAMAP_ASSIGN_OR_RETURN(std::shared_ptr<Session> s, Find(id));
   std::lock_guard<std::mutex> sl(s->mu);
   SessionInfo info;
   info.id = s->id;

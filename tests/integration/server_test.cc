@@ -121,6 +121,14 @@ void WaitReady(uint16_t port, const std::string& map) {
   FAIL() << "map never became ready";
 }
 
+// Creates map `m` (L = 8, k = 16) and uploads `frames` as traverse `ref`.
+void CreateMapWithTraverse(uint16_t port, const index::Matrix& frames) {
+  const std::string cfg = "{\"dim\": " + std::to_string(frames.dim()) + ", \"delta_length\": 8, \"pca_components\": 16}";
+  ASSERT_EQ(Send(port, "PUT", "/v1/maps/m", cfg, "application/json").status, 201);
+  ASSERT_EQ(Send(port, "PUT", "/v1/maps/m/traverses/ref", index::EncodeNpy(frames.view()), "application/x-npy").status, 202);
+  WaitReady(port, "m");
+}
+
 std::vector<json> StreamSession(uint16_t port, const std::string& map, const index::Matrix& q, size_t batch) {
   auto open = Send(port, "POST", "/v1/maps/" + map + "/sessions", "{}", "application/json");
   EXPECT_EQ(open.status, 201) << open.body;
@@ -200,11 +208,7 @@ TEST(ServerTest, ThirtyTwoConcurrentSessionsMatchTheSerialRun) {
   Server s;
   s.Start(s.dir.path());
   const auto pair = api::testing::Pair(1000, 32, 61);
-  ASSERT_EQ(Send(s.port(), "PUT", "/v1/maps/m", R"({"dim": 32, "delta_length": 8, "pca_components": 16})",
-                 "application/json").status, 201);
-  ASSERT_EQ(Send(s.port(), "PUT", "/v1/maps/m/traverses/ref", index::EncodeNpy(pair.reference.view()),
-                 "application/x-npy").status, 202);
-  WaitReady(s.port(), "m");
+  CreateMapWithTraverse(s.port(), pair.reference);
   const index::Matrix q = index::Matrix::FromView(pair.query.view().Slice(0, 120));
   const auto serial = StreamSession(s.port(), "m", q, 10);
   std::vector<std::vector<json>> results(32);
@@ -226,11 +230,7 @@ TEST(ServerTest, BadInputMatrixOverHttpLeavesTheServerServingAndTheMapIntact) {
   Server s;
   s.Start(s.dir.path());
   const auto pair = api::testing::Pair(600, 32, 71);
-  ASSERT_EQ(Send(s.port(), "PUT", "/v1/maps/m", R"({"dim": 32, "delta_length": 8, "pca_components": 16})",
-                 "application/json").status, 201);
-  ASSERT_EQ(Send(s.port(), "PUT", "/v1/maps/m/traverses/ref", index::EncodeNpy(pair.reference.view()),
-                 "application/x-npy").status, 202);
-  WaitReady(s.port(), "m");
+  CreateMapWithTraverse(s.port(), pair.reference);
   const std::string before = Send(s.port(), "GET", "/v1/maps/m").body;
   const auto q = pair.query.view();
   const std::string sid = Send(s.port(), "POST", "/v1/maps/m/sessions", "{}", "application/json").Json()["session_id"];

@@ -126,6 +126,7 @@ class SessionManager {
     std::mutex mu;
   };
   double Now() const;
+  Result<std::shared_ptr<Session>> Find(const std::string& id) const;
   const MapStore& store_;
   SessionLimits limits_;
   Clock clock_;
