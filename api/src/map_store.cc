@@ -635,32 +635,6 @@ Result<ChunkResult> MapStore::PutChunk(const std::string& map, const std::string
   return res;
 }
 
-namespace {
-
-// Streams a traverse's descriptors (kDefault semantics) in `dim` dimensions.
-class DescriptorStream {
- public:
-  DescriptorStream(index::DescriptorOp op, size_t dim, int length) : op_(op), dim_(dim) {
-    if (op == index::DescriptorOp::kDelta) delta_ = std::make_unique<index::StreamingDelta>(dim, length);
-    if (op == index::DescriptorOp::kSmooth) smooth_ = std::make_unique<index::StreamingSmooth>(dim, length);
-  }
-  // Returns true when *out holds a descriptor.
-  bool Push(const float* frame, float* out) {
-    if (delta_) return delta_->Push(frame, out).has_value();
-    if (smooth_) return smooth_->Push(frame, out).has_value();
-    std::copy(frame, frame + dim_, out);
-    return true;
-  }
-
- private:
-  index::DescriptorOp op_;
-  size_t dim_;
-  std::unique_ptr<index::StreamingDelta> delta_;
-  std::unique_ptr<index::StreamingSmooth> smooth_;
-};
-
-}  // namespace
-
 Result<MapStatus> MapStore::Commit(const std::string& map, const std::string& traverse, const ProgressFn& progress) {
   Impl& I = *impl_;
   DELTAMAP_RETURN_IF_ERROR(CheckName("traverse", traverse));
@@ -754,10 +728,10 @@ Result<MapStatus> MapStore::Commit(const std::string& map, const std::string& tr
         index::Matrix sample(capacity, D);
         size_t filled = 0;
         uint64_t run_end = UINT64_MAX;
-        std::unique_ptr<DescriptorStream> run;
+        std::unique_ptr<index::DescriptorStream> run;
         DELTAMAP_RETURN_IF_ERROR(for_chunks(
             [&](uint64_t off, const index::Matrix& c) -> Status {
-              if (off != run_end) run = std::make_unique<DescriptorStream>(cfg.descriptor, D, cfg.delta_length);
+              if (off != run_end) run = std::make_unique<index::DescriptorStream>(cfg.descriptor, D, cfg.delta_length);
               for (size_t r = 0; r < c.rows(); ++r) {
                 if (run->Push(c.row(r), sample.row(filled))) ++filled;
               }
@@ -795,7 +769,7 @@ Result<MapStatus> MapStore::Commit(const std::string& map, const std::string& tr
     const uint64_t old_rows = old && old->index ? old->index->size() : 0;
     index::Matrix all(old_rows + out_rows, k);
     if (old_rows) std::memcpy(all.data(), old->index->vectors().data(), old_rows * k * sizeof(float));
-    DescriptorStream stream(cfg.descriptor, k, cfg.delta_length);
+    index::DescriptorStream stream(cfg.descriptor, k, cfg.delta_length);
     uint64_t produced = 0, seen = 0;
     KvStore::Batch batch;
     index::Matrix projected;
@@ -810,16 +784,8 @@ Result<MapStatus> MapStore::Commit(const std::string& map, const std::string& tr
           for (size_t r = 0; r < src->rows(); ++r) {
             if (!stream.Push(src->row(r), out.data())) continue;
             float* dst = all.row(old_rows + produced);
-            const std::vector<float>* pm = pca ? &pca->projected_mean() : nullptr;
-            double ss = 0;
-            for (size_t i = 0; i < k; ++i) {
-              dst[i] = out[i] - (pm ? (*pm)[i] : 0.0f);
-              ss += static_cast<double>(dst[i]) * dst[i];
-            }
-            if (ss > 1e-24) {
-              const float inv = static_cast<float>(1.0 / std::sqrt(ss));
-              for (size_t i = 0; i < k; ++i) dst[i] *= inv;
-            }
+            for (size_t i = 0; i < k; ++i) dst[i] = out[i] - (pca ? pca->projected_mean()[i] : 0.0f);
+            index::NormalizeRow(dst, k);
             ++produced;
           }
           seen += c.rows();

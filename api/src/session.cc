@@ -16,16 +16,9 @@ const char* FrameStatusName(FrameStatus s) {
 }
 
 FrameStream::FrameStream(std::shared_ptr<const MapSnapshot> map, const SessionOptions& opts)
-    : map_(std::move(map)), opts_(opts) {
+    : map_(std::move(map)), opts_(opts),
+      stream_(map_->config.descriptor, map_->stored_dim, map_->config.delta_length) {
   const size_t k = map_->stored_dim;
-  const int L = map_->config.delta_length;
-  if (map_->config.descriptor == index::DescriptorOp::kDelta) {
-    delta_ = std::make_unique<index::StreamingDelta>(k, L);
-    lag_ = L / 2 - 1;
-  } else if (map_->config.descriptor == index::DescriptorOp::kSmooth) {
-    smooth_ = std::make_unique<index::StreamingSmooth>(k, L);
-    lag_ = L / 2 - 1;
-  }
   index::SeqMatchOptions so;
   so.length = opts_.seqmatch_length > 0 ? opts_.seqmatch_length : map_->config.seqmatch_length;
   so.alignment = index::SeqAlignment::kCausal;
@@ -33,10 +26,6 @@ FrameStream::FrameStream(std::shared_ptr<const MapSnapshot> map, const SessionOp
   matcher_ = std::make_unique<index::CausalSeqMatcher>(map_->index->vectors(), so, map_->segment_starts);
   projected_.resize(k);
   out_.resize(k);
-}
-
-size_t FrameStream::state_floats() const {
-  return static_cast<size_t>(map_->config.delta_length) * map_->stored_dim;
 }
 
 FrameResult FrameStream::Push(const float* frame, uint64_t seq) {
@@ -53,21 +42,10 @@ FrameResult FrameStream::Push(const float* frame, uint64_t seq) {
   } else {
     std::copy(frame, frame + k, projected_.begin());
   }
-  bool have = true;
-  if (delta_) have = delta_->Push(projected_.data(), out_.data()).has_value();
-  else if (smooth_) have = smooth_->Push(projected_.data(), out_.data()).has_value();
-  else out_ = projected_;
-  if (!have) return r;  // warming up
-  r.centre = static_cast<int64_t>(seq) - lag_;
-  double ss = 0;
-  for (size_t i = 0; i < k; ++i) {
-    if (pca) out_[i] -= pca->projected_mean()[i];
-    ss += static_cast<double>(out_[i]) * out_[i];
-  }
-  if (ss > 1e-24) {
-    const float inv = static_cast<float>(1.0 / std::sqrt(ss));
-    for (float& v : out_) v *= inv;
-  }
+  if (!stream_.Push(projected_.data(), out_.data())) return r;  // warming up
+  r.centre = static_cast<int64_t>(seq) - stream_.lag();
+  for (size_t i = 0; i < k; ++i) out_[i] -= pca ? pca->projected_mean()[i] : 0.0f;
+  index::NormalizeRow(out_.data(), k);
   const size_t K = static_cast<size_t>(opts_.candidates);
   if (!map_->index->Search(index::MatrixView(out_.data(), 1, k), K, &nn_).ok()) {
     r.status = FrameStatus::kNoMatch;
@@ -93,7 +71,7 @@ FrameResult FrameStream::Push(const float* frame, uint64_t seq) {
     r.x = map_->positions[t][2 * static_cast<size_t>(fr)];
     r.y = map_->positions[t][2 * static_cast<size_t>(fr) + 1];
   }
-  const int64_t ahead = static_cast<int64_t>(std::lround(lag_ * static_cast<double>(m.velocity)));
+  const int64_t ahead = static_cast<int64_t>(std::lround(stream_.lag() * static_cast<double>(m.velocity)));
   r.current_frame_estimate = std::min<int64_t>(fr + ahead, static_cast<int64_t>(ti.frames) - 1);
   return r;
 }

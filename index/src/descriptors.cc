@@ -214,6 +214,19 @@ std::optional<int64_t> StreamingSmooth::Push(const float* frame, float* out) {
   return t - length_ / 2 + 1;
 }
 
+DescriptorStream::DescriptorStream(DescriptorOp op, size_t dim, int length) : dim_(dim) {
+  if (op == DescriptorOp::kDelta) delta_ = std::make_unique<StreamingDelta>(dim, length);
+  if (op == DescriptorOp::kSmooth) smooth_ = std::make_unique<StreamingSmooth>(dim, length);
+  if (op != DescriptorOp::kRaw) lag_ = length / 2 - 1;
+}
+
+bool DescriptorStream::Push(const float* frame, float* out) {
+  if (delta_) return delta_->Push(frame, out).has_value();
+  if (smooth_) return smooth_->Push(frame, out).has_value();
+  std::copy(frame, frame + dim_, out);
+  return true;
+}
+
 // ---------------------------------------------------------------- multi-delta
 
 Result<MultiDelta> ComputeMultiDelta(MatrixView frames, const std::vector<int>& spans) {

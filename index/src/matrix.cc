@@ -59,19 +59,20 @@ int64_t FirstNonFiniteRow(MatrixView m) {
   return -1;
 }
 
+void NormalizeRow(float* p, size_t dim, float eps) {
+  double ss = 0.0;
+  for (size_t c = 0; c < dim; ++c) ss += static_cast<double>(p[c]) * p[c];
+  const double norm = std::sqrt(ss);
+  if (norm <= eps) return;
+  // Already unit length (to float precision): leave the bytes alone, so
+  // normalising stored vectors again is a no-op (index fingerprints rely on it).
+  if (std::fabs(norm - 1.0) <= 2e-6) return;
+  const float inv = static_cast<float>(1.0 / norm);
+  for (size_t c = 0; c < dim; ++c) p[c] *= inv;
+}
+
 void NormalizeRows(Matrix* m, float eps) {
-  for (size_t r = 0; r < m->rows(); ++r) {
-    float* p = m->row(r);
-    double ss = 0.0;
-    for (size_t c = 0; c < m->dim(); ++c) ss += static_cast<double>(p[c]) * p[c];
-    const double norm = std::sqrt(ss);
-    if (norm <= eps) continue;
-    // Already unit length (to float precision): leave the bytes alone, so
-    // normalising stored vectors again is a no-op (index fingerprints rely on it).
-    if (std::fabs(norm - 1.0) <= 2e-6) continue;
-    const float inv = static_cast<float>(1.0 / norm);
-    for (size_t c = 0; c < m->dim(); ++c) p[c] *= inv;
-  }
+  for (size_t r = 0; r < m->rows(); ++r) NormalizeRow(m->row(r), m->dim(), eps);
 }
 
 Matrix NormalizedCopy(MatrixView v, float eps) {

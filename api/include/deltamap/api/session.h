@@ -63,15 +63,12 @@ class FrameStream {
   FrameStream(std::shared_ptr<const MapSnapshot> map, const SessionOptions& opts);
   // REQUIRES frame has map->config.dim floats, all finite.
   FrameResult Push(const float* frame, uint64_t seq);
-  size_t state_floats() const;
   size_t dim() const { return map_->config.dim; }
 
  private:
   std::shared_ptr<const MapSnapshot> map_;
   SessionOptions opts_;
-  int lag_ = 0;
-  std::unique_ptr<index::StreamingDelta> delta_;
-  std::unique_ptr<index::StreamingSmooth> smooth_;
+  index::DescriptorStream stream_;
   std::unique_ptr<index::CausalSeqMatcher> matcher_;
   std::vector<float> projected_, out_;
   index::Neighbors nn_;

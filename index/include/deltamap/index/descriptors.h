@@ -19,6 +19,7 @@
 
 #include <cstdint>
 #include <deque>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -107,6 +108,24 @@ class StreamingSmooth {
   int length_;
   int64_t seen_ = 0;
   std::vector<float> ring_;
+};
+
+// Any descriptor op streamed one frame at a time with kDefault semantics:
+// delta and smooth through their streaming classes, raw passed through.
+// The descriptor written by Push for arrival t stands for centre t - lag().
+class DescriptorStream {
+ public:
+  // REQUIRES: ValidateLength(op, length).ok() for delta and smooth.
+  DescriptorStream(DescriptorOp op, size_t dim, int length);
+  // Writes dim floats into *out and returns true when a descriptor is ready.
+  bool Push(const float* frame, float* out);
+  int lag() const { return lag_; }
+
+ private:
+  size_t dim_;
+  int lag_ = 0;
+  std::unique_ptr<StreamingDelta> delta_;
+  std::unique_ptr<StreamingSmooth> smooth_;
 };
 
 // Multi-Delta (§3 of ALGORITHM.md): deltas at several spans for both sides;

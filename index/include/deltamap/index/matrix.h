@@ -130,6 +130,8 @@ int64_t FirstNonFiniteRow(MatrixView m);
 // L2-normalises every row in place. Rows with norm <= eps are left as they
 // are (all-zero rows stay zero, so their cosine to anything is 0, never NaN).
 void NormalizeRows(Matrix* m, float eps = 1e-12f);
+// The same for one row of dim floats.
+void NormalizeRow(float* v, size_t dim, float eps = 1e-12f);
 Matrix NormalizedCopy(MatrixView m, float eps = 1e-12f);
 
 }  // namespace deltamap::index
