@@ -479,12 +479,11 @@ HttpResponse RestApi::Handle(const HttpRequest& req) {
                       {"expires_in_s", static_cast<float>(s->expires_in_s)}});
   }
   if (t == "/v1/sessions/{id}/frames") {
+    // The session knows its map's dim: no map status lookup on this hot path.
     auto info = I.sessions.Get(sid);
     if (!info.ok()) return Error(info.status(), rid);
-    auto dim = dim_of(info->map);
-    if (!dim.ok()) return Error(dim.status(), rid);
     uint64_t json_seq = UINT64_MAX;
-    auto frames = ParseDescriptors(req, *dim, "descriptors", &json_seq);
+    auto frames = ParseDescriptors(req, info->dim, "descriptors", &json_seq);
     if (!frames.ok()) return Error(frames.status(), rid);
     uint64_t seq = json_seq;
     if (req.query.count("seq")) {

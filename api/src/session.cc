@@ -113,6 +113,7 @@ Result<SessionInfo> SessionManager::Open(const std::string& map, const SessionOp
   SessionInfo info;
   info.id = s->id;
   info.map = map;
+  info.dim = static_cast<uint32_t>(s->stream->dim());
   info.generation = s->generation;
   info.expires_in_s = limits_.idle_ttl_s;
   info.options = opts;
@@ -164,6 +165,7 @@ Result<SessionInfo> SessionManager::Get(const std::string& id) {
   SessionInfo info;
   info.id = s->id;
   info.map = s->map;
+  info.dim = static_cast<uint32_t>(s->stream->dim());
   info.generation = s->generation;
   info.next_seq = s->next_seq;
   info.frames = s->next_seq;

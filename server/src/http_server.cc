@@ -143,9 +143,10 @@ class Conn : public std::enable_shared_from_this<Conn> {
     request_id_ = std::string(h["X-Request-Id"]);
     if (request_id_.empty() || request_id_.size() > 128) request_id_ = NewRequestId();
     keep_alive_ = h.keep_alive();
-    std::string path;
-    std::map<std::string, std::string> query;
-    SplitTarget(target_, &path, &query);
+    path_.clear();
+    query_.clear();
+    SplitTarget(target_, &path_, &query_);
+    const std::string& path = path_;
     const size_t limit = srv_.api.BodyLimit(method_, path);
     const auto cl = header_->content_length();
     if (cl && *cl > limit) {  // refuse before reading a byte of the body
@@ -184,7 +185,8 @@ class Conn : public std::enable_shared_from_this<Conn> {
     auto msg = body_->release();
     api::HttpRequest req;
     req.method = method_;
-    SplitTarget(target_, &req.path, &req.query);
+    req.path = std::move(path_);
+    req.query = std::move(query_);
     for (const auto& f : msg) req.headers[Lower(std::string(f.name_string()))] = std::string(f.value());
     req.body = std::move(msg.body());
     req.request_id = request_id_;
@@ -261,6 +263,8 @@ class Conn : public std::enable_shared_from_this<Conn> {
   std::optional<http::request_parser<http::empty_body>> header_;
   std::optional<http::request_parser<http::string_body>> body_;
   std::string method_, target_, request_id_, route_;
+  std::string path_;  // target_ split once, in OnHeader
+  std::map<std::string, std::string> query_;
   bool keep_alive_ = true;
   double start_ = 0;
   size_t bytes_in_ = 0;

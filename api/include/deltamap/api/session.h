@@ -76,6 +76,7 @@ class FrameStream {
 
 struct SessionInfo {
   std::string id, map;
+  uint32_t dim = 0;  // input descriptor dimension the session takes
   uint64_t generation = 0;
   uint64_t next_seq = 0;
   uint64_t frames = 0;
