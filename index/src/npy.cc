@@ -162,17 +162,8 @@ Result<NpyHeader> CheckMatrix(std::string_view b, const NpyLimits& limits) {
 
 Result<Matrix> ParseNpyMatrix(std::string_view b, const NpyLimits& limits) {
   DELTAMAP_ASSIGN_OR_RETURN(NpyHeader h, CheckMatrix(b, limits));
-  const size_t rows = h.shape[0], cols = h.shape[1];
-  Matrix m(rows, cols);
-  const char* data = b.data() + h.data_offset;
-  const size_t n = rows * cols;
-  if (h.descr == "<f4") {
-    std::memcpy(m.data(), data, n * 4);  // aligned copy, never a cast of the body pointer
-  } else if (h.descr == "|u1") {
-    for (size_t i = 0; i < n; ++i) m.data()[i] = static_cast<unsigned char>(data[i]);
-  } else {
-    for (size_t i = 0; i < n; ++i) m.data()[i] = static_cast<float>(ItemAt(data, h.descr, i));
-  }
+  Matrix m;
+  ConvertNpyRows(h, b.data() + h.data_offset, h.shape[0], &m);
   return m;
 }
 
@@ -181,7 +172,7 @@ void ConvertNpyRows(const NpyHeader& h, const char* data, size_t rows, Matrix* o
   out->Resize(rows, cols);
   const size_t n = rows * cols;
   if (h.descr == "<f4") {
-    std::memcpy(out->data(), data, n * 4);
+    std::memcpy(out->data(), data, n * 4);  // aligned copy, never a cast of the body pointer
   } else if (h.descr == "|u1") {
     for (size_t i = 0; i < n; ++i) out->data()[i] = static_cast<unsigned char>(data[i]);
   } else {

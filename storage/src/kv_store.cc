@@ -147,13 +147,9 @@ Status KvStore::WriteImpl(Batch& batch, bool sync, bool no_wal) {
 }
 
 Result<std::optional<std::string>> KvStore::Get(Cf cf, std::string_view key) const {
-  if (!impl_->db) return Status::Unavailable("store is closed");
   std::string v;
-  rocksdb::ReadOptions ro;
-  ro.verify_checksums = true;
-  rocksdb::Status s = impl_->db->Get(ro, impl_->cf(cf), rocksdb::Slice(key.data(), key.size()), &v);
-  if (s.IsNotFound()) return std::optional<std::string>();
-  if (!s.ok()) return FromRocks(s, "get");
+  DELTAMAP_ASSIGN_OR_RETURN(bool found, GetInto(cf, key, &v));
+  if (!found) return std::optional<std::string>();
   return std::optional<std::string>(std::move(v));
 }
 

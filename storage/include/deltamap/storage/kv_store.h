@@ -70,7 +70,8 @@ class KvStore {
   // (staging). Column families are flushed atomically (atomic_flush), so a
   // batch spanning several of them survives or is lost as a whole.
   Status WriteNoWal(Batch& batch);
-  // nullopt when the key does not exist.
+  // nullopt when the key does not exist. RocksDB verifies block checksums on
+  // every column family but staging, whose chunks carry their own hash.
   Result<std::optional<std::string>> Get(Cf cf, std::string_view key) const;
   // Same into a caller-owned buffer (its capacity is reused); false = not found.
   Result<bool> GetInto(Cf cf, std::string_view key, std::string* value) const;
