@@ -28,7 +28,8 @@ if(DELTAMAP_AVX2_KERNELS AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
   # never replace the portable ones (or each other) at link time. gemm.cc
   # picks one at run time from CPUID; the default build stays portable.
   foreach(isa avx2 avx512)
-    add_library(deltamap_gemm_${isa} SHARED src/kernels/gemm_${isa}.cc)
+    add_library(deltamap_gemm_${isa} SHARED src/kernels/gemm_simd.cc)
+    target_compile_definitions(deltamap_gemm_${isa} PRIVATE DELTAMAP_ISA=${isa})
     target_compile_options(deltamap_gemm_${isa} PRIVATE -fvisibility=hidden -fvisibility-inlines-hidden)
     target_compile_definitions(deltamap_gemm_${isa} PRIVATE EIGEN_NO_DEBUG)
     target_link_libraries(deltamap_gemm_${isa} PRIVATE Eigen3::Eigen OpenMP::OpenMP_CXX)

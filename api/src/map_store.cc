@@ -410,10 +410,6 @@ struct MapStore::Impl {
     return snap;
   }
 
-  Status Save(const Record& r, const std::string& name, KvStore::Batch* b) {
-    b->Put(Cf::kMeta, keys::MapRecord(name), EncodeRecord(r));
-    return Status::Ok();
-  }
 };
 
 MapStore::MapStore() : impl_(std::make_unique<Impl>()) {}

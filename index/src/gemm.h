@@ -1,8 +1,9 @@
 // Internal: C = A * B^T for row-major float matrices, the one GEMM shape the
 // index needs (cosine similarities of L2-normalised rows). Dispatches at run
-// time to an AVX2/FMA build of the same Eigen code when the CPU supports it
-// (kernels/gemm_avx2.cc, a hidden-visibility shared library so its Eigen
-// instantiations never mix with the portable ones), else to the portable one.
+// time to an AVX-512 or AVX2/FMA build of the same Eigen code when the CPU
+// supports it (kernels/gemm_simd.cc, built once per ISA as a hidden-visibility
+// shared library, so its Eigen instantiations never mix with the portable
+// ones), else to the portable one.
 #pragma once
 
 #include <cstddef>

@@ -39,16 +39,6 @@ Matrix Matrix::FromView(MatrixView v) {
   return m;
 }
 
-void Matrix::AppendRows(MatrixView v) {
-  if (v.rows() == 0) return;
-  if (rows_ == 0 && data_.empty()) dim_ = v.dim();
-  assert(v.dim() == dim_);
-  const size_t need = data_.size() + v.rows() * dim_;
-  if (need > data_.capacity()) data_.reserve(std::max(need, 2 * data_.capacity()));  // geometric growth
-  for (size_t r = 0; r < v.rows(); ++r) data_.insert(data_.end(), v.row(r), v.row(r) + dim_);
-  rows_ += v.rows();
-}
-
 int64_t FirstNonFiniteRow(MatrixView m) {
   for (size_t r = 0; r < m.rows(); ++r) {
     const float* p = m.row(r);

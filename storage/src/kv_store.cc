@@ -214,16 +214,6 @@ Status KvStore::Close() {
   return FromRocks(s, "close");
 }
 
-uint64_t KvStore::LiveSstBytes() const {
-  if (!impl_->db) return 0;
-  uint64_t total = 0;
-  for (auto* h : impl_->handles) {
-    uint64_t v = 0;
-    if (impl_->db->GetIntProperty(h, "rocksdb.live-sst-files-size", &v)) total += v;
-  }
-  return total;
-}
-
 void AppendBe32(std::string* out, uint32_t v) {
   for (int i = 3; i >= 0; --i) out->push_back(static_cast<char>((v >> (8 * i)) & 0xFF));
 }

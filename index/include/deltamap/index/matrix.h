@@ -104,8 +104,6 @@ class Matrix {
   operator MatrixView() const { return view(); }  // NOLINT: views are cheap
   FloatBuffer& storage() { return data_; }
   const FloatBuffer& storage() const { return data_; }
-  // Appends rows; REQUIRES: v.dim() == dim() or this matrix is empty.
-  void AppendRows(MatrixView v);
   // Zero-filled rows x dim. Reuses the buffer when the element count is
   // unchanged (no page faults for repeated same-size chunks), else releases
   // it first.

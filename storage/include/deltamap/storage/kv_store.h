@@ -86,8 +86,6 @@ class KvStore {
   Status Flush();
   Status Close();
   const std::string& path() const { return path_; }
-  // rocksdb.live-sst-files-size summed over column families.
-  uint64_t LiveSstBytes() const;
 
  private:
   KvStore();
