@@ -128,7 +128,12 @@ paths:
                 seqmatch_length: {type: integer}
                 candidates: {type: integer}
                 max_ratio: {type: number}
-      responses: {"201": {description: "{session_id, expires_in_s}"}, default: {$ref: "#/components/responses/Error"}}
+                search: {type: string, enum: [auto, global, tracking]}
+                track_window: {type: integer}
+                global_every: {type: integer}
+                global_checks: {type: integer}
+                track_max_ratio: {type: number}
+      responses: {"201": {description: "{session_id, expires_in_s, map, generation, search}"}, default: {$ref: "#/components/responses/Error"}}
   /v1/maps/{map}/match:
     parameters:
       - {name: map, in: path, required: true, schema: {type: string}}

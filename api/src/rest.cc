@@ -451,6 +451,15 @@ HttpResponse RestApi::Handle(const HttpRequest& req) {
         if (j.contains("seqmatch_length")) so.seqmatch_length = j["seqmatch_length"].get<int>();
         if (j.contains("candidates")) so.candidates = j["candidates"].get<int>();
         if (j.contains("max_ratio")) so.max_ratio = j["max_ratio"].get<float>();
+        if (j.contains("search")) {
+          auto m = ParseSearchMode(j["search"].get<std::string>());
+          if (!m.ok()) return Error(m.status(), rid);
+          so.search = *m;
+        }
+        if (j.contains("track_window")) so.track_window = j["track_window"].get<int>();
+        if (j.contains("global_every")) so.global_every = j["global_every"].get<int>();
+        if (j.contains("global_checks")) so.global_checks = j["global_checks"].get<int>();
+        if (j.contains("track_max_ratio")) so.track_max_ratio = j["track_max_ratio"].get<float>();
       } catch (const std::exception& e) {
         return Error(Status::InvalidArgument(std::string("bad session options: ") + e.what()), rid);
       }
@@ -465,7 +474,7 @@ HttpResponse RestApi::Handle(const HttpRequest& req) {
       return r;
     }
     return Json(201, {{"session_id", s->id}, {"expires_in_s", static_cast<float>(s->expires_in_s)},
-                      {"map", map}, {"generation", s->generation}});
+                      {"map", map}, {"generation", s->generation}, {"search", SearchModeName(s->search)}});
   }
   const std::string sid = p.count("id") ? p["id"] : "";
   if (t == "/v1/sessions/{id}") {
@@ -476,7 +485,9 @@ HttpResponse RestApi::Handle(const HttpRequest& req) {
     auto s = I.sessions.Get(sid);
     if (!s.ok()) return Error(s.status(), rid);
     return Json(200, {{"session_id", s->id}, {"map", s->map}, {"generation", s->generation}, {"next_seq", s->next_seq},
-                      {"expires_in_s", static_cast<float>(s->expires_in_s)}});
+                      {"expires_in_s", static_cast<float>(s->expires_in_s)},
+                      {"search", SearchModeName(s->search)}, {"tracking", s->tracking},
+                      {"global_searches", s->global_searches}, {"local_searches", s->local_searches}});
   }
   if (t == "/v1/sessions/{id}/frames") {
     // The session knows its map's dim: no map status lookup on this hot path.

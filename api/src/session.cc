@@ -1,7 +1,9 @@
 #include "deltamap/api/session.h"
 
 #include <chrono>
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <random>
 
 namespace deltamap::api {
@@ -15,8 +17,26 @@ const char* FrameStatusName(FrameStatus s) {
   return "?";
 }
 
+const char* SearchModeName(SearchMode m) {
+  switch (m) {
+    case SearchMode::kAuto: return "auto";
+    case SearchMode::kGlobal: return "global";
+    case SearchMode::kTracking: return "tracking";
+  }
+  return "?";
+}
+
+Result<SearchMode> ParseSearchMode(const std::string& s) {
+  if (s == "auto") return SearchMode::kAuto;
+  if (s == "global") return SearchMode::kGlobal;
+  if (s == "tracking") return SearchMode::kTracking;
+  return Status::InvalidArgument("search must be \"auto\", \"global\" or \"tracking\", got \"" + s + "\"");
+}
+
 FrameStream::FrameStream(std::shared_ptr<const MapSnapshot> map, const SessionOptions& opts)
     : map_(std::move(map)), opts_(opts),
+      mode_(opts.search != SearchMode::kAuto ? opts.search
+            : map_->index->type() == index::IndexType::kExact ? SearchMode::kGlobal : SearchMode::kTracking),
       stream_(map_->config.descriptor, map_->stored_dim, map_->config.delta_length) {
   const size_t k = map_->stored_dim;
   index::SeqMatchOptions so;
@@ -24,34 +44,43 @@ FrameStream::FrameStream(std::shared_ptr<const MapSnapshot> map, const SessionOp
   so.alignment = index::SeqAlignment::kCausal;
   so.top_k = 1;
   matcher_ = std::make_unique<index::CausalSeqMatcher>(map_->index->vectors(), so, map_->segment_starts);
-  projected_.resize(k);
   out_.resize(k);
 }
 
 FrameResult FrameStream::Push(const float* frame, uint64_t seq) {
+  std::vector<FrameResult> out;
+  PushBatch(index::MatrixView(frame, 1, map_->config.dim), seq, &out);
+  return out[0];
+}
+
+void FrameStream::PushBatch(index::MatrixView frames, uint64_t seq, std::vector<FrameResult>* out) {
+  const index::Pca* pca = map_->pca.get();
+  if (pca) {
+    // Row-stable projection: a frame's projection never depends on how the
+    // vehicle batched it.
+    (void)pca->ProjectNoCentreRowStable(frames, &projected_);
+  } else {
+    projected_ = index::Matrix::FromView(frames);
+  }
+  for (size_t r = 0; r < frames.rows(); ++r) out->push_back(PushProjected(projected_.row(r), seq + r));
+}
+
+FrameResult FrameStream::PushProjected(const float* projected, uint64_t seq) {
   FrameResult r;
   r.seq = seq;
   const size_t k = map_->stored_dim;
   const index::Pca* pca = map_->pca.get();
-  if (pca) {
-    // One row at a time through the same kernel call, so a frame's projection
-    // never depends on how the vehicle batched it.
-    index::Matrix one;
-    (void)pca->ProjectNoCentre(index::MatrixView(frame, 1, map_->config.dim), &one);
-    std::copy(one.data(), one.data() + k, projected_.begin());
-  } else {
-    std::copy(frame, frame + k, projected_.begin());
-  }
-  if (!stream_.Push(projected_.data(), out_.data())) return r;  // warming up
+  if (!stream_.Push(projected, out_.data())) return r;  // warming up
   r.centre = static_cast<int64_t>(seq) - stream_.lag();
   for (size_t i = 0; i < k; ++i) out_[i] -= pca ? pca->projected_mean()[i] : 0.0f;
   index::NormalizeRow(out_.data(), k);
-  const size_t K = static_cast<size_t>(opts_.candidates);
-  if (!map_->index->Search(index::MatrixView(out_.data(), 1, k), K, &nn_).ok()) {
+  if (!FindCandidates().ok()) {
+    UpdateTrack(index::SeqMatch{});
     r.status = FrameStatus::kNoMatch;
     return r;
   }
   const index::SeqMatch m = matcher_->Push(out_.data(), nn_.ids, nn_.distances);
+  UpdateTrack(m);
   if (m.ref < 0) {
     r.status = FrameStatus::kNoMatch;
     return r;
@@ -76,6 +105,89 @@ FrameResult FrameStream::Push(const float* frame, uint64_t seq) {
   return r;
 }
 
+Status FrameStream::FindCandidates() {
+  const size_t K = static_cast<size_t>(opts_.candidates);
+  const index::MatrixView q(out_.data(), 1, map_->stored_dim);
+  if (mode_ != SearchMode::kTracking || !tracking()) {
+    since_global_ = 0;
+    ++global_searches_;
+    return map_->index->Search(q, K, &nn_);
+  }
+  ++local_searches_;
+  SearchWindow(predicted_, K, &local_);
+  if (++since_global_ < opts_.global_every) {
+    std::swap(nn_, local_);
+    return Status::Ok();
+  }
+  since_global_ = 0;
+  ++global_searches_;
+  DELTAMAP_RETURN_IF_ERROR(map_->index->Search(q, K, &nn_, opts_.global_checks));
+  // Merge the two top-K lists: one entry per reference row, ascending
+  // distance, ties by smaller id (the index's own order).
+  std::vector<std::pair<float, int64_t>> all;
+  all.reserve(2 * K);
+  for (size_t j = 0; j < K; ++j) {
+    if (nn_.ids[j] >= 0) all.emplace_back(nn_.distances[j], nn_.ids[j]);
+    if (local_.ids[j] >= 0) all.emplace_back(local_.distances[j], local_.ids[j]);
+  }
+  std::sort(all.begin(), all.end(), [](const auto& a, const auto& b) {
+    return a.second != b.second ? a.second < b.second : a.first < b.first;
+  });
+  all.erase(std::unique(all.begin(), all.end(), [](const auto& a, const auto& b) { return a.second == b.second; }),
+            all.end());
+  std::sort(all.begin(), all.end());
+  for (size_t j = 0; j < K; ++j) {
+    nn_.ids[j] = j < all.size() ? all[j].second : -1;
+    nn_.distances[j] = j < all.size() ? all[j].first : std::numeric_limits<float>::infinity();
+  }
+  return Status::Ok();
+}
+
+// Exact top-K among the reference rows within +-track_window of `centre`,
+// clipped to the traverse that holds it (a diagonal never crosses traverses).
+void FrameStream::SearchWindow(int64_t centre, size_t K, index::Neighbors* out) const {
+  const index::MatrixView ref = map_->index->vectors();
+  const int64_t n = static_cast<int64_t>(ref.rows());
+  const size_t dim = ref.dim();
+  centre = std::clamp<int64_t>(centre, 0, n - 1);
+  const auto& starts = map_->segment_starts;
+  const auto it = std::upper_bound(starts.begin(), starts.end(), centre);
+  const int64_t sb = it == starts.begin() ? 0 : *(it - 1);
+  const int64_t se = it == starts.end() ? n : *it;
+  const int64_t lo = std::max(sb, centre - opts_.track_window), hi = std::min(se, centre + opts_.track_window + 1);
+  std::vector<std::pair<float, int64_t>> scored;
+  scored.reserve(static_cast<size_t>(std::max<int64_t>(0, hi - lo)));
+  for (int64_t i = lo; i < hi; ++i) {
+    const float* v = ref.row(static_cast<size_t>(i));
+    float dot = 0.0f;
+    for (size_t c = 0; c < dim; ++c) dot += v[c] * out_[c];
+    scored.emplace_back(1.0f - dot, i);
+  }
+  const size_t keep = std::min(K, scored.size());
+  std::partial_sort(scored.begin(), scored.begin() + static_cast<long>(keep), scored.end());
+  out->queries = 1;
+  out->k = K;
+  out->ids.assign(K, -1);
+  out->distances.assign(K, std::numeric_limits<float>::infinity());
+  for (size_t j = 0; j < keep; ++j) {
+    out->ids[j] = scored[j].second;
+    out->distances[j] = scored[j].first;
+  }
+}
+
+void FrameStream::UpdateTrack(const index::SeqMatch& m) {
+  if (m.ref < 0) {
+    track_run_ = 0;
+    last_ref_ = predicted_ = -1;
+    return;
+  }
+  const bool distinct = m.ratio <= opts_.track_max_ratio;
+  const bool on_diagonal = last_ref_ >= 0 && std::llabs(m.ref - last_ref_ - 1) <= 2;
+  track_run_ = distinct ? (on_diagonal ? track_run_ + 1 : 1) : 0;
+  last_ref_ = m.ref;
+  predicted_ = m.ref + std::max<int64_t>(1, std::lround(m.velocity));
+}
+
 SessionManager::SessionManager(const MapStore& store, SessionLimits limits, Clock clock)
     : store_(store), limits_(limits), clock_(std::move(clock)) {}
 
@@ -88,6 +200,12 @@ Result<SessionInfo> SessionManager::Open(const std::string& map, const SessionOp
   if (opts.seqmatch_length < 0 || opts.seqmatch_length > 1000) return Status::InvalidArgument("seqmatch_length must be in [0, 1000]");
   if (opts.candidates < 1 || opts.candidates > 1000) return Status::InvalidArgument("candidates must be in [1, 1000]");
   if (!(opts.max_ratio > 0) || opts.max_ratio > 1.0f) return Status::InvalidArgument("max_ratio must be in (0, 1]");
+  if (opts.track_window < 1 || opts.track_window > 100000) return Status::InvalidArgument("track_window must be in [1, 100000]");
+  if (opts.global_every < 1 || opts.global_every > 100000) return Status::InvalidArgument("global_every must be in [1, 100000]");
+  if (opts.global_checks < 0 || opts.global_checks > 1000000) return Status::InvalidArgument("global_checks must be in [0, 1000000]");
+  if (!(opts.track_max_ratio > 0) || opts.track_max_ratio > 1.0f) {
+    return Status::InvalidArgument("track_max_ratio must be in (0, 1]");
+  }
   DELTAMAP_ASSIGN_OR_RETURN(MapStatus st, store_.GetStatus(map));
   auto snap = store_.Snapshot(map);
   if (!snap) {
@@ -117,6 +235,7 @@ Result<SessionInfo> SessionManager::Open(const std::string& map, const SessionOp
   info.generation = s->generation;
   info.expires_in_s = limits_.idle_ttl_s;
   info.options = opts;
+  info.search = s->stream->search_mode();
   return info;
 }
 
@@ -151,7 +270,7 @@ Result<std::vector<FrameResult>> SessionManager::Post(const std::string& id, uin
   if (bad >= 0) return Status::InvalidArgument("frame " + std::to_string(seq + static_cast<uint64_t>(bad)) + " contains NaN or Inf");
   std::vector<FrameResult> out;
   out.reserve(frames.rows());
-  for (size_t r = 0; r < frames.rows(); ++r) out.push_back(s->stream->Push(frames.row(r), seq + r));
+  s->stream->PushBatch(frames, seq, &out);
   s->last_seq = seq;
   s->last_rows = frames.rows();
   s->last_results = out;
@@ -172,6 +291,10 @@ Result<SessionInfo> SessionManager::Get(const std::string& id) {
   info.idle_seconds = Now() - s->last_used;
   info.expires_in_s = std::max(0.0, limits_.idle_ttl_s - info.idle_seconds);
   info.options = s->opts;
+  info.search = s->stream->search_mode();
+  info.tracking = s->stream->tracking();
+  info.global_searches = s->stream->global_searches();
+  info.local_searches = s->stream->local_searches();
   return info;
 }
 

@@ -12,6 +12,10 @@ extern "C" void deltamap_set_threads_avx2(int threads);
 extern "C" void deltamap_sgemm_nt_avx512(const float* a, long m, long lda, const float* b, long n, long ldb,
                                          long k, float* c, long ldc);
 extern "C" void deltamap_set_threads_avx512(int threads);
+extern "C" void deltamap_sgemm_nt_stable_avx2(const float* a, long m, long lda, const float* b, long n, long ldb,
+                                              long k, float* c, long ldc);
+extern "C" void deltamap_sgemm_nt_stable_avx512(const float* a, long m, long lda, const float* b, long n, long ldb,
+                                                long k, float* c, long ldc);
 extern "C" void deltamap_sgemm_general_avx2(int, int, float, const float*, long, long, long, const float*, long, long,
                                             long, float*, long);
 extern "C" void deltamap_sgemm_general_avx512(int, int, float, const float*, long, long, long, const float*, long, long,
@@ -77,6 +81,19 @@ void SgemmNT(MatrixView a, MatrixView b, float* c, size_t ldc) {
   GemmBody(a.data(), static_cast<long>(a.rows()), static_cast<long>(a.stride()), b.data(),
            static_cast<long>(b.rows()), static_cast<long>(b.stride()), static_cast<long>(a.dim()), c,
            static_cast<long>(ldc));
+}
+
+void SgemmNTRowStable(MatrixView a, MatrixView b, float* c, size_t ldc) {
+  assert(a.dim() == b.dim());
+  if (a.rows() == 0 || b.rows() == 0) return;
+  auto fn = &RowStableBody;
+#ifdef DELTAMAP_HAVE_AVX2_KERNEL
+  const Kernel kernel = Active();
+  if (kernel == Kernel::kAvx512) fn = deltamap_sgemm_nt_stable_avx512;
+  if (kernel == Kernel::kAvx2) fn = deltamap_sgemm_nt_stable_avx2;
+#endif
+  fn(a.data(), static_cast<long>(a.rows()), static_cast<long>(a.stride()), b.data(), static_cast<long>(b.rows()),
+     static_cast<long>(b.stride()), static_cast<long>(a.dim()), c, static_cast<long>(ldc));
 }
 
 void Sgemm(bool ta, bool tb, float beta, MatrixView a, MatrixView b, float* c, size_t ldc) {

@@ -15,6 +15,10 @@ namespace deltamap::index {
 // c has a.rows() x b.rows() entries with row stride ldc.
 // REQUIRES: a.dim() == b.dim(). Safe to call concurrently.
 void SgemmNT(MatrixView a, MatrixView b, float* c, size_t ldc);
+// The same product with each output row a function of its input row alone
+// (bit-identical for any batch size or position); slower than SgemmNT for
+// large batches.
+void SgemmNTRowStable(MatrixView a, MatrixView b, float* c, size_t ldc);
 
 // General form: C = beta * C + op(A) * op(B), op = transpose when ta / tb.
 // A and B are row-major views; C has row stride ldc.

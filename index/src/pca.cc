@@ -204,6 +204,16 @@ Status Pca::ProjectNoCentre(MatrixView x, Matrix* out) const {
   return Status::Ok();
 }
 
+Status Pca::ProjectNoCentreRowStable(MatrixView x, Matrix* out) const {
+  if (x.dim() != dim_) {
+    return Status::InvalidArgument("PCA expects dimension " + std::to_string(dim_) + ", got " +
+                                   std::to_string(x.dim()));
+  }
+  out->Resize(x.rows(), k_);
+  SgemmNTRowStable(x, basis_.view(), out->data(), k_);
+  return Status::Ok();
+}
+
 Status Pca::Project(MatrixView x, Matrix* out) const {
   DELTAMAP_RETURN_IF_ERROR(ProjectNoCentre(x, out));
   for (size_t r = 0; r < out->rows(); ++r) {

@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <unordered_map>
 
 namespace deltamap::index {
 namespace {
@@ -15,7 +14,17 @@ struct Geometry {
   int klo = 0, khi = 0;
   int min_pairs = 1;
   std::vector<double> velocities;
-  std::vector<int64_t> seg_begin, seg_end;  // per reference row
+  std::vector<int64_t> starts;  // sorted segment starts, starts[0] == 0
+
+  // [begin, end) of the segment holding reference row i. Maps hold a handful
+  // of traverses, so a binary search beats a per-row table (which would cost
+  // O(n_ref) memory for every streamed frame).
+  std::pair<int64_t, int64_t> Segment(int64_t i) const {
+    const auto it = std::upper_bound(starts.begin(), starts.end(), i);
+    const int64_t b = *(it - 1);
+    const int64_t e = it == starts.end() ? n_ref : *it;
+    return {b, e};
+  }
 };
 
 std::vector<double> Velocities(const SeqMatchOptions& o) {
@@ -45,17 +54,10 @@ Geometry MakeGeometry(int64_t n_ref, int64_t n_q, const SeqMatchOptions& o, Segm
   }
   g.min_pairs = std::max(1, o.min_pairs);
   g.velocities = Velocities(o);
-  g.seg_begin.resize(static_cast<size_t>(n_ref));
-  g.seg_end.resize(static_cast<size_t>(n_ref));
-  std::vector<int64_t> starts(segs.begin(), segs.end());
-  if (starts.empty() || starts[0] != 0) starts.insert(starts.begin(), 0);
-  for (size_t s = 0; s < starts.size(); ++s) {
-    const int64_t b = std::clamp<int64_t>(starts[s], 0, n_ref);
-    const int64_t e = (s + 1 < starts.size()) ? std::clamp<int64_t>(starts[s + 1], b, n_ref) : n_ref;
-    for (int64_t r = b; r < e; ++r) {
-      g.seg_begin[static_cast<size_t>(r)] = b;
-      g.seg_end[static_cast<size_t>(r)] = e;
-    }
+  g.starts.push_back(0);
+  for (int64_t s : segs) {
+    const int64_t c = std::clamp<int64_t>(s, 0, n_ref);
+    if (c > g.starts.back()) g.starts.push_back(c);
   }
   return g;
 }
@@ -66,7 +68,7 @@ inline int64_t Offset(int k, double v) { return v == 1.0 ? k : static_cast<int64
 // `has_query(jj)` tells whether query row jj is available.
 template <typename DistFn, typename HasQuery>
 float ScoreDiagonal(const Geometry& g, int64_t i, int64_t j, double v, DistFn&& d, HasQuery&& has_query) {
-  const int64_t sb = g.seg_begin[static_cast<size_t>(i)], se = g.seg_end[static_cast<size_t>(i)];
+  const auto [sb, se] = g.Segment(i);
   double sum = 0.0;
   int count = 0;
   for (int k = g.klo; k <= g.khi; ++k) {
@@ -162,7 +164,8 @@ namespace {
 template <typename DistFn, typename HasQuery, typename IdsAt>
 void ScoreCandidates(const Geometry& g, int64_t j, DistFn&& d, HasQuery&& has_q, IdsAt&& ids_at,
                      const SeqMatchOptions& opts, SeqMatch* m, int64_t* ranked) {
-  std::unordered_map<int64_t, std::pair<float, float>> best;  // ref -> (score, velocity)
+  // Every (diagonal start, slope) that some frame's candidate lies on, once.
+  std::vector<std::pair<int64_t, float>> starts;
   for (int k = g.klo; k <= g.khi; ++k) {
     const int64_t jj = j + k;
     if (!has_q(jj)) continue;
@@ -170,29 +173,52 @@ void ScoreCandidates(const Geometry& g, int64_t j, DistFn&& d, HasQuery&& has_q,
       if (r < 0 || r >= g.n_ref) continue;
       for (double v : g.velocities) {
         const int64_t i = r - Offset(k, v);
-        if (i < 0 || i >= g.n_ref) continue;
-        auto it = best.find(i);
-        if (it != best.end() && it->second.second == static_cast<float>(v)) continue;
-        const float s = ScoreDiagonal(g, i, j, v, d, has_q);
-        if (it == best.end()) {
-          best.emplace(i, std::make_pair(s, static_cast<float>(v)));
-        } else if (s < it->second.first) {
-          it->second = {s, static_cast<float>(v)};
-        }
+        if (i >= 0 && i < g.n_ref) starts.emplace_back(i, static_cast<float>(v));
       }
     }
   }
+  std::sort(starts.begin(), starts.end());
+  starts.erase(std::unique(starts.begin(), starts.end()), starts.end());
+  // Best slope per start (sorted by start, so a start's slopes are adjacent;
+  // ties keep the smaller slope).
   std::vector<std::pair<float, int64_t>> scored;
-  scored.reserve(best.size());
-  for (auto& [i, sv] : best) scored.emplace_back(sv.first, i);
+  std::vector<float> slope;
+  scored.reserve(starts.size());
+  for (const auto& [i, v] : starts) {
+    const float s = ScoreDiagonal(g, i, j, v, d, has_q);
+    if (!scored.empty() && scored.back().second == i) {
+      if (s < scored.back().first) {
+        scored.back().first = s;
+        slope.back() = v;
+      }
+    } else {
+      scored.emplace_back(s, i);
+      slope.push_back(v);
+    }
+  }
   Finish(scored, opts, m, ranked);
-  if (m->ref >= 0) m->velocity = best[m->ref].second;
+  if (m->ref >= 0) {
+    const auto it = std::lower_bound(scored.begin(), scored.end(), m->ref,
+                                     [](const auto& p, int64_t ref) { return p.second < ref; });
+    m->velocity = slope[static_cast<size_t>(it - scored.begin())];
+  }
 }
 
+// Cosine distance of unit vectors: 16 interleaved float partial sums reduced
+// pairwise (vectorisable, and a fixed order, so the batch and streaming paths
+// give the same bits).
 double CosDist(const float* a, const float* b, size_t dim) {
-  double dot = 0.0;
-  for (size_t c = 0; c < dim; ++c) dot += static_cast<double>(a[c]) * b[c];
-  return 1.0 - dot;
+  constexpr size_t kLanes = 16;
+  float acc[kLanes] = {};
+  const size_t full = dim / kLanes * kLanes;
+  for (size_t t = 0; t < full; t += kLanes) {
+    for (size_t l = 0; l < kLanes; ++l) acc[l] += a[t + l] * b[t + l];
+  }
+  for (size_t t = full; t < dim; ++t) acc[t - full] += a[t] * b[t];
+  for (size_t w = kLanes / 2; w >= 1; w /= 2) {
+    for (size_t l = 0; l < w; ++l) acc[l] += acc[l + w];
+  }
+  return 1.0 - static_cast<double>(acc[0]);
 }
 
 }  // namespace

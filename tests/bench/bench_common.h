@@ -33,13 +33,6 @@ class RouteGenerator {
     }
   }
 
- private:
-  float Uniform() {
-    s_ ^= s_ << 13;
-    s_ ^= s_ >> 7;
-    s_ ^= s_ << 17;
-    return (static_cast<float>(s_ >> 40) + 0.5f) * (1.0f / 16777216.0f);
-  }
   float Gauss() {
     if (has_spare_) {
       has_spare_ = false;
@@ -51,6 +44,14 @@ class RouteGenerator {
     has_spare_ = true;
     return r * std::cos(a);
   }
+
+ private:
+  float Uniform() {
+    s_ ^= s_ << 13;
+    s_ ^= s_ >> 7;
+    s_ ^= s_ << 17;
+    return (static_cast<float>(s_ >> 40) + 0.5f) * (1.0f / 16777216.0f);
+  }
   size_t dim_;
   std::vector<float> state_;
   uint64_t s_;
@@ -59,6 +60,22 @@ class RouteGenerator {
 };
 
 
+
+// The query side of a benchmark route: the reference route (RouteGenerator
+// with the same seed) seen under another condition: a fixed per-dimension
+// offset plus independent per-frame noise, which is what deltas are for.
+inline deltamap::index::Matrix QueryRoute(size_t dim, uint64_t seed, size_t frames, float offset, float noise) {
+  RouteGenerator route(dim, seed), rng(1, seed * 7919 + 13);
+  deltamap::index::Matrix q;
+  route.Next(&q, frames);
+  std::vector<float> off(dim);
+  for (auto& o : off) o = offset * rng.Gauss();
+  for (size_t r = 0; r < frames; ++r) {
+    float* row = q.row(r);
+    for (size_t c = 0; c < dim; ++c) row[c] += off[c] + noise * rng.Gauss();
+  }
+  return q;
+}
 
 inline double Now() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();

@@ -4,13 +4,20 @@
 //
 //   bench_store ingest --dir DIR [--n 1000000] [--dim 4096] [--k 128] [--chunk 1000] [--index auto|exact|flann]
 //   bench_store open --dir DIR
+//   bench_store session-recall --dir DIR [--vehicles 16] [--frames 1000] [--noise 0.3]
+//                              [--search auto|global|tracking] [--global-every 10] [--track-window 64]
+//                              [--global-checks 256]
 //
 // `ingest` reports upload (PutChunk) and commit time by phase, frames/s over
 // upload + descriptors/projection/normalisation + vector writes (the index
 // build is reported on its own line), the index's recall@1 against exact
 // search on 2000 stored vectors with noise, and peak RSS. Frame generation is
 // excluded from every timing. `open` reports open-to-ready seconds and the
-// process's resident memory once the map is served.
+// process's resident memory once the map is served. `session-recall` streams
+// bench_load's query route (the map's route under another condition) through
+// the session pipeline (api::FrameStream) for several vehicles and reports
+// the recall@1 of each frame's searched top-1 against an exact search of the
+// whole map with the same delta, plus the match accuracy.
 #include <cmath>
 #include <cstdio>
 #include <map>
@@ -19,6 +26,8 @@
 
 #include "bench_common.h"
 #include "deltamap/api/map_store.h"
+#include "deltamap/api/session.h"
+#include "deltamap/index/eval.h"
 
 using namespace deltamap;
 
@@ -147,12 +156,115 @@ int Open(int argc, char** argv) {
   return 0;
 }
 
+int SessionRecall(int argc, char** argv) {
+  const std::string dir = bench::Flag(argc, argv, "--dir", "");
+  const size_t vehicles = std::stoul(bench::Flag(argc, argv, "--vehicles", "16"));
+  const size_t frames = std::stoul(bench::Flag(argc, argv, "--frames", "1000"));
+  const float noise = std::stof(bench::Flag(argc, argv, "--noise", "0.3"));
+  api::SessionOptions so;
+  auto mode = api::ParseSearchMode(bench::Flag(argc, argv, "--search", "auto"));
+  if (dir.empty() || !mode.ok()) {
+    std::fprintf(stderr, "usage: bench_store session-recall --dir DIR [...]\n");
+    return 2;
+  }
+  so.search = *mode;
+  so.global_every = std::stoi(bench::Flag(argc, argv, "--global-every", "10"));
+  so.track_window = std::stoi(bench::Flag(argc, argv, "--track-window", "64"));
+  so.global_checks = std::stoi(bench::Flag(argc, argv, "--global-checks", "256"));
+  api::MapStoreOptions o;
+  o.path = dir;
+  auto store = api::MapStore::Open(o);
+  if (!store.ok()) {
+    std::fprintf(stderr, "%s\n", store.status().ToString().c_str());
+    return 1;
+  }
+  auto snap = (*store)->Snapshot("bench");
+  if (!snap) {
+    std::fprintf(stderr, "no ready map 'bench' in %s\n", dir.c_str());
+    return 1;
+  }
+  const size_t spacing = 37;  // as bench_load
+  const index::Matrix route = bench::QueryRoute(snap->config.dim, 99, spacing * vehicles + frames, 1.0f, noise);
+  // Halfway through, every vehicle is "kidnapped": its frames continue from
+  // another vehicle's place, spacing * vehicles / 2 route frames away (far
+  // outside the tracking window), and must relocalise.
+  const size_t jump_at = frames / 2;
+  auto place = [&](size_t v, size_t f) {
+    return f < jump_at ? v * spacing + f : ((v + vehicles / 2) % vehicles) * spacing + f;
+  };
+  std::vector<double> relocalise;
+  index::Matrix queries(vehicles * frames, snap->stored_dim);
+  std::vector<int64_t> searched;
+  size_t rows = 0, correct = 0, matched = 0, tracked = 0;
+  uint64_t global = 0, local = 0;
+  const double t0 = bench::Now();
+  for (size_t v = 0; v < vehicles; ++v) {
+    api::FrameStream fs(snap, so);
+    int64_t back_at = -1;
+    for (size_t f = 0; f < frames; ++f) {
+      const api::FrameResult r = fs.Push(route.row(place(v, f)), f);
+      if (r.centre < 0) continue;
+      const int64_t truth = static_cast<int64_t>(place(v, static_cast<size_t>(r.centre)));
+      const bool right = r.has_match && std::llabs(r.frame - truth) <= 2;
+      if (f >= jump_at && back_at < 0 && right && r.centre >= static_cast<int64_t>(jump_at)) {
+        back_at = static_cast<int64_t>(f);
+        relocalise.push_back(static_cast<double>(f - jump_at));
+      }
+      std::copy(fs.last_query().begin(), fs.last_query().end(), queries.row(rows));
+      searched.push_back(fs.last_candidates().ids[0]);
+      ++rows;
+      tracked += fs.tracking();
+      // Accuracy counts the frames whose delta window is all on one side of the jump.
+      const bool straddles = r.centre + 2 >= static_cast<int64_t>(jump_at) && r.centre < static_cast<int64_t>(jump_at) + 2;
+      if (r.has_match && !straddles) {
+        ++matched;
+        correct += right;
+      }
+    }
+    if (back_at < 0) relocalise.push_back(static_cast<double>(frames - jump_at));
+    global += fs.global_searches();
+    local += fs.local_searches();
+  }
+  const double stream_s = bench::Now() - t0;
+  index::Neighbors exact;
+  auto oracle = index::BuildIndex(snap->index->vectors(), index::IndexOptions{});
+  if (!oracle.ok() || !(*oracle)->Search(queries.view().Slice(0, rows), 1, &exact).ok()) return 1;
+  size_t same = 0;
+  const auto ref = snap->index->vectors();
+  for (size_t i = 0; i < rows; ++i) {
+    if (searched[i] == exact.ids[i]) {
+      ++same;
+      continue;
+    }
+    // A different id at the same distance (a tie) is not a miss.
+    float dot = 0;
+    for (size_t c = 0; c < ref.dim(); ++c) dot += ref.at(static_cast<size_t>(searched[i]), c) * queries.at(i, c);
+    same += searched[i] >= 0 && 1.0f - dot <= exact.distances[i] + 1e-6f;
+  }
+  std::printf("map: %zu vectors, %s; search %s (global every %d, window +-%d)\n", snap->rows(),
+              snap->index->Describe().c_str(), api::SearchModeName(so.search), so.global_every, so.track_window);
+  std::printf("frames searched          %8zu  (%zu vehicles x %zu frames, %.0f%% of them localised)\n", rows,
+              vehicles, frames, 100.0 * static_cast<double>(tracked) / static_cast<double>(rows));
+  std::printf("searches                 %8llu global, %llu local windows\n", static_cast<unsigned long long>(global),
+              static_cast<unsigned long long>(local));
+  std::printf("recall@1 vs exact        %8.4f  (searched top-1 = exact top-1 of the same delta)\n",
+              static_cast<double>(same) / static_cast<double>(rows));
+  std::printf("matches within +-2       %8.4f  (%zu matched)\n",
+              matched ? static_cast<double>(correct) / static_cast<double>(matched) : 0.0, matched);
+ std::sort(relocalise.begin(), relocalise.end());
+  std::printf("relocalised after jump   %8.0f frames median, %.0f max (frames after the jump until the match is right)\n",
+              bench::Median(relocalise), relocalise.empty() ? 0.0 : relocalise.back());
+  std::printf("stream time              %8.3f ms per frame (one thread)\n", 1e3 * stream_s / static_cast<double>(vehicles * frames));
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   const std::string cmd = argc > 1 ? argv[1] : "";
   if (cmd == "ingest") return Ingest(argc, argv);
   if (cmd == "open") return Open(argc, argv);
-  std::fprintf(stderr, "usage: bench_store ingest|open --dir DIR [...]\n");
+  if (cmd == "session-recall") return SessionRecall(argc, argv);
+  std::fprintf(stderr, "usage: bench_store ingest|open|session-recall --dir DIR [...]\n");
   return 2;
 }

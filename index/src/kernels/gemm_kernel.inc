@@ -29,4 +29,29 @@ inline void GemmGeneral(int ta, int tb, float beta, const float* a, long a_rows,
   else if (!ta && tb) C.noalias() += A * B.transpose();
   else C.noalias() += A.transpose() * B.transpose();
 }
+// C = A * B^T where every element is one dot product of a row of A and a row
+// of B, accumulated in a fixed order (64 interleaved partial sums, reduced
+// pairwise): an output row depends only on its input row, bit for bit,
+// whatever the batch around it. The streaming session path uses it so a
+// vehicle's matches never depend on how it batched its frames.
+inline void RowStableBody(const float* a, long m, long lda, const float* b, long n, long ldb, long k, float* c,
+                          long ldc) {
+  constexpr long kLanes = 64;
+  const long full = k / kLanes * kLanes;
+  for (long j = 0; j < n; ++j) {  // one row of B at a time stays in L1 across the batch
+    const float* bj = b + j * ldb;
+    for (long i = 0; i < m; ++i) {
+      const float* ai = a + i * lda;
+      float acc[kLanes] = {};
+      for (long t = 0; t < full; t += kLanes) {
+        for (long l = 0; l < kLanes; ++l) acc[l] += ai[t + l] * bj[t + l];
+      }
+      for (long t = full; t < k; ++t) acc[t - full] += ai[t] * bj[t];
+      for (long w = kLanes / 2; w >= 1; w /= 2) {
+        for (long l = 0; l < w; ++l) acc[l] += acc[l + w];
+      }
+      c[i * ldc + j] = acc[0];
+    }
+  }
+}
 }  // namespace

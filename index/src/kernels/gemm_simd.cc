@@ -21,3 +21,9 @@ DELTAMAP_EXPORT void DELTAMAP_CAT(deltamap_sgemm_general_, DELTAMAP_ISA)(int ta,
                                                                         long ldb, float* c, long ldc) {
   GemmGeneral(ta, tb, beta, a, a_rows, a_cols, lda, b, b_rows, b_cols, ldb, c, ldc);
 }
+
+DELTAMAP_EXPORT void DELTAMAP_CAT(deltamap_sgemm_nt_stable_, DELTAMAP_ISA)(const float* a, long m, long lda,
+                                                                          const float* b, long n, long ldb, long k,
+                                                                          float* c, long ldc) {
+  RowStableBody(a, m, lda, b, n, ldb, k, c, ldc);
+}

@@ -96,6 +96,77 @@ TEST(SessionTest, BatchSizesDoNotChangeMatchesAndAgreeWithTheBatchPath) {
   EXPECT_GT(static_cast<double>(now_ok) / n, acc - 0.05);
 }
 
+// Tracking search: once localised, frames search a window around the
+// predicted position (plus a global search every global_every frames). On
+// this map (exact index, so "global" is the true top-K) it must localise as
+// well as global search, spend most searches in the window, and relocalise
+// when the vehicle is moved far outside the window.
+TEST(SessionTest, TrackingSearchMatchesGlobalSearchAndRelocalisesAfterAJump) {
+  Fixture f;
+  // The query drives frames [0, 600) then jumps to [900, 1400).
+  const size_t jump_at = 600, jump_to = 900;
+  index::Matrix q(jump_at + 500, f.pair.query.dim());
+  std::vector<int64_t> truth(q.rows());
+  for (size_t j = 0; j < q.rows(); ++j) {
+    const size_t src = j < jump_at ? j : jump_to + (j - jump_at);
+    std::copy(f.pair.query.row(src), f.pair.query.row(src) + q.dim(), q.row(j));
+    truth[j] = f.pair.ground_truth[src];
+  }
+  auto snap = f.store->Snapshot("m");
+  SessionOptions global, tracking;
+  global.search = SearchMode::kGlobal;
+  tracking.search = SearchMode::kTracking;
+  tracking.track_window = 20;
+  tracking.global_every = 10;
+  FrameStream g(snap, global), t(snap, tracking);
+  EXPECT_EQ(FrameStream(snap, SessionOptions{}).search_mode(), SearchMode::kGlobal);  // auto + exact index
+  size_t n = 0, g_ok = 0, t_ok = 0, same_top1 = 0;
+  int64_t relocalised = -1;
+  for (size_t j = 0; j < q.rows(); ++j) {
+    const FrameResult a = g.Push(q.row(j), j), b = t.Push(q.row(j), j);
+    if (b.centre < 0) continue;
+    same_top1 += g.last_candidates().ids[0] == t.last_candidates().ids[0];
+    const int64_t c = b.centre;
+    if (relocalised < 0 && j >= jump_at && b.has_match && c >= static_cast<int64_t>(jump_at) &&
+        std::llabs(b.frame - truth[static_cast<size_t>(c)]) <= 2) {
+      relocalised = static_cast<int64_t>(j - jump_at);
+    }
+    if (c + 10 >= static_cast<int64_t>(jump_at) && c < static_cast<int64_t>(jump_at) + 20) continue;  // around the jump
+    ++n;
+    g_ok += a.has_match && std::llabs(a.frame - truth[static_cast<size_t>(c)]) <= 2;
+    t_ok += b.has_match && std::llabs(b.frame - truth[static_cast<size_t>(c)]) <= 2;
+  }
+  EXPECT_GT(t.local_searches(), q.rows() / 2) << "tracking never engaged";
+  EXPECT_LT(t.global_searches(), q.rows() / 2);
+  EXPECT_EQ(g.local_searches(), 0u);
+  EXPECT_GE(static_cast<double>(t_ok) / n, static_cast<double>(g_ok) / n - 0.02) << t_ok << " vs " << g_ok;
+  // Per-frame top-1s differ often on this hard map (k = 16 of a flat 48-D
+  // spectrum: the global single-frame top-1 is wrong for about half the
+  // frames, which the window ignores); measured 0.48.
+  EXPECT_GT(static_cast<double>(same_top1) / n, 0.3);
+  ASSERT_GE(relocalised, 0) << "never relocalised after the jump";
+  EXPECT_LE(relocalised, 40);
+  // A session opened with tracking reports it; bad tracking options are refused.
+  SessionManager sm(*f.store, SessionLimits{});
+  auto s = sm.Open("m", tracking);
+  ASSERT_OK(s.status());
+  ASSERT_OK(sm.Post(s->id, 0, q.view().Slice(0, 200)).status());
+  auto info = sm.Get(s->id);
+  EXPECT_EQ(info->search, SearchMode::kTracking);
+  EXPECT_GT(info->local_searches, 50u);
+  // Every frame past warm-up (L = 8) searched once, plus the periodic global
+  // search on tracked frames (those do both).
+  EXPECT_GE(info->local_searches + info->global_searches, 193u);
+  EXPECT_LE(info->local_searches + info->global_searches, 193u + info->local_searches / 9 + 1);
+  SessionOptions bad = tracking;
+  bad.track_window = 0;
+  EXPECT_EQ(sm.Open("m", bad).status().code(), StatusCode::kInvalidArgument);
+  bad = tracking;
+  bad.global_every = 0;
+  EXPECT_EQ(sm.Open("m", bad).status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(ParseSearchMode("nearby").status().code(), StatusCode::kInvalidArgument);
+}
+
 TEST(SessionTest, RetriesAreIdempotentAndGapsAreRefused) {
   Fixture f;
   SessionManager sm(*f.store, SessionLimits{});

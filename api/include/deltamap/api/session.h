@@ -22,6 +22,7 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -31,10 +32,30 @@
 
 namespace deltamap::api {
 
+// How a session finds each frame's top-K candidates.
+//  kGlobal:   every frame searches the whole map index.
+//  kTracking: once the session is localised (kTrackAfter consecutive matches
+//             on one diagonal with ratio <= track_max_ratio), a frame searches
+//             exactly in +-track_window reference frames around the predicted
+//             position, plus the global index every global_every frames so the
+//             vehicle can still relocalise; the two top-K lists are merged.
+//             It loses localisation (back to global search) on the first
+//             match off the diagonal.
+//  kAuto:     kTracking when the map's index is approximate (FLANN), kGlobal
+//             for an exact index (so small maps match the batch path exactly).
+enum class SearchMode { kAuto, kGlobal, kTracking };
+const char* SearchModeName(SearchMode m);
+Result<SearchMode> ParseSearchMode(const std::string& s);
+
 struct SessionOptions {
   int seqmatch_length = 0;  // 0 = the map's default
   int candidates = 10;      // top-K per frame
   float max_ratio = 1.0f;   // matches with a larger distinctiveness ratio are "no_match". Default: 1 (keep all)
+  SearchMode search = SearchMode::kAuto;
+  int track_window = 64;        // reference frames either side of the prediction
+  int global_every = 10;        // while tracking, a global search every N frames
+  int global_checks = 256;      // FLANN leaves checked by that search (0 = the index's budget)
+  float track_max_ratio = 0.9f; // a match must be at least this distinctive to keep the track
 };
 
 enum class FrameStatus { kWarmingUp, kMatched, kNoMatch };
@@ -63,15 +84,44 @@ class FrameStream {
   FrameStream(std::shared_ptr<const MapSnapshot> map, const SessionOptions& opts);
   // REQUIRES frame has map->config.dim floats, all finite.
   FrameResult Push(const float* frame, uint64_t seq);
+  // Frames seq, seq+1, ...: the same results as pushing them one by one
+  // (bit for bit), with the PCA projection done for the whole batch.
+  // REQUIRES frames.dim() == dim(), all finite.
+  void PushBatch(index::MatrixView frames, uint64_t seq, std::vector<FrameResult>* out);
   size_t dim() const { return map_->config.dim; }
+  // The last pushed frame's normalised delta (stored_dim floats) and the
+  // top-K it searched with; valid after a Push that left warm-up. For
+  // measuring search recall against exact search (tests/bench).
+  std::span<const float> last_query() const { return out_; }
+  const index::Neighbors& last_candidates() const { return nn_; }
+  bool tracking() const { return track_run_ >= kTrackAfter; }
+  SearchMode search_mode() const { return mode_; }
+  uint64_t global_searches() const { return global_searches_; }
+  uint64_t local_searches() const { return local_searches_; }
+
+  static constexpr int kTrackAfter = 3;
 
  private:
+  FrameResult PushProjected(const float* projected, uint64_t seq);
+  Status FindCandidates();
+  void SearchWindow(int64_t centre, size_t k, index::Neighbors* out) const;
+  void UpdateTrack(const index::SeqMatch& m);
+
   std::shared_ptr<const MapSnapshot> map_;
   SessionOptions opts_;
+  SearchMode mode_;
   index::DescriptorStream stream_;
   std::unique_ptr<index::CausalSeqMatcher> matcher_;
-  std::vector<float> projected_, out_;
-  index::Neighbors nn_;
+  std::vector<float> out_;
+  index::Matrix projected_;
+  index::Neighbors nn_, local_;
+  // Tracking state: the reference row the next frame is expected at, how many
+  // consecutive frames followed the diagonal, frames since a global search.
+  int64_t predicted_ = -1;
+  int64_t last_ref_ = -1;
+  int track_run_ = 0;
+  int since_global_ = 0;
+  uint64_t global_searches_ = 0, local_searches_ = 0;
 };
 
 struct SessionInfo {
@@ -83,6 +133,9 @@ struct SessionInfo {
   double idle_seconds = 0;
   double expires_in_s = 0;
   SessionOptions options;
+  SearchMode search = SearchMode::kGlobal;  // resolved (never kAuto)
+  bool tracking = false;
+  uint64_t global_searches = 0, local_searches = 0;
 };
 
 struct SessionLimits {

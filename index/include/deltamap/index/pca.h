@@ -55,6 +55,9 @@ class Pca {
   Status Project(MatrixView x, Matrix* out) const;
   // out = x W^T (no centring), for streams whose deltas cancel the mean.
   Status ProjectNoCentre(MatrixView x, Matrix* out) const;
+  // Same, with every output row bit-identical whatever the batch it came in
+  // (for streams, whose vehicles batch frames as they please).
+  Status ProjectNoCentreRowStable(MatrixView x, Matrix* out) const;
 
   // Self-describing bytes (magic, version, shapes, CRC-32). Deserialize
   // returns kCorruption for anything damaged or truncated.
