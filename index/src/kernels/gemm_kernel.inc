@@ -34,11 +34,50 @@ inline void GemmGeneral(int ta, int tb, float beta, const float* a, long a_rows,
 // pairwise): an output row depends only on its input row, bit for bit,
 // whatever the batch around it. The streaming session path uses it so a
 // vehicle's matches never depend on how it batched its frames.
+inline float ReduceLanes(float* acc, long lanes) {
+  for (long w = lanes / 2; w >= 1; w /= 2) {
+    for (long l = 0; l < w; ++l) acc[l] += acc[l + w];
+  }
+  return acc[0];
+}
+
 inline void RowStableBody(const float* a, long m, long lda, const float* b, long n, long ldb, long k, float* c,
                           long ldc) {
   constexpr long kLanes = 64;
   const long full = k / kLanes * kLanes;
-  for (long j = 0; j < n; ++j) {  // one row of B at a time stays in L1 across the batch
+  // Four rows of B per pass share each load of A's row; every output is still
+  // its own 64-lane accumulation in the same order, so blocking changes no bits.
+  long j = 0;
+  for (; j + 4 <= n; j += 4) {
+    const float* b0 = b + j * ldb;
+    const float* b1 = b0 + ldb;
+    const float* b2 = b1 + ldb;
+    const float* b3 = b2 + ldb;
+    for (long i = 0; i < m; ++i) {
+      const float* ai = a + i * lda;
+      float acc0[kLanes] = {}, acc1[kLanes] = {}, acc2[kLanes] = {}, acc3[kLanes] = {};
+      for (long t = 0; t < full; t += kLanes) {
+        for (long l = 0; l < kLanes; ++l) {
+          const float x = ai[t + l];
+          acc0[l] += x * b0[t + l];
+          acc1[l] += x * b1[t + l];
+          acc2[l] += x * b2[t + l];
+          acc3[l] += x * b3[t + l];
+        }
+      }
+      for (long t = full; t < k; ++t) {
+        acc0[t - full] += ai[t] * b0[t];
+        acc1[t - full] += ai[t] * b1[t];
+        acc2[t - full] += ai[t] * b2[t];
+        acc3[t - full] += ai[t] * b3[t];
+      }
+      c[i * ldc + j] = ReduceLanes(acc0, kLanes);
+      c[i * ldc + j + 1] = ReduceLanes(acc1, kLanes);
+      c[i * ldc + j + 2] = ReduceLanes(acc2, kLanes);
+      c[i * ldc + j + 3] = ReduceLanes(acc3, kLanes);
+    }
+  }
+  for (; j < n; ++j) {
     const float* bj = b + j * ldb;
     for (long i = 0; i < m; ++i) {
       const float* ai = a + i * lda;
@@ -47,10 +86,7 @@ inline void RowStableBody(const float* a, long m, long lda, const float* b, long
         for (long l = 0; l < kLanes; ++l) acc[l] += ai[t + l] * bj[t + l];
       }
       for (long t = full; t < k; ++t) acc[t - full] += ai[t] * bj[t];
-      for (long w = kLanes / 2; w >= 1; w /= 2) {
-        for (long l = 0; l < w; ++l) acc[l] += acc[l + w];
-      }
-      c[i * ldc + j] = acc[0];
+      c[i * ldc + j] = ReduceLanes(acc, kLanes);
     }
   }
 }
