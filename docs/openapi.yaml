@@ -140,10 +140,19 @@ paths:
       - {name: seqmatch_length, in: query, schema: {type: integer}}
       - {name: candidates, in: query, schema: {type: integer}}
       - {name: causal, in: query, schema: {type: boolean}}
+      - {name: ranked, in: query, schema: {type: boolean}, description: "add each frame's top-K candidate frames, best first"}
     post:
       summary: match a whole query traverse (JSON, or .npy with Accept application/x-npy)
       requestBody: {content: {application/x-npy: {}, application/json: {}}}
       responses: {"200": {description: "{frames: [Frame]}"}, default: {$ref: "#/components/responses/Error"}}
+  /v1/maps/{map}/distances:
+    parameters:
+      - {name: map, in: path, required: true, schema: {type: string}}
+      - {name: traverse, in: query, schema: {type: string}, description: "reference traverse (default: the first)"}
+    post:
+      summary: cosine distances of a query traverse's descriptors to one reference traverse, query frames x reference frames float32 .npy (NaN at boundary frames)
+      requestBody: {content: {application/x-npy: {}, application/json: {}}}
+      responses: {"200": {description: ".npy float32 matrix", content: {application/x-npy: {}}}, default: {$ref: "#/components/responses/Error"}}
   /v1/sessions/{id}/frames:
     parameters:
       - {name: id, in: path, required: true, schema: {type: string}}

@@ -1,25 +1,62 @@
 #include "deltamap/api/matcher.h"
 
+#include <algorithm>
+#include <limits>
+
 namespace deltamap::api {
 
-Result<std::vector<FrameMatch>> MatchQuery(const MapSnapshot& map, index::MatrixView frames, const MatchParams& params) {
+namespace {
+
+// The query's descriptors in the map's space: descriptors, PCA, normalised.
+Status QueryVectors(const MapSnapshot& map, index::MatrixView frames, index::Sequence* seq, index::Matrix* q) {
   if (!map.index) return Status::FailedPrecondition("map '" + map.name + "' has no committed traverse");
   if (frames.dim() != map.config.dim) {
     return Status::InvalidArgument("dimension mismatch: map '" + map.name + "' takes " + std::to_string(map.config.dim) +
                                    "-D descriptors, query has " + std::to_string(frames.dim()));
   }
-  if (params.candidates < 1 || params.candidates > 1000) return Status::InvalidArgument("candidates must be in [1, 1000]");
   index::DescriptorOptions dopt;
   dopt.op = map.config.descriptor;
   dopt.length = map.config.delta_length;
-  DELTAMAP_ASSIGN_OR_RETURN(index::Sequence seq, index::ComputeDescriptors(frames, dopt));
-  index::Matrix q;
+  DELTAMAP_ASSIGN_OR_RETURN(*seq, index::ComputeDescriptors(frames, dopt));
   if (map.pca) {
-    DELTAMAP_RETURN_IF_ERROR(map.pca->Project(seq.vectors.view(), &q));
+    DELTAMAP_RETURN_IF_ERROR(map.pca->Project(seq->vectors.view(), q));
   } else {
-    q = std::move(seq.vectors);
+    *q = std::move(seq->vectors);
   }
-  index::NormalizeRows(&q);
+  index::NormalizeRows(q);
+  return Status::Ok();
+}
+
+}  // namespace
+
+Result<index::Matrix> DistanceMatrix(const MapSnapshot& map, index::MatrixView frames, size_t traverse,
+                                     size_t max_entries) {
+  if (traverse >= map.traverses.size()) return Status::NotFound("no such traverse");
+  const TraverseInfo& ti = map.traverses[traverse];
+  if (frames.rows() * ti.frames > max_entries) {
+    return Status::Unprocessable("a " + std::to_string(frames.rows()) + " x " + std::to_string(ti.frames) +
+                                     " distance matrix exceeds the limit of " + std::to_string(max_entries) + " entries");
+  }
+  index::Sequence seq;
+  index::Matrix q;
+  DELTAMAP_RETURN_IF_ERROR(QueryVectors(map, frames, &seq, &q));
+  const index::MatrixView ref = map.index->vectors().Slice(ti.row_offset, ti.rows);
+  index::Matrix d;
+  DELTAMAP_RETURN_IF_ERROR(index::CosineDistanceMatrix(q.view(), ref, &d));
+  index::Matrix out(frames.rows(), ti.frames);
+  std::fill(out.data(), out.data() + out.rows() * out.dim(), std::numeric_limits<float>::quiet_NaN());
+  for (size_t j = 0; j < q.rows(); ++j) {
+    float* row = out.row(static_cast<size_t>(seq.centre(j)));
+    for (size_t r = 0; r < ti.rows; ++r) row[static_cast<size_t>(ti.first_centre) + r] = d.at(j, r);
+  }
+  return out;
+}
+
+Result<std::vector<FrameMatch>> MatchQuery(const MapSnapshot& map, index::MatrixView frames, const MatchParams& params) {
+  if (params.candidates < 1 || params.candidates > 1000) return Status::InvalidArgument("candidates must be in [1, 1000]");
+  index::Sequence seq;
+  index::Matrix q;
+  DELTAMAP_RETURN_IF_ERROR(QueryVectors(map, frames, &seq, &q));
   index::Neighbors nn;
   const size_t k = static_cast<size_t>(params.candidates);
   DELTAMAP_RETURN_IF_ERROR(map.index->Search(q.view(), k, &nn));

@@ -77,6 +77,7 @@ const std::vector<Route>& Table() {
         {"PUT", "/v1/maps/{map}/traverses/{traverse}/positions", Role::kAdmin, true, {}},
         {"POST", "/v1/maps/{map}/sessions", Role::kVehicle, false, {}},
         {"POST", "/v1/maps/{map}/match", Role::kVehicle, true, {}},
+        {"POST", "/v1/maps/{map}/distances", Role::kVehicle, true, {}},
         {"POST", "/v1/sessions/{id}/frames", Role::kVehicle, false, {}},
         {"GET", "/v1/sessions/{id}", Role::kVehicle, false, {}},
         {"DELETE", "/v1/sessions/{id}", Role::kVehicle, false, {}},
@@ -170,13 +171,33 @@ Result<index::Matrix> ParseDescriptors(const HttpRequest& req, uint32_t dim, con
     if (std::sscanf(shape.c_str(), "%lu,%lu", &n, &d) != 2 || n == 0 || d == 0) {
       return Status::InvalidArgument("X-Shape must be 'N,D', got '" + shape + "'");
     }
-    if (req.body.size() != n * d * 4) {
-      return Status::InvalidArgument("raw float32 body has " + std::to_string(req.body.size()) + " bytes, X-Shape " +
-                                     shape + " needs " + std::to_string(n * d * 4));
+    // X-Dtype: a NumPy descr ('<f4' default, '|u1', '<f8', '<f2', ...), so a
+    // shell script can send the data part of any .npy it slices.
+    index::NpyHeader h;
+    h.descr = req.header("x-dtype").empty() ? "<f4" : req.header("x-dtype");
+    h.shape = {n, d};
+    {
+      // Validate the descr (and get its item size) the way a .npy header is.
+      std::string fake = "{'descr': '" + h.descr + "', 'fortran_order': False, 'shape': (" + std::to_string(n) + ", " +
+                         std::to_string(d) + "), }";
+      std::string npy("\x93NUMPY\x01\x00", 8);
+      const size_t total = (10 + fake.size() + 1 + 63) / 64 * 64;
+      fake.append(total - 10 - fake.size() - 1, ' ');
+      fake += '\n';
+      npy += static_cast<char>(fake.size() & 0xff);
+      npy += static_cast<char>(fake.size() >> 8);
+      npy += fake;
+      auto parsed = index::ParseNpyHeader(npy);
+      if (!parsed.ok()) return Status::Unsupported("X-Dtype '" + h.descr + "': " + parsed.status().message());
+      h = *parsed;
+    }
+    if (req.body.size() != n * d * h.item_size) {
+      return Status::InvalidArgument("raw body has " + std::to_string(req.body.size()) + " bytes, X-Shape " + shape +
+                                     " of " + h.descr + " needs " + std::to_string(n * d * h.item_size));
     }
     if (dim && d != dim) return Status::Unprocessable("dimension mismatch: expected " + std::to_string(dim) + ", X-Shape has " + std::to_string(d));
-    index::Matrix m(n, d);
-    std::memcpy(m.data(), req.body.data(), req.body.size());
+    index::Matrix m;
+    index::ConvertNpyRows(h, req.body.data(), n, &m);
     return m;
   }
   if (ct.find("json") == std::string::npos && req.body[0] != '{') {
@@ -538,6 +559,7 @@ HttpResponse RestApi::Handle(const HttpRequest& req) {
     mp.seqmatch_length = static_cast<int>(*ls);
     mp.candidates = static_cast<int>(*k);
     mp.causal = req.query.count("causal") && req.query.at("causal") != "0" && req.query.at("causal") != "false";
+    const bool with_ranked = req.query.count("ranked") && req.query.at("ranked") != "0" && req.query.at("ranked") != "false";
     const auto t0 = std::chrono::steady_clock::now();
     auto m = MatchQuery(*snap, frames->view(), mp);
     if (!m.ok()) return Error(AsContentError(m.status()), rid);
@@ -580,9 +602,42 @@ HttpResponse RestApi::Handle(const HttpRequest& req) {
           fr.y = pos[2 * static_cast<size_t>(f.frame) + 1];
         }
       }
-      out.push_back(FrameJson(fr));
+      ojson fj = FrameJson(fr);
+      if (with_ranked) {
+        // The top-K (SeqMatch-ranked) candidates as frame numbers in the
+        // traverse of each, best first.
+        ojson ranked = ojson::array();
+        for (int64_t row : f.ranked_rows) ranked.push_back(snap->Locate(static_cast<uint64_t>(row)).second);
+        fj["ranked"] = ranked;
+      }
+      out.push_back(fj);
     }
     return Json(200, {{"frames", out}});
+  }
+  if (t == "/v1/maps/{map}/distances") {
+    auto snap = I.store.Snapshot(map);
+    if (!snap) {
+      auto s = I.store.GetStatus(map);
+      if (!s.ok()) return Error(s.status(), rid);
+      return Error(Status::FailedPrecondition("map '" + map + "' is " + MapStateName(s->state) + ", not ready"), rid);
+    }
+    auto frames = ParseDescriptors(req, snap->config.dim);
+    if (!frames.ok()) return Error(frames.status(), rid);
+    size_t ti = 0;
+    if (req.query.count("traverse")) {
+      const std::string& name = req.query.at("traverse");
+      ti = snap->traverses.size();
+      for (size_t i = 0; i < snap->traverses.size(); ++i) {
+        if (snap->traverses[i].name == name) ti = i;
+      }
+      if (ti == snap->traverses.size()) return Error(Status::NotFound("map '" + map + "' has no traverse '" + name + "'"), rid);
+    }
+    auto d = DistanceMatrix(*snap, frames->view(), ti, I.opts.max_distance_entries);
+    if (!d.ok()) return Error(AsContentError(d.status()), rid);
+    HttpResponse r;
+    r.content_type = "application/x-npy";
+    r.body = index::EncodeNpy(d->view());
+    return r;
   }
   return Error(Status::Internal("route without a handler: " + t), rid);
 }

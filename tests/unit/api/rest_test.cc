@@ -5,8 +5,11 @@
 #include <nlohmann/json.hpp>
 
 #include <chrono>
+#include <cmath>
+#include <cstring>
 #include <thread>
 
+#include "deltamap/api/matcher.h"
 #include "deltamap/index/npy.h"
 #include "store_test_util.h"
 
@@ -134,6 +137,76 @@ TEST(RestTest, SessionStreamsAndRetries) {
   EXPECT_EQ(Body(f.Call(Req("GET", "/v1/sessions/" + id)))["next_seq"], 103);
   EXPECT_EQ(f.Call(Req("DELETE", "/v1/sessions/" + id)).status, 200);
   EXPECT_EQ(f.Call(Req("GET", "/v1/sessions/" + id)).status, 404);
+}
+
+// Raw bodies in any NumPy dtype (X-Dtype), ranked candidates on a batch
+// match, and the distance matrix route.
+TEST(RestTest, RawDtypesRankedMatchesAndDistances) {
+  Fixture f;
+  f.CreateAndUpload();
+  const auto q = f.pair.query.view().Slice(0, 200);
+  // The same frames as raw float64 and as a .npy give the same answer.
+  std::string f64(q.rows() * q.dim() * 8, '\0');
+  for (size_t r = 0; r < q.rows(); ++r) {
+    for (size_t c = 0; c < q.dim(); ++c) {
+      const double v = q.at(r, c);
+      std::memcpy(&f64[(r * q.dim() + c) * 8], &v, 8);
+    }
+  }
+  auto raw = f.Call(Req("POST", "/v1/maps/m/match", f64, {{"ranked", "1"}},
+                        {{"x-shape", "200,32"}, {"x-dtype", "<f8"}, {"content-type", "application/octet-stream"}}));
+  ASSERT_EQ(raw.status, 200) << raw.body;
+  auto npy = f.Call(Req("POST", "/v1/maps/m/match", index::EncodeNpy(q), {{"ranked", "1"}}));
+  ASSERT_EQ(npy.status, 200) << npy.body;
+  const json a = Body(raw), b = Body(npy);
+  ASSERT_EQ(a["frames"].size(), 200u);
+  size_t with_match = 0;
+  for (size_t j = 0; j < 200; ++j) {
+    EXPECT_EQ(a["frames"][j]["match"], b["frames"][j]["match"]) << j;
+    if (b["frames"][j]["match"].is_null()) continue;
+    ++with_match;
+    const json& ranked = b["frames"][j]["ranked"];
+    ASSERT_TRUE(ranked.is_array());
+    ASSERT_GE(ranked.size(), 1u);
+    EXPECT_EQ(ranked[0], b["frames"][j]["match"]["frame"]) << "the best candidate is the match";
+  }
+  EXPECT_GT(with_match, 150u);
+  // A wrong size for the dtype, and an unknown dtype.
+  auto short_body = f.Call(Req("POST", "/v1/maps/m/match", f64.substr(8), {}, {{"x-shape", "200,32"}, {"x-dtype", "<f8"}}));
+  EXPECT_EQ(short_body.status, 400) << short_body.body;
+  auto bad_dtype = f.Call(Req("POST", "/v1/maps/m/match", f64, {}, {{"x-shape", "200,32"}, {"x-dtype", "|O"}}));
+  EXPECT_EQ(bad_dtype.status, 415) << bad_dtype.body;
+  // Distances: query frames x reference frames, NaN at the boundary, the
+  // single-frame match at the row minimum.
+  MatchParams p;
+  p.seqmatch_length = 1;
+  auto single = MatchQuery(*f.store->Snapshot("m"), q, p);
+  ASSERT_OK(single.status());
+  auto d = f.Call(Req("POST", "/v1/maps/m/distances", index::EncodeNpy(q)));
+  ASSERT_EQ(d.status, 200) << d.body;
+  auto m = index::ParseNpyMatrix(d.body);
+  ASSERT_OK(m.status());
+  ASSERT_EQ(m->rows(), 200u);
+  ASSERT_EQ(m->dim(), f.pair.reference.rows());
+  EXPECT_TRUE(std::isnan(m->at(0, 0)));  // boundary frames have no delta
+  size_t argmin_ok = 0, compared = 0;
+  for (size_t j = 0; j < 200; ++j) {
+    if ((*single)[j].row < 0) continue;
+    ++compared;
+    size_t best = 0;
+    for (size_t r = 0; r < m->dim(); ++r) {
+      if (!std::isnan(m->at(j, r)) && (std::isnan(m->at(j, best)) || m->at(j, r) < m->at(j, best))) best = r;
+    }
+    argmin_ok += static_cast<int64_t>(best) == (*single)[j].frame;
+  }
+  EXPECT_GT(compared, 180u);
+  EXPECT_EQ(argmin_ok, compared);
+  EXPECT_EQ(f.Call(Req("POST", "/v1/maps/m/distances", index::EncodeNpy(q), {{"traverse", "nope"}})).status, 404);
+  RestOptions tiny;
+  tiny.max_distance_entries = 1000;
+  Fixture g(tiny);
+  g.CreateAndUpload();
+  EXPECT_EQ(g.Call(Req("POST", "/v1/maps/m/distances", index::EncodeNpy(q))).status, 422);
 }
 
 TEST(RestTest, BadInputGetsItsStatusAndAJsonError) {

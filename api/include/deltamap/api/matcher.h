@@ -35,4 +35,12 @@ struct FrameMatch {
 // non-finite frames, fewer frames than L.
 Result<std::vector<FrameMatch>> MatchQuery(const MapSnapshot& map, index::MatrixView frames, const MatchParams& params);
 
+// Cosine distances between the query's descriptors (as MatchQuery forms
+// them) and the stored vectors of traverse `traverse`: query frames x
+// reference frames, float32, NaN where either side has no descriptor (the
+// boundary frames). For looking at, not for matching.
+// kUnprocessable when the matrix would exceed max_entries.
+Result<index::Matrix> DistanceMatrix(const MapSnapshot& map, index::MatrixView frames, size_t traverse,
+                                     size_t max_entries);
+
 }  // namespace deltamap::api

@@ -54,6 +54,7 @@ struct RestOptions {
   std::string vehicle_key;  // sessions and matching; empty = open
   size_t max_body_bytes = size_t{256} << 20;   // uploads (whole traverse, chunks)
   size_t max_small_body_bytes = size_t{16} << 20;  // sessions, JSON config
+  size_t max_distance_entries = size_t{64} << 20;  // query frames x reference frames of /distances (256 MB)
   std::string version = "0.1.0";
   // Observations for metrics: ("frames_matched", n), ("search_seconds", s)
   // per session batch or match request, ("build_seconds", s) per commit.
