@@ -7,5 +7,15 @@ target_link_libraries(deltamap_clients PUBLIC deltamap_index)
 add_library(deltamap_clients_store STATIC src/store_commands.cc)
 target_link_libraries(deltamap_clients_store PUBLIC deltamap_clients deltamap_api)
 
+# Online commands: HTTP only (Beast client), plus the evaluation report's
+# figures (cairo). Beast, nlohmann and cairo stay in these translation units.
+find_package(Boost 1.74 REQUIRED)
+find_package(nlohmann_json REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(CAIRO REQUIRED IMPORTED_TARGET cairo)
+add_library(deltamap_clients_online STATIC src/http_client.cc src/online.cc src/report.cc src/plots.cc)
+target_link_libraries(deltamap_clients_online PUBLIC deltamap_clients
+                      PRIVATE Boost::headers nlohmann_json::nlohmann_json PkgConfig::CAIRO Threads::Threads)
+
 add_executable(deltamap cli/main.cc)
-target_link_libraries(deltamap PRIVATE deltamap_clients deltamap_clients_store)
+target_link_libraries(deltamap PRIVATE deltamap_clients deltamap_clients_store deltamap_clients_online)

@@ -1,13 +1,19 @@
 // deltamap: the command-line client. Offline subcommands (describe, match,
-// eval, synth) link index/ and work on local .npy files.
+// eval, synth, store) link index/ (store: api/) and work on local files;
+// online subcommands (maps, upload, stream, eval --report) talk HTTP only.
+#include <unistd.h>
+
 #include <cstdio>
 #include <cstdlib>
+#include <sstream>
 #include <iostream>
 #include <map>
 #include <string>
 #include <vector>
 
 #include "deltamap/clients/offline.h"
+#include "deltamap/clients/online.h"
+#include "deltamap/clients/report.h"
 #include "deltamap/clients/store_commands.h"
 #include "deltamap/index/npy.h"
 #include "deltamap/index/synthetic.h"
@@ -19,6 +25,26 @@ namespace dc = deltamap::clients;
 namespace {
 
 const char* kUsage = R"(usage: deltamap <command> [options]
+
+online commands (talk to a deltamapd over HTTP; --server URL or DELTAMAP_SERVER,
+default http://127.0.0.1:8080; --key KEY or DELTAMAP_API_KEY for a bearer key):
+  maps [list] [--json]                  one line per map: name, state, frames, traverses, index
+  maps status MAP                       the map's status as JSON
+  maps create MAP --dim D [--op delta] [-L 4] [--pca 128] [--seqmatch 10] [--index auto|exact|flann]
+  maps delete MAP
+  upload MAP TRAVERSE frames.npy [--chunk-frames 1000] [--positions P.npy] [--no-wait]
+         [--create [--op delta] [-L 4] [--pca 128] [--seqmatch 10] [--index auto]]
+      chunked upload with a progress bar (frames/s, ETA), then the build with its
+      progress; an interrupted upload resumes where the server's staged frames end
+  stream MAP query.npy [--batch 10] [--fps F] [--session-json '{...}'] [--answers out.jsonl] [--quiet]
+      replays a traverse through a session as a vehicle would; one line per frame:
+      seq, status, centre, traverse, frame, score, ratio, current_frame_estimate
+  eval --report DIR --reference REF.npy --query QUERY.npy [-L 4] [--seqmatch 10] [--pca 0]
+       [--radius 1] [--recall-k 1,5,10] [--pca-sweep 8,16,32,64,128,256,512,full|none]
+       [--ref-positions R.npy --query-positions Q.npy] [--batch 10] [--title T] [--prefix report] [--keep-maps]
+      the paper's comparison through the API: Raw, Smoothed and Delta, each without and
+      with SeqMatch, plus Delta + SeqMatch streamed through a session; writes report.md,
+      results.json, PR curves (SVG, PNG), a distance-matrix image and a PCA sweep
 
 offline commands (local files, no server):
   describe --op raw|smooth|delta [-L 16] [--reference-compat] IN.npy OUT.npy
@@ -37,7 +63,8 @@ offline commands (local files, no server):
       --seqmatch-mode auto|full|candidates
       --reference-compat      the published code's zero padding and zero-sum fallback
       --verbose               timings on stderr
-  eval matches.csv [--radius 1,5,10,20] [--recall-k 1,5,10]
+  eval matches.csv|answers.json [--radius 1,5,10,20] [--recall-k 1,5,10]
+      (answers: saved server answers, JSON lines from stream --answers or clients/curl)
                    [--ref-positions R.npy --query-positions Q.npy]  (N x 2, radius in metres)
                    [--by-ratio] [--pr-csv pr.csv] [--pr-svg pr.svg] [--json]
   store <command> --data-dir DIR ...   offline administration of a map store
@@ -209,7 +236,7 @@ int Eval(int argc, char** argv) {
   Args a = Parse(argc, argv, 2,
                  {"--radius", "--recall-k", "--ref-positions", "--query-positions", "--pr-csv", "--pr-svg"},
                  {"--by-ratio", "--json"});
-  if (a.positional.size() != 1) Fail("eval needs one matches.csv");
+  if (a.positional.size() != 1) Fail("eval needs one matches.csv or answers file");
   dc::EvalOptions o;
   if (a.values.count("--radius")) o.radii = ToDoubles("--radius", a.values.at("--radius"));
   if (a.values.count("--recall-k")) {
@@ -225,7 +252,181 @@ int Eval(int argc, char** argv) {
   if (a.values.count("--pr-svg")) o.pr_svg = a.values.at("--pr-svg");
   o.threshold_by_ratio = a.flags.count("--by-ratio") > 0;
   o.json = a.flags.count("--json") > 0;
-  FailIf(dc::RunEval(a.positional[0], o, std::cout));
+  auto text = dc::ReadFile(a.positional[0]);
+  FailIf(text.status());
+  if (dc::LooksLikeAnswers(*text)) {
+    auto recs = dc::ParseAnswers(*text, o.threshold_by_ratio);
+    if (!recs.ok()) Fail(a.positional[0] + ": " + recs.status().message());
+    FailIf(dc::RunEvalRecords(*recs, o, std::cout));
+  } else {
+    FailIf(dc::RunEval(a.positional[0], o, std::cout));
+  }
+  return 0;
+}
+
+// ---- online commands ----
+
+std::unique_ptr<dc::HttpClient> Connect(const Args& a) {
+  const char* env_server = std::getenv("DELTAMAP_SERVER");
+  const char* env_key = std::getenv("DELTAMAP_API_KEY");
+  const std::string server = a.values.count("--server") ? a.values.at("--server")
+                             : env_server               ? env_server
+                                                        : "http://127.0.0.1:8080";
+  const std::string key = a.values.count("--key") ? a.values.at("--key") : env_key ? env_key : "";
+  auto c = dc::HttpClient::Create(server, key);
+  FailIf(c.status());
+  return std::move(c).value();
+}
+
+dc::Terminal Term() {
+  dc::Terminal t;
+  t.progress = isatty(STDERR_FILENO) != 0;
+  return t;
+}
+
+std::string MapConfigJson(const Args& a, long dim) {
+  std::ostringstream j;
+  j << "{";
+  if (dim > 0) j << "\"dim\": " << dim << ", ";
+  j << "\"descriptor\": \"" << (a.values.count("--op") ? a.values.at("--op") : "delta") << "\"";
+  if (a.values.count("-L")) j << ", \"delta_length\": " << ToInt("-L", a.values.at("-L"));
+  if (a.values.count("--pca")) j << ", \"pca_components\": " << ToInt("--pca", a.values.at("--pca"));
+  if (a.values.count("--seqmatch")) j << ", \"seqmatch_length\": " << ToInt("--seqmatch", a.values.at("--seqmatch"));
+  if (a.values.count("--index")) j << ", \"index\": \"" << a.values.at("--index") << "\"";
+  j << "}";
+  return j.str();
+}
+
+const std::vector<std::string> kConn = {"--server", "--key"};
+std::vector<std::string> With(std::vector<std::string> v) {
+  v.insert(v.end(), kConn.begin(), kConn.end());
+  return v;
+}
+
+int Maps(int argc, char** argv) {
+  Args a = Parse(argc, argv, 2, With({"--dim", "--op", "-L", "--pca", "--seqmatch", "--index"}), {"--json"});
+  auto c = Connect(a);
+  const std::string sub = a.positional.empty() ? "list" : a.positional[0];
+  if (sub == "list") {
+    FailIf(dc::MapsList(*c, a.flags.count("--json") > 0, std::cout));
+  } else if (sub == "status" && a.positional.size() == 2) {
+    FailIf(dc::MapsStatus(*c, a.positional[1], std::cout));
+  } else if (sub == "create" && a.positional.size() == 2) {
+    if (!a.values.count("--dim")) Fail("maps create needs --dim D");
+    FailIf(dc::MapsCreate(*c, a.positional[1], MapConfigJson(a, ToInt("--dim", a.values.at("--dim"))), std::cout));
+  } else if (sub == "delete" && a.positional.size() == 2) {
+    FailIf(dc::MapsDelete(*c, a.positional[1], std::cout));
+  } else {
+    Fail("usage: deltamap maps [list|status MAP|create MAP --dim D ...|delete MAP]");
+  }
+  return 0;
+}
+
+int Upload(int argc, char** argv) {
+  Args a = Parse(argc, argv, 2,
+                 With({"--chunk-frames", "--positions", "--op", "-L", "--pca", "--seqmatch", "--index"}),
+                 {"--no-wait", "--create"});
+  if (a.positional.size() != 3) Fail("usage: deltamap upload MAP TRAVERSE frames.npy [options]");
+  auto c = Connect(a);
+  dc::UploadOptions o;
+  if (a.values.count("--chunk-frames")) {
+    const long n = ToInt("--chunk-frames", a.values.at("--chunk-frames"));
+    if (n < 1) Fail("--chunk-frames must be >= 1");
+    o.chunk_frames = static_cast<size_t>(n);
+  }
+  if (a.values.count("--positions")) o.positions = a.values.at("--positions");
+  o.wait = !a.flags.count("--no-wait");
+  if (a.flags.count("--create")) o.create_config = MapConfigJson(a, 0);
+  auto r = dc::Upload(*c, a.positional[0], a.positional[1], a.positional[2], o, Term());
+  FailIf(r.status());
+  std::printf("{\"map\": \"%s\", \"traverse\": \"%s\", \"frames\": %llu, \"resumed_from\": %llu, "
+              "\"chunks_sent\": %llu, \"upload_seconds\": %.3f, \"build_seconds\": %.3f, \"state\": \"%s\"}\n",
+              a.positional[0].c_str(), a.positional[1].c_str(), static_cast<unsigned long long>(r->frames),
+              static_cast<unsigned long long>(r->resumed_from), static_cast<unsigned long long>(r->chunks_sent),
+              r->upload_s, r->build_s, r->state.c_str());
+  return 0;
+}
+
+int Stream(int argc, char** argv) {
+  Args a = Parse(argc, argv, 2, With({"--batch", "--fps", "--session-json", "--answers"}), {"--quiet"});
+  if (a.positional.size() != 2) Fail("usage: deltamap stream MAP query.npy [options]");
+  auto c = Connect(a);
+  dc::StreamOptions o;
+  if (a.values.count("--batch")) {
+    const long n = ToInt("--batch", a.values.at("--batch"));
+    if (n < 1) Fail("--batch must be >= 1");
+    o.batch = static_cast<size_t>(n);
+  }
+  if (a.values.count("--fps")) o.fps = ToDoubles("--fps", a.values.at("--fps"))[0];
+  if (a.values.count("--session-json")) o.session_json = a.values.at("--session-json");
+  if (a.values.count("--answers")) o.answers_path = a.values.at("--answers");
+  o.print = !a.flags.count("--quiet");
+  auto r = dc::Stream(*c, a.positional[0], a.positional[1], o, std::cout, Term());
+  FailIf(r.status());
+  std::fprintf(stderr, "deltamap: session %s: %llu frames, %llu matched, %.2f s (%.0f frames/s), %llu retries\n",
+               r->session_id.c_str(), static_cast<unsigned long long>(r->frames),
+               static_cast<unsigned long long>(r->matched), r->seconds,
+               static_cast<double>(r->frames) / std::max(r->seconds, 1e-9), static_cast<unsigned long long>(r->retries));
+  return 0;
+}
+
+int Report(int argc, char** argv) {
+  Args a = Parse(argc, argv, 2,
+                 With({"--report", "--reference", "--query", "-L", "--seqmatch", "--pca", "--radius", "--recall-k",
+                       "--pca-sweep", "--ref-positions", "--query-positions", "--batch", "--title", "--prefix"}),
+                 {"--keep-maps"});
+  dc::ReportOptions o;
+  o.dir = a.values.at("--report");
+  if (!a.values.count("--reference") || !a.values.count("--query")) Fail("eval --report needs --reference and --query");
+  o.reference = a.values.at("--reference");
+  o.query = a.values.at("--query");
+  if (a.values.count("-L")) o.delta_length = static_cast<int>(ToInt("-L", a.values.at("-L")));
+  if (a.values.count("--seqmatch")) o.seqmatch_length = static_cast<int>(ToInt("--seqmatch", a.values.at("--seqmatch")));
+  if (a.values.count("--pca")) o.pca_components = static_cast<int>(ToInt("--pca", a.values.at("--pca")));
+  if (a.values.count("--radius")) o.radius = ToDoubles("--radius", a.values.at("--radius"))[0];
+  if (a.values.count("--recall-k")) {
+    o.recall_k.clear();
+    for (double k : ToDoubles("--recall-k", a.values.at("--recall-k"))) {
+      if (k < 1) Fail("--recall-k values must be >= 1");
+      o.recall_k.push_back(static_cast<size_t>(k));
+    }
+  }
+  if (a.values.count("--pca-sweep")) {
+    o.pca_sweep.clear();
+    const std::string v = a.values.at("--pca-sweep");
+    if (v != "none") {
+      size_t p = 0;
+      while (p <= v.size()) {
+        size_t e = v.find(',', p);
+        if (e == std::string::npos) e = v.size();
+        const std::string t = v.substr(p, e - p);
+        o.pca_sweep.push_back(t == "full" ? 0 : static_cast<int>(ToInt("--pca-sweep", t)));
+        p = e + 1;
+      }
+    }
+  }
+  if (a.values.count("--ref-positions")) o.ref_positions = a.values.at("--ref-positions");
+  if (a.values.count("--query-positions")) o.query_positions = a.values.at("--query-positions");
+  if (a.values.count("--batch")) o.stream_batch = static_cast<size_t>(ToInt("--batch", a.values.at("--batch")));
+  if (a.values.count("--title")) o.title = a.values.at("--title");
+  if (a.values.count("--prefix")) o.prefix = a.values.at("--prefix");
+  o.keep_maps = a.flags.count("--keep-maps") > 0;
+  std::ostringstream cmd;
+  cmd << "deltamap";
+  for (int i = 1; i < argc; ++i) {
+    const std::string s = argv[i];
+    if (s == "--key") {  // never record a secret
+      ++i;
+      continue;
+    }
+    cmd << " " << (s.find(' ') != std::string::npos ? "'" + s + "'" : s);
+  }
+  o.command = cmd.str();
+  auto c = Connect(a);
+  auto r = dc::RunReport(*c, o, Term());
+  FailIf(r.status());
+  for (const auto& row : r->rows) std::printf("%-60s top-1 %.4f  R@100P %.4f\n", row.name.c_str(), row.top1, row.r100p);
+  std::fprintf(stderr, "deltamap: report written to %s/report.md\n", o.dir.c_str());
   return 0;
 }
 
@@ -335,7 +536,15 @@ int main(int argc, char** argv) {
   const std::string cmd = argv[1];
   if (cmd == "describe") return Describe(argc, argv);
   if (cmd == "match") return Match(argc, argv);
-  if (cmd == "eval") return Eval(argc, argv);
+  if (cmd == "eval") {
+    for (int i = 2; i < argc; ++i) {
+      if (std::string(argv[i]) == "--report" || std::string(argv[i]).rfind("--report=", 0) == 0) return Report(argc, argv);
+    }
+    return Eval(argc, argv);
+  }
+  if (cmd == "maps") return Maps(argc, argv);
+  if (cmd == "upload") return Upload(argc, argv);
+  if (cmd == "stream") return Stream(argc, argv);
   if (cmd == "synth") return Synth(argc, argv);
   if (cmd == "store") return Store(argc, argv);
   Fail("unknown command '" + cmd + "' (see deltamap --help)");

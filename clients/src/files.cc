@@ -43,4 +43,47 @@ Result<index::Matrix> ReadNpyFile(const std::string& path) {
   return m;
 }
 
+Result<std::unique_ptr<NpyRowReader>> NpyRowReader::Open(const std::string& path) {
+  std::unique_ptr<NpyRowReader> r(new NpyRowReader());
+  r->f_ = std::fopen(path.c_str(), "rb");
+  if (!r->f_) return Status::NotFound("cannot open '" + path + "': " + std::strerror(errno));
+  std::string head(65536 + 16, '\0');
+  head.resize(std::fread(head.data(), 1, head.size(), r->f_));
+  auto h = index::ParseNpyHeader(head);
+  if (!h.ok()) return Status(h.status().code(), path + ": " + h.status().message());
+  r->h_ = std::move(h).value();
+  if (r->h_.shape.size() != 2) return Status::InvalidArgument(path + ": wrong rank: expected a 2-D array (frames, dim)");
+  std::fseek(r->f_, 0, SEEK_END);
+  const long size = std::ftell(r->f_);
+  const uint64_t need = r->h_.shape[0] * r->h_.shape[1] * r->h_.item_size;
+  if (static_cast<uint64_t>(size) - r->h_.data_offset != need) {
+    return Status::InvalidArgument(path + ": invalid .npy: data size does not match the shape (truncated or trailing data)");
+  }
+  std::fseek(r->f_, static_cast<long>(r->h_.data_offset), SEEK_SET);
+  return r;
+}
+
+NpyRowReader::~NpyRowReader() {
+  if (f_) std::fclose(f_);
+}
+
+Status NpyRowReader::NextRaw(size_t n, std::string* out) {
+  out->resize(n * dim() * h_.item_size);
+  if (std::fread(out->data(), 1, out->size(), f_) != out->size()) return Status::Internal("short read");
+  return Status::Ok();
+}
+
+Status NpyRowReader::Next(size_t n, index::Matrix* out) {
+  DELTAMAP_RETURN_IF_ERROR(NextRaw(n, &buf_));
+  index::ConvertNpyRows(h_, buf_.data(), n, out);
+  return Status::Ok();
+}
+
+Status NpyRowReader::Seek(uint64_t r) {
+  if (r > rows()) return Status::InvalidArgument("seek past the end");
+  const uint64_t off = h_.data_offset + r * dim() * h_.item_size;
+  if (std::fseek(f_, static_cast<long>(off), SEEK_SET) != 0) return Status::Internal("seek failed");
+  return Status::Ok();
+}
+
 }  // namespace deltamap::clients

@@ -233,6 +233,10 @@ Result<std::vector<index::MatchRecord>> ParseMatchesCsv(const std::string& text,
 Status RunEval(const std::string& matches_csv, const EvalOptions& opts, std::ostream& out) {
   DELTAMAP_ASSIGN_OR_RETURN(std::string text, ReadFile(matches_csv));
   DELTAMAP_ASSIGN_OR_RETURN(auto recs, ParseMatchesCsv(text, opts.threshold_by_ratio));
+  return RunEvalRecords(recs, opts, out);
+}
+
+Status RunEvalRecords(const std::vector<index::MatchRecord>& recs, const EvalOptions& opts, std::ostream& out) {
   index::GroundTruth gt = index::GroundTruth::Identity();
   if (!opts.ref_positions.empty() || !opts.query_positions.empty()) {
     if (opts.ref_positions.empty() || opts.query_positions.empty()) {
@@ -293,7 +297,7 @@ Status RunEval(const std::string& matches_csv, const EvalOptions& opts, std::ost
   }
   if (!opts.pr_svg.empty()) {
     std::ostringstream title;
-    title << "PR curve, radius " << FormatDouble(opts.radii[0]) << " " << unit << " (" << matches_csv << ")";
+    title << "PR curve, radius " << FormatDouble(opts.radii[0]) << " " << unit << " (" << recs.size() << " queries)";
     DELTAMAP_RETURN_IF_ERROR(WriteFile(opts.pr_svg, PrCurvesSvg({{"matches", first_curve}}, title.str())));
   }
   return Status::Ok();

@@ -32,47 +32,6 @@ Result<std::unique_ptr<api::MapStore>> OpenStore(const std::string& dir) {
   return api::MapStore::Open(o);
 }
 
-// Streams the rows of a .npy file in chunks without loading it whole.
-class NpyRowReader {
- public:
-  static Result<std::unique_ptr<NpyRowReader>> Open(const std::string& path) {
-    std::unique_ptr<NpyRowReader> r(new NpyRowReader());
-    r->f_ = std::fopen(path.c_str(), "rb");
-    if (!r->f_) return Status::NotFound("cannot open '" + path + "': " + std::strerror(errno));
-    std::string head(65536 + 16, '\0');
-    head.resize(std::fread(head.data(), 1, head.size(), r->f_));
-    auto h = index::ParseNpyHeader(head);
-    if (!h.ok()) return Status(h.status().code(), path + ": " + h.status().message());
-    r->h_ = std::move(h).value();
-    if (r->h_.shape.size() != 2) return Status::InvalidArgument(path + ": wrong rank: expected a 2-D array (frames, dim)");
-    std::fseek(r->f_, 0, SEEK_END);
-    const long size = std::ftell(r->f_);
-    const uint64_t need = r->h_.shape[0] * r->h_.shape[1] * r->h_.item_size;
-    if (static_cast<uint64_t>(size) - r->h_.data_offset != need) {
-      return Status::InvalidArgument(path + ": invalid .npy: data size does not match the shape (truncated or trailing data)");
-    }
-    std::fseek(r->f_, static_cast<long>(r->h_.data_offset), SEEK_SET);
-    return r;
-  }
-  ~NpyRowReader() {
-    if (f_) std::fclose(f_);
-  }
-  uint64_t rows() const { return h_.shape[0]; }
-  uint64_t dim() const { return h_.shape[1]; }
-  Status Next(size_t n, index::Matrix* out) {
-    buf_.resize(n * dim() * h_.item_size);
-    if (std::fread(buf_.data(), 1, buf_.size(), f_) != buf_.size()) return Status::Internal("short read");
-    index::ConvertNpyRows(h_, buf_.data(), n, out);
-    return Status::Ok();
-  }
-
- private:
-  NpyRowReader() = default;
-  std::FILE* f_ = nullptr;
-  index::NpyHeader h_;
-  std::string buf_;
-};
-
 std::string Fmt(const char* f, double v) {
   char b[64];
   std::snprintf(b, sizeof(b), f, v);

@@ -4,7 +4,9 @@
 #pragma once
 
 #include <cstdint>
+#include <cstdio>
 #include <iosfwd>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -13,6 +15,7 @@
 #include "deltamap/index/eval.h"
 #include "deltamap/index/matrix.h"
 #include "deltamap/index/nn_index.h"
+#include "deltamap/index/npy.h"
 #include "deltamap/index/seqmatch.h"
 
 namespace deltamap::clients {
@@ -21,6 +24,28 @@ namespace deltamap::clients {
 Result<std::string> ReadFile(const std::string& path);
 Status WriteFile(const std::string& path, const std::string& bytes);
 Result<index::Matrix> ReadNpyFile(const std::string& path);
+
+// Streams the rows of a 2-D .npy file in chunks without loading it whole.
+class NpyRowReader {
+ public:
+  static Result<std::unique_ptr<NpyRowReader>> Open(const std::string& path);
+  ~NpyRowReader();
+  uint64_t rows() const { return h_.shape[0]; }
+  uint64_t dim() const { return h_.shape[1]; }
+  const index::NpyHeader& header() const { return h_; }
+  // The next n rows, converted to float32.
+  Status Next(size_t n, index::Matrix* out);
+  // The next n rows as the file's raw bytes (dtype header().descr).
+  Status NextRaw(size_t n, std::string* out);
+  // Positions the reader at row r.
+  Status Seek(uint64_t r);
+
+ private:
+  NpyRowReader() = default;
+  std::FILE* f_ = nullptr;
+  index::NpyHeader h_;
+  std::string buf_;
+};
 
 inline index::SeqMatchOptions SingleFrame() {
   index::SeqMatchOptions s;
@@ -71,6 +96,8 @@ struct EvalOptions {
   bool json = false;
 };
 Status RunEval(const std::string& matches_csv, const EvalOptions& opts, std::ostream& out);
+// The same on records already parsed (e.g. from saved server answers).
+Status RunEvalRecords(const std::vector<index::MatchRecord>& recs, const EvalOptions& opts, std::ostream& out);
 
 // SVG line chart of one or more PR curves (recall on x, precision on y).
 struct PrSeries {

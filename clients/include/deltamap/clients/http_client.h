@@ -1,0 +1,52 @@
+// A small blocking HTTP/1.1 client for the online CLI commands: one
+// keep-alive connection to a deltamapd, reconnected on demand, with a
+// per-request timeout. Beast stays inside http_client.cc.
+//
+//   auto c = HttpClient::Create("http://127.0.0.1:8080", api_key);
+//   auto r = c->Request("GET", "/v1/maps");
+//
+// Plain http:// only; put a TLS-terminating proxy in front for https.
+#pragma once
+
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "deltamap/base/status.h"
+
+namespace deltamap::clients {
+
+struct HttpReply {
+  int status = 0;
+  std::string body;
+  std::string content_type;
+  std::string request_id;
+  std::string retry_after;
+};
+
+class HttpClient {
+ public:
+  using Headers = std::vector<std::pair<std::string, std::string>>;
+  // base_url: http://HOST:PORT (a trailing slash is ignored).
+  static Result<std::unique_ptr<HttpClient>> Create(const std::string& base_url, std::string api_key = "",
+                                                    double timeout_s = 300);
+  ~HttpClient();
+  // kUnavailable when the server cannot be reached or the connection drops
+  // (the request may or may not have been applied); any HTTP status is a reply.
+  Result<HttpReply> Request(const std::string& method, const std::string& target, const std::string& body = "",
+                            const std::string& content_type = "", const Headers& headers = {});
+  const std::string& base_url() const { return base_url_; }
+
+ private:
+  HttpClient() = default;
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+  std::string base_url_;
+};
+
+// The error message of a deltamapd error body ({"error": {"code", "message"}}),
+// or the body itself; used to turn a non-2xx reply into one readable line.
+std::string ReplyError(const HttpReply& r);
+
+}  // namespace deltamap::clients

@@ -1,0 +1,77 @@
+// Online subcommands of the `deltamap` CLI: they talk to a deltamapd over
+// HTTP only (HttpClient) and never open a store. Progress lines go to
+// `progress` only when it is a terminal; everything written to `out` is
+// machine-readable (tab-separated lines or JSON).
+#pragma once
+
+#include <cstdint>
+#include <iosfwd>
+#include <string>
+#include <vector>
+
+#include "deltamap/base/status.h"
+#include "deltamap/clients/http_client.h"
+#include "deltamap/index/eval.h"
+
+namespace deltamap::clients {
+
+struct Terminal {
+  bool progress = false;  // draw progress lines (stderr is a TTY)
+};
+
+// GET /v1/maps: one line per map (name, state, frames, traverses), or the raw JSON.
+Status MapsList(HttpClient& c, bool json, std::ostream& out);
+Status MapsStatus(HttpClient& c, const std::string& map, std::ostream& out);
+// PUT /v1/maps/{map} with a JSON config body.
+Status MapsCreate(HttpClient& c, const std::string& map, const std::string& config_json, std::ostream& out);
+Status MapsDelete(HttpClient& c, const std::string& map, std::ostream& out);
+
+struct UploadOptions {
+  size_t chunk_frames = 1000;
+  std::string positions;      // optional N x 2 .npy, uploaded after the commit
+  bool wait = true;           // wait for the build to finish
+  std::string create_config;  // non-empty: create the map first with this JSON (dim taken from the file)
+  double poll_s = 0.25;
+};
+struct UploadResult {
+  uint64_t frames = 0;
+  uint64_t resumed_from = 0;   // frames already staged on the server when we started
+  uint64_t chunks_sent = 0;
+  double upload_s = 0, build_s = 0;
+  std::string state;           // the map's state at the end
+};
+// Chunked upload of a traverse, resumable: frames the server already holds
+// staged for this traverse (from an interrupted run) are not sent again.
+// Then the commit, and (with wait) the build, with its phase and progress.
+Result<UploadResult> Upload(HttpClient& c, const std::string& map, const std::string& traverse, const std::string& npy,
+                            const UploadOptions& opts, const Terminal& term);
+// Polls GET /v1/maps/{map} until the map is ready or failed; returns the state.
+Result<std::string> WaitForBuild(HttpClient& c, const std::string& map, const Terminal& term, double poll_s = 0.25,
+                                 double timeout_s = 24 * 3600);
+
+struct StreamOptions {
+  size_t batch = 10;
+  double fps = 0;                    // 0 = as fast as the server answers
+  std::string session_json = "{}";   // options for the session open call
+  std::string answers_path;          // save every answer, one JSON object per line
+  bool print = true;                 // one tab-separated line per frame on `out`
+  int retries = 5;                   // per batch, on a lost connection, 429 or 503
+};
+struct StreamResult {
+  std::string session_id;
+  uint64_t frames = 0, matched = 0, retries = 0;
+  double seconds = 0;
+};
+// Replays a traverse through a session as a vehicle would.
+Result<StreamResult> Stream(HttpClient& c, const std::string& map, const std::string& npy, const StreamOptions& opts,
+                            std::ostream& out, const Terminal& term);
+
+// Match records from saved answers: JSON lines of session answers
+// ({"frames": [...]} per line, as `stream --answers` and clients/curl save
+// them), or one batch-match answer. A frame's query index is its "centre";
+// warming-up frames are skipped; a retried batch counts once. distance is
+// the SeqMatch score (or the ratio, by_ratio); ranked from "ranked" if present.
+Result<std::vector<index::MatchRecord>> ParseAnswers(const std::string& text, bool by_ratio);
+bool LooksLikeAnswers(const std::string& text);
+
+}  // namespace deltamap::clients
