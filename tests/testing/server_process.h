@@ -1,0 +1,76 @@
+// A real deltamapd process for client tests: started on 127.0.0.1:0 with a
+// data directory under a temp dir, its port read from its "serving" log line,
+// stopped with SIGTERM (and reaped) on destruction.
+#pragma once
+
+#include <fcntl.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdlib>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+extern char** environ;
+
+namespace deltamap::testing {
+
+class ServerProcess {
+ public:
+  // binary: path to deltamapd; dir: an existing directory for data and log.
+  ServerProcess(const std::string& binary, const std::string& dir, std::vector<std::string> extra = {})
+      : log_(dir + "/server.log") {
+    std::vector<std::string> args = {binary, "--data-dir", dir + "/data", "--listen", "127.0.0.1:0"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    std::vector<char*> argv;
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    posix_spawn_file_actions_t fa;
+    posix_spawn_file_actions_init(&fa);
+    posix_spawn_file_actions_addopen(&fa, 1, log_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    posix_spawn_file_actions_adddup2(&fa, 1, 2);
+    if (posix_spawn(&pid_, binary.c_str(), &fa, nullptr, argv.data(), environ) != 0) pid_ = -1;
+    posix_spawn_file_actions_destroy(&fa);
+    for (int i = 0; i < 600 && pid_ > 0 && port_ == 0; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      std::ifstream f(log_);
+      std::stringstream ss;
+      ss << f.rdbuf();
+      const std::string text = ss.str();
+      const std::string key = "\"listen\":\"127.0.0.1:";
+      for (size_t p = text.find(key); p != std::string::npos; p = text.find(key, p + 1)) {
+        const size_t line_end = text.find('\n', p);
+        if (text.substr(p, line_end - p).find("\"msg\":\"serving\"") != std::string::npos) {
+          port_ = std::atoi(text.c_str() + p + key.size());
+          break;
+        }
+      }
+    }
+  }
+  ~ServerProcess() {
+    if (pid_ > 0) {
+      kill(pid_, SIGTERM);
+      int st = 0;
+      waitpid(pid_, &st, 0);
+    }
+  }
+  ServerProcess(const ServerProcess&) = delete;
+  ServerProcess& operator=(const ServerProcess&) = delete;
+
+  int port() const { return port_; }
+  std::string url() const { return "http://127.0.0.1:" + std::to_string(port_); }
+  const std::string& log_path() const { return log_; }
+
+ private:
+  std::string log_;
+  pid_t pid_ = -1;
+  int port_ = 0;
+};
+
+}  // namespace deltamap::testing
