@@ -6,8 +6,10 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-PACKAGES=(cmake g++ make libflann-dev liblz4-dev libeigen3-dev libboost-dev librocksdb-dev
-          nlohmann-json3-dev prometheus-cpp-dev libgtest-dev libgmock-dev)
+# libcairo2-dev: the evaluation report's figures; python3 and curl: the Python
+# client's and the curl evaluation script's tests.
+PACKAGES=(cmake g++ make pkg-config libflann-dev liblz4-dev libeigen3-dev libboost-dev librocksdb-dev
+          nlohmann-json3-dev prometheus-cpp-dev libgtest-dev libgmock-dev libcairo2-dev python3 curl)
 
 if [[ "${DELTAMAP_SKIP_APT:-0}" != 1 ]]; then
   SUDO=""

@@ -307,17 +307,26 @@ Result<Report> RunReport(HttpClient& c, const ReportOptions& o, const Terminal& 
     md << "## PCA dimension\n\nSingle-frame top-1 within " << radius << unit
        << " when the map's PCA keeps k components (fitted on the map's reference descriptors; \"full\" = no "
           "PCA). The paper's claim: delta descriptors degrade less than raw ones as k shrinks.\n\n";
-    md << "| k | Raw top-1 | Raw PCA explained variance | Delta top-1 | Delta PCA explained variance |\n|---|---|---|---|---|\n";
+    md << "| k | Raw top-1 | Raw kept | Raw PCA explained variance | Delta top-1 | Delta kept | Delta PCA explained "
+          "variance |\n|---|---|---|---|---|---|---|\n";
     std::vector<int> ks;
     for (const auto& p : rep.pca) {
       if (std::find(ks.begin(), ks.end(), p.k) == ks.end()) ks.push_back(p.k);
     }
+    auto find = [&](int k, const std::string& op) -> const PcaPoint* {
+      for (const auto& p : rep.pca) {
+        if (p.k == k && p.descriptor == op) return &p;
+      }
+      return nullptr;
+    };
     for (int k : ks) {
       md << "| " << (k == 0 ? "full (" + std::to_string(dim) + ")" : std::to_string(k)) << " |";
       for (const std::string op : {"raw", "delta"}) {
-        const PcaPoint* pp = nullptr;
-        for (const auto& p : rep.pca) if (p.k == k && p.descriptor == op) pp = &p;
-        md << " " << (pp ? F4(pp->top1) : std::string("")) << " | "
+        const PcaPoint* pp = find(k, op);
+        const PcaPoint* full = find(0, op);
+        // "kept": the fraction of the full-dimension top-1 that survives the reduction.
+        const std::string kept = pp && full && full->top1 > 0 ? F4(pp->top1 / full->top1) : std::string("");
+        md << " " << (pp ? F4(pp->top1) : std::string("")) << " | " << kept << " | "
            << (pp ? (k == 0 ? std::string("1") : F4(pp->explained_variance)) : std::string("")) << " |";
       }
       md << "\n";

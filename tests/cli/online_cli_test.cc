@@ -204,12 +204,15 @@ TEST_F(OnlineCliTest, ReportTableEqualsMetricsComputedIndependently) {
   EXPECT_NEAR(stream[1], delta_seq, 0.03);
   EXPECT_GT(delta_seq, delta_single + 0.2);  // the paper's ordering on this data
   // The PCA sweep's "full" row is the table's single-frame result.
+  // Columns: raw top-1, kept, explained variance, delta top-1, kept, explained variance.
   const auto full = TableRow(md, "full (32)");
-  ASSERT_EQ(full.size(), 4u) << md;
-  EXPECT_NEAR(full[2], delta_single, 5e-5);
+  ASSERT_EQ(full.size(), 6u) << md;
+  EXPECT_NEAR(full[3], delta_single, 5e-5);
+  EXPECT_EQ(full[4], 1.0);
   const auto k8 = TableRow(md, "8");
-  ASSERT_EQ(k8.size(), 4u) << md;
-  EXPECT_LT(k8[2], full[2]);
+  ASSERT_EQ(k8.size(), 6u) << md;
+  EXPECT_LT(k8[3], full[3]);
+  EXPECT_NEAR(k8[4], k8[3] / full[3], 1e-4);
   // The figures exist and are what they claim to be.
   for (const char* png : {"pr_curves.png", "distance_matrix.png", "pca_sweep.png"}) {
     const std::string b = Slurp(dir_ / "rep" / png);

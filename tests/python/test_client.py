@@ -17,7 +17,7 @@ import tempfile
 import time
 import unittest
 
-from deltamap_client import Client, DeltamapError, read_npy_header
+from deltamap_client import Client, DeltamapError, NpyFile, read_npy_header
 
 try:
     import numpy as np
@@ -172,6 +172,18 @@ class ClientTest(unittest.TestCase):
             st = c.upload_traverse("m4", "ref", path, chunk_frames=250)
             self.assertEqual(st["state"], "ready")
             self.assertEqual(st["stored_dim"], 8)
+            # Streaming slices of a file gives what streaming the rows does.
+            qpath = os.path.join(d, "query.npy")
+            write_npy_f4(qpath, self.qry)
+            qf = NpyFile(qpath)
+            self.assertEqual((len(qf), qf.dim, qf.dtype), (600, 24, "<f4"))
+            s1, s2 = c.open_session("m4"), c.open_session("m4")
+            a, b = [], []
+            for seq in range(0, 600, 10):
+                a += s1.post(qf.slice(seq, 10))
+                b += s2.post(self.qry[seq:seq + 10])
+            self.assertEqual(a, b)
+            self.assertEqual(len(a), 600)
         finally:
             shutil.rmtree(d)
         with self.assertRaises(DeltamapError) as e:

@@ -8,12 +8,14 @@ numpy array, or a list of lists of numbers.
     c = Client("http://127.0.0.1:8080", api_key=None)
     c.create_map("nordland", dim=2048, delta_length=4, pca_components=0)
     c.upload_traverse("nordland", "summer", "summer_pixels_u8.npy")   # chunked, resumable, waits for the build
+    winter = NpyFile("winter_pixels_u8.npy")
     s = c.open_session("nordland")
-    for frame in c.post_frames(s, 0, winter[0:10]):
-        print(frame["status"], frame["match"])
+    for seq in range(0, len(winter), 10):
+        for frame in s.post(winter.slice(seq, 10)):      # retried with the same seq if the link drops
+            print(frame["status"], frame["match"])
 """
 
-from .client import Client, DeltamapError, Session, read_npy_header
+from .client import Client, DeltamapError, NpyFile, Session, read_npy_header
 
-__all__ = ["Client", "DeltamapError", "Session", "read_npy_header"]
+__all__ = ["Client", "DeltamapError", "NpyFile", "Session", "read_npy_header"]
 __version__ = "0.1.0"

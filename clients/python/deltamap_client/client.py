@@ -102,6 +102,47 @@ class _Frames:
                       "Content-Type": "application/octet-stream"}
 
 
+class _Slice:
+    """Rows [start, start+n) of another frames source."""
+
+    def __init__(self, src, start, count):
+        self._src = src
+        self.start = start
+        self.n = max(0, min(count, src.n - start))
+        self.dim = src.dim
+        self.descr = src.descr
+
+    def raw(self, start, count):
+        return self._src.raw(self.start + start, min(count, self.n - start))
+
+
+class NpyFile:
+    """A .npy file read lazily, in slices, without numpy:
+
+        winter = NpyFile("winter.npy")
+        for seq in range(0, len(winter), 10):
+            session.post(winter.slice(seq, 10))
+    """
+
+    def __init__(self, path):
+        self._f = _Frames(path)
+        self.path = path
+        self.dim = self._f.dim
+        self.dtype = self._f.descr
+
+    def __len__(self):
+        return self._f.n
+
+    def slice(self, start, count):
+        return _Slice(self._f, start, count)
+
+
+def _frames(frames):
+    if isinstance(frames, NpyFile):
+        return frames.slice(0, len(frames))
+    return frames if hasattr(frames, "raw") else _Frames(frames)
+
+
 class Session:
     """An open vehicle session; post() numbers the batches itself."""
 
@@ -112,7 +153,7 @@ class Session:
         self.next_seq = 0
 
     def post(self, frames, **kw):
-        f = frames if isinstance(frames, _Frames) else _Frames(frames)
+        f = _frames(frames)
         out = self.client.post_frames(self.id, self.next_seq, f, **kw)
         self.next_seq += f.n
         return out
@@ -229,7 +270,7 @@ class Client:
         server without being stored twice. progress(frames_sent, total) is
         called after each chunk. Returns the map status (after the build with wait).
         """
-        f = frames if isinstance(frames, _Frames) else _Frames(frames)
+        f = _frames(frames)
         st = self.map_status(map_name)
         start = 0
         for s in st.get("staging", []):
@@ -269,13 +310,15 @@ class Client:
     def post_frames(self, session, seq, frames, retries=5, backoff=0.1):
         """Posts frames seq, seq+1, ...; returns the answer's per-frame list.
 
+        frames: a list of lists, a numpy array, a .npy path, or NpyFile.slice().
+
         Retries (lost connection, timeout, 429, 503) resend the same seq: the
         server answers a repeated batch from its record without applying it
         twice, so a retry never skips or duplicates frames. A gap raises
         DeltamapError(409) whose body["error"] carries "expected_seq".
         """
         sid = session.id if isinstance(session, Session) else session
-        f = frames if isinstance(frames, _Frames) else _Frames(frames)
+        f = _frames(frames)
         body, headers = f.raw(0, f.n)
         path = "/v1/sessions/%s/frames" % self._q(sid)
         ans = self._with_retries(lambda: self._json("POST", path, params={"seq": seq}, body=body, headers=headers),
@@ -291,7 +334,7 @@ class Client:
     # -- batch -----------------------------------------------------------
     def match(self, map_name, frames, seqmatch_length=None, candidates=None, causal=False, ranked=False):
         """A whole query traverse in one request; returns the per-frame list."""
-        f = frames if isinstance(frames, _Frames) else _Frames(frames)
+        f = _frames(frames)
         body, headers = f.raw(0, f.n)
         params = {}
         if seqmatch_length is not None:
