@@ -124,6 +124,15 @@ HttpResponse Json(int status, const ojson& j) {
   return r;
 }
 
+// The served generation of a map, or why there is none (unknown map: 404;
+// not ready: 409 naming its state).
+Result<std::shared_ptr<const MapSnapshot>> ReadySnapshot(const MapStore& store, const std::string& map) {
+  auto snap = store.Snapshot(map);
+  if (snap) return snap;
+  DELTAMAP_ASSIGN_OR_RETURN(MapStatus s, store.GetStatus(map));
+  return Status::FailedPrecondition("map '" + map + "' is " + MapStateName(s.state) + ", not ready");
+}
+
 HttpResponse Error(const Status& s, const std::string& request_id, int http = 0, ojson extra = ojson::object()) {
   ojson e = {{"code", StatusCodeName(s.code())}, {"message", s.message()}, {"request_id", request_id}};
   for (auto it = extra.begin(); it != extra.end(); ++it) e[it.key()] = it.value();
@@ -543,12 +552,9 @@ HttpResponse RestApi::Handle(const HttpRequest& req) {
     return Json(200, {{"frames", out}});
   }
   if (t == "/v1/maps/{map}/match") {
-    auto snap = I.store.Snapshot(map);
-    if (!snap) {
-      auto s = I.store.GetStatus(map);
-      if (!s.ok()) return Error(s.status(), rid);
-      return Error(Status::FailedPrecondition("map '" + map + "' is " + MapStateName(s->state) + ", not ready"), rid);
-    }
+    auto ready = ReadySnapshot(I.store, map);
+    if (!ready.ok()) return Error(ready.status(), rid);
+    const std::shared_ptr<const MapSnapshot> snap = std::move(ready).value();
     auto frames = ParseDescriptors(req, snap->config.dim);
     if (!frames.ok()) return Error(frames.status(), rid);
     MatchParams mp;
@@ -615,12 +621,9 @@ HttpResponse RestApi::Handle(const HttpRequest& req) {
     return Json(200, {{"frames", out}});
   }
   if (t == "/v1/maps/{map}/distances") {
-    auto snap = I.store.Snapshot(map);
-    if (!snap) {
-      auto s = I.store.GetStatus(map);
-      if (!s.ok()) return Error(s.status(), rid);
-      return Error(Status::FailedPrecondition("map '" + map + "' is " + MapStateName(s->state) + ", not ready"), rid);
-    }
+    auto ready = ReadySnapshot(I.store, map);
+    if (!ready.ok()) return Error(ready.status(), rid);
+    const std::shared_ptr<const MapSnapshot> snap = std::move(ready).value();
     auto frames = ParseDescriptors(req, snap->config.dim);
     if (!frames.ok()) return Error(frames.status(), rid);
     size_t ti = 0;

@@ -297,6 +297,13 @@ std::string MapConfigJson(const Args& a, long dim) {
   return j.str();
 }
 
+size_t PositiveOr(const Args& a, const std::string& name, size_t fallback) {
+  if (!a.values.count(name)) return fallback;
+  const long n = ToInt(name, a.values.at(name));
+  if (n < 1) Fail(name + " must be >= 1");
+  return static_cast<size_t>(n);
+}
+
 const std::vector<std::string> kConn = {"--server", "--key"};
 std::vector<std::string> With(std::vector<std::string> v) {
   v.insert(v.end(), kConn.begin(), kConn.end());
@@ -329,11 +336,7 @@ int Upload(int argc, char** argv) {
   if (a.positional.size() != 3) Fail("usage: deltamap upload MAP TRAVERSE frames.npy [options]");
   auto c = Connect(a);
   dc::UploadOptions o;
-  if (a.values.count("--chunk-frames")) {
-    const long n = ToInt("--chunk-frames", a.values.at("--chunk-frames"));
-    if (n < 1) Fail("--chunk-frames must be >= 1");
-    o.chunk_frames = static_cast<size_t>(n);
-  }
+  o.chunk_frames = PositiveOr(a, "--chunk-frames", o.chunk_frames);
   if (a.values.count("--positions")) o.positions = a.values.at("--positions");
   o.wait = !a.flags.count("--no-wait");
   if (a.flags.count("--create")) o.create_config = MapConfigJson(a, 0);
@@ -352,11 +355,7 @@ int Stream(int argc, char** argv) {
   if (a.positional.size() != 2) Fail("usage: deltamap stream MAP query.npy [options]");
   auto c = Connect(a);
   dc::StreamOptions o;
-  if (a.values.count("--batch")) {
-    const long n = ToInt("--batch", a.values.at("--batch"));
-    if (n < 1) Fail("--batch must be >= 1");
-    o.batch = static_cast<size_t>(n);
-  }
+  o.batch = PositiveOr(a, "--batch", o.batch);
   if (a.values.count("--fps")) o.fps = ToDoubles("--fps", a.values.at("--fps"))[0];
   if (a.values.count("--session-json")) o.session_json = a.values.at("--session-json");
   if (a.values.count("--answers")) o.answers_path = a.values.at("--answers");
@@ -407,7 +406,7 @@ int Report(int argc, char** argv) {
   }
   if (a.values.count("--ref-positions")) o.ref_positions = a.values.at("--ref-positions");
   if (a.values.count("--query-positions")) o.query_positions = a.values.at("--query-positions");
-  if (a.values.count("--batch")) o.stream_batch = static_cast<size_t>(ToInt("--batch", a.values.at("--batch")));
+  o.stream_batch = PositiveOr(a, "--batch", o.stream_batch);
   if (a.values.count("--title")) o.title = a.values.at("--title");
   if (a.values.count("--prefix")) o.prefix = a.values.at("--prefix");
   o.keep_maps = a.flags.count("--keep-maps") > 0;

@@ -194,24 +194,25 @@ Result<Pca> Pca::Fit(MatrixView x, const PcaOptions& opts) {
   return pca;
 }
 
-Status Pca::ProjectNoCentre(MatrixView x, Matrix* out) const {
-  if (x.dim() != dim_) {
-    return Status::InvalidArgument("PCA expects dimension " + std::to_string(dim_) + ", got " +
-                                   std::to_string(x.dim()));
+namespace {
+using ProductFn = void (*)(MatrixView, MatrixView, float*, size_t);
+}  // namespace
+
+static Status ProjectBy(ProductFn product, MatrixView basis, size_t dim, size_t k, MatrixView x, Matrix* out) {
+  if (x.dim() != dim) {
+    return Status::InvalidArgument("PCA expects dimension " + std::to_string(dim) + ", got " + std::to_string(x.dim()));
   }
-  out->Resize(x.rows(), k_);
-  SgemmNT(x, basis_.view(), out->data(), k_);
+  out->Resize(x.rows(), k);
+  product(x, basis, out->data(), k);
   return Status::Ok();
 }
 
+Status Pca::ProjectNoCentre(MatrixView x, Matrix* out) const {
+  return ProjectBy(&SgemmNT, basis_.view(), dim_, k_, x, out);
+}
+
 Status Pca::ProjectNoCentreRowStable(MatrixView x, Matrix* out) const {
-  if (x.dim() != dim_) {
-    return Status::InvalidArgument("PCA expects dimension " + std::to_string(dim_) + ", got " +
-                                   std::to_string(x.dim()));
-  }
-  out->Resize(x.rows(), k_);
-  SgemmNTRowStable(x, basis_.view(), out->data(), k_);
-  return Status::Ok();
+  return ProjectBy(&SgemmNTRowStable, basis_.view(), dim_, k_, x, out);
 }
 
 Status Pca::Project(MatrixView x, Matrix* out) const {

@@ -42,6 +42,17 @@ double RssMb() {
   return 0;
 }
 
+std::unique_ptr<api::MapStore> OpenStore(const std::string& dir) {
+  api::MapStoreOptions o;
+  o.path = dir;
+  auto store = api::MapStore::Open(o);
+  if (!store.ok()) {
+    std::fprintf(stderr, "%s\n", store.status().ToString().c_str());
+    return nullptr;
+  }
+  return std::move(store).value();
+}
+
 int Ingest(int argc, char** argv) {
   const std::string dir = bench::Flag(argc, argv, "--dir", "");
   const size_t n = std::stoul(bench::Flag(argc, argv, "--n", "1000000"));
@@ -53,19 +64,14 @@ int Ingest(int argc, char** argv) {
     std::fprintf(stderr, "usage: bench_store ingest --dir DIR [...]\n");
     return 2;
   }
-  api::MapStoreOptions o;
-  o.path = dir;
-  auto store = api::MapStore::Open(o);
-  if (!store.ok()) {
-    std::fprintf(stderr, "%s\n", store.status().ToString().c_str());
-    return 1;
-  }
+  auto store = OpenStore(dir);
+  if (!store) return 1;
   api::MapConfig cfg;
   cfg.dim = static_cast<uint32_t>(dim);
   cfg.delta_length = 4;
   cfg.pca_components = k;
   cfg.index = *choice;
-  if (auto s = (*store)->CreateMap("bench", cfg, nullptr); !s.ok()) {
+  if (auto s = store->CreateMap("bench", cfg, nullptr); !s.ok()) {
     std::fprintf(stderr, "%s\n", s.ToString().c_str());
     return 1;
   }
@@ -77,7 +83,7 @@ int Ingest(int argc, char** argv) {
     const size_t rows = std::min(chunk, n - off);
     gen.Next(&frames, rows);
     const double t0 = bench::Now();
-    auto r = (*store)->PutChunk("bench", "ref", off, frames.view());
+    auto r = store->PutChunk("bench", "ref", off, frames.view());
     upload += bench::Now() - t0;
     if (!r.ok()) {
       std::fprintf(stderr, "%s\n", r.status().ToString().c_str());
@@ -89,7 +95,7 @@ int Ingest(int argc, char** argv) {
   std::string current;
   double last = bench::Now();
   const double c0 = last;
-  auto st = (*store)->Commit("bench", "ref", [&](const std::string& phase_name, double f) {
+  auto st = store->Commit("bench", "ref", [&](const std::string& phase_name, double f) {
     const std::string phase = phase_name == "pca" ? (f < 0.5 ? "pca-sample" : "pca-fit") : phase_name;
     if (phase != current) {
       const double now = bench::Now();
@@ -112,7 +118,7 @@ int Ingest(int argc, char** argv) {
               static_cast<double>(n) / ingest);
   std::printf("index build              %8.2f s  (%s)\n", index_build, st->index_description.c_str());
   // Recall of the served index against exact search.
-  auto snap = (*store)->Snapshot("bench");
+  auto snap = store->Snapshot("bench");
   const size_t nq = 2000;
   index::Matrix q(nq, snap->stored_dim);
   std::mt19937 rng(7);
@@ -171,14 +177,9 @@ int SessionRecall(int argc, char** argv) {
   so.global_every = std::stoi(bench::Flag(argc, argv, "--global-every", "10"));
   so.track_window = std::stoi(bench::Flag(argc, argv, "--track-window", "64"));
   so.global_checks = std::stoi(bench::Flag(argc, argv, "--global-checks", "256"));
-  api::MapStoreOptions o;
-  o.path = dir;
-  auto store = api::MapStore::Open(o);
-  if (!store.ok()) {
-    std::fprintf(stderr, "%s\n", store.status().ToString().c_str());
-    return 1;
-  }
-  auto snap = (*store)->Snapshot("bench");
+  auto store = OpenStore(dir);
+  if (!store) return 1;
+  auto snap = store->Snapshot("bench");
   if (!snap) {
     std::fprintf(stderr, "no ready map 'bench' in %s\n", dir.c_str());
     return 1;
