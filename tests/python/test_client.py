@@ -10,7 +10,9 @@ import os
 import random
 import re
 import shutil
+import socket
 import struct
+import threading
 import subprocess
 import sys
 import tempfile
@@ -74,6 +76,70 @@ class Server:
         self.proc.wait(timeout=30)
         self.log.close()
         shutil.rmtree(self.dir, ignore_errors=True)
+
+
+class DroppingProxy:
+    """A TCP proxy to the server that, for the first request whose first line
+    contains `needle`, forwards the request and then closes the client's
+    connection without relaying the answer: the server applied the batch, the
+    vehicle never heard back."""
+
+    def __init__(self, port, needle):
+        self.port, self.needle, self.dropped = port, needle.encode(), 0
+        self.sock = socket.socket()
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.listen(8)
+        self.url = "http://127.0.0.1:%d" % self.sock.getsockname()[1]
+        threading.Thread(target=self._accept, daemon=True).start()
+
+    def _accept(self):
+        while True:
+            try:
+                c, _ = self.sock.accept()
+            except OSError:
+                return
+            threading.Thread(target=self._serve, args=(c,), daemon=True).start()
+
+    @staticmethod
+    def _read_message(sock, buf):
+        """One HTTP message (headers + Content-Length body) from sock; (msg, rest) or (None, b'')."""
+        while b"\r\n\r\n" not in buf:
+            d = sock.recv(65536)
+            if not d:
+                return None, b""
+            buf += d
+        head, _, body = buf.partition(b"\r\n\r\n")
+        m = re.search(rb"content-length: *(\d+)", head, re.I)
+        need = int(m.group(1)) if m else 0
+        while len(body) < need:
+            d = sock.recv(65536)
+            if not d:
+                return None, b""
+            body += d
+        return head + b"\r\n\r\n" + body[:need], body[need:]
+
+    def _serve(self, c):
+        up = socket.create_connection(("127.0.0.1", self.port))
+        cbuf, ubuf = b"", b""
+        try:
+            while True:
+                req, cbuf = self._read_message(c, cbuf)
+                if req is None:
+                    return
+                up.sendall(req)
+                res, ubuf = self._read_message(up, ubuf)
+                if res is None:
+                    return
+                if self.dropped == 0 and self.needle in req.split(b"\r\n", 1)[0]:
+                    self.dropped += 1  # the server answered; the vehicle never hears it
+                    return
+                c.sendall(res)
+        finally:
+            c.close()
+            up.close()
+
+    def close(self):
+        self.sock.close()
 
 
 class ClientTest(unittest.TestCase):
@@ -144,6 +210,25 @@ class ClientTest(unittest.TestCase):
         self.assertEqual(e.exception.status, 409)
         self.assertEqual(e.exception.body["error"]["expected_seq"], 20)
         self.assertEqual(len(a), 10)
+
+    def test_a_lost_answer_is_retried_with_the_same_seq(self):
+        c, _, _ = self.build_map("m6")
+        direct = c.open_session("m6")
+        want = []
+        for off in range(0, 60, 10):
+            want += direct.post(self.qry[off:off + 10])
+        proxy = DroppingProxy(self.server.port, "seq=20")
+        try:
+            v = Client(proxy.url)
+            s = v.open_session("m6")
+            got = []
+            for off in range(0, 60, 10):
+                got += s.post(self.qry[off:off + 10])
+            self.assertEqual(proxy.dropped, 1)  # batch 20..29 was applied, its answer lost, then resent
+            self.assertEqual(got, want)         # nothing skipped, nothing applied twice
+            self.assertEqual(v.session_state(s.id)["next_seq"], 60)
+        finally:
+            proxy.close()
 
     def test_resume_sends_only_the_missing_chunks(self):
         c = self.client()
