@@ -73,17 +73,7 @@ Result<std::vector<FrameMatch>> MatchQuery(const MapSnapshot& map, index::Matrix
     ranked = std::move(r.ranked);
   } else {
     matches.resize(q.rows());
-    for (size_t j = 0; j < q.rows(); ++j) {
-      matches[j].ref = nn.id(j, 0);
-      matches[j].score = matches[j].single_frame_score = nn.distance(j, 0);
-      matches[j].ratio = 1.0f;
-      for (size_t r = 1; r < k; ++r) {  // best outside +-5 frames, as SeqMatch's ratio
-        if (nn.id(j, r) >= 0 && std::llabs(nn.id(j, r) - nn.id(j, 0)) > 5 && nn.distance(j, r) > 0) {
-          matches[j].ratio = std::min(1.0f, nn.distance(j, 0) / nn.distance(j, r));
-          break;
-        }
-      }
-    }
+    for (size_t j = 0; j < q.rows(); ++j) matches[j] = index::SingleFrameMatch(nn, j, so.ratio_window);
     ranked = nn.ids;
   }
   std::vector<FrameMatch> out(frames.rows());

@@ -104,21 +104,7 @@ Result<MatchReport> MatchTraverses(index::Matrix ref_frames, index::Matrix qry_f
     } else {
       top_k = k;
       ranked = nn.ids;
-      for (size_t j = 0; j < n_q; ++j) {
-        index::SeqMatch& m = matches[j];
-        m.ref = nn.id(j, 0);
-        m.score = nn.distance(j, 0);
-        m.single_frame_score = m.score;
-        // Distinctiveness for single frames: best over the best outside the window.
-        float outside = 2.0f;
-        for (size_t r = 1; r < k; ++r) {
-          if (nn.id(j, r) >= 0 && std::llabs(nn.id(j, r) - m.ref) > opts.seqmatch.ratio_window / 2) {
-            outside = nn.distance(j, r);
-            break;
-          }
-        }
-        m.ratio = outside > 0 ? std::min(1.0f, m.score / outside) : 1.0f;
-      }
+      for (size_t j = 0; j < n_q; ++j) matches[j] = index::SingleFrameMatch(nn, j, opts.seqmatch.ratio_window);
     }
   }
 

@@ -107,6 +107,22 @@ void Finish(const std::vector<std::pair<float, int64_t>>& scored, const SeqMatch
 
 }  // namespace
 
+SeqMatch SingleFrameMatch(const Neighbors& nn, size_t j, int ratio_window) {
+  SeqMatch m;
+  m.ref = nn.id(j, 0);
+  if (m.ref < 0) return m;
+  m.score = m.single_frame_score = nn.distance(j, 0);
+  float outside = 2.0f;
+  for (size_t r = 1; r < nn.k; ++r) {
+    if (nn.id(j, r) >= 0 && std::llabs(nn.id(j, r) - m.ref) > ratio_window / 2) {
+      outside = nn.distance(j, r);
+      break;
+    }
+  }
+  m.ratio = outside > 0.0f ? std::min(1.0f, m.score / outside) : 1.0f;
+  return m;
+}
+
 Status ValidateSeqMatchOptions(const SeqMatchOptions& o) {
   if (o.length < 1) return Status::InvalidArgument("SeqMatch length must be >= 1");
   if (o.length > 10000) return Status::InvalidArgument("SeqMatch length must be <= 10000");

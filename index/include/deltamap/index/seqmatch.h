@@ -61,6 +61,13 @@ using SegmentStarts = std::span<const int64_t>;
 
 Status ValidateSeqMatchOptions(const SeqMatchOptions& o);
 
+// Single-frame matching (SeqMatch length 1) of query row j from its top-K:
+// the best candidate, its distance as score and single-frame score, and the
+// distinctiveness ratio with SeqMatch's convention (the best over the best
+// candidate more than ratio_window/2 frames away; 2, the largest cosine
+// distance, when the top-K has none).
+SeqMatch SingleFrameMatch(const Neighbors& nn, size_t j, int ratio_window);
+
 // dist: n_ref x n_qry cosine distances (rows = reference).
 Result<SeqMatchResult> SeqMatchFull(const Matrix& dist, const SeqMatchOptions& opts, SegmentStarts segments = {});
 
