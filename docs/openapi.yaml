@@ -132,6 +132,7 @@ paths:
                 track_window: {type: integer}
                 global_every: {type: integer}
                 global_checks: {type: integer}
+                search_checks: {type: integer}
                 track_max_ratio: {type: number}
       responses: {"201": {description: "{session_id, expires_in_s, map, generation, search}"}, default: {$ref: "#/components/responses/Error"}}
   /v1/maps/{map}/match:

@@ -489,6 +489,7 @@ HttpResponse RestApi::Handle(const HttpRequest& req) {
         if (j.contains("track_window")) so.track_window = j["track_window"].get<int>();
         if (j.contains("global_every")) so.global_every = j["global_every"].get<int>();
         if (j.contains("global_checks")) so.global_checks = j["global_checks"].get<int>();
+        if (j.contains("search_checks")) so.search_checks = j["search_checks"].get<int>();
         if (j.contains("track_max_ratio")) so.track_max_ratio = j["track_max_ratio"].get<float>();
       } catch (const std::exception& e) {
         return Error(Status::InvalidArgument(std::string("bad session options: ") + e.what()), rid);

@@ -111,7 +111,7 @@ Status FrameStream::FindCandidates() {
   if (mode_ != SearchMode::kTracking || !tracking()) {
     since_global_ = 0;
     ++global_searches_;
-    return map_->index->Search(q, K, &nn_);
+    return map_->index->Search(q, K, &nn_, opts_.search_checks);
   }
   ++local_searches_;
   SearchWindow(predicted_, K, &local_);
@@ -203,6 +203,7 @@ Result<SessionInfo> SessionManager::Open(const std::string& map, const SessionOp
   if (opts.track_window < 1 || opts.track_window > 100000) return Status::InvalidArgument("track_window must be in [1, 100000]");
   if (opts.global_every < 1 || opts.global_every > 100000) return Status::InvalidArgument("global_every must be in [1, 100000]");
   if (opts.global_checks < 0 || opts.global_checks > 1000000) return Status::InvalidArgument("global_checks must be in [0, 1000000]");
+  if (opts.search_checks < 0 || opts.search_checks > 1000000) return Status::InvalidArgument("search_checks must be in [0, 1000000]");
   if (!(opts.track_max_ratio > 0) || opts.track_max_ratio > 1.0f) {
     return Status::InvalidArgument("track_max_ratio must be in (0, 1]");
   }

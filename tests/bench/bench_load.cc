@@ -20,7 +20,7 @@
 //
 //   bench_load --port 8080 --map bench [--sessions 64] [--batch 10] [--dim 4096]
 //              [--seconds 30] [--rate 0] [--route-frames 4000] [--noise 0.3]
-//              [--session-json '{}'] [--warmup 2] [--server-pid PID]
+//              [--session-json '{}'] [--warmup 2] [--trace FILE] [--server-pid PID]
 //
 // Latency is reported over all batches and over those due after --warmup
 // seconds: all 64 vehicles open their sessions in the same instant, and each
@@ -41,6 +41,7 @@
 #include <unistd.h>
 #include <mutex>
 #include <thread>
+#include <tuple>
 #include <vector>
 
 #include "bench_common.h"
@@ -138,6 +139,7 @@ int main(int argc, char** argv) {
   const std::string options = bench::Flag(argc, argv, "--session-json", "{}");
   const std::string pid = bench::Flag(argc, argv, "--server-pid", "");
   const double warmup = std::stod(bench::Flag(argc, argv, "--warmup", "2"));
+  const std::string trace_path = bench::Flag(argc, argv, "--trace", "");  // "due_s latency_ms vehicle" per batch
   const size_t spacing = 37;  // route frames between neighbouring vehicles' starts
   if (route_frames < spacing * sessions + 10 * batch) {
     std::fprintf(stderr, "--route-frames must be at least %zu\n", spacing * sessions + 10 * batch);
@@ -148,6 +150,7 @@ int main(int argc, char** argv) {
   std::atomic<uint64_t> frames{0}, errors{0}, matched{0}, correct{0}, restarts{0};
   std::mutex mu;
   std::vector<double> latencies, steady;  // all batches; batches due after the warm-up
+  std::vector<std::tuple<double, double, int>> trace;
   const double t_start = bench::Now() + 0.5;  // every vehicle connected first
   const double t_end = t_start + seconds;
   // Open loop: vehicle t's batch i is due at t_start + (t / sessions + i) * period.
@@ -162,6 +165,7 @@ int main(int argc, char** argv) {
         const int64_t start = static_cast<int64_t>(spacing) * t;
         std::string id = OpenSession(s, map, options);
         std::vector<double> mine, mine_steady;
+        std::vector<std::tuple<double, double, int>> my_trace;
         uint64_t seq = 0, my_matched = 0, my_correct = 0;
         int status = 0;
         while (bench::Now() < t_start) std::this_thread::sleep_for(std::chrono::milliseconds(1));
@@ -184,6 +188,7 @@ int main(int argc, char** argv) {
                                           "application/x-npy", &status);
           mine.push_back(bench::Now() - due);
           if (due >= t_start + warmup) mine_steady.push_back(mine.back());
+          if (!trace_path.empty()) my_trace.emplace_back(due - t_start, mine.back() * 1e3, t);
           if (status != 200) {
             ++errors;
           } else {
@@ -197,6 +202,7 @@ int main(int argc, char** argv) {
         std::lock_guard<std::mutex> l(mu);
         latencies.insert(latencies.end(), mine.begin(), mine.end());
         steady.insert(steady.end(), mine_steady.begin(), mine_steady.end());
+        trace.insert(trace.end(), my_trace.begin(), my_trace.end());
       } catch (const std::exception& e) {
         ++errors;
         std::fprintf(stderr, "session %d: %s\n", t, e.what());
@@ -214,6 +220,11 @@ int main(int argc, char** argv) {
   for (auto& th : threads) th.join();
   std::sort(latencies.begin(), latencies.end());
   std::sort(steady.begin(), steady.end());
+  if (!trace_path.empty()) {
+    std::sort(trace.begin(), trace.end());
+    std::ofstream tf(trace_path);
+    for (const auto& [due, ms, v] : trace) tf << due << " " << ms << " " << v << "\n";
+  }
   auto pct_of = [](const std::vector<double>& v, double p) {
     return v.empty() ? 0.0 : v[std::min(v.size() - 1, static_cast<size_t>(p * v.size()))];
   };

@@ -6,7 +6,7 @@
 //   bench_store open --dir DIR
 //   bench_store session-recall --dir DIR [--vehicles 16] [--frames 1000] [--noise 0.3]
 //                              [--search auto|global|tracking] [--global-every 10] [--track-window 64]
-//                              [--global-checks 256]
+//                              [--global-checks 128] [--search-checks 0]
 //
 // `ingest` reports upload (PutChunk) and commit time by phase, frames/s over
 // upload + descriptors/projection/normalisation + vector writes (the index
@@ -176,7 +176,8 @@ int SessionRecall(int argc, char** argv) {
   so.search = *mode;
   so.global_every = std::stoi(bench::Flag(argc, argv, "--global-every", "10"));
   so.track_window = std::stoi(bench::Flag(argc, argv, "--track-window", "64"));
-  so.global_checks = std::stoi(bench::Flag(argc, argv, "--global-checks", "256"));
+  so.global_checks = std::stoi(bench::Flag(argc, argv, "--global-checks", "128"));
+  so.search_checks = std::stoi(bench::Flag(argc, argv, "--search-checks", "0"));
   auto store = OpenStore(dir);
   if (!store) return 1;
   auto snap = store->Snapshot("bench");

@@ -54,7 +54,8 @@ struct SessionOptions {
   SearchMode search = SearchMode::kAuto;
   int track_window = 64;        // reference frames either side of the prediction
   int global_every = 10;        // while tracking, a global search every N frames
-  int global_checks = 256;      // FLANN leaves checked by that search (0 = the index's budget)
+  int global_checks = 128;      // FLANN leaves checked by that search (0 = the index's budget)
+  int search_checks = 0;        // FLANN leaves checked by a search while not tracking (0 = the index's budget)
   float track_max_ratio = 0.9f; // a match must be at least this distinctive to keep the track
 };
 
