@@ -200,15 +200,28 @@ TEST(CrashSafetyTest, EveryKillLeavesACompleteGeneration) {
     TempDir d;
     const std::string dir = d.path("");
     const size_t step = targets[static_cast<size_t>(i)];
-    const double begin = timeline[step].t, end = timeline[step + 1].t;
-    const double at = begin + std::uniform_real_distribution<double>(0.0, 1.0)(rng) * (end - begin);
-    const double t_fork = Now();
+    // Wait for the child to reach the target step (its mark), then kill it a
+    // random fraction of the step's calibrated length later. Anchoring on the
+    // mark, not on the time since fork, keeps the kills on their steps when
+    // the machine is busy (ctest -j runs other suites beside this one).
+    const double into = std::uniform_real_distribution<double>(0.0, 1.0)(rng) *
+                        (timeline[step + 1].t - timeline[step].t);
     const pid_t pid = SpawnChild(dir);
     ASSERT_GT(pid, 0);
-    std::this_thread::sleep_for(std::chrono::duration<double>(std::max(0.0, at - (Now() - t_fork))));
-    kill(pid, SIGKILL);
     int status = 0;
-    waitpid(pid, &status, 0);
+    bool reaped = false;
+    for (int polls = 0; polls < 60000 && Marks(dir).size() <= step; ++polls) {
+      if (waitpid(pid, &status, WNOHANG) == pid) {  // ended before the step (a crash of its own)
+        reaped = true;
+        break;
+      }
+      std::this_thread::sleep_for(std::chrono::microseconds(200));
+    }
+    if (!reaped) {
+      std::this_thread::sleep_for(std::chrono::duration<double>(into));
+      kill(pid, SIGKILL);
+      waitpid(pid, &status, 0);
+    }
     const auto marks = Marks(dir);
     const std::string mark = !WIFSIGNALED(status) ? "finished" : marks.empty() ? "startup" : marks.back().name;
     killed_in[mark]++;
