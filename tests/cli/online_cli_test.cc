@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -111,6 +112,13 @@ TEST_F(OnlineCliTest, KilledUploadResumesWithoutResendingThenStreamsAndEvaluates
   const size_t t = ev.second.find("\"top1\": ");
   ASSERT_NE(t, std::string::npos) << ev.second;
   EXPECT_GT(std::atof(ev.second.c_str() + t + 8), 0.9) << ev.second;
+
+  // --fps paces the replay like a camera: ~1,200 frames at 2,000 frames/s take >= 0.55 s.
+  const auto t0 = std::chrono::steady_clock::now();
+  auto paced = Sh(C("stream m " + P("query.npy") + " --batch 10 --fps 2000 --quiet"));
+  const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  ASSERT_EQ(paced.first, 0) << paced.second;
+  EXPECT_GE(secs, static_cast<double>(q->rows() - 10) / 2000.0) << paced.second;
 
   auto del = Sh(C("maps delete m"));
   ASSERT_EQ(del.first, 0) << del.second;
