@@ -55,13 +55,13 @@ FrameResult FrameStream::Push(const float* frame, uint64_t seq) {
 
 void FrameStream::PushBatch(index::MatrixView frames, uint64_t seq, std::vector<FrameResult>* out) {
   const index::Pca* pca = map_->pca.get();
-  if (pca) {
-    // Row-stable projection: a frame's projection never depends on how the
-    // vehicle batched it.
-    (void)pca->ProjectNoCentreRowStable(frames, &projected_);
-  } else {
-    projected_ = index::Matrix::FromView(frames);
+  if (!pca) {  // the frames are already in the map's space
+    for (size_t r = 0; r < frames.rows(); ++r) out->push_back(PushProjected(frames.row(r), seq + r));
+    return;
   }
+  // Row-stable projection: a frame's projection never depends on how the
+  // vehicle batched it.
+  (void)pca->ProjectNoCentreRowStable(frames, &projected_);
   for (size_t r = 0; r < frames.rows(); ++r) out->push_back(PushProjected(projected_.row(r), seq + r));
 }
 
@@ -147,22 +147,16 @@ Status FrameStream::FindCandidates() {
 // clipped to the traverse that holds it (a diagonal never crosses traverses).
 void FrameStream::SearchWindow(int64_t centre, size_t K, index::Neighbors* out) const {
   const index::MatrixView ref = map_->index->vectors();
-  const int64_t n = static_cast<int64_t>(ref.rows());
-  const size_t dim = ref.dim();
-  centre = std::clamp<int64_t>(centre, 0, n - 1);
-  const auto& starts = map_->segment_starts;
-  const auto it = std::upper_bound(starts.begin(), starts.end(), centre);
-  const int64_t sb = it == starts.begin() ? 0 : *(it - 1);
-  const int64_t se = it == starts.end() ? n : *it;
+  centre = std::clamp<int64_t>(centre, 0, static_cast<int64_t>(ref.rows()) - 1);
+  const TraverseInfo& ti = map_->traverses[map_->Locate(static_cast<uint64_t>(centre)).first];
+  const int64_t sb = static_cast<int64_t>(ti.row_offset), se = sb + static_cast<int64_t>(ti.rows);
   const int64_t lo = std::max(sb, centre - opts_.track_window), hi = std::min(se, centre + opts_.track_window + 1);
+  index::Matrix d;
+  (void)index::CosineDistanceMatrix(index::MatrixView(out_.data(), 1, ref.dim()),
+                                    ref.Slice(static_cast<size_t>(lo), static_cast<size_t>(hi - lo)), &d);
   std::vector<std::pair<float, int64_t>> scored;
-  scored.reserve(static_cast<size_t>(std::max<int64_t>(0, hi - lo)));
-  for (int64_t i = lo; i < hi; ++i) {
-    const float* v = ref.row(static_cast<size_t>(i));
-    float dot = 0.0f;
-    for (size_t c = 0; c < dim; ++c) dot += v[c] * out_[c];
-    scored.emplace_back(1.0f - dot, i);
-  }
+  scored.reserve(static_cast<size_t>(hi - lo));
+  for (int64_t i = lo; i < hi; ++i) scored.emplace_back(d.at(0, static_cast<size_t>(i - lo)), i);
   const size_t keep = std::min(K, scored.size());
   std::partial_sort(scored.begin(), scored.begin() + static_cast<long>(keep), scored.end());
   out->queries = 1;

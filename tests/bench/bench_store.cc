@@ -196,7 +196,8 @@ int SessionRecall(int argc, char** argv) {
   };
   std::vector<double> relocalise;
   index::Matrix queries(vehicles * frames, snap->stored_dim);
-  std::vector<int64_t> searched;
+  index::Neighbors searched;  // each searched frame's top-1, as the session saw it
+  searched.k = 1;
   size_t rows = 0, correct = 0, matched = 0, tracked = 0;
   uint64_t global = 0, local = 0;
   const double t0 = bench::Now();
@@ -213,7 +214,8 @@ int SessionRecall(int argc, char** argv) {
         relocalise.push_back(static_cast<double>(f - jump_at));
       }
       std::copy(fs.last_query().begin(), fs.last_query().end(), queries.row(rows));
-      searched.push_back(fs.last_candidates().ids[0]);
+      searched.ids.push_back(fs.last_candidates().ids[0]);
+      searched.distances.push_back(fs.last_candidates().distances[0]);
       ++rows;
       tracked += fs.tracking();
       // Accuracy counts the frames whose delta window is all on one side of the jump.
@@ -231,26 +233,16 @@ int SessionRecall(int argc, char** argv) {
   index::Neighbors exact;
   auto oracle = index::BuildIndex(snap->index->vectors(), index::IndexOptions{});
   if (!oracle.ok() || !(*oracle)->Search(queries.view().Slice(0, rows), 1, &exact).ok()) return 1;
-  size_t same = 0;
-  const auto ref = snap->index->vectors();
-  for (size_t i = 0; i < rows; ++i) {
-    if (searched[i] == exact.ids[i]) {
-      ++same;
-      continue;
-    }
-    // A different id at the same distance (a tie) is not a miss.
-    float dot = 0;
-    for (size_t c = 0; c < ref.dim(); ++c) dot += ref.at(static_cast<size_t>(searched[i]), c) * queries.at(i, c);
-    same += searched[i] >= 0 && 1.0f - dot <= exact.distances[i] + 1e-6f;
-  }
+  searched.queries = rows;
   std::printf("map: %zu vectors, %s; search %s (global every %d, window +-%d)\n", snap->rows(),
               snap->index->Describe().c_str(), api::SearchModeName(so.search), so.global_every, so.track_window);
   std::printf("frames searched          %8zu  (%zu vehicles x %zu frames, %.0f%% of them localised)\n", rows,
               vehicles, frames, 100.0 * static_cast<double>(tracked) / static_cast<double>(rows));
   std::printf("searches                 %8llu global, %llu local windows\n", static_cast<unsigned long long>(global),
               static_cast<unsigned long long>(local));
+  // A different id at the same distance (a tie) is not a miss.
   std::printf("recall@1 vs exact        %8.4f  (searched top-1 = exact top-1 of the same delta)\n",
-              static_cast<double>(same) / static_cast<double>(rows));
+              index::RecallAt1(searched, exact));
   std::printf("matches within +-2       %8.4f  (%zu matched)\n",
               matched ? static_cast<double>(correct) / static_cast<double>(matched) : 0.0, matched);
  std::sort(relocalise.begin(), relocalise.end());
