@@ -145,6 +145,12 @@ Status AsContentError(Status s) {
   return s;
 }
 
+// A boolean query parameter: present and not "0" or "false".
+bool QueryFlag(const HttpRequest& req, const std::string& name) {
+  const auto it = req.query.find(name);
+  return it != req.query.end() && it->second != "0" && it->second != "false";
+}
+
 Result<uint64_t> QueryInt(const HttpRequest& req, const std::string& name, bool required, uint64_t fallback = 0) {
   auto it = req.query.find(name);
   if (it == req.query.end()) {
@@ -182,24 +188,10 @@ Result<index::Matrix> ParseDescriptors(const HttpRequest& req, uint32_t dim, con
     }
     // X-Dtype: a NumPy descr ('<f4' default, '|u1', '<f8', '<f2', ...), so a
     // shell script can send the data part of any .npy it slices.
-    index::NpyHeader h;
-    h.descr = req.header("x-dtype").empty() ? "<f4" : req.header("x-dtype");
-    h.shape = {n, d};
-    {
-      // Validate the descr (and get its item size) the way a .npy header is.
-      std::string fake = "{'descr': '" + h.descr + "', 'fortran_order': False, 'shape': (" + std::to_string(n) + ", " +
-                         std::to_string(d) + "), }";
-      std::string npy("\x93NUMPY\x01\x00", 8);
-      const size_t total = (10 + fake.size() + 1 + 63) / 64 * 64;
-      fake.append(total - 10 - fake.size() - 1, ' ');
-      fake += '\n';
-      npy += static_cast<char>(fake.size() & 0xff);
-      npy += static_cast<char>(fake.size() >> 8);
-      npy += fake;
-      auto parsed = index::ParseNpyHeader(npy);
-      if (!parsed.ok()) return Status::Unsupported("X-Dtype '" + h.descr + "': " + parsed.status().message());
-      h = *parsed;
-    }
+    const std::string descr = req.header("x-dtype").empty() ? "<f4" : req.header("x-dtype");
+    auto raw = index::RawArrayHeader(descr, n, d);
+    if (!raw.ok()) return Status(raw.status().code(), "X-Dtype '" + descr + "': " + raw.status().message());
+    const index::NpyHeader& h = *raw;
     if (req.body.size() != n * d * h.item_size) {
       return Status::InvalidArgument("raw body has " + std::to_string(req.body.size()) + " bytes, X-Shape " + shape +
                                      " of " + h.descr + " needs " + std::to_string(n * d * h.item_size));
@@ -565,8 +557,8 @@ HttpResponse RestApi::Handle(const HttpRequest& req) {
     if (!k.ok()) return Error(k.status(), rid);
     mp.seqmatch_length = static_cast<int>(*ls);
     mp.candidates = static_cast<int>(*k);
-    mp.causal = req.query.count("causal") && req.query.at("causal") != "0" && req.query.at("causal") != "false";
-    const bool with_ranked = req.query.count("ranked") && req.query.at("ranked") != "0" && req.query.at("ranked") != "false";
+    mp.causal = QueryFlag(req, "causal");
+    const bool with_ranked = QueryFlag(req, "ranked");
     const auto t0 = std::chrono::steady_clock::now();
     auto m = MatchQuery(*snap, frames->view(), mp);
     if (!m.ok()) return Error(AsContentError(m.status()), rid);

@@ -66,6 +66,25 @@ double ItemAt(const char* data, const std::string& descr, size_t i) {
 
 bool LooksLikeNpy(std::string_view b) { return b.size() >= kMagicLen && std::memcmp(b.data(), kMagic, kMagicLen) == 0; }
 
+Result<size_t> NpyItemSize(const std::string& descr) {
+  if (descr == "|O" || descr == "<O" || descr == "O") {
+    return Status::Unsupported("object dtype (pickled data) is not accepted");
+  }
+  if (descr == "<f4" || descr == ">f4") return size_t{4};
+  if (descr == "<f8" || descr == ">f8") return size_t{8};
+  if (descr == "<f2") return size_t{2};
+  if (descr == "|u1") return size_t{1};
+  return Status::Unsupported("dtype '" + descr + "' is not supported (use <f4, <f8, <f2 or |u1)");
+}
+
+Result<NpyHeader> RawArrayHeader(const std::string& descr, uint64_t rows, uint64_t cols) {
+  NpyHeader h;
+  h.descr = descr;
+  h.shape = {rows, cols};
+  DELTAMAP_ASSIGN_OR_RETURN(h.item_size, NpyItemSize(descr));
+  return h;
+}
+
 Result<NpyHeader> ParseNpyHeader(std::string_view b, const NpyLimits& limits) {
   if (b.empty()) return Bad("empty body");
   if (!LooksLikeNpy(b)) return Bad("bad magic (expected \\x93NUMPY; .npz and other formats are not accepted)");
@@ -102,14 +121,11 @@ Result<NpyHeader> ParseNpyHeader(std::string_view b, const NpyLimits& limits) {
   } else {
     return Status::Unsupported("invalid .npy: structured dtypes are not supported");
   }
-  if (out.descr == "|O" || out.descr == "<O" || out.descr == "O") {
-    return Status::Unsupported("invalid .npy: object dtype (pickled data) is not accepted");
+  if (auto size = NpyItemSize(out.descr); size.ok()) {
+    out.item_size = *size;
+  } else {
+    return Status(size.status().code(), "invalid .npy: " + size.status().message());
   }
-  if (out.descr == "<f4" || out.descr == ">f4") out.item_size = 4;
-  else if (out.descr == "<f8" || out.descr == ">f8") out.item_size = 8;
-  else if (out.descr == "<f2") out.item_size = 2;
-  else if (out.descr == "|u1") out.item_size = 1;
-  else return Status::Unsupported("invalid .npy: dtype '" + out.descr + "' is not supported (use <f4, <f8, <f2 or |u1)");
   // fortran_order
   if (!FindValue(h, "fortran_order", &p)) return Bad("header has no 'fortran_order'");
   if (h.substr(p, 4) == "True") {

@@ -34,6 +34,13 @@ struct NpyLimits {
   uint64_t expect_dim = 0;
 };
 
+// Bytes per item of a dtype we accept; kUnsupported (object dtype, anything
+// else) otherwise.
+Result<size_t> NpyItemSize(const std::string& descr);
+// The header of raw C-ordered array data of a given dtype and shape (no .npy
+// framing: data_offset 0), for bodies that carry the shape and dtype out of
+// band. Errors as NpyItemSize.
+Result<NpyHeader> RawArrayHeader(const std::string& descr, uint64_t rows, uint64_t cols);
 // Parses and validates the header only (what a server needs before reading a body).
 Result<NpyHeader> ParseNpyHeader(std::string_view bytes, const NpyLimits& limits = {});
 // Parses a whole rank-2 array. A rank-1 array is rejected (wrong rank).
