@@ -111,4 +111,15 @@ std::string ReplyError(const HttpReply& r) {
   return "HTTP " + std::to_string(r.status) + ": " + msg;
 }
 
+Status ReplyStatus(const HttpReply& r) {
+  if (r.status / 100 == 2) return Status::Ok();
+  const StatusCode code = r.status == 404   ? StatusCode::kNotFound
+                          : r.status == 409 ? StatusCode::kFailedPrecondition
+                          : r.status == 401 ? StatusCode::kUnauthenticated
+                          : r.status == 403 ? StatusCode::kPermissionDenied
+                          : r.status / 100 == 4 ? StatusCode::kInvalidArgument
+                                                : StatusCode::kUnavailable;
+  return Status(code, ReplyError(r));
+}
+
 }  // namespace deltamap::clients

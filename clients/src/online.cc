@@ -66,27 +66,38 @@ std::string Bar(double frac, int width = 24) {
   return b;
 }
 
+Status Expect2xx(const Result<HttpReply>& r) { return r.ok() ? ReplyStatus(*r) : r.status(); }
+
 Result<json> GetJson(HttpClient& c, const std::string& target) {
-  DELTAMAP_ASSIGN_OR_RETURN(HttpReply r, c.Request("GET", target));
-  if (r.status == 404) return Status::NotFound(ReplyError(r));
-  if (r.status / 100 != 2) return Status::Unavailable(ReplyError(r));
-  json j = json::parse(r.body, nullptr, false);
+  auto r = c.Request("GET", target);
+  DELTAMAP_RETURN_IF_ERROR(Expect2xx(r));
+  json j = json::parse(r->body, nullptr, false);
   if (j.is_discarded()) return Status::Internal("the server sent malformed JSON for " + target);
   return j;
 }
 
-Status Expect2xx(const Result<HttpReply>& r) {
-  if (!r.ok()) return r.status();
-  if (r->status / 100 != 2) {
-    const StatusCode code = r->status == 404 ? StatusCode::kNotFound
-                            : r->status == 409 ? StatusCode::kFailedPrecondition
-                            : r->status == 401 ? StatusCode::kUnauthenticated
-                            : r->status == 403 ? StatusCode::kPermissionDenied
-                            : r->status / 100 == 4 ? StatusCode::kInvalidArgument
-                                                   : StatusCode::kUnavailable;
-    return Status(code, ReplyError(*r));
-  }
+// The next n rows of a .npy as one raw body, with the headers that carry its
+// shape and dtype.
+Status NextRawBody(NpyRowReader& reader, size_t n, std::string* body, HttpClient::Headers* headers) {
+  DELTAMAP_RETURN_IF_ERROR(reader.NextRaw(n, body));
+  *headers = {{"X-Shape", std::to_string(n) + "," + std::to_string(reader.dim())}, {"X-Dtype", reader.header().descr}};
   return Status::Ok();
+}
+
+// POST of a request the server applies at most once (a chunk at its offset,
+// a batch at its seq): resent on a lost connection, 429 or 503, up to
+// `retries` more times with exponential backoff from base_ms. *failed counts
+// the attempts that failed.
+Result<HttpReply> PostIdempotent(HttpClient& c, const std::string& target, const std::string& body,
+                                 const HttpClient::Headers& headers, int retries, int base_ms, uint64_t* failed) {
+  Result<HttpReply> r = Status::Unavailable("not sent");
+  for (int attempt = 0; attempt <= retries; ++attempt) {
+    r = c.Request("POST", target, body, "application/octet-stream", headers);
+    if (r.ok() && r->status != 503 && r->status != 429) return r;
+    if (failed) ++*failed;
+    if (attempt < retries) std::this_thread::sleep_for(std::chrono::milliseconds(base_ms << std::min(attempt, 5)));
+  }
+  return r;
 }
 
 }  // namespace
@@ -191,19 +202,13 @@ Result<UploadResult> Upload(HttpClient& c, const std::string& map, const std::st
   const char* kill_after = std::getenv("DELTAMAP_TEST_KILL_AFTER_CHUNKS");  // tests: a real kill at a known point
   const double t0 = Now();
   std::string raw;
-  const std::string shape_dim = "," + std::to_string(reader->dim());
+  HttpClient::Headers h;
   for (uint64_t off = res.resumed_from; off < res.frames;) {
     const size_t n = static_cast<size_t>(std::min<uint64_t>(opts.chunk_frames, res.frames - off));
-    DELTAMAP_RETURN_IF_ERROR(reader->NextRaw(n, &raw));
-    const HttpClient::Headers h = {{"X-Shape", std::to_string(n) + shape_dim}, {"X-Dtype", reader->header().descr}};
+    DELTAMAP_RETURN_IF_ERROR(NextRawBody(*reader, n, &raw, &h));
     const std::string target = base + "/traverses/" + Esc(traverse) + "/chunks?offset=" + std::to_string(off);
-    Result<HttpReply> r = Status::Unavailable("not sent");
-    for (int attempt = 0; attempt < 5; ++attempt) {  // a chunk is idempotent: resend on a lost connection
-      r = c.Request("POST", target, raw, "application/octet-stream", h);
-      if (r.ok() && r->status != 503 && r->status != 429) break;
-      std::this_thread::sleep_for(std::chrono::milliseconds(200 << attempt));
-    }
-    DELTAMAP_RETURN_IF_ERROR(Expect2xx(r));
+    // A chunk already stored at its offset is acknowledged, so resending is safe.
+    DELTAMAP_RETURN_IF_ERROR(Expect2xx(PostIdempotent(c, target, raw, h, 4, 200, nullptr)));
     ++res.chunks_sent;
     off += n;
     const double el = Now() - t0, rate = static_cast<double>(off - res.resumed_from) / std::max(el, 1e-9);
@@ -248,27 +253,20 @@ Result<StreamResult> Stream(HttpClient& c, const std::string& map, const std::st
     answers.open(opts.answers_path, std::ios::trunc);
     if (!answers) return Status::InvalidArgument("cannot write '" + opts.answers_path + "'");
   }
-  const std::string shape_dim = "," + std::to_string(reader->dim());
   const double t0 = Now();
   std::string raw;
+  HttpClient::Headers h;
   for (uint64_t seq = 0; seq < reader->rows();) {
     const size_t n = static_cast<size_t>(std::min<uint64_t>(opts.batch, reader->rows() - seq));
     if (opts.fps > 0) {  // the camera: frame seq is due at seq / fps
       const double wait = t0 + static_cast<double>(seq + n - 1) / opts.fps - Now();
       if (wait > 0) std::this_thread::sleep_for(std::chrono::duration<double>(wait));
     }
-    DELTAMAP_RETURN_IF_ERROR(reader->NextRaw(n, &raw));
-    const HttpClient::Headers h = {{"X-Shape", std::to_string(n) + shape_dim}, {"X-Dtype", reader->header().descr}};
+    DELTAMAP_RETURN_IF_ERROR(NextRawBody(*reader, n, &raw, &h));
     const std::string target = "/v1/sessions/" + res.session_id + "/frames?seq=" + std::to_string(seq);
-    Result<HttpReply> r = Status::Unavailable("not sent");
-    for (int attempt = 0; attempt <= opts.retries; ++attempt) {
-      // Retrying the same seq is safe: the server answers a repeated batch
-      // from its record without applying it twice.
-      r = c.Request("POST", target, raw, "application/octet-stream", h);
-      if (r.ok() && r->status != 503 && r->status != 429) break;
-      ++res.retries;
-      std::this_thread::sleep_for(std::chrono::milliseconds(100 << std::min(attempt, 5)));
-    }
+    // Retrying the same seq is safe: the server answers a repeated batch
+    // from its record without applying it twice.
+    const Result<HttpReply> r = PostIdempotent(c, target, raw, h, opts.retries, 100, &res.retries);
     DELTAMAP_RETURN_IF_ERROR(Expect2xx(r));
     json a = json::parse(r->body, nullptr, false);
     if (a.is_discarded() || !a.contains("frames")) return Status::Internal("malformed answer for " + target);

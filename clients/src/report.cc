@@ -30,8 +30,8 @@ const char* OpTitle(const std::string& op) {
 
 Status Ok2xx(const Result<HttpReply>& r, const std::string& what) {
   if (!r.ok()) return r.status();
-  if (r->status / 100 != 2) return Status::Internal(what + ": " + ReplyError(*r));
-  return Status::Ok();
+  const Status s = ReplyStatus(*r);
+  return s.ok() ? s : Status(s.code(), what + ": " + s.message());
 }
 
 // A fresh map holding the reference traverse, built and ready.

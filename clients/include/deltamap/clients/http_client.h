@@ -48,5 +48,9 @@ class HttpClient {
 // The error message of a deltamapd error body ({"error": {"code", "message"}}),
 // or the body itself; used to turn a non-2xx reply into one readable line.
 std::string ReplyError(const HttpReply& r);
+// Ok for a 2xx reply; otherwise a Status whose code follows the HTTP status
+// (404 kNotFound, 409 kFailedPrecondition, 401, 403, other 4xx
+// kInvalidArgument, else kUnavailable) and whose message is ReplyError's.
+Status ReplyStatus(const HttpReply& r);
 
 }  // namespace deltamap::clients
