@@ -222,20 +222,24 @@ Status RunEval(const std::string& matches_csv, const EvalOptions& opts, std::ost
   return RunEvalRecords(recs, opts, out);
 }
 
-Status RunEvalRecords(const std::vector<index::MatchRecord>& recs, const EvalOptions& opts, std::ostream& out) {
-  index::GroundTruth gt = index::GroundTruth::Identity();
-  if (!opts.ref_positions.empty() || !opts.query_positions.empty()) {
-    if (opts.ref_positions.empty() || opts.query_positions.empty()) {
-      return Status::InvalidArgument("--ref-positions and --query-positions go together");
-    }
-    DELTAMAP_ASSIGN_OR_RETURN(std::string rb, ReadFile(opts.ref_positions));
-    DELTAMAP_ASSIGN_OR_RETURN(std::string qb, ReadFile(opts.query_positions));
-    auto rp = index::ParseNpyDoubles(rb, 2, nullptr);
-    if (!rp.ok()) return Status(rp.status().code(), opts.ref_positions + ": " + rp.status().message());
-    auto qp = index::ParseNpyDoubles(qb, 2, nullptr);
-    if (!qp.ok()) return Status(qp.status().code(), opts.query_positions + ": " + qp.status().message());
-    DELTAMAP_ASSIGN_OR_RETURN(gt, index::GroundTruth::Positions(std::move(rp).value(), std::move(qp).value()));
+Result<index::GroundTruth> LoadGroundTruth(const std::string& ref_positions, const std::string& query_positions) {
+  if (ref_positions.empty() && query_positions.empty()) return index::GroundTruth::Identity();
+  if (ref_positions.empty() || query_positions.empty()) {
+    return Status::InvalidArgument("--ref-positions and --query-positions go together");
   }
+  std::vector<double> xy[2];
+  const std::string* paths[2] = {&ref_positions, &query_positions};
+  for (int i = 0; i < 2; ++i) {
+    DELTAMAP_ASSIGN_OR_RETURN(std::string bytes, ReadFile(*paths[i]));
+    auto p = index::ParseNpyDoubles(bytes, 2, nullptr);
+    if (!p.ok()) return Status(p.status().code(), *paths[i] + ": " + p.status().message());
+    xy[i] = std::move(p).value();
+  }
+  return index::GroundTruth::Positions(std::move(xy[0]), std::move(xy[1]));
+}
+
+Status RunEvalRecords(const std::vector<index::MatchRecord>& recs, const EvalOptions& opts, std::ostream& out) {
+  DELTAMAP_ASSIGN_OR_RETURN(const index::GroundTruth gt, LoadGroundTruth(opts.ref_positions, opts.query_positions));
   const std::string unit = gt.uses_positions() ? "m" : "frames";
   if (opts.radii.empty()) return Status::InvalidArgument("at least one radius is needed");
   if (opts.json) {

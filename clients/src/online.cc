@@ -271,6 +271,7 @@ Result<StreamResult> Stream(HttpClient& c, const std::string& map, const std::st
     json a = json::parse(r->body, nullptr, false);
     if (a.is_discarded() || !a.contains("frames")) return Status::Internal("malformed answer for " + target);
     if (answers.is_open()) answers << r->body << "\n";
+    if (opts.answers) opts.answers->append(r->body).push_back('\n');
     for (const auto& f : a["frames"]) {
       const bool has = f["match"].is_object();
       res.matched += f.value("status", "") == "matched";

@@ -77,13 +77,6 @@ ReportRow Score(const std::string& name, const std::string& op, bool seq, bool s
   return row;
 }
 
-Result<std::vector<double>> ReadPositions(const std::string& path) {
-  DELTAMAP_ASSIGN_OR_RETURN(std::string b, ReadFile(path));
-  auto p = index::ParseNpyDoubles(b, 2, nullptr);
-  if (!p.ok()) return Status(p.status().code(), path + ": " + p.status().message());
-  return p;
-}
-
 }  // namespace
 
 Result<Report> RunReport(HttpClient& c, const ReportOptions& o, const Terminal& term) {
@@ -96,17 +89,8 @@ Result<Report> RunReport(HttpClient& c, const ReportOptions& o, const Terminal& 
   const uint64_t dim = ref_reader->dim(), n_ref = ref_reader->rows(), n_qry = qry_reader->rows();
   if (qry_reader->dim() != dim) return Status::InvalidArgument("reference and query dimensions differ");
   DELTAMAP_ASSIGN_OR_RETURN(std::string query_bytes, ReadFile(o.query));
-  index::GroundTruth gt = index::GroundTruth::Identity();
-  std::vector<double> ref_xy, qry_xy;
-  const bool positions = !o.ref_positions.empty() || !o.query_positions.empty();
-  if (positions) {
-    if (o.ref_positions.empty() || o.query_positions.empty()) {
-      return Status::InvalidArgument("--ref-positions and --query-positions go together");
-    }
-    DELTAMAP_ASSIGN_OR_RETURN(ref_xy, ReadPositions(o.ref_positions));
-    DELTAMAP_ASSIGN_OR_RETURN(qry_xy, ReadPositions(o.query_positions));
-    DELTAMAP_ASSIGN_OR_RETURN(gt, index::GroundTruth::Positions(ref_xy, qry_xy));
-  }
+  DELTAMAP_ASSIGN_OR_RETURN(const index::GroundTruth gt, LoadGroundTruth(o.ref_positions, o.query_positions));
+  const bool positions = gt.uses_positions();
   const size_t kmax = *std::max_element(o.recall_k.begin(), o.recall_k.end());
   const size_t candidates = std::max<size_t>(10, kmax);
   Report rep;
@@ -121,15 +105,18 @@ Result<Report> RunReport(HttpClient& c, const ReportOptions& o, const Terminal& 
     DELTAMAP_RETURN_IF_ERROR(BuildMap(c, name, op, o, o.pca_components, term, &st));
     made.push_back(name);
     const std::string base = std::string(OpTitle(op)) + (op == "raw" ? "" : " L=" + L);
-    std::vector<index::PrPoint> curve;
+    // One table row and one PR curve (dashed: single-frame) per way of matching.
+    auto add = [&](const std::string& row_name, const std::string& legend, bool seq, bool stream,
+                   const std::vector<index::MatchRecord>& recs) {
+      std::vector<index::PrPoint> curve;
+      rep.rows.push_back(Score(row_name, op, seq, stream, recs, gt, o, &curve));
+      pr_series.push_back({legend, {}, !seq});
+      for (const auto& p : curve) pr_series.back().xy.emplace_back(p.recall, p.precision);
+    };
     DELTAMAP_ASSIGN_OR_RETURN(auto single, BatchMatch(c, name, query_bytes, 1, candidates));
-    rep.rows.push_back(Score(base, op, false, false, single, gt, o, &curve));
-    pr_series.push_back({base, {}, true});
-    for (const auto& p : curve) pr_series.back().xy.emplace_back(p.recall, p.precision);
+    add(base, base, false, false, single);
     DELTAMAP_ASSIGN_OR_RETURN(auto seq, BatchMatch(c, name, query_bytes, o.seqmatch_length, candidates));
-    rep.rows.push_back(Score(base + " + SeqMatch " + Ls, op, true, false, seq, gt, o, &curve));
-    pr_series.push_back({base + " + SeqMatch " + Ls, {}, false});
-    for (const auto& p : curve) pr_series.back().xy.emplace_back(p.recall, p.precision);
+    add(base + " + SeqMatch " + Ls, base + " + SeqMatch " + Ls, true, false, seq);
     if (op == "delta") {
       delta_map = name;
       for (const auto& r : seq) delta_seq_matches.emplace_back(r.query, r.ref);
@@ -137,17 +124,13 @@ Result<Report> RunReport(HttpClient& c, const ReportOptions& o, const Terminal& 
       StreamOptions so;
       so.batch = o.stream_batch;
       so.print = false;
-      so.answers_path = (fs::path(o.dir) / ".stream_answers.jsonl").string();
+      std::string answers;
+      so.answers = &answers;
       std::ostringstream sink;
-      DELTAMAP_ASSIGN_OR_RETURN(StreamResult sr, Stream(c, name, o.query, so, sink, term));
-      (void)sr;
-      DELTAMAP_ASSIGN_OR_RETURN(std::string answers, ReadFile(so.answers_path));
-      fs::remove(so.answers_path, ec);
+      DELTAMAP_RETURN_IF_ERROR(Stream(c, name, o.query, so, sink, term).status());
       DELTAMAP_ASSIGN_OR_RETURN(auto streamed, ParseAnswers(answers, false));
-      const std::string sname = base + " + SeqMatch " + Ls + " (stream, batches of " + std::to_string(o.stream_batch) + ")";
-      rep.rows.push_back(Score(sname, op, true, true, streamed, gt, o, &curve));
-      pr_series.push_back({sname, {}, false});
-      for (const auto& p : curve) pr_series.back().xy.emplace_back(p.recall, p.precision);
+      add(base + " + SeqMatch " + Ls + " (stream, batches of " + std::to_string(o.stream_batch) + ")",
+          base + " + SeqMatch " + Ls + " (stream)", true, true, streamed);
     }
   }
   // Figures: PR curves, distance matrix.
@@ -155,11 +138,7 @@ Result<Report> RunReport(HttpClient& c, const ReportOptions& o, const Terminal& 
   pr.title = "Precision-recall (radius " + F4(o.radius).substr(0, F4(o.radius).find('.') + 2) + (positions ? " m)" : " frames)");
   pr.x_label = "recall";
   pr.y_label = "precision";
-  pr.series = pr_series;
-  for (auto& s : pr.series) {  // shorter legend labels
-    const size_t p = s.label.find(" (stream");
-    if (p != std::string::npos) s.label = s.label.substr(0, p) + " (stream)";
-  }
+  pr.series = std::move(pr_series);
   DELTAMAP_RETURN_IF_ERROR(WriteChart(pr, (fs::path(o.dir) / "pr_curves.svg").string(),
                                       (fs::path(o.dir) / "pr_curves.png").string()));
   {

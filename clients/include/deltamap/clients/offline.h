@@ -96,6 +96,9 @@ struct EvalOptions {
   bool json = false;
 };
 Status RunEval(const std::string& matches_csv, const EvalOptions& opts, std::ostream& out);
+// Frame identity when both paths are empty, else positions from two N x 2
+// .npy files (reference, query); one without the other is kInvalidArgument.
+Result<index::GroundTruth> LoadGroundTruth(const std::string& ref_positions, const std::string& query_positions);
 // The same on records already parsed (e.g. from saved server answers).
 Status RunEvalRecords(const std::vector<index::MatchRecord>& recs, const EvalOptions& opts, std::ostream& out);
 

@@ -54,6 +54,7 @@ struct StreamOptions {
   double fps = 0;                    // 0 = as fast as the server answers
   std::string session_json = "{}";   // options for the session open call
   std::string answers_path;          // save every answer, one JSON object per line
+  std::string* answers = nullptr;    // the same lines, appended in memory
   bool print = true;                 // one tab-separated line per frame on `out`
   int retries = 5;                   // per batch, on a lost connection, 429 or 503
 };
