@@ -138,18 +138,36 @@ long ToInt(const std::string& name, const std::string& v) {
   return x;
 }
 
-std::vector<double> ToDoubles(const std::string& name, const std::string& v) {
-  std::vector<double> out;
+std::vector<std::string> SplitCommas(const std::string& v) {
+  std::vector<std::string> out;
   size_t p = 0;
   while (p <= v.size()) {
     size_t e = v.find(',', p);
     if (e == std::string::npos) e = v.size();
-    const std::string t = v.substr(p, e - p);
+    out.push_back(v.substr(p, e - p));
+    p = e + 1;
+  }
+  return out;
+}
+
+std::vector<double> ToDoubles(const std::string& name, const std::string& v) {
+  std::vector<double> out;
+  for (const std::string& t : SplitCommas(v)) {
     char* end = nullptr;
     const double x = std::strtod(t.c_str(), &end);
     if (t.empty() || !end || *end) Fail("option " + name + " expects numbers separated by commas, got '" + v + "'");
     out.push_back(x);
-    p = e + 1;
+  }
+  return out;
+}
+
+// --recall-k 1,5,10 (each >= 1), or the fallback when absent.
+std::vector<size_t> RecallKs(const Args& a, std::vector<size_t> fallback) {
+  if (!a.values.count("--recall-k")) return fallback;
+  std::vector<size_t> out;
+  for (double k : ToDoubles("--recall-k", a.values.at("--recall-k"))) {
+    if (k < 1) Fail("--recall-k values must be >= 1");
+    out.push_back(static_cast<size_t>(k));
   }
   return out;
 }
@@ -239,13 +257,7 @@ int Eval(int argc, char** argv) {
   if (a.positional.size() != 1) Fail("eval needs one matches.csv or answers file");
   dc::EvalOptions o;
   if (a.values.count("--radius")) o.radii = ToDoubles("--radius", a.values.at("--radius"));
-  if (a.values.count("--recall-k")) {
-    o.recall_k.clear();
-    for (double k : ToDoubles("--recall-k", a.values.at("--recall-k"))) {
-      if (k < 1) Fail("--recall-k values must be >= 1");
-      o.recall_k.push_back(static_cast<size_t>(k));
-    }
-  }
+  o.recall_k = RecallKs(a, o.recall_k);
   if (a.values.count("--ref-positions")) o.ref_positions = a.values.at("--ref-positions");
   if (a.values.count("--query-positions")) o.query_positions = a.values.at("--query-positions");
   if (a.values.count("--pr-csv")) o.pr_csv = a.values.at("--pr-csv");
@@ -383,24 +395,13 @@ int Report(int argc, char** argv) {
   if (a.values.count("--seqmatch")) o.seqmatch_length = static_cast<int>(ToInt("--seqmatch", a.values.at("--seqmatch")));
   if (a.values.count("--pca")) o.pca_components = static_cast<int>(ToInt("--pca", a.values.at("--pca")));
   if (a.values.count("--radius")) o.radius = ToDoubles("--radius", a.values.at("--radius"))[0];
-  if (a.values.count("--recall-k")) {
-    o.recall_k.clear();
-    for (double k : ToDoubles("--recall-k", a.values.at("--recall-k"))) {
-      if (k < 1) Fail("--recall-k values must be >= 1");
-      o.recall_k.push_back(static_cast<size_t>(k));
-    }
-  }
+  o.recall_k = RecallKs(a, o.recall_k);
   if (a.values.count("--pca-sweep")) {
     o.pca_sweep.clear();
     const std::string v = a.values.at("--pca-sweep");
     if (v != "none") {
-      size_t p = 0;
-      while (p <= v.size()) {
-        size_t e = v.find(',', p);
-        if (e == std::string::npos) e = v.size();
-        const std::string t = v.substr(p, e - p);
+      for (const std::string& t : SplitCommas(v)) {
         o.pca_sweep.push_back(t == "full" ? 0 : static_cast<int>(ToInt("--pca-sweep", t)));
-        p = e + 1;
       }
     }
   }
