@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "kernels/lanes.h"
+
 namespace deltamap::index {
 namespace {
 
@@ -231,10 +233,7 @@ double CosDist(const float* a, const float* b, size_t dim) {
     for (size_t l = 0; l < kLanes; ++l) acc[l] += a[t + l] * b[t + l];
   }
   for (size_t t = full; t < dim; ++t) acc[t - full] += a[t] * b[t];
-  for (size_t w = kLanes / 2; w >= 1; w /= 2) {
-    for (size_t l = 0; l < w; ++l) acc[l] += acc[l + w];
-  }
-  return 1.0 - static_cast<double>(acc[0]);
+  return 1.0 - static_cast<double>(ReduceLanes(acc, kLanes));
 }
 
 }  // namespace

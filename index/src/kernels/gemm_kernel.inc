@@ -1,6 +1,8 @@
 // Shared body of the GEMM kernel; included by the portable and AVX2 builds.
 #include <Eigen/Core>
 
+#include "lanes.h"
+
 namespace {
 using RowMajorMap = Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>, 0,
                                Eigen::OuterStride<>>;
@@ -34,13 +36,6 @@ inline void GemmGeneral(int ta, int tb, float beta, const float* a, long a_rows,
 // pairwise): an output row depends only on its input row, bit for bit,
 // whatever the batch around it. The streaming session path uses it so a
 // vehicle's matches never depend on how it batched its frames.
-inline float ReduceLanes(float* acc, long lanes) {
-  for (long w = lanes / 2; w >= 1; w /= 2) {
-    for (long l = 0; l < w; ++l) acc[l] += acc[l + w];
-  }
-  return acc[0];
-}
-
 inline void RowStableBody(const float* a, long m, long lda, const float* b, long n, long ldb, long k, float* c,
                           long ldc) {
   constexpr long kLanes = 64;
