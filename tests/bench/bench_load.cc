@@ -28,47 +28,33 @@
 // burst no fleet produces.
 //
 // Loopback only: the target is 127.0.0.1.
-#include <utility>  // before Asio: Boost 1.74 awaitable.hpp uses std::exchange
-
-#include <boost/asio.hpp>
-#include <boost/beast/core.hpp>
-#include <boost/beast/http.hpp>
-
 #include <atomic>
 #include <cstdio>
 #include <fstream>
 #include <iterator>
 #include <unistd.h>
 #include <mutex>
+#include <stdexcept>
 #include <thread>
 #include <tuple>
 #include <vector>
 
 #include "bench_common.h"
+#include "deltamap/clients/http_client.h"
 #include "deltamap/index/npy.h"
 
-namespace beast = boost::beast;
-namespace http = beast::http;
-namespace net = boost::asio;
-using tcp = net::ip::tcp;
 using namespace deltamap;
 
 namespace {
 
-std::string Post(beast::tcp_stream& s, const std::string& target, const std::string& body, const std::string& type,
+// A POST on the vehicle's keep-alive connection; a lost connection is fatal
+// for the benchmark (it would hide a server failure).
+std::string Post(clients::HttpClient& c, const std::string& target, const std::string& body, const std::string& type,
                  int* status) {
-  http::request<http::string_body> req{http::verb::post, target, 11};
-  req.set(http::field::host, "127.0.0.1");
-  req.set(http::field::content_type, type);
-  req.keep_alive(true);
-  req.body() = body;
-  req.prepare_payload();
-  http::write(s, req);
-  beast::flat_buffer buf;
-  http::response<http::string_body> res;
-  http::read(s, buf, res);
-  *status = static_cast<int>(res.result_int());
-  return res.body();
+  auto r = c.Request("POST", target, body, type);
+  if (!r.ok()) throw std::runtime_error(r.status().message());
+  *status = r->status;
+  return std::move(r->body);
 }
 
 double RssMbOf(const std::string& pid) {
@@ -116,7 +102,7 @@ void Score(const std::string& body, int64_t start, uint64_t* matched, uint64_t* 
   }
 }
 
-std::string OpenSession(beast::tcp_stream& s, const std::string& map, const std::string& options) {
+std::string OpenSession(clients::HttpClient& s, const std::string& map, const std::string& options) {
   int status = 0;
   const std::string open = Post(s, "/v1/maps/" + map + "/sessions", options, "application/json", &status);
   const size_t a = open.find("\"session_id\":\""), b = open.find('"', a + 14);
@@ -159,9 +145,9 @@ int main(int argc, char** argv) {
   for (int t = 0; t < sessions; ++t) {
     threads.emplace_back([&, t] {
       try {
-        net::io_context ioc;
-        beast::tcp_stream s(ioc);
-        s.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port)));
+        auto client = clients::HttpClient::Create("http://127.0.0.1:" + std::to_string(port));
+        if (!client.ok()) throw std::runtime_error(client.status().message());
+        clients::HttpClient& s = **client;
         const int64_t start = static_cast<int64_t>(spacing) * t;
         std::string id = OpenSession(s, map, options);
         std::vector<double> mine, mine_steady;
