@@ -28,10 +28,8 @@ std::pair<int, std::string> Sh(const std::string& cmd) {
 }
 
 std::string Slurp(const fs::path& p) {
-  std::ifstream f(p, std::ios::binary);
-  std::stringstream ss;
-  ss << f.rdbuf();
-  return ss.str();
+  auto r = dc::ReadFile(p.string());
+  return r.ok() ? *r : "";
 }
 
 class OnlineCliTest : public ::testing::Test {
