@@ -1,6 +1,23 @@
-# Transport-free service logic: the map store (index/ + storage/ glue) and,
-# with the server issue, the REST surface.
+# Transport-free service logic.
+#  deltamap_api_wire: the value types and the JSON wire codec, shared with
+#                     the C++ clients (no storage, no sessions).
+#  deltamap_api:      the map store (index/ + storage/ glue), sessions,
+#                     matching and the REST handlers.
 find_package(nlohmann_json 3.11 CONFIG REQUIRED)
-add_library(deltamap_api STATIC src/map_store.cc src/matcher.cc src/rest.cc src/session.cc)
+
+add_library(deltamap_api_wire STATIC src/map_types.cc src/session_types.cc src/wire.cc)
+target_include_directories(deltamap_api_wire PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(deltamap_api_wire PUBLIC deltamap_index PRIVATE nlohmann_json::nlohmann_json)
+
+add_library(deltamap_api STATIC
+  src/map_record.cc
+  src/map_store.cc
+  src/matcher.cc
+  src/rest.cc
+  src/session.cc
+  src/snapshot_loader.cc
+  src/staging.cc
+  src/traverse_build.cc)
 target_include_directories(deltamap_api PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(deltamap_api PUBLIC deltamap_index deltamap_storage PRIVATE nlohmann_json::nlohmann_json)
+target_link_libraries(deltamap_api PUBLIC deltamap_api_wire deltamap_index
+                                   PRIVATE deltamap_storage nlohmann_json::nlohmann_json)

@@ -8,6 +8,7 @@ target_sources(deltamap_index PRIVATE
   src/exact_index.cc
   src/flann_index.cc
   src/gemm.cc
+  src/map_space.cc
   src/matrix.cc
   src/npy.cc
   src/pca.cc

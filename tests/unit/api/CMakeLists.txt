@@ -1,5 +1,5 @@
 add_executable(deltamap_api_tests map_store_test.cc crash_test.cc rest_test.cc session_test.cc spec_test.cc)
 find_package(nlohmann_json 3.11 CONFIG REQUIRED)
-target_link_libraries(deltamap_api_tests PRIVATE deltamap_api nlohmann_json::nlohmann_json GTest::gtest_main)
+target_link_libraries(deltamap_api_tests PRIVATE deltamap_api deltamap_storage nlohmann_json::nlohmann_json GTest::gtest_main)
 target_compile_definitions(deltamap_api_tests PRIVATE DELTAMAP_OPENAPI="${PROJECT_SOURCE_DIR}/docs/openapi.yaml")
 gtest_discover_tests(deltamap_api_tests DISCOVERY_TIMEOUT 60 TEST_FILTER "-CrashChild.*" PROPERTIES TIMEOUT 600)

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstring>
 
+#include "deltamap/storage/keys.h"
 #include "deltamap/storage/kv_store.h"
 #include "store_test_util.h"
 
@@ -114,11 +115,11 @@ TEST(MapStoreTest, ChunkRetriesConflictsAndGaps) {
   EXPECT_EQ(gap.status().code(), StatusCode::kFailedPrecondition);
   EXPECT_NE(gap.status().message().find("gap at frame 100"), std::string::npos) << gap.status().message();
   index::Matrix wrong(10, 15);
-  EXPECT_EQ(s->PutChunk("m", "t", 100, wrong.view()).status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(s->PutChunk("m", "t", 100, wrong.view()).status().code(), StatusCode::kUnprocessable);
   index::Matrix nan = index::Matrix::FromView(p.reference.view().Slice(100, 100));
   nan.at(3, 2) = std::nanf("");
   auto r = s->PutChunk("m", "t", 100, nan.view());
-  EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(r.status().code(), StatusCode::kUnprocessable);
   EXPECT_NE(r.status().message().find("frame 103"), std::string::npos);
   EXPECT_EQ(s->PutChunk("nope", "t", 0, c0).status().code(), StatusCode::kNotFound);
   ASSERT_OK(s->PutChunk("m", "t", 100, p.reference.view().Slice(100, 100)).status());
@@ -199,11 +200,11 @@ TEST(MapStoreTest, PositionsAndFrameIdsPersist) {
     auto s = OpenStore(d.path());
     ASSERT_OK(s->CreateMap("m", SmallConfig(16), nullptr));
     ASSERT_OK(Upload(*s, "m", "ref", p.reference, 100));
-    EXPECT_EQ(s->PutPositions("m", "ref", {1, 2, 3}).code(), StatusCode::kInvalidArgument);
+    EXPECT_EQ(s->PutPositions("m", "ref", {1, 2, 3}).code(), StatusCode::kUnprocessable);
     ASSERT_OK(s->PutPositions("m", "ref", p.reference_xy));
     std::vector<double> ids(p.reference.rows());
     for (size_t i = 0; i < ids.size(); ++i) ids[i] = 1.7e9 + 0.1 * static_cast<double>(i);  // timestamps
-    EXPECT_EQ(s->PutFrameIds("m", "ref", std::vector<double>(5)).code(), StatusCode::kInvalidArgument);
+    EXPECT_EQ(s->PutFrameIds("m", "ref", std::vector<double>(5)).code(), StatusCode::kUnprocessable);
     EXPECT_EQ(s->PutFrameIds("m", "nope", ids).code(), StatusCode::kNotFound);
     ASSERT_OK(s->PutFrameIds("m", "ref", ids));
   }
@@ -238,13 +239,13 @@ void TamperBlob(const std::string& path, uint32_t map_id, const std::function<vo
   so.path = path;
   auto kv = storage::KvStore::Open(so);
   ASSERT_OK(kv.status());
-  auto blob = (*kv)->Get(storage::Cf::kBlobs, storage::keys::Blob(map_id, 'I', 0));
+  auto blob = (*kv)->Get(storage::Cf::kBlobs, storage::keys::Blob(map_id, storage::BlobKind::kIndex));
   ASSERT_OK(blob.status());
   ASSERT_TRUE(blob->has_value());
   std::string v = **blob;
   f(&v);
   storage::KvStore::Batch b;
-  b.Put(storage::Cf::kBlobs, storage::keys::Blob(map_id, 'I', 0), v);
+  b.Put(storage::Cf::kBlobs, storage::keys::Blob(map_id, storage::BlobKind::kIndex), v);
   ASSERT_OK((*kv)->Write(b, true));
 }
 

@@ -22,86 +22,11 @@
 #include <string>
 #include <vector>
 
+#include "deltamap/api/map_types.h"
 #include "deltamap/base/status.h"
-#include "deltamap/index/descriptors.h"
 #include "deltamap/index/matrix.h"
-#include "deltamap/index/nn_index.h"
-#include "deltamap/index/pca.h"
 
 namespace deltamap::api {
-
-enum class IndexChoice { kAuto, kExact, kFlann };
-enum class MapState { kEmpty, kIngesting, kBuilding, kReady, kFailed };
-const char* MapStateName(MapState s);
-const char* IndexChoiceName(IndexChoice c);
-Result<IndexChoice> ParseIndexChoice(const std::string& s);
-
-struct MapConfig {
-  uint32_t dim = 0;  // input descriptor dimension D (required)
-  index::DescriptorOp descriptor = index::DescriptorOp::kDelta;
-  int delta_length = 4;         // L, even. Default: 4 (best measured on Nordland with SeqMatch)
-  int pca_components = 128;     // k; 0 = no PCA. Capped at min(D, reference sample rows)
-  int seqmatch_length = 10;     // default Ls for sessions and batch match
-  IndexChoice index = IndexChoice::kAuto;  // auto: exact up to exact_max_rows, else FLANN k-means
-  index::IndexOptions flann;    // FLANN parameters (type is set from `index`)
-  bool operator==(const MapConfig& o) const;
-};
-Status ValidateMapConfig(const MapConfig& c);
-
-struct TraverseInfo {
-  uint32_t id = 0;
-  std::string name;
-  uint64_t frames = 0;        // raw frames uploaded
-  int64_t first_centre = 0;   // frame index of row 0
-  uint64_t rows = 0;          // stored vectors
-  uint64_t row_offset = 0;    // first row of this traverse in the map's index
-  bool has_positions = false;
-  bool has_frame_ids = false;
-};
-
-// One immutable generation of a map, ready to search.
-struct MapSnapshot {
-  std::string name;
-  uint32_t id = 0;
-  MapConfig config;
-  uint64_t generation = 0;
-  uint32_t stored_dim = 0;  // k, or D without PCA
-  std::vector<TraverseInfo> traverses;
-  std::shared_ptr<const index::Pca> pca;        // null without PCA
-  std::shared_ptr<const index::NnIndex> index;  // null when the map has no traverse
-  std::vector<int64_t> segment_starts;          // row offset of each traverse
-  std::vector<std::vector<double>> positions;   // per traverse: frames x 2, or empty
-  std::vector<std::vector<double>> frame_ids;   // per traverse: one external id / timestamp per frame, or empty
-  index::IndexOptions index_options;            // resolved type and parameters
-
-  // Traverse index and frame number of an index row. REQUIRES row < total rows.
-  std::pair<size_t, int64_t> Locate(uint64_t row) const;
-  uint64_t rows() const { return index ? index->size() : 0; }
-};
-
-struct MapStatus {
-  std::string name;
-  MapState state = MapState::kEmpty;
-  double progress = 0.0;  // of the running build, 0..1
-  std::string phase;      // of the running build: "pca", "project", "index", "commit"
-  std::string message;    // why the map failed, or the last event
-  uint64_t generation = 0;
-  uint64_t frames = 0;    // stored rows over all traverses
-  std::vector<TraverseInfo> traverses;
-  MapConfig config;
-  uint32_t stored_dim = 0;
-  double explained_variance = 0.0;
-  std::string index_description;
-  // Traverses being uploaded: name and contiguous frames staged from offset 0.
-  std::vector<std::pair<std::string, uint64_t>> staging;
-};
-
-struct ChunkResult {
-  bool duplicate = false;   // this exact chunk was already stored
-  uint64_t offset = 0;
-  uint64_t rows = 0;
-  uint64_t contiguous = 0;  // frames staged without a gap from offset 0
-};
 
 struct MapStoreOptions {
   std::string path;
@@ -141,6 +66,15 @@ class MapStore {
   // clears staging. Blocks until done; progress is reported through `progress`
   // and MapStatus.
   Result<MapStatus> Commit(const std::string& map, const std::string& traverse, const ProgressFn& progress = {});
+  // Whether Commit(map, traverse) can start now, without running it: Ok, or
+  // kNotFound (no map, nothing staged), kAlreadyExists (committed),
+  // kFailedPrecondition (a gap in the staged frames, the map failed) or
+  // kUnprocessable (fewer frames than the filter length L).
+  Status CheckCommit(const std::string& map, const std::string& traverse) const;
+  // Whether DeleteTraverse(map, traverse) would rebuild the index (a
+  // committed traverse: true) or only drop staged chunks (false);
+  // kNotFound when the map or traverse does not exist.
+  Result<bool> DeleteNeedsRebuild(const std::string& map, const std::string& traverse) const;
   Status DeleteTraverse(const std::string& map, const std::string& traverse);
   // N x 2 positions (x, y or lat, lon) of a committed traverse, N = its frames.
   Status PutPositions(const std::string& map, const std::string& traverse, std::vector<double> xy);
@@ -157,10 +91,12 @@ class MapStore {
   Status Backup(const std::string& dir);
   Status Close();
 
-  struct Impl;  // defined in map_store.cc
-
  private:
+  struct Impl;
+  enum class Attribute { kPositions, kFrameIds };
   MapStore();
+  Status PutFrameAttribute(const std::string& map, const std::string& traverse, std::vector<double> values,
+                           Attribute attr);
   std::unique_ptr<Impl> impl_;
 };
 

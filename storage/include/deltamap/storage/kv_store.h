@@ -1,5 +1,6 @@
 // KvStore: the RocksDB engine behind the map store, with the column families
-// of docs/storage_format.md. It knows keys and bytes, never what a map is.
+// of docs/storage_format.md. It stores keys and bytes; the key layout is
+// keys.h, and what a map is, the map store (api/).
 //
 // Every Write() of a Batch is atomic across column families (one WAL).
 // Readers see either all of a batch or none of it. Open() takes RocksDB's
@@ -94,28 +95,5 @@ class KvStore {
   std::unique_ptr<Impl> impl_;
   std::string path_;
 };
-
-// Big-endian fixed-width encodings, so byte order equals numeric order.
-void AppendBe32(std::string* out, uint32_t v);
-void AppendBe64(std::string* out, uint64_t v);
-uint32_t ReadBe32(const char* p);
-uint64_t ReadBe64(const char* p);
-
-// Keys of docs/storage_format.md.
-namespace keys {
-std::string MapRecord(std::string_view map_name);        // meta:  'M' name
-std::string MapRecordEnd();                               // end of the 'M' range
-std::string Counter(std::string_view name);               // meta:  'C' name
-std::string Vector(uint32_t map, uint32_t traverse, uint64_t row);  // vectors
-std::string VectorsOfTraverse(uint32_t map, uint32_t traverse);     // prefix
-std::string VectorsOfMap(uint32_t map);                             // prefix
-std::string Blob(uint32_t map, char kind, uint32_t traverse);       // blobs: 'P' pca, 'I' index, 'X' positions
-std::string BlobsOfMap(uint32_t map);                               // prefix
-std::string Staging(uint32_t map, std::string_view traverse, uint64_t offset);
-std::string StagingOfTraverse(uint32_t map, std::string_view traverse);  // prefix
-std::string StagingOfMap(uint32_t map);                                  // prefix
-// The smallest key greater than every key with this prefix.
-std::string PrefixEnd(std::string prefix);
-}  // namespace keys
 
 }  // namespace deltamap::storage

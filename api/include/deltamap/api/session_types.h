@@ -1,0 +1,73 @@
+// Value types of vehicle sessions: how a session searches, its options, one
+// frame's answer and a session's state. Plain values shared by the session
+// pipeline (session.h) and the wire codec (wire.h).
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "deltamap/base/status.h"
+
+namespace deltamap::api {
+
+// How a session finds each frame's top-K candidates.
+//  kGlobal:   every frame searches the whole map index.
+//  kTracking: once the session is localised (kTrackAfter consecutive matches
+//             on one diagonal with ratio <= track_max_ratio), a frame searches
+//             exactly in +-track_window reference frames around the predicted
+//             position, plus the global index every global_every frames so the
+//             vehicle can still relocalise; the two top-K lists are merged.
+//             It loses localisation (back to global search) on the first
+//             match off the diagonal.
+//  kAuto:     kTracking when the map's index is approximate (FLANN), kGlobal
+//             for an exact index (so small maps match the batch path exactly).
+enum class SearchMode { kAuto, kGlobal, kTracking };
+const char* SearchModeName(SearchMode m);
+Result<SearchMode> ParseSearchMode(const std::string& s);
+
+struct SessionOptions {
+  int seqmatch_length = 0;  // 0 = the map's default
+  int candidates = 10;      // top-K per frame
+  float max_ratio = 1.0f;   // matches with a larger distinctiveness ratio are "no_match". Default: 1 (keep all)
+  SearchMode search = SearchMode::kAuto;
+  int track_window = 64;        // reference frames either side of the prediction
+  int global_every = 10;        // while tracking, a global search every N frames
+  int global_checks = 128;      // FLANN leaves checked by that search (0 = the index's budget)
+  int search_checks = 0;        // FLANN leaves checked by a search while not tracking (0 = the index's budget)
+  float track_max_ratio = 0.9f; // a match must be at least this distinctive to keep the track
+};
+
+enum class FrameStatus { kWarmingUp, kMatched, kNoMatch };
+const char* FrameStatusName(FrameStatus s);
+
+struct FrameResult {
+  uint64_t seq = 0;
+  FrameStatus status = FrameStatus::kWarmingUp;
+  int64_t centre = -1;  // query frame the delta stands for (seq - (l - 1)), -1 while warming up
+  bool has_match = false;
+  int64_t traverse = -1;  // index into the map's traverses
+  std::string traverse_name;
+  int64_t frame = -1;     // reference frame matched to `centre`
+  bool has_position = false;
+  double x = 0, y = 0;
+  float score = 0, single_frame_score = 0, ratio = 1;
+  // Where the vehicle is now: the matched frame advanced by the lag between
+  // the centre and the newest frame, scaled by the winning slope.
+  int64_t current_frame_estimate = -1;
+};
+
+struct SessionInfo {
+  std::string id, map;
+  uint32_t dim = 0;  // input descriptor dimension the session takes
+  uint64_t generation = 0;
+  uint64_t next_seq = 0;
+  uint64_t frames = 0;
+  double idle_seconds = 0;
+  double expires_in_s = 0;
+  SessionOptions options;
+  SearchMode search = SearchMode::kGlobal;  // resolved (never kAuto)
+  bool tracking = false;
+  uint64_t global_searches = 0, local_searches = 0;
+};
+
+}  // namespace deltamap::api

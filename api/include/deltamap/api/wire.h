@@ -1,0 +1,116 @@
+// The wire format of deltamapd's REST API: every JSON body the server reads
+// or writes, as structs and their codec. The server (api/ handlers) encodes
+// with these functions and the C++ clients (clients/) decode with them, so a
+// field name lives in exactly one place; docs/openapi.yaml describes the
+// same shapes and spec_test checks real responses of every route against it.
+//
+// Decoders are strict about types and lenient about absent optional fields
+// (they keep the struct's defaults). A malformed body or a field of the
+// wrong type is kInvalidArgument naming the field. Encoders never fail.
+// Floats are written with float precision (about 9 significant digits).
+// Pure functions; safe from any thread. nlohmann/json stays inside wire.cc.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+#include "deltamap/api/map_types.h"
+#include "deltamap/api/session_types.h"
+#include "deltamap/base/status.h"
+#include "deltamap/index/matrix.h"
+
+namespace deltamap::api::wire {
+
+// ---- Errors: {"error": {"code", "message", "request_id"[, "expected_seq"]}}.
+struct ErrorBody {
+  std::string code;  // StatusCodeName(), e.g. "kNotFound"
+  std::string message;
+  std::string request_id;
+  std::optional<uint64_t> expected_seq;  // on a session sequence gap
+};
+std::string EncodeError(const ErrorBody& e);
+Result<ErrorBody> DecodeError(std::string_view body);
+
+// ---- Maps.
+// PUT /v1/maps/{map} body, and "config" of a map status. "dim" is required;
+// other fields default as MapConfig does. "flann" is an optional object
+// {"branching", "iterations", "trees", "checks"}.
+std::string EncodeMapConfig(const MapConfig& c);
+Result<MapConfig> DecodeMapConfig(std::string_view body);
+
+// GET /v1/maps/{map}; also the 200/201 answer of PUT /v1/maps/{map}.
+std::string EncodeMapStatus(const MapStatus& s);
+Result<MapStatus> DecodeMapStatus(std::string_view body);
+// GET /v1/maps: {"maps": [status, ...]}.
+std::string EncodeMapList(const std::vector<MapStatus>& maps);
+Result<std::vector<MapStatus>> DecodeMapList(std::string_view body);
+// GET /v1/maps/{map}/traverses: {"traverses": [...]}.
+std::string EncodeTraverseList(const std::vector<TraverseInfo>& traverses);
+
+// ---- Uploads.
+// POST .../chunks answer.
+std::string EncodeChunkAck(const ChunkResult& r);
+Result<ChunkResult> DecodeChunkAck(std::string_view body);
+// 202 answer of a whole-traverse PUT, a commit and a traverse deletion.
+struct BuildAccepted {
+  std::string map, traverse;
+  std::optional<uint64_t> frames;  // frames received (whole-traverse PUT only)
+  std::string state = "building";
+  uint64_t queued = 0;  // builds ahead of this one
+};
+std::string EncodeBuildAccepted(const BuildAccepted& b);
+
+// ---- Sessions.
+// POST /v1/maps/{map}/sessions body; an empty body is all defaults.
+std::string EncodeSessionOptions(const SessionOptions& o);
+Result<SessionOptions> DecodeSessionOptions(std::string_view body);
+// Its 201 answer: session_id, expires_in_s, map, generation, search.
+std::string EncodeSessionOpened(const SessionInfo& s);
+Result<SessionInfo> DecodeSessionOpened(std::string_view body);
+// GET /v1/sessions/{id}.
+std::string EncodeSessionState(const SessionInfo& s);
+
+// ---- Frame answers: {"frames": [frame, ...]} of a session batch and of a
+// batch match. A frame: seq, status, centre, match (null or {traverse,
+// frame, score, single_frame_score, ratio, position}), current_frame_estimate
+// (null without a match) and, for ranked batch matches, "ranked" (frame
+// numbers of the top-K candidates, best first).
+struct FrameAnswer {
+  uint64_t seq = 0;
+  std::string status = "warming_up";  // FrameStatusName()
+  int64_t centre = -1;
+  bool has_match = false;
+  std::string traverse;
+  int64_t frame = -1;
+  float score = 0, single_frame_score = 0, ratio = 1;
+  bool has_position = false;
+  double x = 0, y = 0;
+  int64_t current_frame_estimate = -1;
+  std::optional<std::vector<int64_t>> ranked;
+};
+FrameAnswer FromFrameResult(const FrameResult& f);
+std::string EncodeFrames(const std::vector<FrameAnswer>& frames);
+Result<std::vector<FrameAnswer>> DecodeFrames(std::string_view body);
+
+// A JSON descriptor body: {"<key>": [[...], ...], "seq": N}. `dim` 0 takes
+// any width (then every row must match row 0); otherwise a different width
+// is kUnprocessable. *seq is set when the body has "seq".
+Result<index::Matrix> DecodeDescriptorsJson(std::string_view body, const char* key, uint32_t dim,
+                                            std::optional<uint64_t>* seq);
+
+// ---- Small answers.
+// {"<key>": "<value>"}, e.g. {"deleted": "summer"}, {"closed": "s-..."}.
+std::string EncodeNamed(std::string_view key, std::string_view value);
+// {"map": m, "traverse": t}: the answer of a positions upload.
+std::string EncodeMapTraverse(std::string_view map, std::string_view traverse);
+// GET /livez {"status": "ok"}; GET /version {"version", "api"}.
+std::string EncodeLiveness();
+std::string EncodeVersion(std::string_view version);
+// GET /readyz: {"status": "ready"|"loading"|"shutting_down", "maps": {name: state}}.
+std::string EncodeReadiness(std::string_view status, const std::vector<std::pair<std::string, std::string>>& maps);
+
+}  // namespace deltamap::api::wire

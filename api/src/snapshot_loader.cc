@@ -1,0 +1,180 @@
+#include "snapshot_loader.h"
+
+#include <cmath>
+#include <cstring>
+
+#include "deltamap/storage/keys.h"
+
+namespace deltamap::api {
+
+using storage::BlobKind;
+using storage::Cf;
+using storage::KvStore;
+namespace keys = storage::keys;
+
+Result<StoredMaps> ReadStoredMaps(const KvStore& kv) {
+  StoredMaps out;
+  DELTAMAP_ASSIGN_OR_RETURN(auto nid, kv.Get(Cf::kMeta, keys::Counter(keys::kNextMapId)));
+  if (nid && nid->size() == 4) out.next_map_id = storage::ReadBe32(nid->data());
+  DELTAMAP_RETURN_IF_ERROR(kv.Scan(Cf::kMeta, keys::MapRecordBegin(), keys::MapRecordEnd(),
+                                   [&](std::string_view k, std::string_view v) {
+                                     if (auto name = keys::ParseMapRecord(k)) {
+                                       out.records.emplace_back(std::string(*name), DecodeMapRecord(v));
+                                     }
+                                     return true;
+                                   }));
+  DELTAMAP_RETURN_IF_ERROR(kv.Scan(Cf::kMeta, keys::ManifestBegin(), keys::ManifestEnd(),
+                                   [&](std::string_view k, std::string_view v) {
+                                     const auto key = keys::ParseManifest(k);
+                                     const auto meta = DecodeManifestValue(v);
+                                     if (key && meta) out.staging[key->map][key->traverse][key->offset] = *meta;
+                                     return true;
+                                   }));
+  return out;
+}
+
+Result<size_t> RemoveOrphanVectors(KvStore& kv, const std::map<uint32_t, const MapRecord*>& live, bool sync) {
+  std::map<uint32_t, std::vector<uint32_t>> seen;  // map id -> traverse ids with vectors
+  DELTAMAP_RETURN_IF_ERROR(kv.Scan(Cf::kVectors, "", "", [&](std::string_view k, std::string_view) {
+    if (const auto key = keys::ParseVector(k)) {
+      auto& v = seen[key->map];
+      if (v.empty() || v.back() != key->traverse) v.push_back(key->traverse);
+    }
+    return true;
+  }));
+  KvStore::Batch cleanup;
+  size_t orphans = 0;
+  for (const auto& [map, travs] : seen) {
+    const auto it = live.find(map);
+    for (uint32_t t : travs) {
+      bool referenced = false;
+      if (it != live.end()) {
+        for (const auto& ti : it->second->traverses) referenced |= ti.id == t;
+      }
+      if (referenced) continue;
+      const std::string p = keys::VectorsOfTraverse(map, t);
+      cleanup.DeleteRange(Cf::kVectors, p, keys::PrefixEnd(p));
+      ++orphans;
+    }
+  }
+  if (orphans) DELTAMAP_RETURN_IF_ERROR(kv.Write(cleanup, sync));
+  return orphans;
+}
+
+namespace {
+
+// One traverse's vector records into rows [t.row_offset, + t.rows) of *out.
+Status LoadTraverseVectors(const KvStore& kv, uint32_t map_id, const TraverseInfo& t, size_t k, index::Matrix* out) {
+  uint64_t expect = 0;
+  Status bad = Status::Ok();
+  const std::string p = keys::VectorsOfTraverse(map_id, t.id);
+  DELTAMAP_RETURN_IF_ERROR(kv.Scan(Cf::kVectors, p, keys::PrefixEnd(p), [&](std::string_view key, std::string_view v) {
+    const auto vk = keys::ParseVector(key);
+    if (!vk || vk->row != expect || vk->row >= t.rows) {
+      bad = Status::Corruption("traverse '" + t.name + "': unexpected vector key at row " + std::to_string(expect));
+      return false;
+    }
+    if (v.size() != k * 4) {
+      bad = Status::Corruption("traverse '" + t.name + "': vector record " + std::to_string(vk->row) + " has " +
+                               std::to_string(v.size()) + " bytes, expected " + std::to_string(k * 4));
+      return false;
+    }
+    float* dst = out->row(t.row_offset + vk->row);
+    std::memcpy(dst, v.data(), v.size());
+    for (size_t c = 0; c < k; ++c) {
+      if (!std::isfinite(dst[c])) {
+        bad = Status::Corruption("traverse '" + t.name + "': vector record " + std::to_string(vk->row) + " is not finite");
+        return false;
+      }
+    }
+    ++expect;
+    return true;
+  }));
+  DELTAMAP_RETURN_IF_ERROR(bad);
+  if (expect != t.rows) {
+    return Status::Corruption("traverse '" + t.name + "': " + std::to_string(expect) + " of " + std::to_string(t.rows) +
+                              " vector records present");
+  }
+  return Status::Ok();
+}
+
+// A float64 attribute blob of `width` values per frame, or empty when absent.
+Result<std::vector<double>> LoadFrameAttribute(const KvStore& kv, uint32_t map_id, const TraverseInfo& t, BlobKind kind,
+                                               size_t width, const char* what) {
+  std::vector<double> out;
+  DELTAMAP_ASSIGN_OR_RETURN(auto blob, kv.Get(Cf::kBlobs, keys::Blob(map_id, kind, t.id)));
+  if (!blob || blob->size() != t.frames * width * sizeof(double)) {
+    return Status::Corruption(std::string(what) + " of '" + t.name + "' are damaged");
+  }
+  out.resize(t.frames * width);
+  std::memcpy(out.data(), blob->data(), blob->size());
+  return out;
+}
+
+// The index over `vectors`: from its blob, or rebuilt (and the blob rewritten).
+Result<std::unique_ptr<index::NnIndex>> LoadOrRebuildIndex(KvStore& kv, const MapStoreOptions& opts,
+                                                           const std::string& name, const MapRecord& r,
+                                                           const index::IndexOptions& iopt, index::Matrix vectors) {
+  DELTAMAP_ASSIGN_OR_RETURN(auto blob, kv.Get(Cf::kBlobs, keys::Blob(r.id, BlobKind::kIndex)));
+  std::string why = "no index blob";
+  if (blob) {
+    auto loaded = index::LoadIndex(std::move(vectors), iopt, *blob);
+    if (loaded.ok()) return std::move(loaded).value();
+    why = loaded.status().message();
+  }
+  if (vectors.rows() == 0) DELTAMAP_RETURN_IF_ERROR(LoadVectors(kv, r, &vectors));  // consumed by the failed load
+  // A bad blob is a cache miss: rebuild from the stored vectors, never hand it to FLANN.
+  if (opts.log) opts.log("index_rebuilt", name, why);
+  DELTAMAP_ASSIGN_OR_RETURN(auto idx, index::BuildIndex(std::move(vectors), iopt));
+  DELTAMAP_ASSIGN_OR_RETURN(std::string fresh, idx->SerializeStructure());
+  KvStore::Batch b;
+  b.Put(Cf::kBlobs, keys::Blob(r.id, BlobKind::kIndex), fresh);
+  DELTAMAP_RETURN_IF_ERROR(kv.Write(b, opts.sync));
+  return idx;
+}
+
+}  // namespace
+
+Status LoadVectors(const KvStore& kv, const MapRecord& r, index::Matrix* out) {
+  uint64_t total = 0;
+  for (const auto& t : r.traverses) total += t.rows;
+  out->Resize(total, r.stored_dim);
+  for (const auto& t : r.traverses) DELTAMAP_RETURN_IF_ERROR(LoadTraverseVectors(kv, r.id, t, r.stored_dim, out));
+  return Status::Ok();
+}
+
+Result<std::shared_ptr<const MapSnapshot>> LoadSnapshot(KvStore& kv, const MapStoreOptions& opts,
+                                                        const std::string& name, const MapRecord& r) {
+  MapSnapshot s;
+  s.name = name;
+  s.id = r.id;
+  s.config = r.config;
+  s.generation = r.generation;
+  s.stored_dim = r.stored_dim;
+  s.traverses = r.traverses;
+  if (r.traverses.empty()) return MakeSnapshot(std::move(s));
+  DELTAMAP_ASSIGN_OR_RETURN(auto pca_blob, kv.Get(Cf::kBlobs, keys::Blob(r.id, BlobKind::kPca)));
+  if (pca_blob) {
+    DELTAMAP_ASSIGN_OR_RETURN(index::Pca pca, index::Pca::Deserialize(*pca_blob));
+    s.pca = std::make_shared<index::Pca>(std::move(pca));
+  } else if (r.config.pca_components > 0 && r.stored_dim != r.config.dim) {
+    return Status::Corruption("PCA model missing");
+  }
+  for (const auto& t : r.traverses) {
+    s.positions.emplace_back();
+    s.frame_ids.emplace_back();
+    if (t.has_positions) {
+      DELTAMAP_ASSIGN_OR_RETURN(s.positions.back(), LoadFrameAttribute(kv, r.id, t, BlobKind::kPositions, 2, "positions"));
+    }
+    if (t.has_frame_ids) {
+      DELTAMAP_ASSIGN_OR_RETURN(s.frame_ids.back(), LoadFrameAttribute(kv, r.id, t, BlobKind::kFrameIds, 1, "frame ids"));
+    }
+  }
+  index::Matrix vectors;
+  DELTAMAP_RETURN_IF_ERROR(LoadVectors(kv, r, &vectors));
+  s.index_options = ResolveIndex(r.config, vectors.rows(), opts.exact_max_rows);
+  DELTAMAP_ASSIGN_OR_RETURN(s.index, LoadOrRebuildIndex(kv, opts, name, r, s.index_options, std::move(vectors)));
+  return MakeSnapshot(std::move(s));
+}
+
+}  // namespace deltamap::api

@@ -1,0 +1,497 @@
+#include "deltamap/api/wire.h"
+
+#include <cmath>
+#include <limits>
+
+#include "wire_json.h"
+
+namespace deltamap::api::wire {
+
+// ---- Field readers.
+
+Status ReadInt(const Json& j, const char* key, int64_t lo, int64_t hi, int64_t* out) {
+  const auto it = j.find(key);
+  if (it == j.end()) return Status::Ok();
+  bool ok = false;
+  int64_t v = 0;
+  if (it->is_number_unsigned()) {
+    const uint64_t u = it->get<uint64_t>();
+    ok = u <= static_cast<uint64_t>(hi) && (lo <= 0 || u >= static_cast<uint64_t>(lo));
+    v = static_cast<int64_t>(u);
+  } else if (it->is_number_integer()) {
+    v = it->get<int64_t>();
+    ok = v >= lo && v <= hi;
+  }
+  if (!ok) {
+    return Status::InvalidArgument(std::string("'") + key + "' must be an integer in [" + std::to_string(lo) + ", " +
+                                   std::to_string(hi) + "]");
+  }
+  *out = v;
+  return Status::Ok();
+}
+
+Status ReadUint(const Json& j, const char* key, uint64_t* out) {
+  const auto it = j.find(key);
+  if (it == j.end()) return Status::Ok();
+  if (!it->is_number_unsigned()) return Status::InvalidArgument(std::string("'") + key + "' must be a non-negative integer");
+  *out = it->get<uint64_t>();
+  return Status::Ok();
+}
+
+Status ReadString(const Json& j, const char* key, std::string* out) {
+  const auto it = j.find(key);
+  if (it == j.end()) return Status::Ok();
+  if (!it->is_string()) return Status::InvalidArgument(std::string("'") + key + "' must be a string");
+  *out = it->get<std::string>();
+  return Status::Ok();
+}
+
+Status ReadBool(const Json& j, const char* key, bool* out) {
+  const auto it = j.find(key);
+  if (it == j.end()) return Status::Ok();
+  if (!it->is_boolean()) return Status::InvalidArgument(std::string("'") + key + "' must be true or false");
+  *out = it->get<bool>();
+  return Status::Ok();
+}
+
+Status ReadFloat(const Json& j, const char* key, float* out) {
+  const auto it = j.find(key);
+  if (it == j.end()) return Status::Ok();
+  if (!it->is_number() || !std::isfinite(it->get<double>())) {
+    return Status::InvalidArgument(std::string("'") + key + "' must be a finite number");
+  }
+  *out = it->get<float>();
+  return Status::Ok();
+}
+
+Result<Json> ParseObject(std::string_view body) {
+  Json j = Json::parse(body.begin(), body.end(), nullptr, false);
+  if (j.is_discarded() || !j.is_object()) return Status::InvalidArgument("malformed JSON body: expected an object");
+  return j;
+}
+
+namespace {
+
+constexpr int64_t kIntMax = std::numeric_limits<int32_t>::max();
+constexpr int64_t kIntMin = std::numeric_limits<int32_t>::min();
+
+Json TraverseJson(const TraverseInfo& t) {
+  return {{"name", t.name}, {"frames", t.frames}, {"vectors", t.rows}, {"first_centre", t.first_centre},
+          {"has_positions", t.has_positions}};
+}
+
+Json MapStatusJson(const MapStatus& s) {
+  Json t = Json::array();
+  for (const auto& x : s.traverses) t.push_back(TraverseJson(x));
+  Json staging = Json::array();
+  for (const auto& [name, n] : s.staging) staging.push_back({{"traverse", name}, {"contiguous_frames", n}});
+  return {{"name", s.name},
+          {"state", MapStateName(s.state)},
+          {"progress", s.progress},
+          {"phase", s.phase},
+          {"message", s.message},
+          {"generation", s.generation},
+          {"frames", s.frames},
+          {"traverses", t},
+          {"staging", staging},
+          {"config", MapConfigJson(s.config)},
+          {"stored_dim", s.stored_dim},
+          {"explained_variance", static_cast<float>(s.explained_variance)},
+          {"index", s.index_description},
+          {"builds_queued", s.builds_queued}};
+}
+
+Result<MapState> ParseMapState(const std::string& s) {
+  for (MapState m : {MapState::kEmpty, MapState::kIngesting, MapState::kBuilding, MapState::kReady, MapState::kFailed}) {
+    if (s == MapStateName(m)) return m;
+  }
+  return Status::InvalidArgument("unknown map state '" + s + "'");
+}
+
+Status TraverseFromJson(const Json& j, TraverseInfo* t) {
+  if (!j.is_object()) return Status::InvalidArgument("a traverse must be an object");
+  DELTAMAP_RETURN_IF_ERROR(ReadString(j, "name", &t->name));
+  DELTAMAP_RETURN_IF_ERROR(ReadUint(j, "frames", &t->frames));
+  DELTAMAP_RETURN_IF_ERROR(ReadUint(j, "vectors", &t->rows));
+  DELTAMAP_RETURN_IF_ERROR(ReadInt(j, "first_centre", 0, std::numeric_limits<int64_t>::max(), &t->first_centre));
+  return ReadBool(j, "has_positions", &t->has_positions);
+}
+
+Status StagingFromJson(const Json& j, MapStatus* s) {
+  const auto it = j.find("staging");
+  if (it == j.end()) return Status::Ok();
+  if (!it->is_array()) return Status::InvalidArgument("'staging' must be an array");
+  for (const Json& x : *it) {
+    if (!x.is_object()) return Status::InvalidArgument("a staging entry must be an object");
+    std::string name;
+    uint64_t n = 0;
+    DELTAMAP_RETURN_IF_ERROR(ReadString(x, "traverse", &name));
+    DELTAMAP_RETURN_IF_ERROR(ReadUint(x, "contiguous_frames", &n));
+    s->staging.emplace_back(name, n);
+  }
+  return Status::Ok();
+}
+
+Result<MapStatus> MapStatusFromJson(const Json& j) {
+  if (!j.is_object()) return Status::InvalidArgument("a map status must be an object");
+  MapStatus s;
+  std::string state = "empty";
+  float progress = 0, explained = 0;
+  DELTAMAP_RETURN_IF_ERROR(ReadString(j, "name", &s.name));
+  DELTAMAP_RETURN_IF_ERROR(ReadString(j, "state", &state));
+  DELTAMAP_ASSIGN_OR_RETURN(s.state, ParseMapState(state));
+  DELTAMAP_RETURN_IF_ERROR(ReadFloat(j, "progress", &progress));
+  DELTAMAP_RETURN_IF_ERROR(ReadString(j, "phase", &s.phase));
+  DELTAMAP_RETURN_IF_ERROR(ReadString(j, "message", &s.message));
+  DELTAMAP_RETURN_IF_ERROR(ReadUint(j, "generation", &s.generation));
+  DELTAMAP_RETURN_IF_ERROR(ReadUint(j, "frames", &s.frames));
+  DELTAMAP_RETURN_IF_ERROR(ReadIntAs(j, "stored_dim", 0, kIntMax, &s.stored_dim));
+  DELTAMAP_RETURN_IF_ERROR(ReadFloat(j, "explained_variance", &explained));
+  DELTAMAP_RETURN_IF_ERROR(ReadString(j, "index", &s.index_description));
+  DELTAMAP_RETURN_IF_ERROR(ReadUint(j, "builds_queued", &s.builds_queued));
+  s.progress = progress;
+  s.explained_variance = explained;
+  if (j.contains("config")) DELTAMAP_RETURN_IF_ERROR(MapConfigFromJson(j["config"], &s.config));
+  if (j.contains("traverses")) {
+    if (!j["traverses"].is_array()) return Status::InvalidArgument("'traverses' must be an array");
+    for (const Json& t : j["traverses"]) {
+      s.traverses.emplace_back();
+      DELTAMAP_RETURN_IF_ERROR(TraverseFromJson(t, &s.traverses.back()));
+    }
+  }
+  DELTAMAP_RETURN_IF_ERROR(StagingFromJson(j, &s));
+  return s;
+}
+
+Json FrameJson(const FrameAnswer& f) {
+  Json j = {{"seq", f.seq}, {"status", f.status}, {"centre", f.centre}};
+  if (f.has_match) {
+    Json m = {{"traverse", f.traverse}, {"frame", f.frame}, {"score", f.score},
+              {"single_frame_score", f.single_frame_score}, {"ratio", f.ratio}};
+    m["position"] = f.has_position ? Json::array({static_cast<float>(f.x), static_cast<float>(f.y)}) : Json();
+    j["match"] = m;
+    j["current_frame_estimate"] = f.current_frame_estimate;
+  } else {
+    j["match"] = nullptr;
+    j["current_frame_estimate"] = nullptr;
+  }
+  if (f.ranked) j["ranked"] = *f.ranked;
+  return j;
+}
+
+Status MatchFromJson(const Json& m, FrameAnswer* f) {
+  if (!m.is_object()) return Status::InvalidArgument("'match' must be an object or null");
+  f->has_match = true;
+  DELTAMAP_RETURN_IF_ERROR(ReadString(m, "traverse", &f->traverse));
+  DELTAMAP_RETURN_IF_ERROR(ReadInt(m, "frame", -1, std::numeric_limits<int64_t>::max(), &f->frame));
+  DELTAMAP_RETURN_IF_ERROR(ReadFloat(m, "score", &f->score));
+  DELTAMAP_RETURN_IF_ERROR(ReadFloat(m, "single_frame_score", &f->single_frame_score));
+  DELTAMAP_RETURN_IF_ERROR(ReadFloat(m, "ratio", &f->ratio));
+  const auto pos = m.find("position");
+  if (pos != m.end() && pos->is_array() && pos->size() == 2 && (*pos)[0].is_number() && (*pos)[1].is_number()) {
+    f->has_position = true;
+    f->x = (*pos)[0].get<double>();
+    f->y = (*pos)[1].get<double>();
+  }
+  return Status::Ok();
+}
+
+Status FrameFromJson(const Json& j, FrameAnswer* f) {
+  if (!j.is_object()) return Status::InvalidArgument("a frame must be an object");
+  constexpr int64_t kMax = std::numeric_limits<int64_t>::max();
+  DELTAMAP_RETURN_IF_ERROR(ReadUint(j, "seq", &f->seq));
+  DELTAMAP_RETURN_IF_ERROR(ReadString(j, "status", &f->status));
+  DELTAMAP_RETURN_IF_ERROR(ReadInt(j, "centre", -1, kMax, &f->centre));
+  if (j.contains("match") && !j["match"].is_null()) DELTAMAP_RETURN_IF_ERROR(MatchFromJson(j["match"], f));
+  if (j.contains("current_frame_estimate") && !j["current_frame_estimate"].is_null()) {
+    DELTAMAP_RETURN_IF_ERROR(ReadInt(j, "current_frame_estimate", -1, kMax, &f->current_frame_estimate));
+  }
+  if (j.contains("ranked")) {
+    if (!j["ranked"].is_array()) return Status::InvalidArgument("'ranked' must be an array");
+    f->ranked.emplace();
+    for (const Json& x : j["ranked"]) {
+      if (!x.is_number_integer()) return Status::InvalidArgument("'ranked' must hold integers");
+      f->ranked->push_back(x.get<int64_t>());
+    }
+  }
+  return Status::Ok();
+}
+
+std::string Dump(const Json& j) { return j.dump(); }
+
+}  // namespace
+
+// ---- Map config.
+
+Json MapConfigJson(const MapConfig& c) {
+  return {{"dim", c.dim},
+          {"descriptor", index::DescriptorOpName(c.descriptor)},
+          {"delta_length", c.delta_length},
+          {"pca_components", c.pca_components},
+          {"seqmatch_length", c.seqmatch_length},
+          {"index", IndexChoiceName(c.index)},
+          {"flann",
+           {{"branching", c.flann.branching},
+            {"iterations", c.flann.iterations},
+            {"trees", c.flann.trees},
+            {"checks", c.flann.checks}}}};
+}
+
+Status MapConfigFromJson(const Json& j, MapConfig* c) {
+  if (!j.is_object()) return Status::InvalidArgument("the map config must be a JSON object");
+  if (!j.contains("dim")) return Status::InvalidArgument("'dim' (a positive integer) is required");
+  DELTAMAP_RETURN_IF_ERROR(ReadIntAs(j, "dim", 1, std::numeric_limits<uint32_t>::max(), &c->dim));
+  std::string op = index::DescriptorOpName(c->descriptor), idx = IndexChoiceName(c->index);
+  DELTAMAP_RETURN_IF_ERROR(ReadString(j, "descriptor", &op));
+  DELTAMAP_ASSIGN_OR_RETURN(c->descriptor, index::ParseDescriptorOp(op));
+  DELTAMAP_RETURN_IF_ERROR(ReadIntAs(j, "delta_length", kIntMin, kIntMax, &c->delta_length));
+  DELTAMAP_RETURN_IF_ERROR(ReadIntAs(j, "pca_components", kIntMin, kIntMax, &c->pca_components));
+  DELTAMAP_RETURN_IF_ERROR(ReadIntAs(j, "seqmatch_length", kIntMin, kIntMax, &c->seqmatch_length));
+  DELTAMAP_RETURN_IF_ERROR(ReadString(j, "index", &idx));
+  DELTAMAP_ASSIGN_OR_RETURN(c->index, ParseIndexChoice(idx));
+  const auto f = j.find("flann");
+  if (f == j.end()) return Status::Ok();
+  if (!f->is_object()) return Status::InvalidArgument("'flann' must be an object");
+  DELTAMAP_RETURN_IF_ERROR(ReadIntAs(*f, "branching", kIntMin, kIntMax, &c->flann.branching));
+  DELTAMAP_RETURN_IF_ERROR(ReadIntAs(*f, "iterations", kIntMin, kIntMax, &c->flann.iterations));
+  DELTAMAP_RETURN_IF_ERROR(ReadIntAs(*f, "trees", kIntMin, kIntMax, &c->flann.trees));
+  return ReadIntAs(*f, "checks", kIntMin, kIntMax, &c->flann.checks);
+}
+
+std::string EncodeMapConfig(const MapConfig& c) { return Dump(MapConfigJson(c)); }
+
+Result<MapConfig> DecodeMapConfig(std::string_view body) {
+  DELTAMAP_ASSIGN_OR_RETURN(Json j, ParseObject(body.empty() ? std::string_view("{}") : body));
+  MapConfig c;
+  DELTAMAP_RETURN_IF_ERROR(MapConfigFromJson(j, &c));
+  return c;
+}
+
+// ---- Errors.
+
+std::string EncodeError(const ErrorBody& e) {
+  Json err = {{"code", e.code}, {"message", e.message}, {"request_id", e.request_id}};
+  if (e.expected_seq) err["expected_seq"] = *e.expected_seq;
+  return Dump(Json{{"error", err}});
+}
+
+Result<ErrorBody> DecodeError(std::string_view body) {
+  DELTAMAP_ASSIGN_OR_RETURN(Json j, ParseObject(body));
+  if (!j.contains("error") || !j["error"].is_object()) return Status::InvalidArgument("no 'error' object");
+  const Json& e = j["error"];
+  ErrorBody out;
+  DELTAMAP_RETURN_IF_ERROR(ReadString(e, "code", &out.code));
+  DELTAMAP_RETURN_IF_ERROR(ReadString(e, "message", &out.message));
+  DELTAMAP_RETURN_IF_ERROR(ReadString(e, "request_id", &out.request_id));
+  if (e.contains("expected_seq")) {
+    uint64_t v = 0;
+    DELTAMAP_RETURN_IF_ERROR(ReadUint(e, "expected_seq", &v));
+    out.expected_seq = v;
+  }
+  return out;
+}
+
+// ---- Maps.
+
+std::string EncodeMapStatus(const MapStatus& s) { return Dump(MapStatusJson(s)); }
+
+Result<MapStatus> DecodeMapStatus(std::string_view body) {
+  DELTAMAP_ASSIGN_OR_RETURN(Json j, ParseObject(body));
+  return MapStatusFromJson(j);
+}
+
+std::string EncodeMapList(const std::vector<MapStatus>& maps) {
+  Json list = Json::array();
+  for (const auto& s : maps) list.push_back(MapStatusJson(s));
+  return Dump(Json{{"maps", list}});
+}
+
+Result<std::vector<MapStatus>> DecodeMapList(std::string_view body) {
+  DELTAMAP_ASSIGN_OR_RETURN(Json j, ParseObject(body));
+  if (!j.contains("maps") || !j["maps"].is_array()) return Status::InvalidArgument("no 'maps' array");
+  std::vector<MapStatus> out;
+  for (const Json& m : j["maps"]) {
+    DELTAMAP_ASSIGN_OR_RETURN(MapStatus s, MapStatusFromJson(m));
+    out.push_back(std::move(s));
+  }
+  return out;
+}
+
+std::string EncodeTraverseList(const std::vector<TraverseInfo>& traverses) {
+  Json t = Json::array();
+  for (const auto& x : traverses) t.push_back(TraverseJson(x));
+  return Dump(Json{{"traverses", t}});
+}
+
+// ---- Uploads.
+
+std::string EncodeChunkAck(const ChunkResult& r) {
+  return Dump(Json{{"offset", r.offset}, {"rows", r.rows}, {"duplicate", r.duplicate}, {"contiguous", r.contiguous}});
+}
+
+Result<ChunkResult> DecodeChunkAck(std::string_view body) {
+  DELTAMAP_ASSIGN_OR_RETURN(Json j, ParseObject(body));
+  ChunkResult r;
+  DELTAMAP_RETURN_IF_ERROR(ReadUint(j, "offset", &r.offset));
+  DELTAMAP_RETURN_IF_ERROR(ReadUint(j, "rows", &r.rows));
+  DELTAMAP_RETURN_IF_ERROR(ReadBool(j, "duplicate", &r.duplicate));
+  DELTAMAP_RETURN_IF_ERROR(ReadUint(j, "contiguous", &r.contiguous));
+  return r;
+}
+
+std::string EncodeBuildAccepted(const BuildAccepted& b) {
+  Json j = {{"map", b.map}, {"traverse", b.traverse}, {"state", b.state}, {"queued", b.queued}};
+  if (b.frames) j["frames"] = *b.frames;
+  return Dump(j);
+}
+
+// ---- Sessions.
+
+std::string EncodeSessionOptions(const SessionOptions& o) {
+  return Dump(Json{{"seqmatch_length", o.seqmatch_length}, {"candidates", o.candidates},
+                   {"max_ratio", o.max_ratio},             {"search", SearchModeName(o.search)},
+                   {"track_window", o.track_window},       {"global_every", o.global_every},
+                   {"global_checks", o.global_checks},     {"search_checks", o.search_checks},
+                   {"track_max_ratio", o.track_max_ratio}});
+}
+
+Result<SessionOptions> DecodeSessionOptions(std::string_view body) {
+  SessionOptions o;
+  if (body.empty()) return o;
+  DELTAMAP_ASSIGN_OR_RETURN(Json j, ParseObject(body));
+  std::string search = SearchModeName(o.search);
+  DELTAMAP_RETURN_IF_ERROR(ReadIntAs(j, "seqmatch_length", kIntMin, kIntMax, &o.seqmatch_length));
+  DELTAMAP_RETURN_IF_ERROR(ReadIntAs(j, "candidates", kIntMin, kIntMax, &o.candidates));
+  DELTAMAP_RETURN_IF_ERROR(ReadFloat(j, "max_ratio", &o.max_ratio));
+  DELTAMAP_RETURN_IF_ERROR(ReadString(j, "search", &search));
+  DELTAMAP_ASSIGN_OR_RETURN(o.search, ParseSearchMode(search));
+  DELTAMAP_RETURN_IF_ERROR(ReadIntAs(j, "track_window", kIntMin, kIntMax, &o.track_window));
+  DELTAMAP_RETURN_IF_ERROR(ReadIntAs(j, "global_every", kIntMin, kIntMax, &o.global_every));
+  DELTAMAP_RETURN_IF_ERROR(ReadIntAs(j, "global_checks", kIntMin, kIntMax, &o.global_checks));
+  DELTAMAP_RETURN_IF_ERROR(ReadIntAs(j, "search_checks", kIntMin, kIntMax, &o.search_checks));
+  DELTAMAP_RETURN_IF_ERROR(ReadFloat(j, "track_max_ratio", &o.track_max_ratio));
+  return o;
+}
+
+std::string EncodeSessionOpened(const SessionInfo& s) {
+  return Dump(Json{{"session_id", s.id}, {"expires_in_s", static_cast<float>(s.expires_in_s)}, {"map", s.map},
+                   {"generation", s.generation}, {"search", SearchModeName(s.search)}});
+}
+
+Result<SessionInfo> DecodeSessionOpened(std::string_view body) {
+  DELTAMAP_ASSIGN_OR_RETURN(Json j, ParseObject(body));
+  SessionInfo s;
+  float expires = 0;
+  std::string search = SearchModeName(s.search);
+  DELTAMAP_RETURN_IF_ERROR(ReadString(j, "session_id", &s.id));
+  if (s.id.empty()) return Status::InvalidArgument("no 'session_id'");
+  DELTAMAP_RETURN_IF_ERROR(ReadFloat(j, "expires_in_s", &expires));
+  DELTAMAP_RETURN_IF_ERROR(ReadString(j, "map", &s.map));
+  DELTAMAP_RETURN_IF_ERROR(ReadUint(j, "generation", &s.generation));
+  DELTAMAP_RETURN_IF_ERROR(ReadString(j, "search", &search));
+  DELTAMAP_ASSIGN_OR_RETURN(s.search, ParseSearchMode(search));
+  s.expires_in_s = expires;
+  return s;
+}
+
+std::string EncodeSessionState(const SessionInfo& s) {
+  return Dump(Json{{"session_id", s.id},
+                   {"map", s.map},
+                   {"generation", s.generation},
+                   {"next_seq", s.next_seq},
+                   {"expires_in_s", static_cast<float>(s.expires_in_s)},
+                   {"search", SearchModeName(s.search)},
+                   {"tracking", s.tracking},
+                   {"global_searches", s.global_searches},
+                   {"local_searches", s.local_searches}});
+}
+
+// ---- Frames.
+
+FrameAnswer FromFrameResult(const FrameResult& f) {
+  FrameAnswer a;
+  a.seq = f.seq;
+  a.status = FrameStatusName(f.status);
+  a.centre = f.centre;
+  a.has_match = f.has_match;
+  a.traverse = f.traverse_name;
+  a.frame = f.frame;
+  a.score = f.score;
+  a.single_frame_score = f.single_frame_score;
+  a.ratio = f.ratio;
+  a.has_position = f.has_position;
+  a.x = f.x;
+  a.y = f.y;
+  a.current_frame_estimate = f.current_frame_estimate;
+  return a;
+}
+
+std::string EncodeFrames(const std::vector<FrameAnswer>& frames) {
+  Json out = Json::array();
+  for (const auto& f : frames) out.push_back(FrameJson(f));
+  return Dump(Json{{"frames", out}});
+}
+
+Result<std::vector<FrameAnswer>> DecodeFrames(std::string_view body) {
+  DELTAMAP_ASSIGN_OR_RETURN(Json j, ParseObject(body));
+  if (!j.contains("frames") || !j["frames"].is_array()) return Status::InvalidArgument("no 'frames' array");
+  std::vector<FrameAnswer> out(j["frames"].size());
+  for (size_t i = 0; i < out.size(); ++i) DELTAMAP_RETURN_IF_ERROR(FrameFromJson(j["frames"][i], &out[i]));
+  return out;
+}
+
+Result<index::Matrix> DecodeDescriptorsJson(std::string_view body, const char* key, uint32_t dim,
+                                            std::optional<uint64_t>* seq) {
+  DELTAMAP_ASSIGN_OR_RETURN(Json j, ParseObject(body));
+  if (seq && j.contains("seq")) {
+    uint64_t v = 0;
+    DELTAMAP_RETURN_IF_ERROR(ReadUint(j, "seq", &v));
+    *seq = v;
+  }
+  const auto rows = j.find(key);
+  if (rows == j.end() || !rows->is_array() || rows->empty()) {
+    return Status::InvalidArgument(std::string("JSON body needs a non-empty '") + key + "' array of arrays");
+  }
+  const size_t d = (*rows)[0].is_array() ? (*rows)[0].size() : 0;
+  if (d == 0) return Status::InvalidArgument(std::string("'") + key + "' rows must be non-empty arrays of numbers");
+  if (dim && d != dim) {
+    return Status::Unprocessable("dimension mismatch: expected " + std::to_string(dim) + " values per row, got " +
+                                 std::to_string(d));
+  }
+  index::Matrix m(rows->size(), d);
+  for (size_t r = 0; r < rows->size(); ++r) {
+    const Json& row = (*rows)[r];
+    if (!row.is_array() || row.size() != d) {
+      return Status::InvalidArgument("row " + std::to_string(r) + " has a different length from row 0");
+    }
+    for (size_t c = 0; c < d; ++c) {
+      if (!row[c].is_number()) return Status::InvalidArgument("row " + std::to_string(r) + " has a non-number");
+      m.at(r, c) = row[c].get<float>();
+    }
+  }
+  return m;
+}
+
+// ---- Small answers.
+
+std::string EncodeNamed(std::string_view key, std::string_view value) {
+  return Dump(Json{{std::string(key), std::string(value)}});
+}
+
+std::string EncodeMapTraverse(std::string_view map, std::string_view traverse) {
+  return Dump(Json{{"map", std::string(map)}, {"traverse", std::string(traverse)}});
+}
+
+std::string EncodeLiveness() { return Dump(Json{{"status", "ok"}}); }
+
+std::string EncodeVersion(std::string_view version) {
+  return Dump(Json{{"version", std::string(version)}, {"api", "v1"}});
+}
+
+std::string EncodeReadiness(std::string_view status, const std::vector<std::pair<std::string, std::string>>& maps) {
+  Json m = Json::object();
+  for (const auto& [name, state] : maps) m[name] = state;
+  return Dump(Json{{"status", std::string(status)}, {"maps", m}});
+}
+
+}  // namespace deltamap::api::wire
