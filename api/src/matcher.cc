@@ -7,24 +7,14 @@ namespace deltamap::api {
 
 namespace {
 
-// The query's descriptors in the map's space: descriptors, PCA, normalised.
-Status QueryVectors(const MapSnapshot& map, index::MatrixView frames, index::Sequence* seq, index::Matrix* q) {
+// The query's vectors in the map's space (MapSnapshot::space()).
+Result<index::Sequence> QueryVectors(const MapSnapshot& map, index::MatrixView frames) {
   if (!map.index) return Status::FailedPrecondition("map '" + map.name + "' has no committed traverse");
   if (frames.dim() != map.config.dim) {
-    return Status::InvalidArgument("dimension mismatch: map '" + map.name + "' takes " + std::to_string(map.config.dim) +
-                                   "-D descriptors, query has " + std::to_string(frames.dim()));
+    return Status::Unprocessable("dimension mismatch: map '" + map.name + "' takes " + std::to_string(map.config.dim) +
+                                 "-D descriptors, query has " + std::to_string(frames.dim()));
   }
-  index::DescriptorOptions dopt;
-  dopt.op = map.config.descriptor;
-  dopt.length = map.config.delta_length;
-  DELTAMAP_ASSIGN_OR_RETURN(*seq, index::ComputeDescriptors(frames, dopt));
-  if (map.pca) {
-    DELTAMAP_RETURN_IF_ERROR(map.pca->Project(seq->vectors.view(), q));
-  } else {
-    *q = std::move(seq->vectors);
-  }
-  index::NormalizeRows(q);
-  return Status::Ok();
+  return map.space().Encode(frames);
 }
 
 }  // namespace
@@ -37,9 +27,8 @@ Result<index::Matrix> DistanceMatrix(const MapSnapshot& map, index::MatrixView f
     return Status::Unprocessable("a " + std::to_string(frames.rows()) + " x " + std::to_string(ti.frames) +
                                      " distance matrix exceeds the limit of " + std::to_string(max_entries) + " entries");
   }
-  index::Sequence seq;
-  index::Matrix q;
-  DELTAMAP_RETURN_IF_ERROR(QueryVectors(map, frames, &seq, &q));
+  DELTAMAP_ASSIGN_OR_RETURN(const index::Sequence seq, QueryVectors(map, frames));
+  const index::Matrix& q = seq.vectors;
   const index::MatrixView ref = map.index->vectors().Slice(ti.row_offset, ti.rows);
   index::Matrix d;
   DELTAMAP_RETURN_IF_ERROR(index::CosineDistanceMatrix(q.view(), ref, &d));
@@ -54,9 +43,8 @@ Result<index::Matrix> DistanceMatrix(const MapSnapshot& map, index::MatrixView f
 
 Result<std::vector<FrameMatch>> MatchQuery(const MapSnapshot& map, index::MatrixView frames, const MatchParams& params) {
   if (params.candidates < 1 || params.candidates > 1000) return Status::InvalidArgument("candidates must be in [1, 1000]");
-  index::Sequence seq;
-  index::Matrix q;
-  DELTAMAP_RETURN_IF_ERROR(QueryVectors(map, frames, &seq, &q));
+  DELTAMAP_ASSIGN_OR_RETURN(const index::Sequence seq, QueryVectors(map, frames));
+  const index::Matrix& q = seq.vectors;
   index::Neighbors nn;
   const size_t k = static_cast<size_t>(params.candidates);
   DELTAMAP_RETURN_IF_ERROR(map.index->Search(q.view(), k, &nn));

@@ -12,7 +12,8 @@ FrameStream::FrameStream(std::shared_ptr<const MapSnapshot> map, const SessionOp
     : map_(std::move(map)), opts_(opts),
       mode_(opts.search != SearchMode::kAuto ? opts.search
             : map_->index->type() == index::IndexType::kExact ? SearchMode::kGlobal : SearchMode::kTracking),
-      stream_(map_->config.descriptor, map_->stored_dim, map_->config.delta_length) {
+      space_(map_->space()),
+      stream_(space_) {
   const size_t k = map_->stored_dim;
   index::SeqMatchOptions so;
   so.length = opts_.seqmatch_length > 0 ? opts_.seqmatch_length : map_->config.seqmatch_length;
@@ -29,26 +30,18 @@ FrameResult FrameStream::Push(const float* frame, uint64_t seq) {
 }
 
 void FrameStream::PushBatch(index::MatrixView frames, uint64_t seq, std::vector<FrameResult>* out) {
-  const index::Pca* pca = map_->pca.get();
-  if (!pca) {  // the frames are already in the map's space
-    for (size_t r = 0; r < frames.rows(); ++r) out->push_back(PushProjected(frames.row(r), seq + r));
-    return;
-  }
   // Row-stable projection: a frame's projection never depends on how the
   // vehicle batched it.
-  (void)pca->ProjectNoCentreRowStable(frames, &projected_);
-  for (size_t r = 0; r < frames.rows(); ++r) out->push_back(PushProjected(projected_.row(r), seq + r));
+  const index::MatrixView projected =
+      stream_.Project(frames, index::MapSpace::Stream::Projection::kRowStable, &projected_);
+  for (size_t r = 0; r < projected.rows(); ++r) out->push_back(PushProjected(projected.row(r), seq + r));
 }
 
 FrameResult FrameStream::PushProjected(const float* projected, uint64_t seq) {
   FrameResult r;
   r.seq = seq;
-  const size_t k = map_->stored_dim;
-  const index::Pca* pca = map_->pca.get();
-  if (!stream_.Push(projected, out_.data())) return r;  // warming up
+  if (!stream_.Next(projected, out_.data())) return r;  // warming up
   r.centre = static_cast<int64_t>(seq) - stream_.lag();
-  for (size_t i = 0; i < k; ++i) out_[i] -= pca ? pca->projected_mean()[i] : 0.0f;
-  index::NormalizeRow(out_.data(), k);
   if (!FindCandidates().ok()) {
     UpdateTrack(index::SeqMatch{});
     r.status = FrameStatus::kNoMatch;

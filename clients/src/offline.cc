@@ -9,6 +9,7 @@
 #include <limits>
 #include <sstream>
 
+#include "deltamap/index/map_space.h"
 #include "deltamap/index/npy.h"
 #include "deltamap/index/pca.h"
 
@@ -28,6 +29,116 @@ std::string FormatDouble(double v) {
 
 }  // namespace
 
+namespace {
+
+// Both sides' descriptors, then the map space (PCA fitted on the reference)
+// they are matched in: the query normalised, the reference left to the
+// index build (which normalises its own copy).
+Status EncodeBoth(index::Matrix ref_frames, index::Matrix qry_frames, const MatchOptions& opts, index::Sequence* ref,
+                  index::Sequence* qry, MatchReport* report) {
+  auto t0 = Clock::now();
+  auto ref_r = index::ComputeDescriptors(ref_frames.view(), opts.descriptor);
+  if (!ref_r.ok()) return Status(ref_r.status().code(), "reference: " + ref_r.status().message());
+  const size_t dim = ref_frames.dim();
+  ref_frames.Clear();
+  auto qry_r = index::ComputeDescriptors(qry_frames.view(), opts.descriptor);
+  if (!qry_r.ok()) return Status(qry_r.status().code(), "query: " + qry_r.status().message());
+  qry_frames.Clear();
+  *ref = std::move(ref_r).value();
+  *qry = std::move(qry_r).value();
+  report->seconds_descriptors = Since(t0);
+  t0 = Clock::now();
+  std::shared_ptr<const index::Pca> pca;
+  if (opts.pca_components > 0) {
+    index::PcaOptions po;
+    po.components = opts.pca_components;
+    DELTAMAP_ASSIGN_OR_RETURN(index::Pca fitted, index::Pca::Fit(ref->vectors.view(), po));
+    report->explained_variance = fitted.explained_variance_ratio();
+    pca = std::make_shared<const index::Pca>(std::move(fitted));
+  }
+  const index::MapSpace space(opts.descriptor.op, opts.descriptor.length, dim, pca);
+  DELTAMAP_RETURN_IF_ERROR(space.ToMapSpace(ref, /*normalise=*/false));
+  DELTAMAP_RETURN_IF_ERROR(space.ToMapSpace(qry));
+  if (pca) report->seconds_pca = Since(t0);
+  return Status::Ok();
+}
+
+// Whether SeqMatch runs on the full distance matrix or on top-K candidates.
+bool UseFullMatrix(const MatchOptions& opts, size_t n_ref, size_t n_q) {
+  switch (opts.seq_mode) {
+    case MatchOptions::SeqMode::kFull: return true;
+    case MatchOptions::SeqMode::kCandidates: return false;
+    case MatchOptions::SeqMode::kAuto: break;
+  }
+  return opts.index.type == index::IndexType::kExact && n_ref * n_q <= (size_t{1} << 28);
+}
+
+// Each query vector's match and ranked candidates (index rows).
+Result<index::SeqMatchResult> MatchVectors(const index::NnIndex& idx, index::MatrixView qry, const MatchOptions& opts,
+                                           MatchReport* report) {
+  auto t0 = Clock::now();
+  index::SeqMatchOptions so = opts.seqmatch;
+  so.top_k = std::max(so.top_k, opts.candidates);
+  const bool seq = opts.seqmatch.length > 1;
+  if (seq && UseFullMatrix(opts, idx.size(), qry.rows())) {
+    index::Matrix dist;
+    DELTAMAP_RETURN_IF_ERROR(index::CosineDistanceMatrix(idx.vectors(), qry, &dist));
+    report->seconds_search = Since(t0);
+    t0 = Clock::now();
+    DELTAMAP_ASSIGN_OR_RETURN(index::SeqMatchResult sr, index::SeqMatchFull(dist, so));
+    report->seconds_seqmatch = Since(t0);
+    return sr;
+  }
+  index::Neighbors nn;
+  const size_t k = static_cast<size_t>(std::max(1, opts.candidates));
+  DELTAMAP_RETURN_IF_ERROR(idx.Search(qry, k, &nn));
+  report->seconds_search = Since(t0);
+  if (seq) {
+    t0 = Clock::now();
+    DELTAMAP_ASSIGN_OR_RETURN(index::SeqMatchResult sr, index::SeqMatchCandidates(idx.vectors(), qry, nn, so));
+    report->seconds_seqmatch = Since(t0);
+    return sr;
+  }
+  index::SeqMatchResult sr;
+  sr.top_k = k;
+  sr.ranked = nn.ids;
+  sr.matches.resize(qry.rows());
+  for (size_t j = 0; j < qry.rows(); ++j) sr.matches[j] = index::SingleFrameMatch(nn, j, opts.seqmatch.ratio_window);
+  return sr;
+}
+
+// One row per query frame; frames without a vector (boundaries) get no match.
+std::vector<MatchRow> RowsOf(const index::SeqMatchResult& sr, const index::Sequence& ref, const index::Sequence& qry,
+                             int64_t n_qry_frames) {
+  std::vector<MatchRow> rows(static_cast<size_t>(n_qry_frames));
+  for (int64_t f = 0; f < n_qry_frames; ++f) {
+    MatchRow& row = rows[static_cast<size_t>(f)];
+    row.query = f;
+    row.match = -1;
+    row.distance = row.single_frame_distance = std::numeric_limits<double>::infinity();
+    row.ratio = 1.0;
+  }
+  for (size_t j = 0; j < sr.matches.size(); ++j) {
+    const int64_t f = qry.centre(j);
+    if (f < 0 || f >= n_qry_frames) continue;
+    MatchRow& row = rows[static_cast<size_t>(f)];
+    const index::SeqMatch& m = sr.matches[j];
+    if (m.ref >= 0) {
+      row.match = ref.centre(static_cast<size_t>(m.ref));
+      row.distance = m.score;
+      row.single_frame_distance = m.single_frame_score;
+      row.ratio = m.ratio;
+    }
+    for (size_t r = 0; r < sr.top_k; ++r) {
+      const int64_t id = sr.ranked[j * sr.top_k + r];
+      if (id >= 0) row.ranked.push_back(ref.centre(static_cast<size_t>(id)));
+    }
+  }
+  return rows;
+}
+
+}  // namespace
+
 Result<MatchReport> MatchTraverses(index::Matrix ref_frames, index::Matrix qry_frames, const MatchOptions& opts) {
   if (ref_frames.dim() != qry_frames.dim()) {
     return Status::InvalidArgument("reference has dimension " + std::to_string(ref_frames.dim()) +
@@ -35,104 +146,15 @@ Result<MatchReport> MatchTraverses(index::Matrix ref_frames, index::Matrix qry_f
   }
   DELTAMAP_RETURN_IF_ERROR(index::ValidateSeqMatchOptions(opts.seqmatch));
   MatchReport report;
-  auto t0 = Clock::now();
-  auto ref_r = index::ComputeDescriptors(ref_frames.view(), opts.descriptor);
-  if (!ref_r.ok()) return Status(ref_r.status().code(), "reference: " + ref_r.status().message());
-  ref_frames.Clear();
-  auto qry_r = index::ComputeDescriptors(qry_frames.view(), opts.descriptor);
-  if (!qry_r.ok()) return Status(qry_r.status().code(), "query: " + qry_r.status().message());
   const int64_t n_qry_frames = static_cast<int64_t>(qry_frames.rows());
-  qry_frames.Clear();
-  index::Sequence ref = std::move(ref_r).value(), qry = std::move(qry_r).value();
-  report.seconds_descriptors = Since(t0);
-
-  if (opts.pca_components > 0) {
-    t0 = Clock::now();
-    index::PcaOptions po;
-    po.components = opts.pca_components;
-    DELTAMAP_ASSIGN_OR_RETURN(index::Pca pca, index::Pca::Fit(ref.vectors.view(), po));
-    index::Matrix a, b;
-    DELTAMAP_RETURN_IF_ERROR(pca.Project(ref.vectors.view(), &a));
-    DELTAMAP_RETURN_IF_ERROR(pca.Project(qry.vectors.view(), &b));
-    ref.vectors = std::move(a);
-    qry.vectors = std::move(b);
-    report.explained_variance = pca.explained_variance_ratio();
-    report.seconds_pca = Since(t0);
-  }
-  index::NormalizeRows(&qry.vectors);
-
-  t0 = Clock::now();
+  index::Sequence ref, qry;
+  DELTAMAP_RETURN_IF_ERROR(EncodeBoth(std::move(ref_frames), std::move(qry_frames), opts, &ref, &qry, &report));
+  const auto t0 = Clock::now();
   DELTAMAP_ASSIGN_OR_RETURN(auto idx, index::BuildIndex(std::move(ref.vectors), opts.index));
   report.index_description = idx->Describe();
-  const bool seq = opts.seqmatch.length > 1;
-  const size_t n_ref = idx->size(), n_q = qry.vectors.rows();
-  bool full = opts.index.type == index::IndexType::kExact;
-  if (opts.seq_mode == MatchOptions::SeqMode::kFull) full = true;
-  if (opts.seq_mode == MatchOptions::SeqMode::kCandidates) full = false;
-  if (opts.seq_mode == MatchOptions::SeqMode::kAuto && n_ref * n_q > (size_t{1} << 28)) full = false;
-
-  std::vector<index::SeqMatch> matches(n_q);
-  std::vector<int64_t> ranked;
-  size_t top_k = 0;
-  if (seq && full) {
-    index::Matrix dist;
-    DELTAMAP_RETURN_IF_ERROR(index::CosineDistanceMatrix(idx->vectors(), qry.vectors.view(), &dist));
-    report.seconds_search = Since(t0);
-    t0 = Clock::now();
-    index::SeqMatchOptions so = opts.seqmatch;
-    so.top_k = std::max(so.top_k, opts.candidates);
-    DELTAMAP_ASSIGN_OR_RETURN(index::SeqMatchResult sr, index::SeqMatchFull(dist, so));
-    matches = std::move(sr.matches);
-    ranked = std::move(sr.ranked);
-    top_k = sr.top_k;
-    report.seconds_seqmatch = Since(t0);
-  } else {
-    index::Neighbors nn;
-    const size_t k = static_cast<size_t>(std::max(1, opts.candidates));
-    DELTAMAP_RETURN_IF_ERROR(idx->Search(qry.vectors.view(), k, &nn));
-    report.seconds_search = Since(t0);
-    if (seq) {
-      t0 = Clock::now();
-      index::SeqMatchOptions so = opts.seqmatch;
-      so.top_k = std::max(so.top_k, opts.candidates);
-      DELTAMAP_ASSIGN_OR_RETURN(index::SeqMatchResult sr,
-                                index::SeqMatchCandidates(idx->vectors(), qry.vectors.view(), nn, so));
-      matches = std::move(sr.matches);
-      ranked = std::move(sr.ranked);
-      top_k = sr.top_k;
-      report.seconds_seqmatch = Since(t0);
-    } else {
-      top_k = k;
-      ranked = nn.ids;
-      for (size_t j = 0; j < n_q; ++j) matches[j] = index::SingleFrameMatch(nn, j, opts.seqmatch.ratio_window);
-    }
-  }
-
-  // One row per query frame; frames without a vector (boundaries) get no match.
-  report.rows.resize(static_cast<size_t>(n_qry_frames));
-  for (int64_t f = 0; f < n_qry_frames; ++f) {
-    MatchRow& row = report.rows[static_cast<size_t>(f)];
-    row.query = f;
-    row.match = -1;
-    row.distance = row.single_frame_distance = std::numeric_limits<double>::infinity();
-    row.ratio = 1.0;
-  }
-  for (size_t j = 0; j < n_q; ++j) {
-    const int64_t f = qry.centre(j);
-    if (f < 0 || f >= n_qry_frames) continue;
-    MatchRow& row = report.rows[static_cast<size_t>(f)];
-    const index::SeqMatch& m = matches[j];
-    if (m.ref >= 0) {
-      row.match = ref.centre(static_cast<size_t>(m.ref));
-      row.distance = m.score;
-      row.single_frame_distance = m.single_frame_score;
-      row.ratio = m.ratio;
-    }
-    for (size_t r = 0; r < top_k; ++r) {
-      const int64_t id = ranked[j * top_k + r];
-      if (id >= 0) row.ranked.push_back(ref.centre(static_cast<size_t>(id)));
-    }
-  }
+  DELTAMAP_ASSIGN_OR_RETURN(index::SeqMatchResult sr, MatchVectors(*idx, qry.vectors.view(), opts, &report));
+  report.seconds_search = Since(t0) - report.seconds_seqmatch;  // index build + search
+  report.rows = RowsOf(sr, ref, qry, n_qry_frames);
   return report;
 }
 

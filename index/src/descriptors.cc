@@ -98,7 +98,7 @@ Result<Sequence> ComputeDescriptors(MatrixView frames, const DescriptorOptions& 
   if (frames.dim() == 0) return Status::InvalidArgument("descriptors have dimension 0");
   const int64_t bad = FirstNonFiniteRow(frames);
   if (bad >= 0) {
-    return Status::InvalidArgument("frame " + std::to_string(bad) + " contains NaN or Inf");
+    return Status::Unprocessable("frame " + std::to_string(bad) + " contains NaN or Inf");
   }
   Sequence out;
   if (opts.op == DescriptorOp::kRaw) {
@@ -106,8 +106,8 @@ Result<Sequence> ComputeDescriptors(MatrixView frames, const DescriptorOptions& 
     return out;
   }
   if (static_cast<int64_t>(frames.rows()) < opts.length) {
-    return Status::InvalidArgument("traverse has " + std::to_string(frames.rows()) +
-                                   " frames, fewer than the filter length L=" + std::to_string(opts.length));
+    return Status::Unprocessable("traverse has " + std::to_string(frames.rows()) +
+                                 " frames, fewer than the filter length L=" + std::to_string(opts.length));
   }
   const bool delta = opts.op == DescriptorOp::kDelta;
   const bool compat = opts.mode == DescriptorMode::kReferenceCompat;

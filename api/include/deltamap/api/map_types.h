@@ -18,6 +18,7 @@
 
 #include "deltamap/base/status.h"
 #include "deltamap/index/descriptors.h"
+#include "deltamap/index/map_space.h"
 #include "deltamap/index/nn_index.h"
 #include "deltamap/index/pca.h"
 
@@ -70,6 +71,8 @@ struct MapSnapshot {
   // Traverse index and frame number of an index row. REQUIRES row < total rows.
   std::pair<size_t, int64_t> Locate(uint64_t row) const;
   uint64_t rows() const { return index ? index->size() : 0; }
+  // The encoder from input frames to this map's stored vectors.
+  index::MapSpace space() const { return index::MapSpace(config.descriptor, config.delta_length, config.dim, pca); }
 };
 
 struct MapStatus {

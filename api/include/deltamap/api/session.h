@@ -38,6 +38,8 @@ namespace deltamap::api {
 class FrameStream {
  public:
   FrameStream(std::shared_ptr<const MapSnapshot> map, const SessionOptions& opts);
+  FrameStream(const FrameStream&) = delete;  // stream_ refers to space_
+  FrameStream& operator=(const FrameStream&) = delete;
   // REQUIRES frame has map->config.dim floats, all finite.
   FrameResult Push(const float* frame, uint64_t seq);
   // Frames seq, seq+1, ...: the same results as pushing them one by one
@@ -66,7 +68,8 @@ class FrameStream {
   std::shared_ptr<const MapSnapshot> map_;
   SessionOptions opts_;
   SearchMode mode_;
-  index::DescriptorStream stream_;
+  index::MapSpace space_;
+  index::MapSpace::Stream stream_;  // after space_, which it refers to
   std::unique_ptr<index::CausalSeqMatcher> matcher_;
   std::vector<float> out_;
   index::Matrix projected_;
