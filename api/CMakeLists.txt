@@ -10,10 +10,18 @@ target_include_directories(deltamap_api_wire PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/
 target_link_libraries(deltamap_api_wire PUBLIC deltamap_index PRIVATE nlohmann_json::nlohmann_json)
 
 add_library(deltamap_api STATIC
+  src/build_pool.cc
+  src/handler_util.cc
   src/map_record.cc
   src/map_store.cc
   src/matcher.cc
   src/rest.cc
+  src/router.cc
+  src/routes_maps.cc
+  src/routes_match.cc
+  src/routes_probes.cc
+  src/routes_sessions.cc
+  src/routes_traverses.cc
   src/session.cc
   src/snapshot_loader.cc
   src/staging.cc

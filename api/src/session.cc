@@ -214,7 +214,7 @@ Result<std::vector<FrameResult>> SessionManager::Post(const std::string& id, uin
   DELTAMAP_ASSIGN_OR_RETURN(std::shared_ptr<Session> s, Find(id));
   std::lock_guard<std::mutex> sl(s->mu);
   s->last_used = Now();
-  if (frames.rows() == 0) return Status::InvalidArgument("batch has no frames");
+  if (frames.rows() == 0) return Status::Unprocessable("batch has no frames");
   if (frames.rows() > limits_.max_batch_frames) {
     return Status::ResourceExhausted("batch of " + std::to_string(frames.rows()) + " frames exceeds the limit of " +
                                      std::to_string(limits_.max_batch_frames));
@@ -226,11 +226,11 @@ Result<std::vector<FrameResult>> SessionManager::Post(const std::string& id, uin
                                       (seq < s->next_seq ? " (already applied)" : " (gap)"));
   }
   if (frames.dim() != s->stream->dim()) {
-    return Status::InvalidArgument("dimension mismatch: map '" + s->map + "' takes " + std::to_string(s->stream->dim()) +
+    return Status::Unprocessable("dimension mismatch: map '" + s->map + "' takes " + std::to_string(s->stream->dim()) +
                                    "-D descriptors, batch has " + std::to_string(frames.dim()));
   }
   const int64_t bad = index::FirstNonFiniteRow(frames);
-  if (bad >= 0) return Status::InvalidArgument("frame " + std::to_string(seq + static_cast<uint64_t>(bad)) + " contains NaN or Inf");
+  if (bad >= 0) return Status::Unprocessable("frame " + std::to_string(seq + static_cast<uint64_t>(bad)) + " contains NaN or Inf");
   std::vector<FrameResult> out;
   out.reserve(frames.rows());
   s->stream->PushBatch(frames, seq, &out);

@@ -128,7 +128,7 @@ class Conn : public std::enable_shared_from_this<Conn> {
   void OnHeader(beast::error_code ec, std::size_t) {
     if (ec == http::error::header_limit) {
       keep_alive_ = false;
-      return Reply(Error(431, "ResourceExhausted", "request header exceeds " + std::to_string(srv_.opts.max_header_bytes) + " bytes"));
+      return Reply(Error(431, "request header exceeds " + std::to_string(srv_.opts.max_header_bytes) + " bytes"));
     }
     if (ec) {
       if (ec != http::error::end_of_stream && ec != net::error::eof && ec != beast::error::timeout) {
@@ -151,7 +151,7 @@ class Conn : public std::enable_shared_from_this<Conn> {
     const auto cl = header_->content_length();
     if (cl && *cl > limit) {  // refuse before reading a byte of the body
       keep_alive_ = false;
-      return Reply(Error(413, "ResourceExhausted", "body of " + std::to_string(*cl) + " bytes exceeds the limit of " +
+      return Reply(Error(413, "body of " + std::to_string(*cl) + " bytes exceeds the limit of " +
                                                        std::to_string(limit) + " bytes for " + method_ + " " + path));
     }
     body_.emplace(std::move(*header_));
@@ -176,7 +176,7 @@ class Conn : public std::enable_shared_from_this<Conn> {
   void OnBody(beast::error_code ec, std::size_t) {
     if (ec == http::error::body_limit) {
       keep_alive_ = false;
-      return Reply(Error(413, "ResourceExhausted", "body exceeds the limit for " + method_ + " " + target_));
+      return Reply(Error(413, "body exceeds the limit for " + method_ + " " + target_));
     }
     if (ec) {
       srv_.Log(nlohmann::json{{"level", "warn"}, {"msg", "bad request body"}, {"detail", ec.message()}}.dump());
@@ -205,12 +205,10 @@ class Conn : public std::enable_shared_from_this<Conn> {
     });
   }
 
-  api::HttpResponse Error(int status, const std::string& code, const std::string& message) {
+  // Framing limits answered before the API sees the request.
+  api::HttpResponse Error(int status, const std::string& message) {
     ++srv_.in_flight;
-    api::HttpResponse r;
-    r.status = status;
-    r.body = nlohmann::json{{"error", {{"code", code}, {"message", message}, {"request_id", request_id_}}}}.dump();
-    return r;
+    return api::ErrorResponse(Status::ResourceExhausted(message), request_id_, status);
   }
 
   void Reply(api::HttpResponse res) {

@@ -140,11 +140,7 @@ int main(int argc, char** argv) {
   ro.max_body_bytes = static_cast<size_t>(num("max-body-bytes"));
   ro.version = deltamap::server::Version();
   deltamap::server::Metrics metrics;
-  ro.observe = [&metrics](const std::string& what, double v) {
-    if (what == "frames_matched") metrics.AddFramesMatched(v);
-    else if (what == "search_seconds") metrics.ObserveSearch(v);
-    else if (what == "build_seconds") metrics.ObserveBuild(v);
-  };
+  ro.observer = &metrics;
   deltamap::api::RestApi api(**store, sessions, ro);
   deltamap::server::HttpServer server(api, &metrics, so);
   if (auto s = server.Start(); !s.ok()) Die(s.ToString());

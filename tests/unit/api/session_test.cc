@@ -203,16 +203,16 @@ TEST(SessionTest, BadInputAndUnknowns) {
   auto s = sm.Open("m", SessionOptions{});
   ASSERT_OK(s.status());
   index::Matrix wrong(3, 47);
-  EXPECT_EQ(sm.Post(s->id, 0, wrong.view()).status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(sm.Post(s->id, 0, wrong.view()).status().code(), StatusCode::kUnprocessable);
   index::Matrix nan = index::Matrix::FromView(f.pair.query.view().Slice(0, 4));
   nan.at(2, 5) = std::nanf("");
   auto r = sm.Post(s->id, 0, nan.view());
-  EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(r.status().code(), StatusCode::kUnprocessable);
   EXPECT_NE(r.status().message().find("frame 2"), std::string::npos);
   EXPECT_EQ(sm.Get(s->id)->next_seq, 0u);  // nothing applied
   EXPECT_EQ(sm.Post("s-unknown", 0, f.pair.query.view().Slice(0, 1)).status().code(), StatusCode::kNotFound);
   index::Matrix empty(0, 48);
-  EXPECT_EQ(sm.Post(s->id, 0, empty.view()).status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(sm.Post(s->id, 0, empty.view()).status().code(), StatusCode::kUnprocessable);
   SessionLimits lim;
   lim.max_batch_frames = 5;
   SessionManager small(*f.store, lim);

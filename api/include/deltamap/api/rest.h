@@ -2,21 +2,21 @@
 //
 // server/ parses HTTP (Beast) into an HttpRequest, calls RestApi::Handle and
 // writes the HttpResponse back; tests call Handle directly, without sockets.
-// Paths and field names follow the API contract of the server issue
-// (docs/api.md once it exists). Every error is
+// Routes are entries of one table (api/src/router.cc), each with its method,
+// path template, role, body limit and handler; the handlers are grouped by
+// resource (routes_*.cc) and docs/api.md and docs/openapi.yaml describe them.
+// Every error is
 //   {"error": {"code": "<StatusCode name>", "message": "...", "request_id": "..."}}
-// with its HTTP status from one table (HttpStatusFor). Commits run on a
-// background thread owned by RestApi; their progress is in the map status.
-// Thread-safe.
+// (wire::ErrorBody) with its HTTP status from one table (HttpStatusFor).
+// Commits and traverse deletions run on a bounded build pool owned by
+// RestApi; their progress is in the map status. Thread-safe.
 #pragma once
 
 #include <atomic>
 #include <cstdint>
-#include <functional>
 #include <map>
 #include <memory>
 #include <string>
-#include <thread>
 #include <utility>
 #include <vector>
 
@@ -48,6 +48,19 @@ struct HttpResponse {
 
 // The one table from internal codes to HTTP.
 int HttpStatusFor(StatusCode code);
+// The JSON error response of `s`: status HttpStatusFor(s.code()) unless
+// `http_status` is given (413 for an oversized body, 405, 431).
+HttpResponse ErrorResponse(const Status& s, const std::string& request_id, int http_status = 0);
+
+// What the API reports for metrics; server/ adapts it to Prometheus.
+// Called from request and build threads; implementations must be thread-safe.
+class ApiObserver {
+ public:
+  virtual ~ApiObserver() = default;
+  virtual void OnFramesMatched(size_t frames) = 0;    // per session batch or match request
+  virtual void OnSearchSeconds(double seconds) = 0;   // search + SeqMatch of one batch or request
+  virtual void OnBuildSeconds(double seconds) = 0;    // one successful commit
+};
 
 struct RestOptions {
   std::string admin_key;    // map writes and deletes; empty = open
@@ -55,16 +68,17 @@ struct RestOptions {
   size_t max_body_bytes = size_t{256} << 20;   // uploads (whole traverse, chunks)
   size_t max_small_body_bytes = size_t{16} << 20;  // sessions, JSON config
   size_t max_distance_entries = size_t{64} << 20;  // query frames x reference frames of /distances (256 MB)
+  size_t build_workers = 1;  // builds (commits, traverse deletions) run at once; more wait in a queue
   std::string version = "0.1.0";
-  // Observations for metrics: ("frames_matched", n), ("search_seconds", s)
-  // per session batch or match request, ("build_seconds", s) per commit.
-  std::function<void(const std::string& what, double value)> observe;
+  ApiObserver* observer = nullptr;  // not owned; may be null
 };
+
+class BuildPool;
 
 class RestApi {
  public:
   RestApi(MapStore& store, SessionManager& sessions, RestOptions opts);
-  ~RestApi();  // waits for background builds
+  ~RestApi();  // waits for queued and running builds
 
   HttpResponse Handle(const HttpRequest& req);
 
@@ -76,13 +90,14 @@ class RestApi {
   static std::string RouteOf(const std::string& method, const std::string& path);
 
   void SetShuttingDown() { shutting_down_ = true; }
-  size_t builds_running() const { return builds_running_; }
+  size_t builds_running() const;
 
  private:
-  struct Impl;
-  std::unique_ptr<Impl> impl_;
+  MapStore& store_;
+  SessionManager& sessions_;
+  RestOptions opts_;
+  std::unique_ptr<BuildPool> builds_;
   std::atomic<bool> shutting_down_{false};
-  std::atomic<size_t> builds_running_{0};
 };
 
 }  // namespace deltamap::api

@@ -27,7 +27,7 @@ namespace deltamap::api::wire {
 
 // ---- Errors: {"error": {"code", "message", "request_id"[, "expected_seq"]}}.
 struct ErrorBody {
-  std::string code;  // StatusCodeName(), e.g. "kNotFound"
+  std::string code;  // StatusCodeName(), e.g. "NotFound"
   std::string message;
   std::string request_id;
   std::optional<uint64_t> expected_seq;  // on a session sequence gap

@@ -6,12 +6,14 @@
 #include <memory>
 #include <string>
 
+#include "deltamap/api/rest.h"
+
 namespace deltamap::server {
 
-class Metrics {
+class Metrics : public api::ApiObserver {
  public:
   Metrics();
-  ~Metrics();
+  ~Metrics() override;
   void ObserveRequest(const std::string& route, int status, double seconds);
   void AddFramesMatched(double n);
   void SetSessions(double n);
@@ -19,6 +21,10 @@ class Metrics {
   void SetMapPoints(const std::string& map, double n);
   void ObserveSearch(double seconds);  // one session batch or match request
   void ObserveBuild(double seconds);   // one commit
+  // api::ApiObserver
+  void OnFramesMatched(size_t frames) override { AddFramesMatched(static_cast<double>(frames)); }
+  void OnSearchSeconds(double seconds) override { ObserveSearch(seconds); }
+  void OnBuildSeconds(double seconds) override { ObserveBuild(seconds); }
   std::string Serialize() const;  // Prometheus text format 0.0.4
 
  private:

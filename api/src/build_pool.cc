@@ -1,0 +1,65 @@
+#include "deltamap/api/build_pool.h"
+
+namespace deltamap::api {
+
+BuildPool::BuildPool(size_t workers) {
+  for (size_t i = 0; i < workers; ++i) threads_.emplace_back([this] { Work(); });
+}
+
+BuildPool::~BuildPool() {
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    stopping_ = true;
+  }
+  cv_.notify_all();
+  for (auto& t : threads_) t.join();
+}
+
+size_t BuildPool::Submit(const std::string& map, std::function<void()> job) {
+  size_t ahead = 0;
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    ahead = queue_.size() + running_;
+    queue_.push_back({map, std::move(job)});
+    ++queued_by_map_[map];
+  }
+  cv_.notify_one();
+  return ahead;
+}
+
+size_t BuildPool::queued(const std::string& map) const {
+  std::lock_guard<std::mutex> l(mu_);
+  auto it = queued_by_map_.find(map);
+  return it == queued_by_map_.end() ? 0 : it->second;
+}
+
+size_t BuildPool::queued() const {
+  std::lock_guard<std::mutex> l(mu_);
+  return queue_.size();
+}
+
+size_t BuildPool::running() const {
+  std::lock_guard<std::mutex> l(mu_);
+  return running_;
+}
+
+void BuildPool::Work() {
+  std::unique_lock<std::mutex> l(mu_);
+  for (;;) {
+    cv_.wait(l, [this] { return stopping_ || !queue_.empty(); });
+    if (queue_.empty()) return;  // stopping, and every queued job has run
+    Job job = std::move(queue_.front());
+    queue_.pop_front();
+    if (--queued_by_map_[job.map] == 0) queued_by_map_.erase(job.map);
+    ++running_;
+    l.unlock();
+    try {
+      job.fn();
+    } catch (...) {  // a job reports its own failures; never take the pool down
+    }
+    l.lock();
+    --running_;
+  }
+}
+
+}  // namespace deltamap::api

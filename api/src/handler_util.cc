@@ -1,0 +1,100 @@
+#include "handler_util.h"
+
+#include <cstdio>
+
+#include "deltamap/api/wire.h"
+#include "deltamap/index/npy.h"
+
+namespace deltamap::api {
+
+HttpResponse JsonResponse(int status, std::string body) {
+  HttpResponse r;
+  r.status = status;
+  r.body = std::move(body);
+  return r;
+}
+
+HttpResponse Fail(const Call& c, const Status& s, int http_status) { return ErrorResponse(s, c.rid(), http_status); }
+
+bool QueryFlag(const HttpRequest& req, const std::string& name) {
+  const auto it = req.query.find(name);
+  return it != req.query.end() && it->second != "0" && it->second != "false";
+}
+
+Result<uint64_t> QueryInt(const HttpRequest& req, const std::string& name, bool required, uint64_t fallback) {
+  auto it = req.query.find(name);
+  if (it == req.query.end()) {
+    if (required) return Status::InvalidArgument("query parameter '" + name + "' is required");
+    return fallback;
+  }
+  const std::string& v = it->second;
+  if (v.empty() || v.size() > 19 || v.find_first_not_of("0123456789") != std::string::npos) {
+    return Status::InvalidArgument("query parameter '" + name + "' must be a non-negative integer, got '" + v + "'");
+  }
+  return static_cast<uint64_t>(std::stoull(v));
+}
+
+namespace {
+
+Status CheckDim(uint32_t want, size_t got, const char* what) {
+  if (want && got != want) {
+    return Status::Unprocessable("dimension mismatch: expected " + std::to_string(want) + " columns, " + what + " has " +
+                                 std::to_string(got));
+  }
+  return Status::Ok();
+}
+
+// Raw values with X-Shape: N,D and X-Dtype (so a shell script can send the
+// data part of any .npy it slices).
+Result<index::Matrix> ParseRaw(const HttpRequest& req, const std::string& shape, uint32_t dim) {
+  uint64_t n = 0, d = 0;
+  if (std::sscanf(shape.c_str(), "%lu,%lu", &n, &d) != 2 || n == 0 || d == 0) {
+    return Status::InvalidArgument("X-Shape must be 'N,D', got '" + shape + "'");
+  }
+  const std::string descr = req.header("x-dtype").empty() ? "<f4" : req.header("x-dtype");
+  auto raw = index::RawArrayHeader(descr, n, d);
+  if (!raw.ok()) return Status(raw.status().code(), "X-Dtype '" + descr + "': " + raw.status().message());
+  const index::NpyHeader& h = *raw;
+  if (req.body.size() != n * d * h.item_size) {
+    return Status::InvalidArgument("raw body has " + std::to_string(req.body.size()) + " bytes, X-Shape " + shape +
+                                   " of " + h.descr + " needs " + std::to_string(n * d * h.item_size));
+  }
+  DELTAMAP_RETURN_IF_ERROR(CheckDim(dim, d, "X-Shape"));
+  index::Matrix m;
+  index::ConvertNpyRows(h, req.body.data(), n, &m);
+  return m;
+}
+
+}  // namespace
+
+Result<index::Matrix> ParseDescriptors(const HttpRequest& req, uint32_t dim, const char* key,
+                                       std::optional<uint64_t>* json_seq) {
+  if (req.body.empty()) return Status::InvalidArgument("empty body: send .npy, JSON or raw float32 descriptors");
+  if (index::LooksLikeNpy(req.body)) {
+    DELTAMAP_ASSIGN_OR_RETURN(index::Matrix m, index::ParseNpyMatrix(req.body, index::NpyLimits{}));
+    DELTAMAP_RETURN_IF_ERROR(CheckDim(dim, m.dim(), "the .npy"));
+    return m;
+  }
+  const std::string shape = req.header("x-shape");
+  if (!shape.empty()) return ParseRaw(req, shape, dim);
+  if (req.header("content-type").find("json") == std::string::npos && req.body[0] != '{') {
+    return Status::Unsupported("unsupported body: send .npy (application/x-npy or application/octet-stream), "
+                               "JSON (application/json) or raw float32 with an X-Shape header");
+  }
+  return wire::DecodeDescriptorsJson(req.body, key, dim, json_seq);
+}
+
+Result<std::shared_ptr<const MapSnapshot>> ReadySnapshot(const MapStore& store, const std::string& map) {
+  auto snap = store.Snapshot(map);
+  if (snap) return snap;
+  DELTAMAP_ASSIGN_OR_RETURN(MapStatus s, store.GetStatus(map));
+  return Status::FailedPrecondition("map '" + map + "' is " + MapStateName(s.state) + ", not ready");
+}
+
+void ObserveMatch(const RestOptions& opts, double seconds, size_t matched) {
+  if (!opts.observer) return;
+  opts.observer->OnSearchSeconds(seconds);
+  opts.observer->OnFramesMatched(matched);
+}
+
+}  // namespace deltamap::api

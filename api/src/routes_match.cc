@@ -1,0 +1,123 @@
+// Batch matching of a whole query traverse, and its distance matrix.
+#include <chrono>
+#include <cmath>
+
+#include "deltamap/api/matcher.h"
+#include "deltamap/api/wire.h"
+#include "deltamap/index/npy.h"
+#include "handler_util.h"
+#include "router.h"
+
+namespace deltamap::api {
+namespace {
+
+Result<MatchParams> ParamsOf(const HttpRequest& req) {
+  MatchParams mp;
+  DELTAMAP_ASSIGN_OR_RETURN(uint64_t ls, QueryInt(req, "seqmatch_length", false, 0));
+  DELTAMAP_ASSIGN_OR_RETURN(uint64_t k, QueryInt(req, "candidates", false, 10));
+  if (ls > 1000) return Status::InvalidArgument("seqmatch_length must be in [0, 1000]");
+  if (k < 1 || k > 1000) return Status::InvalidArgument("candidates must be in [1, 1000]");
+  mp.seqmatch_length = static_cast<int>(ls);
+  mp.candidates = static_cast<int>(k);
+  mp.causal = QueryFlag(req, "causal");
+  return mp;
+}
+
+// N x 6 float64: query frame, traverse (-1 none), frame, score, single-frame score, ratio.
+HttpResponse MatchesNpy(const std::vector<FrameMatch>& m) {
+  std::vector<double> v;
+  v.reserve(m.size() * 6);
+  for (const auto& f : m) {
+    v.insert(v.end(), {static_cast<double>(f.query_frame), static_cast<double>(f.traverse), static_cast<double>(f.frame),
+                       f.row >= 0 ? f.score : NAN, f.row >= 0 ? f.single_frame_score : NAN, f.ratio});
+  }
+  HttpResponse r;
+  r.content_type = "application/x-npy";
+  r.body = index::EncodeNpyDoubles(v, m.size(), 6);
+  return r;
+}
+
+// A batch match as wire frames: centre = the query frame, no current-frame
+// lag; `ranked` (frame numbers in each candidate's traverse) on request.
+wire::FrameAnswer AnswerOf(const MapSnapshot& snap, const FrameMatch& f, bool with_ranked) {
+  wire::FrameAnswer a;
+  a.seq = static_cast<uint64_t>(f.query_frame);
+  a.has_match = f.row >= 0;
+  a.centre = a.has_match ? f.query_frame : -1;
+  a.status = FrameStatusName(a.has_match ? FrameStatus::kMatched : FrameStatus::kNoMatch);
+  if (a.has_match) {
+    const size_t t = static_cast<size_t>(f.traverse);
+    a.traverse = snap.traverses[t].name;
+    a.frame = a.current_frame_estimate = f.frame;
+    a.score = f.score;
+    a.single_frame_score = f.single_frame_score;
+    a.ratio = f.ratio;
+    if (!snap.positions[t].empty()) {
+      a.has_position = true;
+      a.x = snap.positions[t][2 * static_cast<size_t>(f.frame)];
+      a.y = snap.positions[t][2 * static_cast<size_t>(f.frame) + 1];
+    }
+  }
+  if (with_ranked) {
+    a.ranked.emplace();
+    for (int64_t row : f.ranked_rows) a.ranked->push_back(snap.Locate(static_cast<uint64_t>(row)).second);
+  }
+  return a;
+}
+
+HttpResponse Match(const Call& c) {
+  auto ready = ReadySnapshot(c.svc.store, c.param("map"));
+  if (!ready.ok()) return Fail(c, ready.status());
+  const std::shared_ptr<const MapSnapshot> snap = std::move(ready).value();
+  auto frames = ParseDescriptors(c.req, snap->config.dim);
+  if (!frames.ok()) return Fail(c, frames.status());
+  auto params = ParamsOf(c.req);
+  if (!params.ok()) return Fail(c, params.status());
+  const auto t0 = std::chrono::steady_clock::now();
+  auto m = MatchQuery(*snap, frames->view(), *params);
+  if (!m.ok()) return Fail(c, m.status());
+  size_t matched = 0;
+  for (const auto& f : *m) matched += f.row >= 0;
+  ObserveMatch(c.svc.opts, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), matched);
+  if (c.req.header("accept").find("application/x-npy") != std::string::npos) return MatchesNpy(*m);
+  const bool with_ranked = QueryFlag(c.req, "ranked");
+  std::vector<wire::FrameAnswer> out;
+  out.reserve(m->size());
+  for (const auto& f : *m) out.push_back(AnswerOf(*snap, f, with_ranked));
+  return JsonResponse(200, wire::EncodeFrames(out));
+}
+
+HttpResponse Distances(const Call& c) {
+  const std::string& map = c.param("map");
+  auto ready = ReadySnapshot(c.svc.store, map);
+  if (!ready.ok()) return Fail(c, ready.status());
+  const std::shared_ptr<const MapSnapshot> snap = std::move(ready).value();
+  auto frames = ParseDescriptors(c.req, snap->config.dim);
+  if (!frames.ok()) return Fail(c, frames.status());
+  size_t ti = 0;
+  if (c.req.query.count("traverse")) {
+    const std::string& name = c.req.query.at("traverse");
+    ti = snap->traverses.size();
+    for (size_t i = 0; i < snap->traverses.size(); ++i) {
+      if (snap->traverses[i].name == name) ti = i;
+    }
+    if (ti == snap->traverses.size()) return Fail(c, Status::NotFound("map '" + map + "' has no traverse '" + name + "'"));
+  }
+  auto d = DistanceMatrix(*snap, frames->view(), ti, c.svc.opts.max_distance_entries);
+  if (!d.ok()) return Fail(c, d.status());
+  HttpResponse r;
+  r.content_type = "application/x-npy";
+  r.body = index::EncodeNpy(d->view());
+  return r;
+}
+
+}  // namespace
+
+std::vector<Route> MatchRoutes() {
+  return {
+      {"POST", "/v1/maps/{map}/match", Role::kVehicle, BodySize::kLarge, Match},
+      {"POST", "/v1/maps/{map}/distances", Role::kVehicle, BodySize::kLarge, Distances},
+  };
+}
+
+}  // namespace deltamap::api

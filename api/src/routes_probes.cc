@@ -1,0 +1,39 @@
+// Probes: liveness, readiness, version; /metrics is answered by the server.
+#include "deltamap/api/wire.h"
+#include "handler_util.h"
+#include "router.h"
+
+namespace deltamap::api {
+namespace {
+
+HttpResponse Livez(const Call&) { return JsonResponse(200, wire::EncodeLiveness()); }
+
+HttpResponse Version(const Call& c) { return JsonResponse(200, wire::EncodeVersion(c.svc.opts.version)); }
+
+// Ready once no map is building its first generation (a rebuild of a served
+// map keeps serving the previous one).
+HttpResponse Readyz(const Call& c) {
+  if (c.svc.shutting_down) return JsonResponse(503, wire::EncodeReadiness("shutting_down", {}));
+  std::vector<std::pair<std::string, std::string>> maps;
+  bool ready = true;
+  for (const auto& s : c.svc.store.List()) {
+    maps.emplace_back(s.name, MapStateName(s.state));
+    ready &= s.state != MapState::kBuilding || s.generation > 0;
+  }
+  return JsonResponse(ready ? 200 : 503, wire::EncodeReadiness(ready ? "ready" : "loading", maps));
+}
+
+HttpResponse Metrics(const Call& c) { return Fail(c, Status::NotFound("metrics are served by deltamapd")); }
+
+}  // namespace
+
+std::vector<Route> ProbeRoutes() {
+  return {
+      {"GET", "/livez", Role::kOpen, BodySize::kSmall, Livez},
+      {"GET", "/readyz", Role::kOpen, BodySize::kSmall, Readyz},
+      {"GET", "/metrics", Role::kOpen, BodySize::kSmall, Metrics},
+      {"GET", "/version", Role::kOpen, BodySize::kSmall, Version},
+  };
+}
+
+}  // namespace deltamap::api

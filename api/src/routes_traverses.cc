@@ -1,0 +1,124 @@
+// Traverses: whole uploads, chunked uploads and their commit, deletion,
+// positions. Commits and the index rebuild of a deletion go to the build
+// pool and answer 202; their progress is in the map status.
+#include <algorithm>
+#include <chrono>
+
+#include "deltamap/api/wire.h"
+#include "deltamap/index/npy.h"
+#include "handler_util.h"
+#include "router.h"
+
+namespace deltamap::api {
+namespace {
+
+constexpr size_t kStageRows = 4096;  // rows per staged chunk of a whole-traverse upload
+
+Result<uint32_t> DimOf(const MapStore& store, const std::string& map) {
+  DELTAMAP_ASSIGN_OR_RETURN(MapStatus s, store.GetStatus(map));
+  return s.config.dim;
+}
+
+// Queues the commit of a staged traverse; the caller has checked CheckCommit.
+HttpResponse QueueCommit(const Call& c, wire::BuildAccepted accepted) {
+  MapStore& store = c.svc.store;
+  ApiObserver* observer = c.svc.opts.observer;
+  const std::string map = accepted.map, traverse = accepted.traverse;
+  accepted.queued = c.svc.builds.Submit(map, [&store, observer, map, traverse] {
+    const auto t0 = std::chrono::steady_clock::now();
+    const bool ok = store.Commit(map, traverse).ok();  // failures show in the map status
+    if (ok && observer) {
+      observer->OnBuildSeconds(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    }
+  });
+  return JsonResponse(202, wire::EncodeBuildAccepted(accepted));
+}
+
+HttpResponse PutTraverse(const Call& c) {
+  const std::string &map = c.param("map"), &trav = c.param("traverse");
+  auto dim = DimOf(c.svc.store, map);
+  if (!dim.ok()) return Fail(c, dim.status());
+  auto frames = ParseDescriptors(c.req, *dim);
+  if (!frames.ok()) return Fail(c, frames.status());
+  for (size_t off = 0; off < frames->rows(); off += kStageRows) {
+    const size_t n = std::min(kStageRows, frames->rows() - off);
+    auto r = c.svc.store.PutChunk(map, trav, off, frames->view().Slice(off, n));
+    if (!r.ok()) return Fail(c, r.status());
+  }
+  if (Status s = c.svc.store.CheckCommit(map, trav); !s.ok()) return Fail(c, s);
+  wire::BuildAccepted a;
+  a.map = map;
+  a.traverse = trav;
+  a.frames = frames->rows();
+  return QueueCommit(c, a);
+}
+
+HttpResponse PutChunk(const Call& c) {
+  const std::string &map = c.param("map"), &trav = c.param("traverse");
+  auto off = QueryInt(c.req, "offset", true);
+  if (!off.ok()) return Fail(c, off.status());
+  auto dim = DimOf(c.svc.store, map);
+  if (!dim.ok()) return Fail(c, dim.status());
+  auto frames = ParseDescriptors(c.req, *dim);
+  if (!frames.ok()) return Fail(c, frames.status());
+  auto r = c.svc.store.PutChunk(map, trav, *off, frames->view());
+  return r.ok() ? JsonResponse(200, wire::EncodeChunkAck(*r)) : Fail(c, r.status());
+}
+
+HttpResponse Commit(const Call& c) {
+  const std::string &map = c.param("map"), &trav = c.param("traverse");
+  if (Status s = c.svc.store.CheckCommit(map, trav); !s.ok()) return Fail(c, s);
+  wire::BuildAccepted a;
+  a.map = map;
+  a.traverse = trav;
+  return QueueCommit(c, a);
+}
+
+// A staged-only traverse is dropped at once (200); a committed one needs an
+// index rebuild, queued like a commit (202).
+HttpResponse DeleteTraverse(const Call& c) {
+  const std::string map = c.param("map"), trav = c.param("traverse");
+  auto rebuild = c.svc.store.DeleteNeedsRebuild(map, trav);
+  if (!rebuild.ok()) return Fail(c, rebuild.status());
+  if (!*rebuild) {
+    Status s = c.svc.store.DeleteTraverse(map, trav);
+    return s.ok() ? JsonResponse(200, wire::EncodeNamed("deleted", trav)) : Fail(c, s);
+  }
+  MapStore& store = c.svc.store;
+  wire::BuildAccepted a;
+  a.map = map;
+  a.traverse = trav;
+  a.state = "deleting";
+  a.queued = c.svc.builds.Submit(map, [&store, map, trav] { (void)store.DeleteTraverse(map, trav); });
+  return JsonResponse(202, wire::EncodeBuildAccepted(a));
+}
+
+HttpResponse PutPositions(const Call& c) {
+  const std::string &map = c.param("map"), &trav = c.param("traverse");
+  std::vector<double> xy;
+  if (index::LooksLikeNpy(c.req.body)) {
+    auto v = index::ParseNpyDoubles(c.req.body, 2, nullptr);
+    if (!v.ok()) return Fail(c, v.status());
+    xy = std::move(v).value();
+  } else {
+    auto m = ParseDescriptors(c.req, 2, "positions");
+    if (!m.ok()) return Fail(c, m.status());
+    xy.assign(m->data(), m->data() + m->rows() * 2);
+  }
+  Status s = c.svc.store.PutPositions(map, trav, std::move(xy));
+  return s.ok() ? JsonResponse(200, wire::EncodeMapTraverse(map, trav)) : Fail(c, s);
+}
+
+}  // namespace
+
+std::vector<Route> TraverseRoutes() {
+  return {
+      {"PUT", "/v1/maps/{map}/traverses/{traverse}", Role::kAdmin, BodySize::kLarge, PutTraverse},
+      {"DELETE", "/v1/maps/{map}/traverses/{traverse}", Role::kAdmin, BodySize::kSmall, DeleteTraverse},
+      {"POST", "/v1/maps/{map}/traverses/{traverse}/chunks", Role::kAdmin, BodySize::kLarge, PutChunk},
+      {"POST", "/v1/maps/{map}/traverses/{traverse}/commit", Role::kAdmin, BodySize::kSmall, Commit},
+      {"PUT", "/v1/maps/{map}/traverses/{traverse}/positions", Role::kAdmin, BodySize::kLarge, PutPositions},
+  };
+}
+
+}  // namespace deltamap::api
