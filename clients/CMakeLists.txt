@@ -14,7 +14,7 @@ find_package(nlohmann_json REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(CAIRO REQUIRED IMPORTED_TARGET cairo)
 add_library(deltamap_clients_online STATIC src/http_client.cc src/online.cc src/report.cc src/plots.cc)
-target_link_libraries(deltamap_clients_online PUBLIC deltamap_clients
+target_link_libraries(deltamap_clients_online PUBLIC deltamap_clients deltamap_api_wire
                       PRIVATE Boost::headers nlohmann_json::nlohmann_json PkgConfig::CAIRO Threads::Threads)
 
 add_executable(deltamap cli/main.cc)

@@ -7,14 +7,15 @@
 namespace deltamap::api {
 
 using wire::Json;
+using wire::OJson;
 
 std::string EncodeMapRecord(const MapRecord& r) {
-  Json t = Json::array();
+  OJson t = OJson::array();
   for (const auto& ti : r.traverses) {
     t.push_back({{"id", ti.id}, {"name", ti.name}, {"frames", ti.frames}, {"first_centre", ti.first_centre},
                  {"rows", ti.rows}, {"has_positions", ti.has_positions}, {"has_frame_ids", ti.has_frame_ids}});
   }
-  const Json j = {{"format", kMapRecordFormat},     {"id", r.id},
+  const OJson j = {{"format", kMapRecordFormat},     {"id", r.id},
                   {"config", wire::MapConfigJson(r.config)}, {"generation", r.generation},
                   {"stored_dim", r.stored_dim},     {"next_traverse", r.next_traverse},
                   {"traverses", t},                 {"index_type", r.index_type}};

@@ -64,6 +64,16 @@ Status ReadFloat(const Json& j, const char* key, float* out) {
   return Status::Ok();
 }
 
+Status ReadDouble(const Json& j, const char* key, double* out) {
+  const auto it = j.find(key);
+  if (it == j.end()) return Status::Ok();
+  if (!it->is_number() || !std::isfinite(it->get<double>())) {
+    return Status::InvalidArgument(std::string("'") + key + "' must be a finite number");
+  }
+  *out = it->get<double>();
+  return Status::Ok();
+}
+
 Result<Json> ParseObject(std::string_view body) {
   Json j = Json::parse(body.begin(), body.end(), nullptr, false);
   if (j.is_discarded() || !j.is_object()) return Status::InvalidArgument("malformed JSON body: expected an object");
@@ -75,15 +85,15 @@ namespace {
 constexpr int64_t kIntMax = std::numeric_limits<int32_t>::max();
 constexpr int64_t kIntMin = std::numeric_limits<int32_t>::min();
 
-Json TraverseJson(const TraverseInfo& t) {
+OJson TraverseJson(const TraverseInfo& t) {
   return {{"name", t.name}, {"frames", t.frames}, {"vectors", t.rows}, {"first_centre", t.first_centre},
           {"has_positions", t.has_positions}};
 }
 
-Json MapStatusJson(const MapStatus& s) {
-  Json t = Json::array();
+OJson MapStatusJson(const MapStatus& s) {
+  OJson t = OJson::array();
   for (const auto& x : s.traverses) t.push_back(TraverseJson(x));
-  Json staging = Json::array();
+  OJson staging = OJson::array();
   for (const auto& [name, n] : s.staging) staging.push_back({{"traverse", name}, {"contiguous_frames", n}});
   return {{"name", s.name},
           {"state", MapStateName(s.state)},
@@ -136,21 +146,18 @@ Result<MapStatus> MapStatusFromJson(const Json& j) {
   if (!j.is_object()) return Status::InvalidArgument("a map status must be an object");
   MapStatus s;
   std::string state = "empty";
-  float progress = 0, explained = 0;
   DELTAMAP_RETURN_IF_ERROR(ReadString(j, "name", &s.name));
   DELTAMAP_RETURN_IF_ERROR(ReadString(j, "state", &state));
   DELTAMAP_ASSIGN_OR_RETURN(s.state, ParseMapState(state));
-  DELTAMAP_RETURN_IF_ERROR(ReadFloat(j, "progress", &progress));
+  DELTAMAP_RETURN_IF_ERROR(ReadDouble(j, "progress", &s.progress));
   DELTAMAP_RETURN_IF_ERROR(ReadString(j, "phase", &s.phase));
   DELTAMAP_RETURN_IF_ERROR(ReadString(j, "message", &s.message));
   DELTAMAP_RETURN_IF_ERROR(ReadUint(j, "generation", &s.generation));
   DELTAMAP_RETURN_IF_ERROR(ReadUint(j, "frames", &s.frames));
   DELTAMAP_RETURN_IF_ERROR(ReadIntAs(j, "stored_dim", 0, kIntMax, &s.stored_dim));
-  DELTAMAP_RETURN_IF_ERROR(ReadFloat(j, "explained_variance", &explained));
+  DELTAMAP_RETURN_IF_ERROR(ReadDouble(j, "explained_variance", &s.explained_variance));
   DELTAMAP_RETURN_IF_ERROR(ReadString(j, "index", &s.index_description));
   DELTAMAP_RETURN_IF_ERROR(ReadUint(j, "builds_queued", &s.builds_queued));
-  s.progress = progress;
-  s.explained_variance = explained;
   if (j.contains("config")) DELTAMAP_RETURN_IF_ERROR(MapConfigFromJson(j["config"], &s.config));
   if (j.contains("traverses")) {
     if (!j["traverses"].is_array()) return Status::InvalidArgument("'traverses' must be an array");
@@ -163,12 +170,12 @@ Result<MapStatus> MapStatusFromJson(const Json& j) {
   return s;
 }
 
-Json FrameJson(const FrameAnswer& f) {
-  Json j = {{"seq", f.seq}, {"status", f.status}, {"centre", f.centre}};
+OJson FrameJson(const FrameAnswer& f) {
+  OJson j = {{"seq", f.seq}, {"status", f.status}, {"centre", f.centre}};
   if (f.has_match) {
-    Json m = {{"traverse", f.traverse}, {"frame", f.frame}, {"score", f.score},
-              {"single_frame_score", f.single_frame_score}, {"ratio", f.ratio}};
-    m["position"] = f.has_position ? Json::array({static_cast<float>(f.x), static_cast<float>(f.y)}) : Json();
+    OJson m = {{"traverse", f.traverse}, {"frame", f.frame}, {"score", static_cast<float>(f.score)},
+              {"single_frame_score", static_cast<float>(f.single_frame_score)}, {"ratio", static_cast<float>(f.ratio)}};
+    m["position"] = f.has_position ? OJson::array({static_cast<float>(f.x), static_cast<float>(f.y)}) : OJson();
     j["match"] = m;
     j["current_frame_estimate"] = f.current_frame_estimate;
   } else {
@@ -184,9 +191,9 @@ Status MatchFromJson(const Json& m, FrameAnswer* f) {
   f->has_match = true;
   DELTAMAP_RETURN_IF_ERROR(ReadString(m, "traverse", &f->traverse));
   DELTAMAP_RETURN_IF_ERROR(ReadInt(m, "frame", -1, std::numeric_limits<int64_t>::max(), &f->frame));
-  DELTAMAP_RETURN_IF_ERROR(ReadFloat(m, "score", &f->score));
-  DELTAMAP_RETURN_IF_ERROR(ReadFloat(m, "single_frame_score", &f->single_frame_score));
-  DELTAMAP_RETURN_IF_ERROR(ReadFloat(m, "ratio", &f->ratio));
+  DELTAMAP_RETURN_IF_ERROR(ReadDouble(m, "score", &f->score));
+  DELTAMAP_RETURN_IF_ERROR(ReadDouble(m, "single_frame_score", &f->single_frame_score));
+  DELTAMAP_RETURN_IF_ERROR(ReadDouble(m, "ratio", &f->ratio));
   const auto pos = m.find("position");
   if (pos != m.end() && pos->is_array() && pos->size() == 2 && (*pos)[0].is_number() && (*pos)[1].is_number()) {
     f->has_position = true;
@@ -217,13 +224,13 @@ Status FrameFromJson(const Json& j, FrameAnswer* f) {
   return Status::Ok();
 }
 
-std::string Dump(const Json& j) { return j.dump(); }
+std::string Dump(const OJson& j) { return j.dump(); }
 
 }  // namespace
 
 // ---- Map config.
 
-Json MapConfigJson(const MapConfig& c) {
+OJson MapConfigJson(const MapConfig& c) {
   return {{"dim", c.dim},
           {"descriptor", index::DescriptorOpName(c.descriptor)},
           {"delta_length", c.delta_length},
@@ -270,9 +277,9 @@ Result<MapConfig> DecodeMapConfig(std::string_view body) {
 // ---- Errors.
 
 std::string EncodeError(const ErrorBody& e) {
-  Json err = {{"code", e.code}, {"message", e.message}, {"request_id", e.request_id}};
+  OJson err = {{"code", e.code}, {"message", e.message}, {"request_id", e.request_id}};
   if (e.expected_seq) err["expected_seq"] = *e.expected_seq;
-  return Dump(Json{{"error", err}});
+  return Dump(OJson{{"error", err}});
 }
 
 Result<ErrorBody> DecodeError(std::string_view body) {
@@ -301,9 +308,9 @@ Result<MapStatus> DecodeMapStatus(std::string_view body) {
 }
 
 std::string EncodeMapList(const std::vector<MapStatus>& maps) {
-  Json list = Json::array();
+  OJson list = OJson::array();
   for (const auto& s : maps) list.push_back(MapStatusJson(s));
-  return Dump(Json{{"maps", list}});
+  return Dump(OJson{{"maps", list}});
 }
 
 Result<std::vector<MapStatus>> DecodeMapList(std::string_view body) {
@@ -318,15 +325,15 @@ Result<std::vector<MapStatus>> DecodeMapList(std::string_view body) {
 }
 
 std::string EncodeTraverseList(const std::vector<TraverseInfo>& traverses) {
-  Json t = Json::array();
+  OJson t = OJson::array();
   for (const auto& x : traverses) t.push_back(TraverseJson(x));
-  return Dump(Json{{"traverses", t}});
+  return Dump(OJson{{"traverses", t}});
 }
 
 // ---- Uploads.
 
 std::string EncodeChunkAck(const ChunkResult& r) {
-  return Dump(Json{{"offset", r.offset}, {"rows", r.rows}, {"duplicate", r.duplicate}, {"contiguous", r.contiguous}});
+  return Dump(OJson{{"offset", r.offset}, {"rows", r.rows}, {"duplicate", r.duplicate}, {"contiguous", r.contiguous}});
 }
 
 Result<ChunkResult> DecodeChunkAck(std::string_view body) {
@@ -340,7 +347,7 @@ Result<ChunkResult> DecodeChunkAck(std::string_view body) {
 }
 
 std::string EncodeBuildAccepted(const BuildAccepted& b) {
-  Json j = {{"map", b.map}, {"traverse", b.traverse}, {"state", b.state}, {"queued", b.queued}};
+  OJson j = {{"map", b.map}, {"traverse", b.traverse}, {"state", b.state}, {"queued", b.queued}};
   if (b.frames) j["frames"] = *b.frames;
   return Dump(j);
 }
@@ -348,7 +355,7 @@ std::string EncodeBuildAccepted(const BuildAccepted& b) {
 // ---- Sessions.
 
 std::string EncodeSessionOptions(const SessionOptions& o) {
-  return Dump(Json{{"seqmatch_length", o.seqmatch_length}, {"candidates", o.candidates},
+  return Dump(OJson{{"seqmatch_length", o.seqmatch_length}, {"candidates", o.candidates},
                    {"max_ratio", o.max_ratio},             {"search", SearchModeName(o.search)},
                    {"track_window", o.track_window},       {"global_every", o.global_every},
                    {"global_checks", o.global_checks},     {"search_checks", o.search_checks},
@@ -374,7 +381,7 @@ Result<SessionOptions> DecodeSessionOptions(std::string_view body) {
 }
 
 std::string EncodeSessionOpened(const SessionInfo& s) {
-  return Dump(Json{{"session_id", s.id}, {"expires_in_s", static_cast<float>(s.expires_in_s)}, {"map", s.map},
+  return Dump(OJson{{"session_id", s.id}, {"expires_in_s", static_cast<float>(s.expires_in_s)}, {"map", s.map},
                    {"generation", s.generation}, {"search", SearchModeName(s.search)}});
 }
 
@@ -395,7 +402,7 @@ Result<SessionInfo> DecodeSessionOpened(std::string_view body) {
 }
 
 std::string EncodeSessionState(const SessionInfo& s) {
-  return Dump(Json{{"session_id", s.id},
+  return Dump(OJson{{"session_id", s.id},
                    {"map", s.map},
                    {"generation", s.generation},
                    {"next_seq", s.next_seq},
@@ -427,9 +434,9 @@ FrameAnswer FromFrameResult(const FrameResult& f) {
 }
 
 std::string EncodeFrames(const std::vector<FrameAnswer>& frames) {
-  Json out = Json::array();
+  OJson out = OJson::array();
   for (const auto& f : frames) out.push_back(FrameJson(f));
-  return Dump(Json{{"frames", out}});
+  return Dump(OJson{{"frames", out}});
 }
 
 Result<std::vector<FrameAnswer>> DecodeFrames(std::string_view body) {
@@ -474,24 +481,29 @@ Result<index::Matrix> DecodeDescriptorsJson(std::string_view body, const char* k
 
 // ---- Small answers.
 
+std::string PrettyJson(std::string_view body) {
+  const Json j = Json::parse(body.begin(), body.end(), nullptr, false);
+  return j.is_discarded() ? std::string(body) : j.dump(2);
+}
+
 std::string EncodeNamed(std::string_view key, std::string_view value) {
-  return Dump(Json{{std::string(key), std::string(value)}});
+  return Dump(OJson{{std::string(key), std::string(value)}});
 }
 
 std::string EncodeMapTraverse(std::string_view map, std::string_view traverse) {
-  return Dump(Json{{"map", std::string(map)}, {"traverse", std::string(traverse)}});
+  return Dump(OJson{{"map", std::string(map)}, {"traverse", std::string(traverse)}});
 }
 
-std::string EncodeLiveness() { return Dump(Json{{"status", "ok"}}); }
+std::string EncodeLiveness() { return Dump(OJson{{"status", "ok"}}); }
 
 std::string EncodeVersion(std::string_view version) {
-  return Dump(Json{{"version", std::string(version)}, {"api", "v1"}});
+  return Dump(OJson{{"version", std::string(version)}, {"api", "v1"}});
 }
 
 std::string EncodeReadiness(std::string_view status, const std::vector<std::pair<std::string, std::string>>& maps) {
-  Json m = Json::object();
+  OJson m = OJson::object();
   for (const auto& [name, state] : maps) m[name] = state;
-  return Dump(Json{{"status", std::string(status)}, {"maps", m}});
+  return Dump(OJson{{"status", std::string(status)}, {"maps", m}});
 }
 
 }  // namespace deltamap::api::wire

@@ -14,10 +14,12 @@
 
 namespace deltamap::api::wire {
 
-// Floats as float (about 9 significant digits), not 17-digit doubles.
-using Json = nlohmann::basic_json<std::map, std::vector, std::string, bool, std::int64_t, std::uint64_t, float>;
+// Decoding: numbers as the doubles their text denotes.
+using Json = nlohmann::json;
+// Encoding: floats as float (about 9 significant digits), not 17-digit doubles.
+using OJson = nlohmann::basic_json<std::map, std::vector, std::string, bool, std::int64_t, std::uint64_t, float>;
 
-Json MapConfigJson(const MapConfig& c);
+OJson MapConfigJson(const MapConfig& c);
 // Overlays the fields present in `j` on *c; "dim" is required.
 // kInvalidArgument names the first missing or mistyped field.
 Status MapConfigFromJson(const Json& j, MapConfig* c);
@@ -29,6 +31,7 @@ Status ReadUint(const Json& j, const char* key, uint64_t* out);
 Status ReadString(const Json& j, const char* key, std::string* out);
 Status ReadBool(const Json& j, const char* key, bool* out);
 Status ReadFloat(const Json& j, const char* key, float* out);
+Status ReadDouble(const Json& j, const char* key, double* out);
 template <typename T>
 Status ReadIntAs(const Json& j, const char* key, int64_t lo, int64_t hi, T* out) {
   int64_t v = static_cast<int64_t>(*out);

@@ -296,17 +296,26 @@ dc::Terminal Term() {
   return t;
 }
 
-std::string MapConfigJson(const Args& a, long dim) {
-  std::ostringstream j;
-  j << "{";
-  if (dim > 0) j << "\"dim\": " << dim << ", ";
-  j << "\"descriptor\": \"" << (a.values.count("--op") ? a.values.at("--op") : "delta") << "\"";
-  if (a.values.count("-L")) j << ", \"delta_length\": " << ToInt("-L", a.values.at("-L"));
-  if (a.values.count("--pca")) j << ", \"pca_components\": " << ToInt("--pca", a.values.at("--pca"));
-  if (a.values.count("--seqmatch")) j << ", \"seqmatch_length\": " << ToInt("--seqmatch", a.values.at("--seqmatch"));
-  if (a.values.count("--index")) j << ", \"index\": \"" << a.values.at("--index") << "\"";
-  j << "}";
-  return j.str();
+// The map config the flags describe (--op, -L, --pca, --seqmatch, --index),
+// for `maps create`, `upload --create` and `store create`.
+deltamap::api::MapConfig MapConfigFromFlags(const Args& a, long dim) {
+  deltamap::api::MapConfig cfg;
+  if (dim < 0 || dim > 65536) Fail("--dim must be in [1, 65536]");
+  cfg.dim = static_cast<uint32_t>(dim);
+  if (a.values.count("--op")) {
+    auto op = di::ParseDescriptorOp(a.values.at("--op"));
+    FailIf(op.status());
+    cfg.descriptor = *op;
+  }
+  if (a.values.count("-L")) cfg.delta_length = static_cast<int>(ToInt("-L", a.values.at("-L")));
+  if (a.values.count("--pca")) cfg.pca_components = static_cast<int>(ToInt("--pca", a.values.at("--pca")));
+  if (a.values.count("--seqmatch")) cfg.seqmatch_length = static_cast<int>(ToInt("--seqmatch", a.values.at("--seqmatch")));
+  if (a.values.count("--index")) {
+    auto c = deltamap::api::ParseIndexChoice(a.values.at("--index"));
+    FailIf(c.status());
+    cfg.index = *c;
+  }
+  return cfg;
 }
 
 size_t PositiveOr(const Args& a, const std::string& name, size_t fallback) {
@@ -332,7 +341,7 @@ int Maps(int argc, char** argv) {
     FailIf(dc::MapsStatus(*c, a.positional[1], std::cout));
   } else if (sub == "create" && a.positional.size() == 2) {
     if (!a.values.count("--dim")) Fail("maps create needs --dim D");
-    FailIf(dc::MapsCreate(*c, a.positional[1], MapConfigJson(a, ToInt("--dim", a.values.at("--dim"))), std::cout));
+    FailIf(dc::MapsCreate(*c, a.positional[1], MapConfigFromFlags(a, ToInt("--dim", a.values.at("--dim"))), std::cout));
   } else if (sub == "delete" && a.positional.size() == 2) {
     FailIf(dc::MapsDelete(*c, a.positional[1], std::cout));
   } else {
@@ -351,7 +360,7 @@ int Upload(int argc, char** argv) {
   o.chunk_frames = PositiveOr(a, "--chunk-frames", o.chunk_frames);
   if (a.values.count("--positions")) o.positions = a.values.at("--positions");
   o.wait = !a.flags.count("--no-wait");
-  if (a.flags.count("--create")) o.create_config = MapConfigJson(a, 0);
+  if (a.flags.count("--create")) o.create = MapConfigFromFlags(a, 0);  // dim from the file
   auto r = dc::Upload(*c, a.positional[0], a.positional[1], a.positional[2], o, Term());
   FailIf(r.status());
   std::printf("{\"map\": \"%s\", \"traverse\": \"%s\", \"frames\": %llu, \"resumed_from\": %llu, "
@@ -475,22 +484,8 @@ int Store(int argc, char** argv) {
   };
   if (sub == "create") {
     need(1, "MAP");
-    deltamap::api::MapConfig cfg;
     if (!a.values.count("--dim")) Fail("store create needs --dim D");
-    cfg.dim = static_cast<uint32_t>(ToInt("--dim", a.values.at("--dim")));
-    if (a.values.count("--op")) {
-      auto op = di::ParseDescriptorOp(a.values.at("--op"));
-      FailIf(op.status());
-      cfg.descriptor = *op;
-    }
-    if (a.values.count("-L")) cfg.delta_length = static_cast<int>(ToInt("-L", a.values.at("-L")));
-    if (a.values.count("--pca")) cfg.pca_components = static_cast<int>(ToInt("--pca", a.values.at("--pca")));
-    if (a.values.count("--seqmatch")) cfg.seqmatch_length = static_cast<int>(ToInt("--seqmatch", a.values.at("--seqmatch")));
-    if (a.values.count("--index")) {
-      auto c = deltamap::api::ParseIndexChoice(a.values.at("--index"));
-      FailIf(c.status());
-      cfg.index = *c;
-    }
+    const deltamap::api::MapConfig cfg = MapConfigFromFlags(a, ToInt("--dim", a.values.at("--dim")));
     FailIf(dc::StoreCreate(dir, a.positional[0], cfg, std::cout));
   } else if (sub == "ingest") {
     need(3, "MAP TRAVERSE frames.npy");

@@ -1,7 +1,5 @@
 #include "deltamap/clients/online.h"
 
-#include <nlohmann/json.hpp>
-
 #include <algorithm>
 #include <cctype>
 #include <chrono>
@@ -15,12 +13,13 @@
 #include <sstream>
 #include <thread>
 
+#include "deltamap/api/wire.h"
 #include "deltamap/clients/offline.h"
 
 namespace deltamap::clients {
 namespace {
 
-using json = nlohmann::json;
+namespace wire = api::wire;
 
 double Now() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
@@ -68,12 +67,18 @@ std::string Bar(double frac, int width = 24) {
 
 Status Expect2xx(const Result<HttpReply>& r) { return r.ok() ? ReplyStatus(*r) : r.status(); }
 
-Result<json> GetJson(HttpClient& c, const std::string& target) {
+// A 2xx body decoded by `decode`; a body it refuses is the server's fault.
+template <typename Decode>
+auto GetDecoded(HttpClient& c, const std::string& target, Decode decode) -> decltype(decode(std::string_view())) {
   auto r = c.Request("GET", target);
   DELTAMAP_RETURN_IF_ERROR(Expect2xx(r));
-  json j = json::parse(r->body, nullptr, false);
-  if (j.is_discarded()) return Status::Internal("the server sent malformed JSON for " + target);
-  return j;
+  auto v = decode(r->body);
+  if (!v.ok()) return Status::Internal("the server sent a malformed answer for " + target + ": " + v.status().message());
+  return v;
+}
+
+Result<api::MapStatus> GetMapStatus(HttpClient& c, const std::string& map) {
+  return GetDecoded(c, "/v1/maps/" + Esc(map), wire::DecodeMapStatus);
 }
 
 // The next n rows of a .npy as one raw body, with the headers that carry its
@@ -100,29 +105,43 @@ Result<HttpReply> PostIdempotent(HttpClient& c, const std::string& target, const
   return r;
 }
 
+// One tab-separated line: seq, status, centre[, traverse, frame, score, ratio, current frame].
+void PrintFrame(const wire::FrameAnswer& f, std::ostream& out) {
+  out << f.seq << "\t" << f.status << "\t" << f.centre;
+  if (f.has_match) {
+    out << "\t" << f.traverse << "\t" << f.frame << "\t" << f.score << "\t" << f.ratio << "\t"
+        << f.current_frame_estimate;
+  }
+  out << "\n";
+}
+
 }  // namespace
 
 Status MapsList(HttpClient& c, bool as_json, std::ostream& out) {
-  DELTAMAP_ASSIGN_OR_RETURN(json j, GetJson(c, "/v1/maps"));
+  auto r = c.Request("GET", "/v1/maps");
+  DELTAMAP_RETURN_IF_ERROR(Expect2xx(r));
   if (as_json) {
-    out << j.dump(2) << "\n";
+    out << wire::PrettyJson(r->body) << "\n";
     return Status::Ok();
   }
-  for (const auto& m : j["maps"]) {
-    out << m.value("name", "") << "\t" << m.value("state", "") << "\t" << m.value("frames", 0) << " frames\t"
-        << m["traverses"].size() << " traverses\t" << m.value("index", "") << "\n";
+  auto maps = wire::DecodeMapList(r->body);
+  if (!maps.ok()) return Status::Internal("the server sent a malformed map list: " + maps.status().message());
+  for (const auto& m : *maps) {
+    out << m.name << "\t" << api::MapStateName(m.state) << "\t" << m.frames << " frames\t" << m.traverses.size()
+        << " traverses\t" << m.index_description << "\n";
   }
   return Status::Ok();
 }
 
 Status MapsStatus(HttpClient& c, const std::string& map, std::ostream& out) {
-  DELTAMAP_ASSIGN_OR_RETURN(json j, GetJson(c, "/v1/maps/" + Esc(map)));
-  out << j.dump(2) << "\n";
+  auto r = c.Request("GET", "/v1/maps/" + Esc(map));
+  DELTAMAP_RETURN_IF_ERROR(Expect2xx(r));
+  out << wire::PrettyJson(r->body) << "\n";
   return Status::Ok();
 }
 
-Status MapsCreate(HttpClient& c, const std::string& map, const std::string& config_json, std::ostream& out) {
-  auto r = c.Request("PUT", "/v1/maps/" + Esc(map), config_json, "application/json");
+Status MapsCreate(HttpClient& c, const std::string& map, const api::MapConfig& config, std::ostream& out) {
+  auto r = c.Request("PUT", "/v1/maps/" + Esc(map), wire::EncodeMapConfig(config), "application/json");
   DELTAMAP_RETURN_IF_ERROR(Expect2xx(r));
   out << (r->status == 201 ? "created" : "exists with the same configuration:") << " map " << map << "\n";
   return Status::Ok();
@@ -139,21 +158,21 @@ Result<std::string> WaitForBuild(HttpClient& c, const std::string& map, const Te
   const double t0 = Now();
   bool saw_build = false;
   while (true) {
-    DELTAMAP_ASSIGN_OR_RETURN(json s, GetJson(c, "/v1/maps/" + Esc(map)));
-    const std::string state = s.value("state", "");
+    DELTAMAP_ASSIGN_OR_RETURN(api::MapStatus s, GetMapStatus(c, map));
+    const std::string state = api::MapStateName(s.state);
     if (state == "building") saw_build = true;
     if (state == "ready" || state == "failed" || (state == "empty" && Now() - t0 > 5)) {
       if (saw_build) {
         Progress(term, "build " + map + " " + Bar(1.0) + " 100%  " + state + " in " + Duration(Now() - t0));
         ProgressEnd(term);
       }
-      if (state == "failed") return Status::Internal("map '" + map + "' failed to build: " + s.value("message", ""));
+      if (state == "failed") return Status::Internal("map '" + map + "' failed to build: " + s.message);
       return state;
     }
     if (state == "building") {
-      const double p = s.value("progress", 0.0);
+      const double p = s.progress;
       Progress(term, "build " + map + " " + Bar(p) + " " + std::to_string(static_cast<int>(p * 100)) + "%  phase " +
-                         s.value("phase", "") + "  " + Duration(Now() - t0));
+                         s.phase + "  " + Duration(Now() - t0));
     }
     if (Now() - t0 > timeout_s) return Status::Unavailable("map '" + map + "' still " + state);
     std::this_thread::sleep_for(std::chrono::duration<double>(poll_s));
@@ -165,33 +184,32 @@ Result<UploadResult> Upload(HttpClient& c, const std::string& map, const std::st
   if (opts.chunk_frames == 0) return Status::InvalidArgument("--chunk-frames must be positive");
   DELTAMAP_ASSIGN_OR_RETURN(auto reader, NpyRowReader::Open(npy));
   const std::string base = "/v1/maps/" + Esc(map);
-  if (!opts.create_config.empty()) {
-    json cfg = json::parse(opts.create_config, nullptr, false);
-    if (cfg.is_discarded() || !cfg.is_object()) return Status::InvalidArgument("map config must be a JSON object");
-    cfg["dim"] = reader->dim();
-    DELTAMAP_RETURN_IF_ERROR(Expect2xx(c.Request("PUT", base, cfg.dump(), "application/json")));
+  if (opts.create) {
+    api::MapConfig cfg = *opts.create;
+    cfg.dim = static_cast<uint32_t>(reader->dim());
+    DELTAMAP_RETURN_IF_ERROR(Expect2xx(c.Request("PUT", base, wire::EncodeMapConfig(cfg), "application/json")));
   }
-  auto status = GetJson(c, base);
+  auto status = GetMapStatus(c, map);
   if (status.status().code() == StatusCode::kNotFound) {
     return Status::NotFound("map '" + map + "' does not exist: create it first (deltamap maps create " + map +
                             " --dim " + std::to_string(reader->dim()) + ", or upload --create)");
   }
   if (!status.ok()) return status.status();
-  const json& st = *status;
-  if (st["config"].value("dim", 0u) != reader->dim()) {
-    return Status::InvalidArgument("map '" + map + "' takes " + std::to_string(st["config"].value("dim", 0u)) +
-                                   "-D descriptors, " + npy + " has " + std::to_string(reader->dim()));
+  const api::MapStatus& st = *status;
+  if (st.config.dim != reader->dim()) {
+    return Status::InvalidArgument("map '" + map + "' takes " + std::to_string(st.config.dim) + "-D descriptors, " +
+                                   npy + " has " + std::to_string(reader->dim()));
   }
-  for (const auto& t : st["traverses"]) {
-    if (t.value("name", "") == traverse) {
+  for (const auto& t : st.traverses) {
+    if (t.name == traverse) {
       return Status::AlreadyExists("traverse '" + traverse + "' is already committed to map '" + map +
                                    "' (delete it first: DELETE " + base + "/traverses/" + traverse + ")");
     }
   }
   UploadResult res;
   res.frames = reader->rows();
-  for (const auto& s : st["staging"]) {
-    if (s.value("traverse", "") == traverse) res.resumed_from = std::min<uint64_t>(s.value("contiguous_frames", 0ull), res.frames);
+  for (const auto& [name, contiguous] : st.staging) {
+    if (name == traverse) res.resumed_from = std::min<uint64_t>(contiguous, res.frames);
   }
   if (res.resumed_from > 0) {
     std::fprintf(stderr, "deltamap: resuming upload of %s/%s at frame %llu of %llu (already on the server)\n", map.c_str(),
@@ -199,7 +217,6 @@ Result<UploadResult> Upload(HttpClient& c, const std::string& map, const std::st
                  static_cast<unsigned long long>(res.frames));
   }
   DELTAMAP_RETURN_IF_ERROR(reader->Seek(res.resumed_from));
-  const char* kill_after = std::getenv("DELTAMAP_TEST_KILL_AFTER_CHUNKS");  // tests: a real kill at a known point
   const double t0 = Now();
   std::string raw;
   HttpClient::Headers h;
@@ -216,10 +233,7 @@ Result<UploadResult> Upload(HttpClient& c, const std::string& map, const std::st
                        std::to_string(off) + "/" + std::to_string(res.frames) + " frames  " +
                        std::to_string(static_cast<int>(rate)) + " frames/s  ETA " +
                        Duration(static_cast<double>(res.frames - off) / rate));
-    if (kill_after && res.chunks_sent == std::strtoull(kill_after, nullptr, 10)) {
-      std::fflush(stderr);
-      std::raise(SIGKILL);
-    }
+    if (opts.after_chunk) opts.after_chunk(res.chunks_sent);
   }
   ProgressEnd(term);
   res.upload_s = Now() - t0;
@@ -244,10 +258,10 @@ Result<StreamResult> Stream(HttpClient& c, const std::string& map, const std::st
   DELTAMAP_ASSIGN_OR_RETURN(auto reader, NpyRowReader::Open(npy));
   auto open = c.Request("POST", "/v1/maps/" + Esc(map) + "/sessions", opts.session_json, "application/json");
   DELTAMAP_RETURN_IF_ERROR(Expect2xx(open));
-  json o = json::parse(open->body, nullptr, false);
+  auto opened = wire::DecodeSessionOpened(open->body);
+  if (!opened.ok()) return Status::Internal("the server did not return a session id: " + opened.status().message());
   StreamResult res;
-  res.session_id = o.value("session_id", "");
-  if (res.session_id.empty()) return Status::Internal("the server did not return a session id");
+  res.session_id = opened->id;
   std::ofstream answers;
   if (!opts.answers_path.empty()) {
     answers.open(opts.answers_path, std::ios::trunc);
@@ -268,22 +282,13 @@ Result<StreamResult> Stream(HttpClient& c, const std::string& map, const std::st
     // from its record without applying it twice.
     const Result<HttpReply> r = PostIdempotent(c, target, raw, h, opts.retries, 100, &res.retries);
     DELTAMAP_RETURN_IF_ERROR(Expect2xx(r));
-    json a = json::parse(r->body, nullptr, false);
-    if (a.is_discarded() || !a.contains("frames")) return Status::Internal("malformed answer for " + target);
+    auto frames = wire::DecodeFrames(r->body);
+    if (!frames.ok()) return Status::Internal("malformed answer for " + target + ": " + frames.status().message());
     if (answers.is_open()) answers << r->body << "\n";
     if (opts.answers) opts.answers->append(r->body).push_back('\n');
-    for (const auto& f : a["frames"]) {
-      const bool has = f["match"].is_object();
-      res.matched += f.value("status", "") == "matched";
-      if (opts.print) {
-        out << f.value("seq", 0) << "\t" << f.value("status", "") << "\t" << f.value("centre", -1);
-        if (has) {
-          out << "\t" << f["match"].value("traverse", "") << "\t" << f["match"].value("frame", -1) << "\t"
-              << f["match"].value("score", 0.0) << "\t" << f["match"].value("ratio", 1.0) << "\t"
-              << f.value("current_frame_estimate", -1);
-        }
-        out << "\n";
-      }
+    for (const auto& f : *frames) {
+      res.matched += f.status == "matched";
+      if (opts.print) PrintFrame(f, out);
     }
     if (opts.print) out.flush();
     seq += n;
@@ -308,32 +313,33 @@ bool LooksLikeAnswers(const std::string& text) {
   return false;
 }
 
+namespace {
+
+// Adds one answer's frames to by_query (warming-up frames skipped; a later
+// answer for the same centre replaces an earlier one).
+Status TakeAnswer(std::string_view body, size_t line, bool by_ratio, std::map<int64_t, index::MatchRecord>* by_query) {
+  auto frames = wire::DecodeFrames(body);
+  if (!frames.ok()) return Status::InvalidArgument("answer " + std::to_string(line) + ": " + frames.status().message());
+  for (const auto& f : *frames) {
+    if (f.centre < 0) continue;
+    index::MatchRecord r;
+    r.query = f.centre;
+    if (f.has_match) {
+      r.ref = f.frame;
+      r.distance = by_ratio ? f.ratio : f.score;
+    }
+    if (f.ranked) r.ranked = *f.ranked;
+    (*by_query)[f.centre] = std::move(r);
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
 Result<std::vector<index::MatchRecord>> ParseAnswers(const std::string& text, bool by_ratio) {
   std::map<int64_t, index::MatchRecord> by_query;  // a retried batch appears twice: the last wins
-  auto take = [&](const json& a, size_t line) -> Status {
-    if (!a.is_object() || !a.contains("frames") || !a["frames"].is_array()) {
-      return Status::InvalidArgument("answer " + std::to_string(line) + " has no 'frames' array");
-    }
-    for (const auto& f : a["frames"]) {
-      const int64_t centre = f.contains("centre") && f["centre"].is_number_integer() ? f["centre"].get<int64_t>() : -1;
-      if (centre < 0) continue;
-      index::MatchRecord r;
-      r.query = centre;
-      if (f.contains("match") && f["match"].is_object()) {
-        const json& m = f["match"];
-        r.ref = m.value("frame", int64_t{-1});
-        r.distance = by_ratio ? m.value("ratio", 1.0) : m.value("score", 0.0);
-      }
-      if (f.contains("ranked") && f["ranked"].is_array()) {
-        for (const auto& x : f["ranked"]) r.ranked.push_back(x.get<int64_t>());
-      }
-      by_query[centre] = std::move(r);
-    }
-    return Status::Ok();
-  };
-  json whole = json::parse(text, nullptr, false);
-  if (!whole.is_discarded()) {
-    DELTAMAP_RETURN_IF_ERROR(take(whole, 1));
+  if (wire::DecodeFrames(text).ok()) {
+    DELTAMAP_RETURN_IF_ERROR(TakeAnswer(text, 1, by_ratio, &by_query));
   } else {
     std::istringstream in(text);
     std::string line;
@@ -341,9 +347,7 @@ Result<std::vector<index::MatchRecord>> ParseAnswers(const std::string& text, bo
     while (std::getline(in, line)) {
       ++n;
       if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
-      json a = json::parse(line, nullptr, false);
-      if (a.is_discarded()) return Status::InvalidArgument("answer line " + std::to_string(n) + " is not JSON");
-      DELTAMAP_RETURN_IF_ERROR(take(a, n));
+      DELTAMAP_RETURN_IF_ERROR(TakeAnswer(line, n, by_ratio, &by_query));
     }
   }
   if (by_query.empty()) return Status::InvalidArgument("no matched frames in the answers");

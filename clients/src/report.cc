@@ -2,12 +2,15 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 
+#include "deltamap/api/wire.h"
 #include "deltamap/clients/offline.h"
 #include "deltamap/clients/plots.h"
 #include "deltamap/index/eval.h"
@@ -34,20 +37,23 @@ Status Ok2xx(const Result<HttpReply>& r, const std::string& what) {
   return s.ok() ? s : Status(s.code(), what + ": " + s.message());
 }
 
-// A fresh map holding the reference traverse, built and ready.
-Status BuildMap(HttpClient& c, const std::string& name, const std::string& op, const ReportOptions& o, int pca,
-                const Terminal& term, json* status) {
+// A fresh map holding the reference traverse, built and ready; its status.
+Result<api::MapStatus> BuildMap(HttpClient& c, const std::string& name, const std::string& op, const ReportOptions& o,
+                                int pca, const Terminal& term) {
   (void)c.Request("DELETE", "/v1/maps/" + name);  // a leftover from an interrupted report
   UploadOptions uo;
-  json cfg = {{"descriptor", op},      {"delta_length", o.delta_length}, {"pca_components", pca},
-              {"seqmatch_length", o.seqmatch_length}, {"index", "exact"}};
-  uo.create_config = cfg.dump();
+  api::MapConfig cfg;
+  DELTAMAP_ASSIGN_OR_RETURN(cfg.descriptor, index::ParseDescriptorOp(op));
+  cfg.delta_length = o.delta_length;
+  cfg.pca_components = pca;
+  cfg.seqmatch_length = o.seqmatch_length;
+  cfg.index = api::IndexChoice::kExact;
+  uo.create = cfg;
   auto up = Upload(c, name, "reference", o.reference, uo, term);
   if (!up.ok()) return Status(up.status().code(), "map " + name + ": " + up.status().message());
   auto st = c.Request("GET", "/v1/maps/" + name);
   DELTAMAP_RETURN_IF_ERROR(Ok2xx(st, "status of " + name));
-  *status = json::parse(st->body, nullptr, false);
-  return Status::Ok();
+  return api::wire::DecodeMapStatus(st->body);
 }
 
 Result<std::vector<index::MatchRecord>> BatchMatch(HttpClient& c, const std::string& name, const std::string& query_bytes,
@@ -77,155 +83,195 @@ ReportRow Score(const std::string& name, const std::string& op, bool seq, bool s
   return row;
 }
 
-}  // namespace
+// What every step of a report reads: the options, the server, the data.
+struct Ctx {
+  HttpClient& c;
+  const ReportOptions& o;
+  const Terminal& term;
+  uint64_t dim = 0, n_ref = 0, n_qry = 0;
+  std::string query_bytes;
+  index::GroundTruth gt;
+  bool positions = false;
+  size_t candidates = 10;
+  std::string L, Ls;
+  std::string Path(const std::string& file) const { return (std::filesystem::path(o.dir) / file).string(); }
+};
 
-Result<Report> RunReport(HttpClient& c, const ReportOptions& o, const Terminal& term) {
-  namespace fs = std::filesystem;
-  std::error_code ec;
-  fs::create_directories(o.dir, ec);
-  if (ec) return Status::InvalidArgument("cannot create '" + o.dir + "': " + ec.message());
-  DELTAMAP_ASSIGN_OR_RETURN(auto ref_reader, NpyRowReader::Open(o.reference));
-  DELTAMAP_ASSIGN_OR_RETURN(auto qry_reader, NpyRowReader::Open(o.query));
-  const uint64_t dim = ref_reader->dim(), n_ref = ref_reader->rows(), n_qry = qry_reader->rows();
-  if (qry_reader->dim() != dim) return Status::InvalidArgument("reference and query dimensions differ");
-  DELTAMAP_ASSIGN_OR_RETURN(std::string query_bytes, ReadFile(o.query));
-  DELTAMAP_ASSIGN_OR_RETURN(const index::GroundTruth gt, LoadGroundTruth(o.ref_positions, o.query_positions));
-  const bool positions = gt.uses_positions();
-  const size_t kmax = *std::max_element(o.recall_k.begin(), o.recall_k.end());
-  const size_t candidates = std::max<size_t>(10, kmax);
-  Report rep;
+// Deletes the maps a report made, on every way out, unless keep_maps.
+class MadeMaps {
+ public:
+  MadeMaps(HttpClient& c, bool keep) : c_(c), keep_(keep) {}
+  ~MadeMaps() {
+    if (keep_) return;
+    for (const auto& m : names_) (void)c_.Request("DELETE", "/v1/maps/" + m);
+  }
+  void Add(const std::string& name) { names_.push_back(name); }
+  void Delete(const std::string& name) {
+    if (keep_) return;
+    (void)c_.Request("DELETE", "/v1/maps/" + name);
+    names_.erase(std::remove(names_.begin(), names_.end(), name), names_.end());
+  }
+
+ private:
+  HttpClient& c_;
+  bool keep_;
+  std::vector<std::string> names_;
+};
+
+// The rows' inputs that later figures need.
+struct MatchOutputs {
   std::vector<ChartSeries> pr_series;
   std::vector<std::pair<int64_t, int64_t>> delta_seq_matches;
   std::string delta_map;
-  std::vector<std::string> made;
-  const std::string Ls = std::to_string(o.seqmatch_length), L = std::to_string(o.delta_length);
+};
+
+// One table row and one PR curve (dashed: single-frame) per way of matching.
+void AddRow(const Ctx& x, Report* rep, MatchOutputs* mo, const std::string& op, const std::string& row_name,
+            const std::string& legend, bool seq, bool stream, const std::vector<index::MatchRecord>& recs) {
+  std::vector<index::PrPoint> curve;
+  rep->rows.push_back(Score(row_name, op, seq, stream, recs, x.gt, x.o, &curve));
+  mo->pr_series.push_back({legend, {}, !seq});
+  for (const auto& p : curve) mo->pr_series.back().xy.emplace_back(p.recall, p.precision);
+}
+
+// The streaming path of Delta + SeqMatch: a vehicle session, causal SeqMatch.
+Result<std::vector<index::MatchRecord>> StreamQuery(const Ctx& x, const std::string& map) {
+  StreamOptions so;
+  so.batch = x.o.stream_batch;
+  so.print = false;
+  std::string answers;
+  so.answers = &answers;
+  std::ostringstream sink;
+  DELTAMAP_RETURN_IF_ERROR(Stream(x.c, map, x.o.query, so, sink, x.term).status());
+  return ParseAnswers(answers, false);
+}
+
+// Raw, Smoothed and Delta, each single-frame and with SeqMatch by the batch
+// endpoint; Delta + SeqMatch also streamed.
+Status MatchRows(const Ctx& x, MadeMaps* made, Report* rep, MatchOutputs* mo) {
   for (const std::string op : {"raw", "smooth", "delta"}) {
-    const std::string name = o.prefix + "-" + op;
-    json st;
-    DELTAMAP_RETURN_IF_ERROR(BuildMap(c, name, op, o, o.pca_components, term, &st));
-    made.push_back(name);
-    const std::string base = std::string(OpTitle(op)) + (op == "raw" ? "" : " L=" + L);
-    // One table row and one PR curve (dashed: single-frame) per way of matching.
-    auto add = [&](const std::string& row_name, const std::string& legend, bool seq, bool stream,
-                   const std::vector<index::MatchRecord>& recs) {
-      std::vector<index::PrPoint> curve;
-      rep.rows.push_back(Score(row_name, op, seq, stream, recs, gt, o, &curve));
-      pr_series.push_back({legend, {}, !seq});
-      for (const auto& p : curve) pr_series.back().xy.emplace_back(p.recall, p.precision);
-    };
-    DELTAMAP_ASSIGN_OR_RETURN(auto single, BatchMatch(c, name, query_bytes, 1, candidates));
-    add(base, base, false, false, single);
-    DELTAMAP_ASSIGN_OR_RETURN(auto seq, BatchMatch(c, name, query_bytes, o.seqmatch_length, candidates));
-    add(base + " + SeqMatch " + Ls, base + " + SeqMatch " + Ls, true, false, seq);
-    if (op == "delta") {
-      delta_map = name;
-      for (const auto& r : seq) delta_seq_matches.emplace_back(r.query, r.ref);
-      // The streaming path: a vehicle session, causal SeqMatch.
-      StreamOptions so;
-      so.batch = o.stream_batch;
-      so.print = false;
-      std::string answers;
-      so.answers = &answers;
-      std::ostringstream sink;
-      DELTAMAP_RETURN_IF_ERROR(Stream(c, name, o.query, so, sink, term).status());
-      DELTAMAP_ASSIGN_OR_RETURN(auto streamed, ParseAnswers(answers, false));
-      add(base + " + SeqMatch " + Ls + " (stream, batches of " + std::to_string(o.stream_batch) + ")",
-          base + " + SeqMatch " + Ls + " (stream)", true, true, streamed);
-    }
+    const std::string name = x.o.prefix + "-" + op;
+    made->Add(name);
+    DELTAMAP_RETURN_IF_ERROR(BuildMap(x.c, name, op, x.o, x.o.pca_components, x.term).status());
+    const std::string base = std::string(OpTitle(op)) + (op == "raw" ? "" : " L=" + x.L);
+    const std::string with_seq = base + " + SeqMatch " + x.Ls;
+    DELTAMAP_ASSIGN_OR_RETURN(auto single, BatchMatch(x.c, name, x.query_bytes, 1, x.candidates));
+    AddRow(x, rep, mo, op, base, base, false, false, single);
+    DELTAMAP_ASSIGN_OR_RETURN(auto seq, BatchMatch(x.c, name, x.query_bytes, x.o.seqmatch_length, x.candidates));
+    AddRow(x, rep, mo, op, with_seq, with_seq, true, false, seq);
+    if (op != "delta") continue;
+    mo->delta_map = name;
+    for (const auto& r : seq) mo->delta_seq_matches.emplace_back(r.query, r.ref);
+    DELTAMAP_ASSIGN_OR_RETURN(auto streamed, StreamQuery(x, name));
+    AddRow(x, rep, mo, op, with_seq + " (stream, batches of " + std::to_string(x.o.stream_batch) + ")",
+           with_seq + " (stream)", true, true, streamed);
   }
-  // Figures: PR curves, distance matrix.
+  return Status::Ok();
+}
+
+Status WritePrChart(const Ctx& x, std::vector<ChartSeries> series) {
   Chart pr;
-  pr.title = "Precision-recall (radius " + F4(o.radius).substr(0, F4(o.radius).find('.') + 2) + (positions ? " m)" : " frames)");
+  pr.title = "Precision-recall (radius " + F4(x.o.radius).substr(0, F4(x.o.radius).find('.') + 2) +
+             (x.positions ? " m)" : " frames)");
   pr.x_label = "recall";
   pr.y_label = "precision";
-  pr.series = std::move(pr_series);
-  DELTAMAP_RETURN_IF_ERROR(WriteChart(pr, (fs::path(o.dir) / "pr_curves.svg").string(),
-                                      (fs::path(o.dir) / "pr_curves.png").string()));
-  {
-    auto r = c.Request("POST", "/v1/maps/" + delta_map + "/distances", query_bytes, "application/x-npy");
-    DELTAMAP_RETURN_IF_ERROR(Ok2xx(r, "distances on " + delta_map));
-    DELTAMAP_ASSIGN_OR_RETURN(index::Matrix d, index::ParseNpyMatrix(r->body));
-    MatrixOverlay ov;
-    ov.title = "Delta L=" + L + " cosine distances, SeqMatch " + Ls + " matches";
-    ov.match_label = "Delta + SeqMatch " + Ls + " matches";
-    for (uint64_t q = 0; q < n_qry; ++q) {
-      int64_t truth = static_cast<int64_t>(q);
-      if (positions) {
-        double best = std::numeric_limits<double>::infinity();
-        for (uint64_t r2 = 0; r2 < n_ref; ++r2) {
-          const double e = gt.Error(static_cast<int64_t>(q), static_cast<int64_t>(r2));
-          if (e < best) {
-            best = e;
-            truth = static_cast<int64_t>(r2);
-          }
+  pr.series = std::move(series);
+  return WriteChart(pr, x.Path("pr_curves.svg"), x.Path("pr_curves.png"));
+}
+
+// The reference frame nearest to each query frame (frame identity without positions).
+std::vector<std::pair<int64_t, int64_t>> TruthLine(const Ctx& x) {
+  std::vector<std::pair<int64_t, int64_t>> out;
+  for (uint64_t q = 0; q < x.n_qry; ++q) {
+    int64_t truth = static_cast<int64_t>(q);
+    if (x.positions) {
+      double best = std::numeric_limits<double>::infinity();
+      for (uint64_t r = 0; r < x.n_ref; ++r) {
+        const double e = x.gt.Error(static_cast<int64_t>(q), static_cast<int64_t>(r));
+        if (e < best) {
+          best = e;
+          truth = static_cast<int64_t>(r);
         }
       }
-      if (truth < static_cast<int64_t>(n_ref)) ov.truth.emplace_back(static_cast<int64_t>(q), truth);
     }
-    ov.matches = delta_seq_matches;
-    DELTAMAP_RETURN_IF_ERROR(WriteDistanceImage(d, ov, (fs::path(o.dir) / "distance_matrix.png").string()));
+    if (truth < static_cast<int64_t>(x.n_ref)) out.emplace_back(static_cast<int64_t>(q), truth);
   }
-  // PCA sweep: single-frame top-1 for Raw and Delta against k.
+  return out;
+}
+
+Status WriteDistanceFigure(const Ctx& x, const MatchOutputs& mo) {
+  auto r = x.c.Request("POST", "/v1/maps/" + mo.delta_map + "/distances", x.query_bytes, "application/x-npy");
+  DELTAMAP_RETURN_IF_ERROR(Ok2xx(r, "distances on " + mo.delta_map));
+  DELTAMAP_ASSIGN_OR_RETURN(index::Matrix d, index::ParseNpyMatrix(r->body));
+  MatrixOverlay ov;
+  ov.title = "Delta L=" + x.L + " cosine distances, SeqMatch " + x.Ls + " matches";
+  ov.match_label = "Delta + SeqMatch " + x.Ls + " matches";
+  ov.truth = TruthLine(x);
+  ov.matches = mo.delta_seq_matches;
+  return WriteDistanceImage(d, ov, x.Path("distance_matrix.png"));
+}
+
+// Single-frame top-1 for Raw and Delta against the PCA dimension k.
+Status PcaSweep(const Ctx& x, MadeMaps* made, Report* rep) {
   for (const std::string op : {"raw", "delta"}) {
-    for (int k : o.pca_sweep) {
-      if (k < 0 || (k > 0 && static_cast<uint64_t>(k) >= dim)) continue;
-      const std::string name = o.prefix + "-pca-" + op + "-" + std::to_string(k);
-      json st;
-      DELTAMAP_RETURN_IF_ERROR(BuildMap(c, name, op, o, k, term, &st));
-      DELTAMAP_ASSIGN_OR_RETURN(auto single, BatchMatch(c, name, query_bytes, 1, candidates));
+    for (int k : x.o.pca_sweep) {
+      if (k < 0 || (k > 0 && static_cast<uint64_t>(k) >= x.dim)) continue;
+      const std::string name = x.o.prefix + "-pca-" + op + "-" + std::to_string(k);
+      made->Add(name);
+      DELTAMAP_ASSIGN_OR_RETURN(api::MapStatus st, BuildMap(x.c, name, op, x.o, k, x.term));
+      DELTAMAP_ASSIGN_OR_RETURN(auto single, BatchMatch(x.c, name, x.query_bytes, 1, x.candidates));
       PcaPoint p;
       p.descriptor = op;
       p.k = k;
-      p.stored_dim = st.value("stored_dim", 0);
-      p.explained_variance = st.value("explained_variance", 0.0);
-      p.top1 = index::TopOneAccuracy(single, gt, o.radius);
-      rep.pca.push_back(p);
-      if (!o.keep_maps) (void)c.Request("DELETE", "/v1/maps/" + name);
+      p.stored_dim = static_cast<int>(st.stored_dim);
+      p.explained_variance = st.explained_variance;
+      p.top1 = index::TopOneAccuracy(single, x.gt, x.o.radius);
+      rep->pca.push_back(p);
+      made->Delete(name);
     }
   }
-  if (!rep.pca.empty()) {
-    Chart ch;
-    ch.title = "Single-frame top-1 against PCA dimension";
-    ch.x_label = "PCA components k (full = no PCA, " + std::to_string(dim) + "-D)";
-    ch.y_label = "top-1 within radius";
-    ch.log2_x = true;
-    double kmin = 1e9, kmax_d = 0;
+  return Status::Ok();
+}
+
+Status WritePcaChart(const Ctx& x, const Report& rep) {
+  Chart ch;
+  ch.title = "Single-frame top-1 against PCA dimension";
+  ch.x_label = "PCA components k (full = no PCA, " + std::to_string(x.dim) + "-D)";
+  ch.y_label = "top-1 within radius";
+  ch.log2_x = true;
+  auto x_of = [&](const PcaPoint& p) { return p.k == 0 ? static_cast<double>(x.dim) : p.k; };
+  double kmin = 1e9, kmax = 0, ymax = 0;
+  for (const auto& p : rep.pca) {
+    kmin = std::min(kmin, x_of(p));
+    kmax = std::max(kmax, x_of(p));
+    ymax = std::max(ymax, p.top1);
+  }
+  ch.x_min = kmin / 1.2;
+  ch.x_max = kmax * 1.2;
+  ch.y_max = std::min(1.0, std::ceil(ymax * 10 + 0.5) / 10);
+  for (const std::string op : {"raw", "delta"}) {
+    ChartSeries s;
+    s.label = op == "raw" ? "Raw" : "Delta L=" + x.L;
+    s.markers = true;
     for (const auto& p : rep.pca) {
-      const double x = p.k == 0 ? static_cast<double>(dim) : p.k;
-      kmin = std::min(kmin, x);
-      kmax_d = std::max(kmax_d, x);
-    }
-    ch.x_min = kmin / 1.2;
-    ch.x_max = kmax_d * 1.2;
-    double ymax = 0;
-    for (const auto& p : rep.pca) ymax = std::max(ymax, p.top1);
-    ch.y_max = std::min(1.0, std::ceil(ymax * 10 + 0.5) / 10);
-    for (const std::string op : {"raw", "delta"}) {
-      ChartSeries s;
-      s.label = op == "raw" ? "Raw" : "Delta L=" + L;
-      s.markers = true;
-      for (const auto& p : rep.pca) {
-        if (p.descriptor != op) continue;
-        const double x = p.k == 0 ? static_cast<double>(dim) : p.k;
-        s.xy.emplace_back(x, p.top1);
-        if (op == "raw") {
-          ch.x_ticks.push_back(x);
-          ch.x_tick_labels.push_back(p.k == 0 ? "full" : std::to_string(p.k));
-        }
+      if (p.descriptor != op) continue;
+      s.xy.emplace_back(x_of(p), p.top1);
+      if (op == "raw") {
+        ch.x_ticks.push_back(x_of(p));
+        ch.x_tick_labels.push_back(p.k == 0 ? "full" : std::to_string(p.k));
       }
-      ch.series.push_back(s);
     }
-    DELTAMAP_RETURN_IF_ERROR(WriteChart(ch, (fs::path(o.dir) / "pca_sweep.svg").string(),
-                                        (fs::path(o.dir) / "pca_sweep.png").string()));
+    ch.series.push_back(s);
   }
-  if (!o.keep_maps) {
-    for (const auto& m : made) (void)c.Request("DELETE", "/v1/maps/" + m);
-  }
-  // results.json and report.md
-  json res = {{"reference", o.reference}, {"query", o.query}, {"reference_frames", n_ref}, {"query_frames", n_qry},
-              {"dim", dim}, {"delta_length", o.delta_length}, {"seqmatch_length", o.seqmatch_length},
+  return WriteChart(ch, x.Path("pca_sweep.svg"), x.Path("pca_sweep.png"));
+}
+
+Status WriteResultsJson(const Ctx& x, const Report& rep) {
+  const ReportOptions& o = x.o;
+  json res = {{"reference", o.reference}, {"query", o.query}, {"reference_frames", x.n_ref}, {"query_frames", x.n_qry},
+              {"dim", x.dim}, {"delta_length", o.delta_length}, {"seqmatch_length", o.seqmatch_length},
               {"pca_components", o.pca_components}, {"radius", o.radius},
-              {"radius_unit", positions ? "m" : "frames"}, {"recall_k", o.recall_k}, {"server", c.base_url()}};
+              {"radius_unit", x.positions ? "m" : "frames"}, {"recall_k", o.recall_k}, {"server", x.c.base_url()}};
   json rows = json::array();
   for (const auto& r : rep.rows) {
     rows.push_back({{"name", r.name}, {"descriptor", r.descriptor}, {"seqmatch", r.seqmatch}, {"stream", r.stream},
@@ -239,24 +285,32 @@ Result<Report> RunReport(HttpClient& c, const ReportOptions& o, const Terminal& 
                    {"explained_variance", p.explained_variance}});
   }
   res["pca_sweep"] = pca;
-  DELTAMAP_RETURN_IF_ERROR(WriteFile((fs::path(o.dir) / "results.json").string(), res.dump(2) + "\n"));
+  return WriteFile(x.Path("results.json"), res.dump(2) + "\n");
+}
 
-  std::ostringstream md;
-  const std::string unit = positions ? " m" : " frames";
-  std::string radius = F4(o.radius);
-  while (radius.back() == '0') radius.pop_back();
-  if (radius.back() == '.') radius.pop_back();
+std::string RadiusText(double radius) {
+  std::string r = F4(radius);
+  while (r.back() == '0') r.pop_back();
+  if (r.back() == '.') r.pop_back();
+  return r;
+}
+
+// report.md: what was run, then the table of rows and the figures.
+void MarkdownMain(const Ctx& x, const Report& rep, std::ostringstream& md) {
+  namespace fs = std::filesystem;
+  const ReportOptions& o = x.o;
+  const std::string unit = x.positions ? " m" : " frames";
   md << "# " << o.title << "\n\n";
   if (!o.command.empty()) md << "Made by:\n\n```sh\n" << o.command << "\n```\n\n";
-  md << "- Reference: `" << fs::path(o.reference).filename().string() << "` (" << n_ref << " × " << dim
-     << "), query: `" << fs::path(o.query).filename().string() << "` (" << n_qry << " × " << dim << ").\n";
-  md << "- Ground truth: " << (positions ? "positions (N × 2), " : "frame identity (query frame i is reference frame i), ")
-     << "a match is correct within " << radius << unit << ".\n";
-  md << "- Every row went through the deltamapd API (`" << c.base_url() << "`): one map per descriptor (L = " << L
+  md << "- Reference: `" << fs::path(o.reference).filename().string() << "` (" << x.n_ref << " × " << x.dim
+     << "), query: `" << fs::path(o.query).filename().string() << "` (" << x.n_qry << " × " << x.dim << ").\n";
+  md << "- Ground truth: " << (x.positions ? "positions (N × 2), " : "frame identity (query frame i is reference frame i), ")
+     << "a match is correct within " << RadiusText(o.radius) << unit << ".\n";
+  md << "- Every row went through the deltamapd API (`" << x.c.base_url() << "`): one map per descriptor (L = " << x.L
      << (o.pca_components ? ", PCA k = " + std::to_string(o.pca_components) : ", no PCA")
      << ", exact search), the query matched by `POST /v1/maps/{map}/match` single-frame (`seqmatch_length=1`) and "
         "with SeqMatch Ls = "
-     << Ls << " (centred diagonals, as the published code), and streamed through a session in batches of "
+     << x.Ls << " (centred diagonals, as the published code), and streamed through a session in batches of "
      << o.stream_batch << " (causal SeqMatch: the window ends at the newest frame).\n";
   md << "- Metrics are over the query frames that have a descriptor (all frames for Raw, N − L + 1 for Smoothed "
         "and Delta): top-1 within the radius; R@100P, the recall at 100% precision with matches sorted by score "
@@ -277,43 +331,85 @@ Result<Report> RunReport(HttpClient& c, const ReportOptions& o, const Terminal& 
         "curve per row above (dashed: single-frame). Curves that stay high to the right are better. Vector "
         "version: [pr_curves.svg](pr_curves.svg).*\n\n";
   md << "![distance matrix](distance_matrix.png)\n\n"
-     << "*Cosine distances between the query's and the reference's Delta L=" << L
+     << "*Cosine distances between the query's and the reference's Delta L=" << x.L
      << " descriptors (rows: query frames, columns: reference frames; darker = closer"
-     << (std::max(n_qry, n_ref) > 900 ? ", each pixel the minimum of a block" : "")
-     << "). Green: the ground truth; red: the Delta + SeqMatch " << Ls
+     << (std::max(x.n_qry, x.n_ref) > 900 ? ", each pixel the minimum of a block" : "")
+     << "). Green: the ground truth; red: the Delta + SeqMatch " << x.Ls
      << " matches. Red points on the green line are correct matches; points off it are wrong.*\n\n";
-  if (!rep.pca.empty()) {
-    md << "## PCA dimension\n\nSingle-frame top-1 within " << radius << unit
-       << " when the map's PCA keeps k components (fitted on the map's reference descriptors; \"full\" = no "
-          "PCA). The paper's claim: delta descriptors degrade less than raw ones as k shrinks.\n\n";
-    md << "| k | Raw top-1 | Raw kept | Raw PCA explained variance | Delta top-1 | Delta kept | Delta PCA explained "
-          "variance |\n|---|---|---|---|---|---|---|\n";
-    std::vector<int> ks;
-    for (const auto& p : rep.pca) {
-      if (std::find(ks.begin(), ks.end(), p.k) == ks.end()) ks.push_back(p.k);
-    }
-    auto find = [&](int k, const std::string& op) -> const PcaPoint* {
-      for (const auto& p : rep.pca) {
-        if (p.k == k && p.descriptor == op) return &p;
-      }
-      return nullptr;
-    };
-    for (int k : ks) {
-      md << "| " << (k == 0 ? "full (" + std::to_string(dim) + ")" : std::to_string(k)) << " |";
-      for (const std::string op : {"raw", "delta"}) {
-        const PcaPoint* pp = find(k, op);
-        const PcaPoint* full = find(0, op);
-        // "kept": the fraction of the full-dimension top-1 that survives the reduction.
-        const std::string kept = pp && full && full->top1 > 0 ? F4(pp->top1 / full->top1) : std::string("");
-        md << " " << (pp ? F4(pp->top1) : std::string("")) << " | " << kept << " | "
-           << (pp ? (k == 0 ? std::string("1") : F4(pp->explained_variance)) : std::string("")) << " |";
-      }
-      md << "\n";
-    }
-    md << "\n![PCA sweep](pca_sweep.png)\n\n*Single-frame top-1 (y) against the number of PCA components (x, log "
-          "scale). Vector version: [pca_sweep.svg](pca_sweep.svg).*\n";
+}
+
+const PcaPoint* FindPca(const Report& rep, int k, const std::string& op) {
+  for (const auto& p : rep.pca) {
+    if (p.k == k && p.descriptor == op) return &p;
   }
-  DELTAMAP_RETURN_IF_ERROR(WriteFile((fs::path(o.dir) / "report.md").string(), md.str()));
+  return nullptr;
+}
+
+void MarkdownPca(const Ctx& x, const Report& rep, std::ostringstream& md) {
+  const std::string unit = x.positions ? " m" : " frames";
+  md << "## PCA dimension\n\nSingle-frame top-1 within " << RadiusText(x.o.radius) << unit
+     << " when the map's PCA keeps k components (fitted on the map's reference descriptors; \"full\" = no "
+        "PCA). The paper's claim: delta descriptors degrade less than raw ones as k shrinks.\n\n";
+  md << "| k | Raw top-1 | Raw kept | Raw PCA explained variance | Delta top-1 | Delta kept | Delta PCA explained "
+        "variance |\n|---|---|---|---|---|---|---|\n";
+  std::vector<int> ks;
+  for (const auto& p : rep.pca) {
+    if (std::find(ks.begin(), ks.end(), p.k) == ks.end()) ks.push_back(p.k);
+  }
+  for (int k : ks) {
+    md << "| " << (k == 0 ? "full (" + std::to_string(x.dim) + ")" : std::to_string(k)) << " |";
+    for (const std::string op : {"raw", "delta"}) {
+      const PcaPoint* pp = FindPca(rep, k, op);
+      const PcaPoint* full = FindPca(rep, 0, op);
+      // "kept": the fraction of the full-dimension top-1 that survives the reduction.
+      const std::string kept = pp && full && full->top1 > 0 ? F4(pp->top1 / full->top1) : std::string("");
+      md << " " << (pp ? F4(pp->top1) : std::string("")) << " | " << kept << " | "
+         << (pp ? (k == 0 ? std::string("1") : F4(pp->explained_variance)) : std::string("")) << " |";
+    }
+    md << "\n";
+  }
+  md << "\n![PCA sweep](pca_sweep.png)\n\n*Single-frame top-1 (y) against the number of PCA components (x, log "
+        "scale). Vector version: [pca_sweep.svg](pca_sweep.svg).*\n";
+}
+
+// The context: readers checked, query bytes and ground truth loaded.
+Status MakeCtx(Ctx* x) {
+  std::error_code ec;
+  std::filesystem::create_directories(x->o.dir, ec);
+  if (ec) return Status::InvalidArgument("cannot create '" + x->o.dir + "': " + ec.message());
+  DELTAMAP_ASSIGN_OR_RETURN(auto ref_reader, NpyRowReader::Open(x->o.reference));
+  DELTAMAP_ASSIGN_OR_RETURN(auto qry_reader, NpyRowReader::Open(x->o.query));
+  x->dim = ref_reader->dim();
+  x->n_ref = ref_reader->rows();
+  x->n_qry = qry_reader->rows();
+  if (qry_reader->dim() != x->dim) return Status::InvalidArgument("reference and query dimensions differ");
+  DELTAMAP_ASSIGN_OR_RETURN(x->query_bytes, ReadFile(x->o.query));
+  DELTAMAP_ASSIGN_OR_RETURN(x->gt, LoadGroundTruth(x->o.ref_positions, x->o.query_positions));
+  x->positions = x->gt.uses_positions();
+  x->candidates = std::max<size_t>(10, *std::max_element(x->o.recall_k.begin(), x->o.recall_k.end()));
+  x->L = std::to_string(x->o.delta_length);
+  x->Ls = std::to_string(x->o.seqmatch_length);
+  return Status::Ok();
+}
+
+}  // namespace
+
+Result<Report> RunReport(HttpClient& c, const ReportOptions& o, const Terminal& term) {
+  Ctx x{c, o, term};
+  DELTAMAP_RETURN_IF_ERROR(MakeCtx(&x));
+  MadeMaps made(c, o.keep_maps);
+  Report rep;
+  MatchOutputs mo;
+  DELTAMAP_RETURN_IF_ERROR(MatchRows(x, &made, &rep, &mo));
+  DELTAMAP_RETURN_IF_ERROR(WritePrChart(x, std::move(mo.pr_series)));
+  DELTAMAP_RETURN_IF_ERROR(WriteDistanceFigure(x, mo));
+  DELTAMAP_RETURN_IF_ERROR(PcaSweep(x, &made, &rep));
+  if (!rep.pca.empty()) DELTAMAP_RETURN_IF_ERROR(WritePcaChart(x, rep));
+  DELTAMAP_RETURN_IF_ERROR(WriteResultsJson(x, rep));
+  std::ostringstream md;
+  MarkdownMain(x, rep, md);
+  if (!rep.pca.empty()) MarkdownPca(x, rep, md);
+  DELTAMAP_RETURN_IF_ERROR(WriteFile(x.Path("report.md"), md.str()));
   return rep;
 }
 

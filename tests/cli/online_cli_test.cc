@@ -1,7 +1,10 @@
 // The online `deltamap` commands (maps, upload, stream, eval answers,
 // eval --report) against a real deltamapd process on 127.0.0.1:0.
 #include <gtest/gtest.h>
+#include <sys/wait.h>
 #include <unistd.h>
+
+#include <csignal>
 
 #include <chrono>
 #include <cmath>
@@ -12,6 +15,7 @@
 
 #include "deltamap/clients/http_client.h"
 #include "deltamap/clients/offline.h"
+#include "deltamap/clients/online.h"
 #include "deltamap/index/eval.h"
 #include "../testing/server_process.h"
 #include "../testing/shell.h"
@@ -64,10 +68,28 @@ class OnlineCliTest : public ::testing::Test {
 };
 
 TEST_F(OnlineCliTest, KilledUploadResumesWithoutResendingThenStreamsAndEvaluates) {
-  // A real kill (SIGKILL) after 3 of 12 chunks.
-  auto killed = Sh("DELTAMAP_TEST_KILL_AFTER_CHUNKS=3 " +
-                   C("upload m ref " + P("ref.npy") + " --create -L 8 --pca 0 --chunk-frames 100"));
-  EXPECT_NE(killed.first, 0) << killed.second;
+  // A real kill (SIGKILL) of an uploading process after 3 of 12 chunks:
+  // a child runs the CLI's upload with a hook that kills it there.
+  const pid_t child = fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    auto c = dc::HttpClient::Create(server_->url());
+    if (!c.ok()) _exit(3);
+    dc::UploadOptions o;
+    o.chunk_frames = 100;
+    deltamap::api::MapConfig cfg;
+    cfg.delta_length = 8;
+    cfg.pca_components = 0;
+    o.create = cfg;
+    o.after_chunk = [](uint64_t sent) {
+      if (sent == 3) std::raise(SIGKILL);
+    };
+    (void)dc::Upload(**c, "m", "ref", P("ref.npy"), o, dc::Terminal{});
+    _exit(0);  // not reached: the hook kills the upload first
+  }
+  int wstatus = 0;
+  ASSERT_EQ(waitpid(child, &wstatus, 0), child);
+  ASSERT_TRUE(WIFSIGNALED(wstatus) && WTERMSIG(wstatus) == SIGKILL) << "the upload was not killed: " << wstatus;
   auto st = Sh(C("maps status m"));
   ASSERT_EQ(st.first, 0) << st.second;
   EXPECT_NE(st.second.find("\"contiguous_frames\": 300"), std::string::npos) << st.second;

@@ -86,7 +86,8 @@ struct FrameAnswer {
   bool has_match = false;
   std::string traverse;
   int64_t frame = -1;
-  float score = 0, single_frame_score = 0, ratio = 1;
+  // Sent as float32 values; decoded as the doubles their text denotes.
+  double score = 0, single_frame_score = 0, ratio = 1;
   bool has_position = false;
   double x = 0, y = 0;
   int64_t current_frame_estimate = -1;
@@ -101,6 +102,9 @@ Result<std::vector<FrameAnswer>> DecodeFrames(std::string_view body);
 // is kUnprocessable. *seq is set when the body has "seq".
 Result<index::Matrix> DecodeDescriptorsJson(std::string_view body, const char* key, uint32_t dim,
                                             std::optional<uint64_t>* seq);
+
+// A JSON body indented for people (the body itself if it is not JSON).
+std::string PrettyJson(std::string_view body);
 
 // ---- Small answers.
 // {"<key>": "<value>"}, e.g. {"deleted": "summer"}, {"closed": "s-..."}.

@@ -5,10 +5,13 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <iosfwd>
+#include <optional>
 #include <string>
 #include <vector>
 
+#include "deltamap/api/map_types.h"
 #include "deltamap/base/status.h"
 #include "deltamap/clients/http_client.h"
 #include "deltamap/index/eval.h"
@@ -23,14 +26,17 @@ struct Terminal {
 Status MapsList(HttpClient& c, bool json, std::ostream& out);
 Status MapsStatus(HttpClient& c, const std::string& map, std::ostream& out);
 // PUT /v1/maps/{map} with a JSON config body.
-Status MapsCreate(HttpClient& c, const std::string& map, const std::string& config_json, std::ostream& out);
+Status MapsCreate(HttpClient& c, const std::string& map, const api::MapConfig& config, std::ostream& out);
 Status MapsDelete(HttpClient& c, const std::string& map, std::ostream& out);
 
 struct UploadOptions {
   size_t chunk_frames = 1000;
   std::string positions;      // optional N x 2 .npy, uploaded after the commit
   bool wait = true;           // wait for the build to finish
-  std::string create_config;  // non-empty: create the map first with this JSON (dim taken from the file)
+  std::optional<api::MapConfig> create;  // create the map first with this config (dim taken from the file)
+  // Called after each acknowledged chunk with the number sent so far (tests
+  // use it to kill an upload at a known point).
+  std::function<void(uint64_t chunks_sent)> after_chunk;
   double poll_s = 0.25;
 };
 struct UploadResult {
