@@ -7,9 +7,11 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 # libcairo2-dev: the evaluation report's figures; python3 and curl: the Python
-# client's and the curl evaluation script's tests.
+# client's and the curl evaluation script's tests; universal-ctags: the
+# product-code size check (tests/lint/check_sizes.py).
 PACKAGES=(cmake g++ make pkg-config libflann-dev liblz4-dev libeigen3-dev libboost-dev librocksdb-dev
-          nlohmann-json3-dev prometheus-cpp-dev libgtest-dev libgmock-dev libcairo2-dev python3 curl)
+          nlohmann-json3-dev prometheus-cpp-dev libgtest-dev libgmock-dev libcairo2-dev python3 curl
+          universal-ctags)
 
 if [[ "${DELTAMAP_SKIP_APT:-0}" != 1 ]]; then
   SUDO=""

@@ -6,3 +6,8 @@ add_subdirectory(integration)
 if(DELTAMAP_BUILD_BENCHMARKS)
   add_subdirectory(bench)
 endif()
+
+# Function and file sizes of the product code (Universal Ctags, python3).
+find_program(DELTAMAP_CTAGS ctags REQUIRED)
+find_package(Python3 REQUIRED COMPONENTS Interpreter)
+add_test(NAME product_code_sizes COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/lint/check_sizes.py ${PROJECT_SOURCE_DIR})

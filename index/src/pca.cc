@@ -76,6 +76,119 @@ double Pca::explained_variance_ratio() const {
   return std::min(1.0, s / total_variance_);
 }
 
+namespace {
+
+// Column means (double) and the total variance of x.
+double MeanAndTotalVariance(MatrixView x, std::vector<double>* mean) {
+  const size_t n = x.rows(), d = x.dim();
+  mean->assign(d, 0.0);
+  for (size_t r = 0; r < n; ++r) {
+    const float* p = x.row(r);
+    for (size_t c = 0; c < d; ++c) (*mean)[c] += p[c];
+  }
+  for (double& m : *mean) m /= static_cast<double>(n);
+  double ss = 0.0;
+  for (size_t r = 0; r < n; ++r) {
+    const float* p = x.row(r);
+    for (size_t c = 0; c < d; ++c) {
+      const double v = p[c] - (*mean)[c];
+      ss += v * v;
+    }
+  }
+  return ss / static_cast<double>(n - 1);
+}
+
+// The top k eigenvectors of the exact covariance (rows of *components).
+Status ExactComponents(MatrixView x, const std::vector<float>& mean, size_t k, MatD* components,
+                       std::vector<double>* variances) {
+  const size_t n = x.rows(), d = x.dim();
+  MatF block;
+  MatD cov = MatD::Zero(static_cast<long>(d), static_cast<long>(d));
+  for (size_t b = 0; b < n; b += kBlockRows) {
+    const size_t cnt = std::min(kBlockRows, n - b);
+    CentredBlock(x, mean, b, cnt, &block);
+    MatF part = block.transpose() * block;
+    cov += part.cast<double>();
+  }
+  cov /= static_cast<double>(n - 1);
+  Eigen::SelfAdjointEigenSolver<MatD> es(cov);
+  if (es.info() != Eigen::Success) return Status::Internal("PCA eigen-decomposition failed");
+  for (size_t i = 0; i < k; ++i) {
+    const long col = static_cast<long>(d - 1 - i);  // eigenvalues ascend
+    components->row(static_cast<long>(i)) = es.eigenvectors().col(col).transpose();
+    (*variances)[i] = std::max(0.0, es.eigenvalues()(col));
+  }
+  return Status::Ok();
+}
+
+// Randomised subspace iteration (k + oversample columns, power iterations);
+// the two big products go through the run-time dispatched SIMD GEMM.
+Status RandomisedComponents(MatrixView x, const std::vector<float>& mean, size_t k, const PcaOptions& opts,
+                            MatD* components, std::vector<double>* variances) {
+  const size_t n = x.rows(), d = x.dim();
+  const size_t p = std::min(d, k + static_cast<size_t>(std::max(0, opts.oversample)));
+  std::mt19937_64 rng(opts.seed);
+  std::normal_distribution<float> gauss(0.0f, 1.0f);
+  MatF omega(static_cast<long>(d), static_cast<long>(p));
+  for (long i = 0; i < omega.size(); ++i) omega.data()[i] = gauss(rng);
+  MatF y(static_cast<long>(n), static_cast<long>(p));
+  MatF block;
+  auto view = [](const MatF& m) { return ViewOf(m); };
+  auto range_pass = [&](const MatF& basis_dp) {  // y = Xc * basis
+    for (size_t b = 0; b < n; b += kBlockRows) {
+      const size_t cnt = std::min(kBlockRows, n - b);
+      CentredBlock(x, mean, b, cnt, &block);
+      Sgemm(false, false, 0.0f, view(block), view(basis_dp), y.data() + b * p, p);
+    }
+  };
+  auto corange_pass = [&](const MatF& q_np) {  // z = Xc^T * q, d x p
+    MatF z = MatF::Zero(static_cast<long>(d), static_cast<long>(p));
+    for (size_t b = 0; b < n; b += kBlockRows) {
+      const size_t cnt = std::min(kBlockRows, n - b);
+      CentredBlock(x, mean, b, cnt, &block);
+      Sgemm(true, false, 1.0f, view(block), view(q_np).Slice(b, cnt), z.data(), p);
+    }
+    return z;
+  };
+  range_pass(omega);
+  MatF q = Orthonormalize(y);
+  for (int it = 0; it < opts.power_iterations; ++it) {
+    MatF z = Orthonormalize(corange_pass(q));
+    range_pass(z);
+    q = Orthonormalize(y);
+  }
+  // B^T = Xc^T Q (d x p); B B^T = (B^T)^T B^T is p x p.
+  MatD bt = corange_pass(q).cast<double>();
+  MatD small = bt.transpose() * bt;
+  Eigen::SelfAdjointEigenSolver<MatD> es(small);
+  if (es.info() != Eigen::Success) return Status::Internal("PCA eigen-decomposition failed");
+  for (size_t i = 0; i < k; ++i) {
+    const long col = static_cast<long>(p - 1 - i);
+    const double sigma2 = std::max(0.0, es.eigenvalues()(col));
+    Eigen::VectorXd v = bt * es.eigenvectors().col(col);  // = V_i * sigma_i
+    const double nv = v.norm();
+    if (nv > 0) v /= nv;
+    components->row(static_cast<long>(i)) = v.transpose();
+    (*variances)[i] = sigma2 / static_cast<double>(n - 1);
+  }
+  return Status::Ok();
+}
+
+// Deterministic signs: each component's largest-magnitude entry is positive.
+void SignedBasis(const MatD& components, Matrix* basis) {
+  const size_t k = static_cast<size_t>(components.rows()), d = static_cast<size_t>(components.cols());
+  basis->Resize(k, d);
+  for (size_t i = 0; i < k; ++i) {
+    Eigen::VectorXd row = components.row(static_cast<long>(i)).transpose();
+    Eigen::Index arg = 0;
+    row.cwiseAbs().maxCoeff(&arg);
+    if (row(arg) < 0) row = -row;
+    for (size_t c = 0; c < d; ++c) basis->at(i, c) = static_cast<float>(row(static_cast<long>(c)));
+  }
+}
+
+}  // namespace
+
 Result<Pca> Pca::Fit(MatrixView x, const PcaOptions& opts) {
   const size_t n = x.rows(), d = x.dim();
   if (n < 2 || d == 0) return Status::InvalidArgument("PCA needs at least 2 rows of non-zero dimension");
@@ -83,112 +196,26 @@ Result<Pca> Pca::Fit(MatrixView x, const PcaOptions& opts) {
     return Status::InvalidArgument("PCA components must be in [1, min(rows, dim)] = [1, " +
                                    std::to_string(std::min(n, d)) + "], got " + std::to_string(opts.components));
   }
-  if (FirstNonFiniteRow(x) >= 0) return Status::InvalidArgument("PCA input contains NaN or Inf");
+  if (FirstNonFiniteRow(x) >= 0) return Status::Unprocessable("PCA input contains NaN or Inf");
   const size_t k = static_cast<size_t>(opts.components);
   Pca pca;
   pca.dim_ = d;
   pca.k_ = k;
   pca.fitted_rows_ = n;
-
-  // Mean and total variance, in double.
-  std::vector<double> mean(d, 0.0);
-  for (size_t r = 0; r < n; ++r) {
-    const float* p = x.row(r);
-    for (size_t c = 0; c < d; ++c) mean[c] += p[c];
-  }
-  for (double& m : mean) m /= static_cast<double>(n);
+  std::vector<double> mean;
+  pca.total_variance_ = MeanAndTotalVariance(x, &mean);
   pca.mean_.assign(mean.begin(), mean.end());
-  double ss = 0.0;
-  for (size_t r = 0; r < n; ++r) {
-    const float* p = x.row(r);
-    for (size_t c = 0; c < d; ++c) {
-      const double v = p[c] - mean[c];
-      ss += v * v;
-    }
-  }
-  pca.total_variance_ = ss / static_cast<double>(n - 1);
-
   const bool exact = opts.method == PcaOptions::Method::kExact ||
                      (opts.method == PcaOptions::Method::kAuto && (d <= 1024 || 4 * k >= d));
   MatD components(static_cast<long>(k), static_cast<long>(d));  // rows = components
   std::vector<double> variances(k);
-  MatF block;
   try {
-    if (exact) {
-      MatD cov = MatD::Zero(static_cast<long>(d), static_cast<long>(d));
-      for (size_t b = 0; b < n; b += kBlockRows) {
-        const size_t cnt = std::min(kBlockRows, n - b);
-        CentredBlock(x, pca.mean_, b, cnt, &block);
-        MatF part = block.transpose() * block;
-        cov += part.cast<double>();
-      }
-      cov /= static_cast<double>(n - 1);
-      Eigen::SelfAdjointEigenSolver<MatD> es(cov);
-      if (es.info() != Eigen::Success) return Status::Internal("PCA eigen-decomposition failed");
-      for (size_t i = 0; i < k; ++i) {
-        const long col = static_cast<long>(d - 1 - i);  // eigenvalues ascend
-        components.row(static_cast<long>(i)) = es.eigenvectors().col(col).transpose();
-        variances[i] = std::max(0.0, es.eigenvalues()(col));
-      }
-    } else {
-      const size_t p = std::min(d, k + static_cast<size_t>(std::max(0, opts.oversample)));
-      std::mt19937_64 rng(opts.seed);
-      std::normal_distribution<float> gauss(0.0f, 1.0f);
-      MatF omega(static_cast<long>(d), static_cast<long>(p));
-      for (long i = 0; i < omega.size(); ++i) omega.data()[i] = gauss(rng);
-      MatF y(static_cast<long>(n), static_cast<long>(p));
-      // The two big products go through the run-time dispatched SIMD GEMM.
-      auto view = [](const MatF& m) { return ViewOf(m); };
-      auto range_pass = [&](const MatF& basis_dp) {  // y = Xc * basis
-        for (size_t b = 0; b < n; b += kBlockRows) {
-          const size_t cnt = std::min(kBlockRows, n - b);
-          CentredBlock(x, pca.mean_, b, cnt, &block);
-          Sgemm(false, false, 0.0f, view(block), view(basis_dp), y.data() + b * p, p);
-        }
-      };
-      auto corange_pass = [&](const MatF& q_np) {  // z = Xc^T * q, d x p
-        MatF z = MatF::Zero(static_cast<long>(d), static_cast<long>(p));
-        for (size_t b = 0; b < n; b += kBlockRows) {
-          const size_t cnt = std::min(kBlockRows, n - b);
-          CentredBlock(x, pca.mean_, b, cnt, &block);
-          Sgemm(true, false, 1.0f, view(block), view(q_np).Slice(b, cnt), z.data(), p);
-        }
-        return z;
-      };
-      range_pass(omega);
-      MatF q = Orthonormalize(y);
-      for (int it = 0; it < opts.power_iterations; ++it) {
-        MatF z = Orthonormalize(corange_pass(q));
-        range_pass(z);
-        q = Orthonormalize(y);
-      }
-      // B^T = Xc^T Q (d x p); B B^T = (B^T)^T B^T is p x p.
-      MatD bt = corange_pass(q).cast<double>();
-      MatD small = bt.transpose() * bt;
-      Eigen::SelfAdjointEigenSolver<MatD> es(small);
-      if (es.info() != Eigen::Success) return Status::Internal("PCA eigen-decomposition failed");
-      for (size_t i = 0; i < k; ++i) {
-        const long col = static_cast<long>(p - 1 - i);
-        const double sigma2 = std::max(0.0, es.eigenvalues()(col));
-        Eigen::VectorXd v = bt * es.eigenvectors().col(col);  // = V_i * sigma_i
-        const double nv = v.norm();
-        if (nv > 0) v /= nv;
-        components.row(static_cast<long>(i)) = v.transpose();
-        variances[i] = sigma2 / static_cast<double>(n - 1);
-      }
-    }
+    DELTAMAP_RETURN_IF_ERROR(exact ? ExactComponents(x, pca.mean_, k, &components, &variances)
+                                   : RandomisedComponents(x, pca.mean_, k, opts, &components, &variances));
   } catch (const std::exception& e) {
     return Status::Internal(std::string("PCA fit failed: ") + e.what());
   }
-
-  pca.basis_.Resize(k, d);
-  for (size_t i = 0; i < k; ++i) {
-    Eigen::VectorXd row = components.row(static_cast<long>(i)).transpose();
-    Eigen::Index arg = 0;
-    row.cwiseAbs().maxCoeff(&arg);
-    if (row(arg) < 0) row = -row;
-    for (size_t c = 0; c < d; ++c) pca.basis_.at(i, c) = static_cast<float>(row(static_cast<long>(c)));
-  }
+  SignedBasis(components, &pca.basis_);
   pca.explained_variance_ = variances;
   pca.FinishInit();
   return pca;

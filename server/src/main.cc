@@ -60,10 +60,12 @@ void Log(const std::string& level, const std::string& msg, nlohmann::json extra 
   std::fflush(stdout);
 }
 
-}  // namespace
+using Config = std::map<std::string, std::string>;
 
-int main(int argc, char** argv) {
-  std::map<std::string, std::string> cfg;
+// Defaults, then DELTAMAP_* variables, then flags. Exits on --help,
+// --version and any bad flag.
+Config ParseConfig(int argc, char** argv) {
+  Config cfg;
   for (const auto& f : kFlags) {
     const char* env = std::getenv(EnvName(f.name).c_str());
     cfg[f.name] = env ? env : f.def;
@@ -73,11 +75,11 @@ int main(int argc, char** argv) {
     if (a == "--help" || a == "-h") {
       std::printf("usage: deltamapd [--flag VALUE ...]\n\n");
       for (const auto& f : kFlags) std::printf("  --%-18s %s (env %s, default '%s')\n", f.name, f.help, EnvName(f.name).c_str(), f.def);
-      return 0;
+      std::exit(0);
     }
     if (a == "--version") {
       std::printf("deltamapd %s\n", deltamap::server::Version());
-      return 0;
+      std::exit(0);
     }
     if (a.rfind("--", 0) != 0) Die("unexpected argument '" + a + "'");
     std::string key = a.substr(2), val;
@@ -92,77 +94,107 @@ int main(int argc, char** argv) {
     if (!cfg.count(key)) Die("unknown flag --" + key + " (see --help)");
     cfg[key] = val;
   }
-  auto num = [&](const std::string& k) {
-    char* end = nullptr;
-    const double v = std::strtod(cfg[k].c_str(), &end);
-    if (!end || *end || cfg[k].empty() || v < 0) Die("--" + k + " must be a non-negative number, got '" + cfg[k] + "'");
-    return v;
-  };
-  const std::string listen = cfg["listen"];
+  return cfg;
+}
+
+double Num(const Config& cfg, const std::string& k) {
+  const std::string& s = cfg.at(k);
+  char* end = nullptr;
+  const double v = std::strtod(s.c_str(), &end);
+  if (!end || *end || s.empty() || v < 0) Die("--" + k + " must be a non-negative number, got '" + s + "'");
+  return v;
+}
+
+deltamap::server::ServerOptions ServerOptionsOf(const Config& cfg) {
+  const std::string& listen = cfg.at("listen");
   const size_t colon = listen.rfind(':');
   if (colon == std::string::npos) Die("--listen must be HOST:PORT");
   deltamap::server::ServerOptions so;
   so.host = listen.substr(0, colon);
   so.port = static_cast<uint16_t>(std::stoi(listen.substr(colon + 1)));
-  so.io_threads = static_cast<int>(num("io-threads"));
-  so.workers = static_cast<int>(num("workers"));
+  so.io_threads = static_cast<int>(Num(cfg, "io-threads"));
+  so.workers = static_cast<int>(Num(cfg, "workers"));
+  return so;
+}
 
+// The effective configuration (keys redacted), and a warning when no key is set.
+void LogStart(const Config& cfg) {
   nlohmann::json effective = nlohmann::json::object();
-  for (const auto& f : kFlags) effective[f.name] = f.secret && !cfg[f.name].empty() ? "<redacted>" : cfg[f.name];
+  for (const auto& f : kFlags) effective[f.name] = f.secret && !cfg.at(f.name).empty() ? "<redacted>" : cfg.at(f.name);
   Log("info", "starting deltamapd", {{"version", deltamap::server::Version()}, {"config", effective}});
-  if (cfg["admin-key"].empty() && cfg["vehicle-key"].empty()) {
-    Log("warn", "NO API KEYS CONFIGURED: every route is open to anyone who can reach " + listen +
+  if (cfg.at("admin-key").empty() && cfg.at("vehicle-key").empty()) {
+    Log("warn", "NO API KEYS CONFIGURED: every route is open to anyone who can reach " + cfg.at("listen") +
                     " (set --admin-key and --vehicle-key, or DELTAMAP_ADMIN_KEY / DELTAMAP_VEHICLE_KEY)");
   }
+}
 
-  // Signals are handled by a dedicated thread; block them everywhere else.
+std::unique_ptr<deltamap::api::MapStore> OpenStore(const Config& cfg) {
+  deltamap::api::MapStoreOptions mo;
+  mo.path = cfg.at("data-dir");
+  mo.log = [](const std::string& ev, const std::string& map, const std::string& detail) {
+    Log("warn", ev, {{"map", map}, {"detail", detail}});
+  };
+  auto store = deltamap::api::MapStore::Open(mo);
+  if (!store.ok()) Die(store.status().ToString());
+  return std::move(store).value();
+}
+
+deltamap::api::RestOptions RestOptionsOf(const Config& cfg, deltamap::api::ApiObserver* observer) {
+  deltamap::api::RestOptions ro;
+  ro.admin_key = cfg.at("admin-key");
+  ro.vehicle_key = cfg.at("vehicle-key");
+  ro.max_body_bytes = static_cast<size_t>(Num(cfg, "max-body-bytes"));
+  ro.version = deltamap::server::Version();
+  ro.observer = observer;
+  return ro;
+}
+
+// Expires idle sessions and refreshes the gauges once a second until *stop.
+void Housekeeping(const std::atomic<bool>& stop, deltamap::api::SessionManager& sessions,
+                  const deltamap::api::MapStore& store, deltamap::server::Metrics& metrics) {
+  while (!stop) {
+    sessions.Expire();
+    metrics.SetSessions(static_cast<double>(sessions.size()));
+    metrics.SetEvictions(static_cast<double>(sessions.evictions()));
+    for (const auto& m : store.List()) metrics.SetMapPoints(m.name, static_cast<double>(m.frames));
+    for (int i = 0; i < 10 && !stop; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const Config cfg = ParseConfig(argc, argv);
+  const deltamap::server::ServerOptions so = ServerOptionsOf(cfg);
+  LogStart(cfg);
+  // Signals are handled by this thread's sigwait; block them everywhere else.
   sigset_t set;
   sigemptyset(&set);
   sigaddset(&set, SIGTERM);
   sigaddset(&set, SIGINT);
   pthread_sigmask(SIG_BLOCK, &set, nullptr);
 
-  deltamap::api::MapStoreOptions mo;
-  mo.path = cfg["data-dir"];
-  mo.log = [](const std::string& ev, const std::string& map, const std::string& detail) {
-    Log("warn", ev, {{"map", map}, {"detail", detail}});
-  };
-  auto store = deltamap::api::MapStore::Open(mo);
-  if (!store.ok()) Die(store.status().ToString());
+  auto store = OpenStore(cfg);
   deltamap::api::SessionLimits lim;
-  lim.idle_ttl_s = num("session-ttl");
-  lim.max_sessions = static_cast<size_t>(num("max-sessions"));
-  lim.max_batch_frames = static_cast<size_t>(num("max-batch-frames"));
-  deltamap::api::SessionManager sessions(**store, lim);
-  deltamap::api::RestOptions ro;
-  ro.admin_key = cfg["admin-key"];
-  ro.vehicle_key = cfg["vehicle-key"];
-  ro.max_body_bytes = static_cast<size_t>(num("max-body-bytes"));
-  ro.version = deltamap::server::Version();
+  lim.idle_ttl_s = Num(cfg, "session-ttl");
+  lim.max_sessions = static_cast<size_t>(Num(cfg, "max-sessions"));
+  lim.max_batch_frames = static_cast<size_t>(Num(cfg, "max-batch-frames"));
+  deltamap::api::SessionManager sessions(*store, lim);
   deltamap::server::Metrics metrics;
-  ro.observer = &metrics;
-  deltamap::api::RestApi api(**store, sessions, ro);
+  deltamap::api::RestApi api(*store, sessions, RestOptionsOf(cfg, &metrics));
   deltamap::server::HttpServer server(api, &metrics, so);
   if (auto s = server.Start(); !s.ok()) Die(s.ToString());
-  Log("info", "serving", {{"listen", so.host + ":" + std::to_string(server.port())}, {"data_dir", cfg["data-dir"]}});
+  Log("info", "serving", {{"listen", so.host + ":" + std::to_string(server.port())}, {"data_dir", cfg.at("data-dir")}});
 
   std::atomic<bool> stop{false};
-  std::thread housekeeping([&] {
-    while (!stop) {
-      sessions.Expire();
-      metrics.SetSessions(static_cast<double>(sessions.size()));
-      metrics.SetEvictions(static_cast<double>(sessions.evictions()));
-      for (const auto& m : (*store)->List()) metrics.SetMapPoints(m.name, static_cast<double>(m.frames));
-      for (int i = 0; i < 10 && !stop; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    }
-  });
+  std::thread housekeeping([&] { Housekeeping(stop, sessions, *store, metrics); });
   int sig = 0;
   sigwait(&set, &sig);
-  Log("info", "shutting down", {{"signal", sig}, {"grace_s", num("shutdown-grace")}});
-  server.Shutdown(num("shutdown-grace"));
+  Log("info", "shutting down", {{"signal", sig}, {"grace_s", Num(cfg, "shutdown-grace")}});
+  server.Shutdown(Num(cfg, "shutdown-grace"));
   stop = true;
   housekeeping.join();
-  if (auto s = (*store)->Close(); !s.ok()) Log("error", "closing the store failed", {{"detail", s.ToString()}});
+  if (auto s = store->Close(); !s.ok()) Log("error", "closing the store failed", {{"detail", s.ToString()}});
   Log("info", "stopped");
   return 0;
 }
