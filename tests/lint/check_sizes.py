@@ -7,6 +7,7 @@ Function extents come from Universal Ctags (its `end:` field), so lambdas
 count towards the function that holds them. Usage: check_sizes.py REPO_ROOT
 """
 import pathlib
+import shutil
 import subprocess
 import sys
 
@@ -19,7 +20,8 @@ FILE_LIMITED = ["api/src", "server/src", "storage/src"]
 def functions(root):
     files = [str(p) for d in PRODUCT for p in sorted((root / d).rglob("*"))
              if p.suffix in (".cc", ".h", ".inc")]
-    out = subprocess.run(["ctags", "--c++-kinds=f", "--fields=+ne", "--language-force=C++", "-o", "-"] + files,
+    ctags = shutil.which("ctags-universal") or shutil.which("ctags")
+    out = subprocess.run([ctags, "--c++-kinds=f", "--fields=+ne", "--language-force=C++", "-o", "-"] + files,
                          check=True, capture_output=True, text=True).stdout
     for line in out.splitlines():
         parts = line.split("\t")
