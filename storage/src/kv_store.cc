@@ -181,7 +181,7 @@ Status KvStore::Scan(Cf cf, std::string_view begin, std::string_view end,
     if (!fn(std::string_view(k.data(), k.size()), std::string_view(v.data(), v.size()))) break;
   }
   const rocksdb::Status s = it->status();
-  it.reset();  // iterators must die before the DB (LIBRARY-NOTES §3)
+  it.reset();  // iterators must die before the DB (docs/architecture.md, "Library traps")
   return FromRocks(s, "scan");
 }
 

@@ -92,7 +92,7 @@ TEST(DeltaTest, NonFiniteFrameIsRejectedNamingTheFrame) {
 }
 
 TEST(DeltaTest, ReferenceCompatZeroSumFallbackReplacesRows2To6) {
-  // [1,0] x5 then [0,1] x3 (ALGORITHM.md §1.5).
+  // [1,0] x5 then [0,1] x3 (docs/algorithms.md, "Worked examples").
   Matrix x(8, 2);
   for (size_t t = 0; t < 8; ++t) {
     x.at(t, 0) = t < 5 ? 1.0f : 0.0f;

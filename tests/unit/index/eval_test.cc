@@ -7,7 +7,7 @@
 namespace deltamap::index {
 namespace {
 
-// ALGORITHM.md §6.1: errors [0,0,3,0,0,4], distances [.10,.20,.25,.30,.50,.60], r = 1.
+// docs/algorithms.md, "Worked examples": errors [0,0,3,0,0,4], distances [.10,.20,.25,.30,.50,.60], r = 1.
 std::vector<MatchRecord> Example() {
   const int64_t err[] = {0, 0, 3, 0, 0, 4};
   const double dist[] = {.10, .20, .25, .30, .50, .60};

@@ -18,7 +18,7 @@ Matrix FromRows(const std::vector<std::vector<float>>& rows) {
   return m;
 }
 
-// ALGORITHM.md §5.1: rows = db, cols = query.
+// docs/algorithms.md, "Worked examples": rows = db, cols = query.
 const Matrix kD = FromRows({{0.20f, 0.63f, 0.52f, 0.51f, 0.91f, 0.96f},
                             {0.80f, 0.20f, 0.77f, 0.97f, 0.91f, 0.50f},
                             {0.93f, 0.52f, 0.20f, 0.10f, 0.93f, 0.77f},

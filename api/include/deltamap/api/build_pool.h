@@ -3,8 +3,7 @@
 // uploads costs a queue, never a thread each, and builds never occupy the
 // request workers. Jobs are tagged with their map so a map's status can say
 // how many of its builds wait. The destructor waits for every queued and
-// running job (builds are never abandoned half-way; a later issue adds
-// cancellation). Thread-safe.
+// running job: a build is never abandoned half-way. Thread-safe.
 #pragma once
 
 #include <condition_variable>

@@ -128,7 +128,7 @@ class DescriptorStream {
   std::unique_ptr<StreamingSmooth> smooth_;
 };
 
-// Multi-Delta (§3 of ALGORITHM.md): deltas at several spans for both sides;
+// Multi-Delta (docs/algorithms.md, "Descriptors"): deltas at several spans for both sides;
 // the distance of a (ref frame, query frame) pair is the minimum cosine
 // distance over all span pairs that are defined at both centres.
 struct MultiDelta {

@@ -1,4 +1,4 @@
-// Evaluation metrics for place recognition (ALGORITHM.md §6).
+// Evaluation metrics for place recognition (docs/algorithms.md, "Evaluation").
 //
 // Ground truth is either the frame identity (query frame j is reference frame
 // j + offset, the Nordland protocol) with radius in frames, or positions

@@ -80,7 +80,7 @@ Result<std::unique_ptr<NnIndex>> BuildIndex(MatrixView data, const IndexOptions&
 // Rebuilds an index over `normalised` (the same vectors it was built on) from
 // SerializeStructure() bytes. The header is checked against `opts` and the
 // vectors before FLANN sees a byte: FLANN aborts the process on some damaged
-// inputs (LIBRARY-NOTES §2.3). Any mismatch or damage is kCorruption, and the
+// inputs (docs/architecture.md, "Library traps"). Any mismatch or damage is kCorruption, and the
 // caller should rebuild with BuildIndex.
 Result<std::unique_ptr<NnIndex>> LoadIndex(Matrix&& normalised, const IndexOptions& opts, std::string_view blob);
 
