@@ -1,5 +1,6 @@
 include(GoogleTest)
 add_subdirectory(unit/index)
+add_subdirectory(unit/storage)
 add_subdirectory(unit/api)
 add_subdirectory(cli)
 add_subdirectory(integration)

@@ -300,7 +300,7 @@ Result<ChunkResult> MapStore::PutChunk(const std::string& map, const std::string
   }
   const ChunkMeta meta{frames.rows(), hash};
   KvStore::Batch b;
-  b.Put(Cf::kStaging, keys::Staging(e->record.id, traverse, offset), std::move(value));
+  b.PutMoved(Cf::kStaging, keys::Staging(e->record.id, traverse, offset), std::move(value));
   b.Put(Cf::kMeta, keys::Manifest(e->record.id, traverse, offset), EncodeManifestValue(meta));
   // No WAL: staged chunks are a resumable cache of the upload. A chunk lost in
   // a crash is lost with its manifest entry (atomic flush), so the status

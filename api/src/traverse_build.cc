@@ -115,7 +115,7 @@ Status WriteNewVectors(KvStore& kv, const MapStoreOptions& opts, uint32_t map_id
   KvStore::Batch batch;
   for (uint64_t r = 0; r < out_rows; ++r) {
     const float* v = vectors.row(old_rows + r);
-    batch.Put(Cf::kVectors, keys::Vector(map_id, trav_id, r), std::string(reinterpret_cast<const char*>(v), k * 4));
+    batch.PutMoved(Cf::kVectors, keys::Vector(map_id, trav_id, r), std::string(reinterpret_cast<const char*>(v), k * 4));
     if (batch.Count() >= opts.write_batch_rows) {
       DELTAMAP_RETURN_IF_ERROR(kv.WriteNoWal(batch));
       batch.Clear();

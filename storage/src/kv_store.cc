@@ -49,7 +49,7 @@ void KvStore::Batch::Put(Cf cf, std::string_view k, std::string_view v) {
   impl_->ops.emplace_back('P', static_cast<int>(cf), std::string(k), std::string(v));
   impl_->bytes += k.size() + v.size();
 }
-void KvStore::Batch::Put(Cf cf, std::string&& k, std::string&& v) {
+void KvStore::Batch::PutMoved(Cf cf, std::string&& k, std::string&& v) {
   impl_->bytes += k.size() + v.size();
   impl_->ops.emplace_back('P', static_cast<int>(cf), std::move(k), std::move(v));
 }

@@ -9,6 +9,7 @@
 #include <fstream>
 #include <string>
 
+#include "../testing/temp_dir.h"
 #include "../testing/shell.h"
 
 namespace {
@@ -20,15 +21,10 @@ ProcResult Sh(const std::string& cmd) { return deltamap::testing::RunShell(cmd);
 
 class CliTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("deltamap_cli_" + std::to_string(::getpid()) + "_" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
   std::string Bin() const { return DELTAMAP_CLI; }
   std::string P(const std::string& f) const { return (dir_ / f).string(); }
-  fs::path dir_;
+  deltamap::testing::TempDir tmp_{"deltamap_cli"};
+  const fs::path& dir_ = tmp_.root();
 };
 
 TEST_F(CliTest, SynthMatchEvalEndToEnd) {

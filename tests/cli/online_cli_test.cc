@@ -17,6 +17,7 @@
 #include "deltamap/clients/offline.h"
 #include "deltamap/clients/online.h"
 #include "deltamap/index/eval.h"
+#include "../testing/temp_dir.h"
 #include "../testing/server_process.h"
 #include "../testing/shell.h"
 
@@ -39,19 +40,12 @@ std::string Slurp(const fs::path& p) {
 class OnlineCliTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("deltamap_online_cli_" + std::to_string(::getpid()) + "_" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
     server_ = std::make_unique<deltamap::testing::ServerProcess>(DELTAMAP_SERVER_BIN, dir_.string());
     ASSERT_GT(server_->port(), 0) << Slurp(server_->log_path());
     auto s = Sh(B() + " synth --out-dir " + dir_.string() + " --frames 1200 --dim 32");
     ASSERT_EQ(s.first, 0) << s.second;
   }
-  void TearDown() override {
-    server_.reset();
-    fs::remove_all(dir_);
-  }
+  void TearDown() override { server_.reset(); }
   std::string B() const { return std::string(DELTAMAP_CLI); }
   std::string C(const std::string& args) const { return B() + " " + args + " --server " + server_->url(); }
   std::string P(const std::string& f) const { return (dir_ / f).string(); }
@@ -63,7 +57,8 @@ class OnlineCliTest : public ::testing::Test {
     const size_t p = r->body.find(key);
     return p == std::string::npos ? 0 : std::atof(r->body.c_str() + p + key.size());
   }
-  fs::path dir_;
+  deltamap::testing::TempDir tmp_{"deltamap_online_cli"};
+  const fs::path& dir_ = tmp_.root();
   std::unique_ptr<deltamap::testing::ServerProcess> server_;
 };
 

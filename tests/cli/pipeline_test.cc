@@ -9,6 +9,7 @@
 #include "deltamap/index/eval.h"
 #include "deltamap/index/npy.h"
 #include "deltamap/index/synthetic.h"
+#include "../testing/temp_dir.h"
 #include "../testing/test_util.h"
 
 namespace deltamap::clients {
@@ -144,8 +145,8 @@ TEST(EvalOutputTest, CsvRoundTripAndReportValuesEqualIndependentMetrics) {
     EXPECT_EQ((*parsed)[i].ref, r->rows[i].match);
     EXPECT_EQ((*parsed)[i].ranked, r->rows[i].ranked);
   }
-  const fs::path dir = fs::temp_directory_path() / ("deltamap_eval_" + std::to_string(::getpid()));
-  fs::create_directories(dir);
+  const deltamap::testing::TempDir tmp("deltamap_eval");
+  const fs::path& dir = tmp.root();
   ASSERT_OK(WriteFile((dir / "m.csv").string(), csv));
   ASSERT_OK(WriteFile((dir / "r.npy").string(),
                       index::EncodeNpyDoubles(Data().pair.reference_xy, Data().pair.reference.rows(), 2)));

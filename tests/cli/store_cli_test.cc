@@ -9,6 +9,7 @@
 
 #include "deltamap/api/map_store.h"
 #include "deltamap/clients/offline.h"
+#include "../testing/temp_dir.h"
 #include "../testing/shell.h"
 #include "../testing/test_util.h"
 
@@ -24,18 +25,14 @@ std::pair<int, std::string> Sh(const std::string& cmd) {
 class StoreCliTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("deltamap_store_cli_" + std::to_string(::getpid()) + "_" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
     auto s = Sh(B() + " synth --out-dir " + dir_.string() + " --frames 1200 --dim 64");
     ASSERT_EQ(s.first, 0) << s.second;
   }
-  void TearDown() override { fs::remove_all(dir_); }
   std::string B() const { return DELTAMAP_CLI; }
   std::string P(const std::string& f) const { return (dir_ / f).string(); }
   std::string Store(const std::string& args) const { return B() + " store " + args + " --data-dir " + P("db"); }
-  fs::path dir_;
+  deltamap::testing::TempDir tmp_{"deltamap_store_cli"};
+  const fs::path& dir_ = tmp_.root();
 };
 
 double Top1At10m(const std::string& b, const std::string& dir, const std::string& csv) {

@@ -8,18 +8,8 @@
 #include <vector>
 
 #include "deltamap/base/status.h"
+#include "status_macros.h"
 #include "deltamap/index/matrix.h"
-
-#define ASSERT_OK(expr)                                         \
-  do {                                                          \
-    const ::deltamap::Status s_ = (expr);                       \
-    ASSERT_TRUE(s_.ok()) << s_.ToString();                      \
-  } while (0)
-#define EXPECT_OK(expr)                                         \
-  do {                                                          \
-    const ::deltamap::Status s_ = (expr);                       \
-    EXPECT_TRUE(s_.ok()) << s_.ToString();                      \
-  } while (0)
 
 namespace deltamap::testing {
 

@@ -1,4 +1,4 @@
-// Helpers for map store tests: temp dirs and traverse upload.
+// Helpers for map store tests: traverse upload, small configs, synthetic pairs.
 #pragma once
 
 #include <gtest/gtest.h>
@@ -10,25 +10,12 @@
 
 #include "deltamap/api/map_store.h"
 #include "deltamap/index/synthetic.h"
+#include "../../testing/temp_dir.h"
 #include "../../testing/test_util.h"
 
 namespace deltamap::api::testing {
 
-class TempDir {
- public:
-  TempDir() {
-    static std::atomic<int> n{0};
-    path_ = std::filesystem::temp_directory_path() /
-            ("deltamap_store_" + std::to_string(::getpid()) + "_" + std::to_string(n++));
-    std::filesystem::remove_all(path_);
-    std::filesystem::create_directories(path_);
-  }
-  ~TempDir() { std::filesystem::remove_all(path_); }
-  std::string path(const std::string& sub = "db") const { return (path_ / sub).string(); }
-
- private:
-  std::filesystem::path path_;
-};
+using deltamap::testing::TempDir;
 
 // Uploads frames in chunks of `chunk` rows and commits.
 inline Status Upload(MapStore& s, const std::string& map, const std::string& trav, const index::Matrix& frames,

@@ -47,7 +47,8 @@ class KvStore {
     Batch(Batch&&) noexcept;
     Batch& operator=(Batch&&) noexcept;
     void Put(Cf cf, std::string_view key, std::string_view value);
-    void Put(Cf cf, std::string&& key, std::string&& value);  // no copy of large values
+    // The same, taking the strings over (no copy of large values).
+    void PutMoved(Cf cf, std::string&& key, std::string&& value);
     void Delete(Cf cf, std::string_view key);
     // Deletes keys in [begin, end).
     void DeleteRange(Cf cf, std::string_view begin, std::string_view end);

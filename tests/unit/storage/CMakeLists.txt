@@ -1,0 +1,4 @@
+add_executable(deltamap_storage_tests keys_test.cc kv_store_test.cc)
+target_link_libraries(deltamap_storage_tests PRIVATE deltamap_storage GTest::gtest_main)
+target_compile_definitions(deltamap_storage_tests PRIVATE DELTAMAP_STORAGE_FORMAT="${PROJECT_SOURCE_DIR}/docs/storage_format.md")
+gtest_discover_tests(deltamap_storage_tests DISCOVERY_TIMEOUT 60)
