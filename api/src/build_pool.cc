@@ -33,6 +33,13 @@ size_t BuildPool::queued(const std::string& map) const {
   return it == queued_by_map_.end() ? 0 : it->second;
 }
 
+size_t BuildPool::pending(const std::string& map) const {
+  std::lock_guard<std::mutex> l(mu_);
+  auto q = queued_by_map_.find(map);
+  auto r = running_by_map_.find(map);
+  return (q == queued_by_map_.end() ? 0 : q->second) + (r == running_by_map_.end() ? 0 : r->second);
+}
+
 size_t BuildPool::queued() const {
   std::lock_guard<std::mutex> l(mu_);
   return queue_.size();
@@ -52,6 +59,7 @@ void BuildPool::Work() {
     queue_.pop_front();
     if (--queued_by_map_[job.map] == 0) queued_by_map_.erase(job.map);
     ++running_;
+    ++running_by_map_[job.map];
     l.unlock();
     try {
       job.fn();
@@ -59,6 +67,7 @@ void BuildPool::Work() {
     }
     l.lock();
     --running_;
+    if (--running_by_map_[job.map] == 0) running_by_map_.erase(job.map);
   }
 }
 

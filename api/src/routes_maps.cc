@@ -6,8 +6,16 @@
 namespace deltamap::api {
 namespace {
 
+// A map with a build waiting or running reads as building (phase "queued"
+// until the build starts), so a client polling for the end of its build
+// never mistakes the previous generation for it.
 MapStatus WithQueue(const Call& c, MapStatus s) {
   s.builds_queued = c.svc.builds.queued(s.name);
+  if (c.svc.builds.pending(s.name) > 0 && s.state != MapState::kFailed && s.state != MapState::kBuilding) {
+    s.state = MapState::kBuilding;
+    s.phase = "queued";
+    s.progress = 0;
+  }
   return s;
 }
 

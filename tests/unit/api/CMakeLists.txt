@@ -1,4 +1,7 @@
-add_executable(deltamap_api_tests map_store_test.cc crash_test.cc rest_test.cc session_test.cc spec_test.cc)
+add_executable(deltamap_api_tests build_pool_test.cc crash_test.cc map_store_test.cc rest_test.cc session_test.cc
+               spec_test.cc traverse_build_test.cc wire_test.cc)
+# The internal headers of api/src, for the tests of its pure pieces.
+target_include_directories(deltamap_api_tests PRIVATE ${PROJECT_SOURCE_DIR}/api/src)
 find_package(nlohmann_json 3.11 CONFIG REQUIRED)
 target_link_libraries(deltamap_api_tests PRIVATE deltamap_api deltamap_storage nlohmann_json::nlohmann_json GTest::gtest_main)
 target_compile_definitions(deltamap_api_tests PRIVATE DELTAMAP_OPENAPI="${PROJECT_SOURCE_DIR}/docs/openapi.yaml")

@@ -282,3 +282,102 @@ TEST(RestTest, RoutesAndBodyLimits) {
 
 }  // namespace
 }  // namespace deltamap::api
+
+namespace deltamap::api {
+namespace {
+
+TEST(RestTest, CommitsThatCannotSucceedAreRefusedAtTheRequest) {
+  Fixture f;
+  ASSERT_EQ(f.Call(Req("PUT", "/v1/maps/m", R"({"dim": 32, "delta_length": 8, "pca_components": 16})")).status, 201);
+  const std::string chunks = "/v1/maps/m/traverses/t/chunks";
+  auto chunk = [&](size_t off, size_t n) {
+    return f.Call(Req("POST", chunks, index::EncodeNpy(f.pair.reference.view().Slice(off, n)),
+                      {{"offset", std::to_string(off)}}));
+  };
+  // Nothing staged.
+  auto none = f.Call(Req("POST", "/v1/maps/m/traverses/t/commit"));
+  EXPECT_EQ(none.status, 404) << none.body;
+  // A gap: frames 0..100 and 200..300.
+  ASSERT_EQ(chunk(0, 100).status, 200);
+  ASSERT_EQ(chunk(200, 100).status, 200);
+  auto gap = f.Call(Req("POST", "/v1/maps/m/traverses/t/commit"));
+  EXPECT_EQ(gap.status, 409) << gap.body;
+  EXPECT_NE(gap.body.find("gap at frame 100"), std::string::npos) << gap.body;
+  // Fewer frames than L (a whole-traverse upload of 5 frames with L = 8).
+  auto few = f.Call(Req("PUT", "/v1/maps/m/traverses/short", index::EncodeNpy(f.pair.reference.view().Slice(0, 5))));
+  EXPECT_EQ(few.status, 422) << few.body;
+  EXPECT_NE(few.body.find("fewer than L=8"), std::string::npos) << few.body;
+  // Fill the gap: the commit is accepted, then refused once committed.
+  ASSERT_EQ(chunk(100, 100).status, 200);
+  auto ok = f.Call(Req("POST", "/v1/maps/m/traverses/t/commit"));
+  ASSERT_EQ(ok.status, 202) << ok.body;
+  EXPECT_EQ(Body(ok)["queued"], 0);
+  f.WaitReady("m");
+  auto again = f.Call(Req("POST", "/v1/maps/m/traverses/t/commit"));
+  EXPECT_EQ(again.status, 409) << again.body;
+  EXPECT_NE(again.body.find("already committed"), std::string::npos) << again.body;
+  auto reupload = f.Call(Req("PUT", "/v1/maps/m/traverses/t", index::EncodeNpy(f.pair.reference.view())));
+  EXPECT_EQ(reupload.status, 409) << reupload.body;
+  EXPECT_NE(reupload.body.find("already committed"), std::string::npos) << reupload.body;
+}
+
+TEST(RestTest, DeletingACommittedTraverseRebuildsInTheBackground) {
+  Fixture f;
+  f.CreateAndUpload();
+  auto second = f.Call(Req("PUT", "/v1/maps/m/traverses/q", index::EncodeNpy(f.pair.query.view())));
+  ASSERT_EQ(second.status, 202) << second.body;
+  // Until its build has run, the map reads as building (never as the previous generation).
+  for (int i = 0; i < 600; ++i) {
+    const json s = Body(f.Call(Req("GET", "/v1/maps/m")));
+    if (s["traverses"].size() == 2) break;
+    EXPECT_EQ(s["state"], "building") << s.dump();
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  f.WaitReady("m");
+  auto del = f.Call(Req("DELETE", "/v1/maps/m/traverses/ref"));
+  ASSERT_EQ(del.status, 202) << del.body;
+  EXPECT_EQ(Body(del)["state"], "deleting");
+  json s;
+  for (int i = 0; i < 600; ++i) {
+    s = Body(f.Call(Req("GET", "/v1/maps/m")));
+    if (s["traverses"].size() == 1 && s["state"] == "ready") break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_EQ(s["traverses"].size(), 1u) << s.dump();
+  EXPECT_EQ(s["traverses"][0]["name"], "q");
+  EXPECT_EQ(s["state"], "ready");
+  EXPECT_EQ(f.Call(Req("DELETE", "/v1/maps/m/traverses/ref")).status, 404);
+  // A staged-only traverse is dropped at once.
+  ASSERT_EQ(f.Call(Req("POST", "/v1/maps/m/traverses/s/chunks", index::EncodeNpy(f.pair.query.view().Slice(0, 50)),
+                       {{"offset", "0"}}))
+                .status,
+            200);
+  auto staged = f.Call(Req("DELETE", "/v1/maps/m/traverses/s"));
+  EXPECT_EQ(staged.status, 200) << staged.body;
+  EXPECT_EQ(Body(f.Call(Req("GET", "/v1/maps/m")))["staging"].size(), 0u);
+}
+
+TEST(RestTest, EveryRouteOfTheTableIsDispatchedToItsHandler) {
+  Fixture f;
+  for (const auto& [method, tmpl] : RestApi::Routes()) {
+    std::string path;  // every {parameter} segment becomes "x"
+    for (size_t i = 0; i < tmpl.size(); ++i) {
+      if (tmpl[i] != '{') {
+        path.push_back(tmpl[i]);
+        continue;
+      }
+      path.push_back('x');
+      i = tmpl.find('}', i);
+    }
+    EXPECT_EQ(RestApi::RouteOf(method, path), tmpl);
+    const HttpResponse r = f.Call(Req(method, path));
+    EXPECT_NE(r.status, 405) << method << " " << path;
+    EXPECT_LT(r.status, 500) << method << " " << path << ": " << r.body;
+    EXPECT_EQ(r.body.find("route without a handler"), std::string::npos);
+  }
+  EXPECT_EQ(f.Call(Req("PATCH", "/v1/maps/x")).status, 405);
+  EXPECT_EQ(f.Call(Req("GET", "/v2/nothing")).status, 404);
+}
+
+}  // namespace
+}  // namespace deltamap::api

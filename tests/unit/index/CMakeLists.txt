@@ -1,6 +1,7 @@
 add_executable(deltamap_index_tests
   descriptors_test.cc
   eval_test.cc
+  map_space_test.cc
   npy_test.cc
   pca_test.cc
   search_test.cc

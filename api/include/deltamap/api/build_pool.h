@@ -29,7 +29,8 @@ class BuildPool {
   // Queues `job` for `map`; returns how many jobs (of any map) were ahead of
   // it. A job that throws is contained (logged by the caller's job itself).
   size_t Submit(const std::string& map, std::function<void()> job);
-  size_t queued(const std::string& map) const;  // waiting, not yet running, jobs of `map`
+  size_t queued(const std::string& map) const;   // waiting, not yet running, jobs of `map`
+  size_t pending(const std::string& map) const;  // waiting or running jobs of `map`
   size_t queued() const;                        // waiting jobs of every map
   size_t running() const;
 
@@ -43,7 +44,7 @@ class BuildPool {
   mutable std::mutex mu_;
   std::condition_variable cv_;
   std::deque<Job> queue_;
-  std::map<std::string, size_t> queued_by_map_;
+  std::map<std::string, size_t> queued_by_map_, running_by_map_;
   size_t running_ = 0;
   bool stopping_ = false;
   std::vector<std::thread> threads_;

@@ -1,0 +1,88 @@
+#include "deltamap/api/build_pool.h"
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <mutex>
+#include <thread>
+#include <vector>
+
+namespace deltamap::api {
+namespace {
+
+// A gate a job waits on until the test opens it.
+struct Gate {
+  std::mutex mu;
+  std::condition_variable cv;
+  bool open = false;
+  void Wait() {
+    std::unique_lock<std::mutex> l(mu);
+    cv.wait(l, [&] { return open; });
+  }
+  void Open() {
+    {
+      std::lock_guard<std::mutex> l(mu);
+      open = true;
+    }
+    cv.notify_all();
+  }
+};
+
+void WaitFor(const std::function<bool()>& cond) {
+  for (int i = 0; i < 2000 && !cond(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  ASSERT_TRUE(cond());
+}
+
+TEST(BuildPoolTest, OneWorkerRunsJobsInOrderAndCountsTheQueuePerMap) {
+  Gate gate;
+  std::vector<int> order;
+  std::mutex order_mu;
+  auto note = [&](int i) {
+    std::lock_guard<std::mutex> l(order_mu);
+    order.push_back(i);
+  };
+  {
+    BuildPool pool(1);
+    EXPECT_EQ(pool.Submit("a", [&] {
+      gate.Wait();
+      note(0);
+    }), 0u);
+    WaitFor([&] { return pool.running() == 1; });
+    EXPECT_EQ(pool.Submit("b", [&] { note(1); }), 1u);
+    EXPECT_EQ(pool.Submit("a", [&] { note(2); }), 2u);
+    EXPECT_EQ(pool.queued(), 2u);
+    EXPECT_EQ(pool.queued("a"), 1u);
+    EXPECT_EQ(pool.pending("a"), 2u);  // one running, one waiting
+    EXPECT_EQ(pool.queued("b"), 1u);
+    EXPECT_EQ(pool.queued("c"), 0u);
+    gate.Open();
+  }  // the destructor waits for every queued job
+  EXPECT_EQ(order, (std::vector<int>{0, 1, 2}));
+}
+
+TEST(BuildPoolTest, BoundedThreadsAndAThrowingJobDoesNotStopThePool) {
+  std::atomic<int> at_once{0}, most{0}, done{0};
+  {
+    BuildPool pool(2);
+    for (int i = 0; i < 20; ++i) {
+      pool.Submit("m", [&, i] {
+        const int now = ++at_once;
+        int m = most.load();
+        while (now > m && !most.compare_exchange_weak(m, now)) {
+        }
+        std::this_thread::sleep_for(std::chrono::milliseconds(2));
+        --at_once;
+        ++done;
+        if (i % 5 == 0) throw std::runtime_error("a failing build");
+      });
+    }
+  }
+  EXPECT_EQ(done.load(), 20);
+  EXPECT_LE(most.load(), 2);
+  EXPECT_GE(most.load(), 1);
+}
+
+}  // namespace
+}  // namespace deltamap::api

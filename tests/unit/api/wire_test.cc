@@ -1,0 +1,191 @@
+// The wire codec: what the server writes, the clients read back unchanged;
+// strict types, integers never truncated.
+#include "deltamap/api/wire.h"
+
+#include <gtest/gtest.h>
+
+#include "../../testing/status_macros.h"
+
+namespace deltamap::api::wire {
+namespace {
+
+TEST(WireTest, MapConfigRoundTripsIncludingFlann) {
+  MapConfig c;
+  c.dim = 4096;
+  c.descriptor = index::DescriptorOp::kSmooth;
+  c.delta_length = 6;
+  c.pca_components = 64;
+  c.seqmatch_length = 20;
+  c.index = IndexChoice::kFlann;
+  c.flann.branching = 16;
+  c.flann.iterations = 5;
+  c.flann.trees = 2;
+  c.flann.checks = 512;
+  auto back = DecodeMapConfig(EncodeMapConfig(c));
+  ASSERT_OK(back.status());
+  EXPECT_TRUE(*back == c);
+}
+
+TEST(WireTest, MapConfigDefaultsAndStrictFields) {
+  auto d = DecodeMapConfig(R"({"dim": 16})");
+  ASSERT_OK(d.status());
+  EXPECT_TRUE(*d == [] {
+    MapConfig c;
+    c.dim = 16;
+    return c;
+  }());
+  struct Case {
+    const char* body;
+    const char* names;  // a word the error must contain
+  };
+  for (const Case& c : {Case{R"({})", "dim"}, Case{R"({"dim": 4294967312})", "dim"}, Case{R"({"dim": -3})", "dim"},
+                        Case{R"({"dim": 16, "delta_length": 4.9})", "delta_length"},
+                        Case{R"({"dim": 16, "delta_length": "4"})", "delta_length"},
+                        Case{R"({"dim": 16, "descriptor": 3})", "descriptor"},
+                        Case{R"({"dim": 16, "descriptor": "fancy"})", "fancy"},
+                        Case{R"({"dim": 16, "flann": {"checks": 1e3}})", "checks"},
+                        Case{R"({"dim": 16, "flann": []})", "flann"}, Case{R"([1, 2])", "object"},
+                        Case{R"({"dim": 16)", "malformed"}}) {
+    auto r = DecodeMapConfig(c.body);
+    ASSERT_FALSE(r.ok()) << c.body;
+    EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument) << c.body;
+    EXPECT_NE(r.status().message().find(c.names), std::string::npos) << c.body << ": " << r.status().message();
+  }
+}
+
+TEST(WireTest, MapStatusRoundTrips) {
+  MapStatus s;
+  s.name = "m";
+  s.state = MapState::kBuilding;
+  s.progress = 0.25;
+  s.phase = "project";
+  s.message = "say \"hi\"\n";  // escaped, never broken
+  s.generation = 3;
+  s.frames = 1000;
+  TraverseInfo t;
+  t.name = "ref";
+  t.frames = 1003;
+  t.rows = 1000;
+  t.first_centre = 2;
+  t.has_positions = true;
+  s.traverses = {t};
+  s.config.dim = 8;
+  s.stored_dim = 8;
+  s.explained_variance = 0.5;
+  s.index_description = "exact";
+  s.staging = {{"winter", 4096}};
+  s.builds_queued = 2;
+  auto back = DecodeMapStatus(EncodeMapStatus(s));
+  ASSERT_OK(back.status());
+  EXPECT_EQ(back->name, "m");
+  EXPECT_EQ(back->state, MapState::kBuilding);
+  EXPECT_DOUBLE_EQ(back->progress, 0.25);
+  EXPECT_EQ(back->message, s.message);
+  EXPECT_EQ(back->generation, 3u);
+  ASSERT_EQ(back->traverses.size(), 1u);
+  EXPECT_EQ(back->traverses[0].name, "ref");
+  EXPECT_EQ(back->traverses[0].rows, 1000u);
+  EXPECT_EQ(back->traverses[0].first_centre, 2);
+  EXPECT_TRUE(back->traverses[0].has_positions);
+  EXPECT_TRUE(back->config == s.config);
+  EXPECT_EQ(back->staging, s.staging);
+  EXPECT_EQ(back->builds_queued, 2u);
+  auto list = DecodeMapList(EncodeMapList({s, s}));
+  ASSERT_OK(list.status());
+  EXPECT_EQ(list->size(), 2u);
+}
+
+TEST(WireTest, FramesRoundTripWithAndWithoutMatch) {
+  FrameAnswer a;
+  a.seq = 7;
+  a.status = "matched";
+  a.centre = 5;
+  a.has_match = true;
+  a.traverse = "ref";
+  a.frame = 42;
+  a.score = 0.125;
+  a.single_frame_score = 0.25;
+  a.ratio = 0.5;
+  a.has_position = true;
+  a.x = 10;
+  a.y = -2;
+  a.current_frame_estimate = 45;
+  a.ranked = std::vector<int64_t>{42, 43};
+  FrameAnswer warm;
+  warm.seq = 0;
+  auto back = DecodeFrames(EncodeFrames({a, warm}));
+  ASSERT_OK(back.status());
+  ASSERT_EQ(back->size(), 2u);
+  const FrameAnswer& b = (*back)[0];
+  EXPECT_EQ(b.seq, 7u);
+  EXPECT_EQ(b.status, "matched");
+  EXPECT_EQ(b.centre, 5);
+  EXPECT_TRUE(b.has_match);
+  EXPECT_EQ(b.traverse, "ref");
+  EXPECT_EQ(b.frame, 42);
+  EXPECT_DOUBLE_EQ(b.score, 0.125);
+  EXPECT_DOUBLE_EQ(b.ratio, 0.5);
+  EXPECT_TRUE(b.has_position);
+  EXPECT_DOUBLE_EQ(b.x, 10);
+  EXPECT_EQ(b.current_frame_estimate, 45);
+  ASSERT_TRUE(b.ranked);
+  EXPECT_EQ(*b.ranked, (std::vector<int64_t>{42, 43}));
+  const FrameAnswer& w = (*back)[1];
+  EXPECT_FALSE(w.has_match);
+  EXPECT_EQ(w.status, "warming_up");
+  EXPECT_EQ(w.centre, -1);
+  EXPECT_FALSE(w.ranked);
+  EXPECT_FALSE(DecodeFrames(R"({"frames": [{"seq": -1}]})").ok());
+  EXPECT_FALSE(DecodeFrames(R"({"rows": []})").ok());
+}
+
+TEST(WireTest, SessionOptionsAreStrict) {
+  SessionOptions o;
+  o.seqmatch_length = 20;
+  o.candidates = 5;
+  o.search = SearchMode::kGlobal;
+  o.track_max_ratio = 0.75f;
+  auto back = DecodeSessionOptions(EncodeSessionOptions(o));
+  ASSERT_OK(back.status());
+  EXPECT_EQ(back->seqmatch_length, 20);
+  EXPECT_EQ(back->candidates, 5);
+  EXPECT_EQ(back->search, SearchMode::kGlobal);
+  EXPECT_FLOAT_EQ(back->track_max_ratio, 0.75f);
+  ASSERT_OK(DecodeSessionOptions("").status());
+  EXPECT_FALSE(DecodeSessionOptions(R"({"candidates": 2.5})").ok());
+  EXPECT_FALSE(DecodeSessionOptions(R"({"candidates": 99999999999})").ok());
+  EXPECT_FALSE(DecodeSessionOptions(R"({"search": "sideways"})").ok());
+  EXPECT_FALSE(DecodeSessionOptions(R"({"max_ratio": "0.5"})").ok());
+}
+
+TEST(WireTest, ErrorBodyRoundTrips) {
+  auto e = DecodeError(EncodeError({"FailedPrecondition", "expected seq 10, got 12 (gap)", "req-7", 10}));
+  ASSERT_OK(e.status());
+  EXPECT_EQ(e->code, "FailedPrecondition");
+  EXPECT_EQ(e->request_id, "req-7");
+  ASSERT_TRUE(e->expected_seq);
+  EXPECT_EQ(*e->expected_seq, 10u);
+  auto plain = DecodeError(EncodeError({"NotFound", "no map", "r", std::nullopt}));
+  ASSERT_OK(plain.status());
+  EXPECT_FALSE(plain->expected_seq);
+}
+
+TEST(WireTest, JsonDescriptorsNeedRectangularNumbers) {
+  std::optional<uint64_t> seq;
+  auto m = DecodeDescriptorsJson(R"({"descriptors": [[1, 2], [3, 4]], "seq": 9})", "descriptors", 2, &seq);
+  ASSERT_OK(m.status());
+  EXPECT_EQ(m->rows(), 2u);
+  EXPECT_FLOAT_EQ(m->at(1, 0), 3.0f);
+  ASSERT_TRUE(seq);
+  EXPECT_EQ(*seq, 9u);
+  EXPECT_EQ(DecodeDescriptorsJson(R"({"descriptors": [[1, 2, 3]]})", "descriptors", 2, nullptr).status().code(),
+            StatusCode::kUnprocessable);
+  EXPECT_EQ(DecodeDescriptorsJson(R"({"descriptors": [[1, 2], [3]]})", "descriptors", 0, nullptr).status().code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ(DecodeDescriptorsJson(R"({"descriptors": [[1, "x"]]})", "descriptors", 0, nullptr).status().code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_FALSE(DecodeDescriptorsJson(R"({"descriptors": [[1]], "seq": -1})", "descriptors", 0, &seq).ok());
+}
+
+}  // namespace
+}  // namespace deltamap::api::wire
