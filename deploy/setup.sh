@@ -8,10 +8,11 @@ cd "$(dirname "$0")/.."
 
 # libcairo2-dev: the evaluation report's figures; python3 and curl: the Python
 # client's and the curl evaluation script's tests; universal-ctags: the
-# product-code size check (tests/lint/check_sizes.py).
+# product-code size check (tests/lint/check_sizes.py); libyaml-cpp-dev: the
+# OpenAPI spec test (tests/unit/api/spec_test.cc).
 PACKAGES=(cmake g++ make pkg-config libflann-dev liblz4-dev libeigen3-dev libboost-dev librocksdb-dev
           nlohmann-json3-dev prometheus-cpp-dev libgtest-dev libgmock-dev libcairo2-dev python3 curl
-          universal-ctags)
+          universal-ctags libyaml-cpp-dev)
 
 if [[ "${DELTAMAP_SKIP_APT:-0}" != 1 ]]; then
   SUDO=""

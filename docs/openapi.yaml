@@ -6,25 +6,46 @@ info:
     Visual place recognition with delta descriptors and SeqMatch. Errors are
     {"error": {"code", "message", "request_id"}} with the status of docs/api.md.
     Descriptor bodies are .npy (application/x-npy or application/octet-stream,
-    sniffed by magic), JSON {"descriptors": [[...]]}, or raw float32 with X-Shape: N,D.
+    sniffed by magic), JSON {"descriptors": [[...]]}, or raw little-endian values
+    with X-Shape: N,D (and X-Dtype, a NumPy descr; default <f4).
+    Every JSON answer below is checked against the server's real answers by
+    tests/unit/api/spec_test.cc: the schemas list every field the server sends
+    (additionalProperties: false), so a renamed or new field fails that test.
 components:
   securitySchemes:
     bearer:
       type: http
       scheme: bearer
+  parameters:
+    Map: {name: map, in: path, required: true, schema: {type: string}}
+    Traverse: {name: traverse, in: path, required: true, schema: {type: string}}
+    Session: {name: id, in: path, required: true, schema: {type: string}}
   schemas:
     Error:
       type: object
+      additionalProperties: false
+      required: [error]
       properties:
         error:
           type: object
+          additionalProperties: false
+          required: [code, message, request_id]
           properties:
-            code: {type: string}
+            code: {type: string, description: "the internal status code, e.g. NotFound, Unprocessable"}
             message: {type: string}
             request_id: {type: string}
-            expected_seq: {type: integer}
+            expected_seq: {type: integer, description: "on a session sequence gap (409)"}
+    FlannParams:
+      type: object
+      additionalProperties: false
+      properties:
+        branching: {type: integer}
+        iterations: {type: integer}
+        trees: {type: integer}
+        checks: {type: integer}
     MapConfig:
       type: object
+      additionalProperties: false
       required: [dim]
       properties:
         dim: {type: integer}
@@ -33,169 +54,406 @@ components:
         pca_components: {type: integer}
         seqmatch_length: {type: integer}
         index: {type: string, enum: [auto, exact, flann]}
+        flann: {$ref: "#/components/schemas/FlannParams"}
+    Traverse:
+      type: object
+      additionalProperties: false
+      required: [name, frames, vectors, first_centre, has_positions]
+      properties:
+        name: {type: string}
+        frames: {type: integer}
+        vectors: {type: integer}
+        first_centre: {type: integer}
+        has_positions: {type: boolean}
+    MapStatus:
+      type: object
+      additionalProperties: false
+      required: [name, state, progress, phase, message, generation, frames, traverses, staging, config, stored_dim,
+                 explained_variance, index, builds_queued]
+      properties:
+        name: {type: string}
+        state: {type: string, enum: [empty, ingesting, building, ready, failed]}
+        progress: {type: number}
+        phase: {type: string, description: "queued, pca, project, index or commit while building"}
+        message: {type: string}
+        generation: {type: integer}
+        frames: {type: integer}
+        traverses: {type: array, items: {$ref: "#/components/schemas/Traverse"}}
+        staging:
+          type: array
+          items:
+            type: object
+            additionalProperties: false
+            required: [traverse, contiguous_frames]
+            properties:
+              traverse: {type: string}
+              contiguous_frames: {type: integer}
+        config: {$ref: "#/components/schemas/MapConfig"}
+        stored_dim: {type: integer}
+        explained_variance: {type: number}
+        index: {type: string}
+        builds_queued: {type: integer}
+    MapList:
+      type: object
+      additionalProperties: false
+      required: [maps]
+      properties:
+        maps: {type: array, items: {$ref: "#/components/schemas/MapStatus"}}
+    TraverseList:
+      type: object
+      additionalProperties: false
+      required: [traverses]
+      properties:
+        traverses: {type: array, items: {$ref: "#/components/schemas/Traverse"}}
+    Deleted:
+      type: object
+      additionalProperties: false
+      required: [deleted]
+      properties:
+        deleted: {type: string}
+    ChunkAck:
+      type: object
+      additionalProperties: false
+      required: [offset, rows, duplicate, contiguous]
+      properties:
+        offset: {type: integer}
+        rows: {type: integer}
+        duplicate: {type: boolean}
+        contiguous: {type: integer}
+    BuildAccepted:
+      type: object
+      additionalProperties: false
+      required: [map, traverse, state, queued]
+      properties:
+        map: {type: string}
+        traverse: {type: string}
+        state: {type: string, enum: [building, deleting]}
+        queued: {type: integer, description: "builds ahead of this one"}
+        frames: {type: integer, description: "frames received (whole-traverse upload)"}
+    MapTraverse:
+      type: object
+      additionalProperties: false
+      required: [map, traverse]
+      properties:
+        map: {type: string}
+        traverse: {type: string}
+    SessionOptions:
+      type: object
+      additionalProperties: false
+      properties:
+        seqmatch_length: {type: integer}
+        candidates: {type: integer}
+        max_ratio: {type: number}
+        search: {type: string, enum: [auto, global, tracking]}
+        track_window: {type: integer}
+        global_every: {type: integer}
+        global_checks: {type: integer}
+        search_checks: {type: integer}
+        track_max_ratio: {type: number}
+    SessionOpened:
+      type: object
+      additionalProperties: false
+      required: [session_id, expires_in_s, map, generation, search]
+      properties:
+        session_id: {type: string}
+        expires_in_s: {type: number}
+        map: {type: string}
+        generation: {type: integer}
+        search: {type: string, enum: [global, tracking]}
+    SessionState:
+      type: object
+      additionalProperties: false
+      required: [session_id, map, generation, next_seq, expires_in_s, search, tracking, global_searches, local_searches]
+      properties:
+        session_id: {type: string}
+        map: {type: string}
+        generation: {type: integer}
+        next_seq: {type: integer}
+        expires_in_s: {type: number}
+        search: {type: string, enum: [global, tracking]}
+        tracking: {type: boolean}
+        global_searches: {type: integer}
+        local_searches: {type: integer}
+    Closed:
+      type: object
+      additionalProperties: false
+      required: [closed]
+      properties:
+        closed: {type: string}
+    Match:
+      type: object
+      additionalProperties: false
+      required: [traverse, frame, position, score, single_frame_score, ratio]
+      properties:
+        traverse: {type: string}
+        frame: {type: integer}
+        position: {type: array, items: {type: number}, nullable: true}
+        score: {type: number}
+        single_frame_score: {type: number}
+        ratio: {type: number}
     Frame:
       type: object
+      additionalProperties: false
+      required: [seq, status, centre, match, current_frame_estimate]
       properties:
         seq: {type: integer}
         status: {type: string, enum: [warming_up, matched, no_match]}
         centre: {type: integer}
         match:
-          type: object
           nullable: true
-          properties:
-            traverse: {type: string}
-            frame: {type: integer}
-            position: {type: array, items: {type: number}, nullable: true}
-            score: {type: number}
-            single_frame_score: {type: number}
-            ratio: {type: number}
+          allOf: [{$ref: "#/components/schemas/Match"}]
         current_frame_estimate: {type: integer, nullable: true}
+        ranked: {type: array, items: {type: integer}, description: "with ?ranked=1 on a batch match"}
+    Frames:
+      type: object
+      additionalProperties: false
+      required: [frames]
+      properties:
+        frames: {type: array, items: {$ref: "#/components/schemas/Frame"}}
+    Liveness:
+      type: object
+      additionalProperties: false
+      required: [status]
+      properties:
+        status: {type: string, enum: [ok]}
+    Readiness:
+      type: object
+      additionalProperties: false
+      required: [status, maps]
+      properties:
+        status: {type: string, enum: [ready, loading, shutting_down]}
+        maps: {type: object, additionalProperties: {type: string}}
+    Version:
+      type: object
+      additionalProperties: false
+      required: [version, api]
+      properties:
+        version: {type: string}
+        api: {type: string}
   responses:
     Error:
       description: error
       content:
         application/json:
           schema: {$ref: "#/components/schemas/Error"}
+  requestBodies:
+    Descriptors:
+      content: {application/x-npy: {}, application/octet-stream: {}, application/json: {}}
 security:
   - bearer: []
 paths:
   /v1/maps:
     get:
+      operationId: listMaps
       summary: list maps
-      responses: {"200": {description: maps}, default: {$ref: "#/components/responses/Error"}}
+      responses:
+        "200":
+          description: every map's status
+          content: {application/json: {schema: {$ref: "#/components/schemas/MapList"}}}
+        default: {$ref: "#/components/responses/Error"}
   /v1/maps/{map}:
-    parameters: [{name: map, in: path, required: true, schema: {type: string}}]
+    parameters: [{$ref: "#/components/parameters/Map"}]
     put:
+      operationId: createMap
       summary: create a map (200 if it exists with the same config, 409 if different)
       requestBody: {content: {application/json: {schema: {$ref: "#/components/schemas/MapConfig"}}}}
-      responses: {"201": {description: created}, "200": {description: exists}, default: {$ref: "#/components/responses/Error"}}
+      responses:
+        "201":
+          description: created
+          content: {application/json: {schema: {$ref: "#/components/schemas/MapStatus"}}}
+        "200":
+          description: exists with the same configuration
+          content: {application/json: {schema: {$ref: "#/components/schemas/MapStatus"}}}
+        default: {$ref: "#/components/responses/Error"}
     get:
-      summary: map status
-      responses: {"200": {description: status}, default: {$ref: "#/components/responses/Error"}}
+      operationId: getMap
+      summary: map status (state "building", phase "queued" while a build waits)
+      responses:
+        "200":
+          description: status
+          content: {application/json: {schema: {$ref: "#/components/schemas/MapStatus"}}}
+        default: {$ref: "#/components/responses/Error"}
     delete:
+      operationId: deleteMap
       summary: delete a map
-      responses: {"200": {description: deleted}, default: {$ref: "#/components/responses/Error"}}
+      responses:
+        "200":
+          description: deleted
+          content: {application/json: {schema: {$ref: "#/components/schemas/Deleted"}}}
+        default: {$ref: "#/components/responses/Error"}
   /v1/maps/{map}/traverses:
-    parameters: [{name: map, in: path, required: true, schema: {type: string}}]
+    parameters: [{$ref: "#/components/parameters/Map"}]
     get:
+      operationId: listTraverses
       summary: committed traverses
-      responses: {"200": {description: traverses}, default: {$ref: "#/components/responses/Error"}}
+      responses:
+        "200":
+          description: traverses
+          content: {application/json: {schema: {$ref: "#/components/schemas/TraverseList"}}}
+        default: {$ref: "#/components/responses/Error"}
   /v1/maps/{map}/traverses/{traverse}:
-    parameters:
-      - {name: map, in: path, required: true, schema: {type: string}}
-      - {name: traverse, in: path, required: true, schema: {type: string}}
+    parameters: [{$ref: "#/components/parameters/Map"}, {$ref: "#/components/parameters/Traverse"}]
     put:
-      summary: upload a whole traverse; builds in the background
-      requestBody: {content: {application/x-npy: {}, application/octet-stream: {}, application/json: {}}}
-      responses: {"202": {description: building}, default: {$ref: "#/components/responses/Error"}}
+      operationId: uploadTraverse
+      summary: upload a whole traverse; refused at once if it cannot be committed, else built on the build pool
+      requestBody: {$ref: "#/components/requestBodies/Descriptors"}
+      responses:
+        "202":
+          description: queued for building
+          content: {application/json: {schema: {$ref: "#/components/schemas/BuildAccepted"}}}
+        default: {$ref: "#/components/responses/Error"}
     delete:
-      summary: delete a traverse (or its staged chunks)
-      responses: {"200": {description: deleted}, default: {$ref: "#/components/responses/Error"}}
+      operationId: deleteTraverse
+      summary: delete a committed traverse (index rebuilt on the build pool, 202) or a staged one (200)
+      responses:
+        "202":
+          description: the rebuild without it is queued
+          content: {application/json: {schema: {$ref: "#/components/schemas/BuildAccepted"}}}
+        "200":
+          description: staged chunks dropped
+          content: {application/json: {schema: {$ref: "#/components/schemas/Deleted"}}}
+        default: {$ref: "#/components/responses/Error"}
   /v1/maps/{map}/traverses/{traverse}/chunks:
     parameters:
-      - {name: map, in: path, required: true, schema: {type: string}}
-      - {name: traverse, in: path, required: true, schema: {type: string}}
+      - {$ref: "#/components/parameters/Map"}
+      - {$ref: "#/components/parameters/Traverse"}
       - {name: offset, in: query, required: true, schema: {type: integer}}
     post:
+      operationId: stageChunk
       summary: stage a chunk of frames at an offset (retries are acknowledged)
-      requestBody: {content: {application/x-npy: {}, application/octet-stream: {}, application/json: {}}}
-      responses: {"200": {description: staged}, default: {$ref: "#/components/responses/Error"}}
+      requestBody: {$ref: "#/components/requestBodies/Descriptors"}
+      responses:
+        "200":
+          description: staged
+          content: {application/json: {schema: {$ref: "#/components/schemas/ChunkAck"}}}
+        default: {$ref: "#/components/responses/Error"}
   /v1/maps/{map}/traverses/{traverse}/commit:
-    parameters:
-      - {name: map, in: path, required: true, schema: {type: string}}
-      - {name: traverse, in: path, required: true, schema: {type: string}}
+    parameters: [{$ref: "#/components/parameters/Map"}, {$ref: "#/components/parameters/Traverse"}]
     post:
-      summary: build the staged traverse in the background
-      responses: {"202": {description: building}, default: {$ref: "#/components/responses/Error"}}
+      operationId: commitTraverse
+      summary: build the staged traverse on the build pool (404 nothing staged, 409 a gap or committed, 422 fewer than L frames)
+      responses:
+        "202":
+          description: queued for building
+          content: {application/json: {schema: {$ref: "#/components/schemas/BuildAccepted"}}}
+        default: {$ref: "#/components/responses/Error"}
   /v1/maps/{map}/traverses/{traverse}/positions:
-    parameters:
-      - {name: map, in: path, required: true, schema: {type: string}}
-      - {name: traverse, in: path, required: true, schema: {type: string}}
+    parameters: [{$ref: "#/components/parameters/Map"}, {$ref: "#/components/parameters/Traverse"}]
     put:
+      operationId: putPositions
       summary: N x 2 positions of a committed traverse
       requestBody: {content: {application/x-npy: {}, application/json: {}}}
-      responses: {"200": {description: stored}, default: {$ref: "#/components/responses/Error"}}
+      responses:
+        "200":
+          description: stored
+          content: {application/json: {schema: {$ref: "#/components/schemas/MapTraverse"}}}
+        default: {$ref: "#/components/responses/Error"}
   /v1/maps/{map}/sessions:
-    parameters: [{name: map, in: path, required: true, schema: {type: string}}]
+    parameters: [{$ref: "#/components/parameters/Map"}]
     post:
+      operationId: openSession
       summary: open a vehicle session (429 with Retry-After at the cap)
-      requestBody:
-        content:
-          application/json:
-            schema:
-              type: object
-              properties:
-                seqmatch_length: {type: integer}
-                candidates: {type: integer}
-                max_ratio: {type: number}
-                search: {type: string, enum: [auto, global, tracking]}
-                track_window: {type: integer}
-                global_every: {type: integer}
-                global_checks: {type: integer}
-                search_checks: {type: integer}
-                track_max_ratio: {type: number}
-      responses: {"201": {description: "{session_id, expires_in_s, map, generation, search}"}, default: {$ref: "#/components/responses/Error"}}
+      requestBody: {content: {application/json: {schema: {$ref: "#/components/schemas/SessionOptions"}}}}
+      responses:
+        "201":
+          description: opened
+          content: {application/json: {schema: {$ref: "#/components/schemas/SessionOpened"}}}
+        default: {$ref: "#/components/responses/Error"}
   /v1/maps/{map}/match:
     parameters:
-      - {name: map, in: path, required: true, schema: {type: string}}
+      - {$ref: "#/components/parameters/Map"}
       - {name: seqmatch_length, in: query, schema: {type: integer}}
       - {name: candidates, in: query, schema: {type: integer}}
       - {name: causal, in: query, schema: {type: boolean}}
       - {name: ranked, in: query, schema: {type: boolean}, description: "add each frame's top-K candidate frames, best first"}
     post:
-      summary: match a whole query traverse (JSON, or .npy with Accept application/x-npy)
-      requestBody: {content: {application/x-npy: {}, application/json: {}}}
-      responses: {"200": {description: "{frames: [Frame]}"}, default: {$ref: "#/components/responses/Error"}}
-  /v1/maps/{map}/distances:
-    parameters:
-      - {name: map, in: path, required: true, schema: {type: string}}
-      - {name: traverse, in: query, schema: {type: string}, description: "reference traverse (default: the first)"}
-    post:
-      summary: cosine distances of a query traverse's descriptors to one reference traverse, query frames x reference frames float32 .npy (NaN at boundary frames)
-      requestBody: {content: {application/x-npy: {}, application/json: {}}}
-      responses: {"200": {description: ".npy float32 matrix", content: {application/x-npy: {}}}, default: {$ref: "#/components/responses/Error"}}
-  /v1/sessions/{id}/frames:
-    parameters:
-      - {name: id, in: path, required: true, schema: {type: string}}
-      - {name: seq, in: query, schema: {type: integer}}
-    post:
-      summary: post a batch; a repeated batch gets the same answer, a gap gets 409 with expected_seq
-      requestBody: {content: {application/x-npy: {}, application/json: {}}}
+      operationId: matchTraverse
+      summary: match a whole query traverse (JSON, or N x 6 float64 .npy with Accept application/x-npy)
+      requestBody: {$ref: "#/components/requestBodies/Descriptors"}
       responses:
         "200":
-          description: matches
+          description: one frame object per query frame
           content:
-            application/json:
-              schema:
-                type: object
-                properties:
-                  frames: {type: array, items: {$ref: "#/components/schemas/Frame"}}
+            application/json: {schema: {$ref: "#/components/schemas/Frames"}}
+            application/x-npy: {}
+        default: {$ref: "#/components/responses/Error"}
+  /v1/maps/{map}/distances:
+    parameters:
+      - {$ref: "#/components/parameters/Map"}
+      - {name: traverse, in: query, schema: {type: string}, description: "reference traverse (default: the first)"}
+    post:
+      operationId: distanceMatrix
+      summary: cosine distances of a query traverse's descriptors to one reference traverse, query frames x reference frames float32 .npy (NaN at boundary frames)
+      requestBody: {$ref: "#/components/requestBodies/Descriptors"}
+      responses:
+        "200": {description: ".npy float32 matrix", content: {application/x-npy: {}}}
+        default: {$ref: "#/components/responses/Error"}
+  /v1/sessions/{id}/frames:
+    parameters:
+      - {$ref: "#/components/parameters/Session"}
+      - {name: seq, in: query, schema: {type: integer}}
+    post:
+      operationId: postFrames
+      summary: post a batch; a repeated batch gets the same answer, a gap gets 409 with expected_seq
+      requestBody: {$ref: "#/components/requestBodies/Descriptors"}
+      responses:
+        "200":
+          description: one frame object per posted frame
+          content: {application/json: {schema: {$ref: "#/components/schemas/Frames"}}}
         default: {$ref: "#/components/responses/Error"}
   /v1/sessions/{id}:
-    parameters: [{name: id, in: path, required: true, schema: {type: string}}]
+    parameters: [{$ref: "#/components/parameters/Session"}]
     get:
+      operationId: getSession
       summary: session state
-      responses: {"200": {description: state}, default: {$ref: "#/components/responses/Error"}}
+      responses:
+        "200":
+          description: state
+          content: {application/json: {schema: {$ref: "#/components/schemas/SessionState"}}}
+        default: {$ref: "#/components/responses/Error"}
     delete:
+      operationId: closeSession
       summary: close a session
-      responses: {"200": {description: closed}, default: {$ref: "#/components/responses/Error"}}
+      responses:
+        "200":
+          description: closed
+          content: {application/json: {schema: {$ref: "#/components/schemas/Closed"}}}
+        default: {$ref: "#/components/responses/Error"}
   /livez:
     get:
+      operationId: livez
       summary: liveness (shallow)
       security: []
-      responses: {"200": {description: ok}}
+      responses:
+        "200":
+          description: ok
+          content: {application/json: {schema: {$ref: "#/components/schemas/Liveness"}}}
   /readyz:
     get:
+      operationId: readyz
       summary: readiness (503 while loading or shutting down)
       security: []
-      responses: {"200": {description: ready}, "503": {description: not ready}}
+      responses:
+        "200":
+          description: ready
+          content: {application/json: {schema: {$ref: "#/components/schemas/Readiness"}}}
+        "503":
+          description: not ready
+          content: {application/json: {schema: {$ref: "#/components/schemas/Readiness"}}}
   /metrics:
     get:
-      summary: Prometheus text format
+      operationId: metrics
+      summary: Prometheus text format (served by deltamapd itself, before the API)
       security: []
-      responses: {"200": {description: metrics}}
+      responses:
+        "200": {description: metrics, content: {text/plain: {}}}
+        default: {$ref: "#/components/responses/Error"}
   /version:
     get:
+      operationId: version
       summary: build info
       security: []
-      responses: {"200": {description: version}}
+      responses:
+        "200":
+          description: version
+          content: {application/json: {schema: {$ref: "#/components/schemas/Version"}}}

@@ -3,6 +3,8 @@ add_executable(deltamap_api_tests build_pool_test.cc crash_test.cc map_store_tes
 # The internal headers of api/src, for the tests of its pure pieces.
 target_include_directories(deltamap_api_tests PRIVATE ${PROJECT_SOURCE_DIR}/api/src)
 find_package(nlohmann_json 3.11 CONFIG REQUIRED)
-target_link_libraries(deltamap_api_tests PRIVATE deltamap_api deltamap_storage nlohmann_json::nlohmann_json GTest::gtest_main)
+find_package(yaml-cpp 0.7 CONFIG REQUIRED)  # spec_test reads docs/openapi.yaml
+target_link_libraries(deltamap_api_tests PRIVATE deltamap_api deltamap_storage nlohmann_json::nlohmann_json yaml-cpp
+                      GTest::gtest_main)
 target_compile_definitions(deltamap_api_tests PRIVATE DELTAMAP_OPENAPI="${PROJECT_SOURCE_DIR}/docs/openapi.yaml")
 gtest_discover_tests(deltamap_api_tests DISCOVERY_TIMEOUT 60 TEST_FILTER "-CrashChild.*" PROPERTIES TIMEOUT 600)
