@@ -38,8 +38,8 @@ namespace {
 
 Status CheckDim(uint32_t want, size_t got, const char* what) {
   if (want && got != want) {
-    return Status::Unprocessable("dimension mismatch: expected " + std::to_string(want) + " columns, " + what + " has " +
-                                 std::to_string(got));
+    return Status::Unprocessable("dimension mismatch: expected " + std::to_string(want) + " columns, " + what +
+                                 " has " + std::to_string(got));
   }
   return Status::Ok();
 }
@@ -78,8 +78,9 @@ Result<index::Matrix> ParseDescriptors(const HttpRequest& req, uint32_t dim, con
   const std::string shape = req.header("x-shape");
   if (!shape.empty()) return ParseRaw(req, shape, dim);
   if (req.header("content-type").find("json") == std::string::npos && req.body[0] != '{') {
-    return Status::Unsupported("unsupported body: send .npy (application/x-npy or application/octet-stream), "
-                               "JSON (application/json) or raw float32 with an X-Shape header");
+    return Status::Unsupported(
+        "unsupported body: send .npy (application/x-npy or application/octet-stream), "
+        "JSON (application/json) or raw float32 with an X-Shape header");
   }
   return wire::DecodeDescriptorsJson(req.body, key, dim, json_seq);
 }

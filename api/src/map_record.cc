@@ -12,13 +12,22 @@ using wire::OJson;
 std::string EncodeMapRecord(const MapRecord& r) {
   OJson t = OJson::array();
   for (const auto& ti : r.traverses) {
-    t.push_back({{"id", ti.id}, {"name", ti.name}, {"frames", ti.frames}, {"first_centre", ti.first_centre},
-                 {"rows", ti.rows}, {"has_positions", ti.has_positions}, {"has_frame_ids", ti.has_frame_ids}});
+    t.push_back({{"id", ti.id},
+                 {"name", ti.name},
+                 {"frames", ti.frames},
+                 {"first_centre", ti.first_centre},
+                 {"rows", ti.rows},
+                 {"has_positions", ti.has_positions},
+                 {"has_frame_ids", ti.has_frame_ids}});
   }
-  const OJson j = {{"format", kMapRecordFormat},     {"id", r.id},
-                  {"config", wire::MapConfigJson(r.config)}, {"generation", r.generation},
-                  {"stored_dim", r.stored_dim},     {"next_traverse", r.next_traverse},
-                  {"traverses", t},                 {"index_type", r.index_type}};
+  const OJson j = {{"format", kMapRecordFormat},
+                   {"id", r.id},
+                   {"config", wire::MapConfigJson(r.config)},
+                   {"generation", r.generation},
+                   {"stored_dim", r.stored_dim},
+                   {"next_traverse", r.next_traverse},
+                   {"traverses", t},
+                   {"index_type", r.index_type}};
   return j.dump();
 }
 
@@ -61,8 +70,8 @@ Result<MapRecord> DecodeMapRecord(std::string_view bytes) {
 }
 
 int64_t FindTraverse(const MapRecord& r, const std::string& name) {
-  const auto it = std::find_if(r.traverses.begin(), r.traverses.end(),
-                               [&](const TraverseInfo& t) { return t.name == name; });
+  const auto it =
+      std::find_if(r.traverses.begin(), r.traverses.end(), [&](const TraverseInfo& t) { return t.name == name; });
   return it == r.traverses.end() ? -1 : static_cast<int64_t>(it - r.traverses.begin());
 }
 

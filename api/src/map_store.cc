@@ -64,7 +64,8 @@ struct MapStore::Impl {
   // REQUIRES: write_mu or mu held. Whether the map still takes writes.
   static Status Writable(const std::string& name, const Entry& e) {
     if (e.deleted) return Status::NotFound("map '" + name + "' does not exist");
-    if (e.state == MapState::kFailed) return Status::FailedPrecondition("map '" + name + "' failed to load: " + e.message);
+    if (e.state == MapState::kFailed)
+      return Status::FailedPrecondition("map '" + name + "' failed to load: " + e.message);
     return Status::Ok();
   }
 
@@ -121,7 +122,8 @@ struct MapStore::Impl {
 
   // Ok when a commit of `traverse` can start (takes mu; a commit calls it
   // again under write_mu, where the answer cannot change).
-  Status CheckCommittable(const std::string& map, const Entry& e, const std::string& traverse, Manifest* manifest) const;
+  Status CheckCommittable(const std::string& map, const Entry& e, const std::string& traverse,
+                          Manifest* manifest) const;
   Status LoadAll(StoredMaps stored);
 };
 
@@ -147,8 +149,8 @@ Status MapStore::Impl::CheckCommittable(const std::string& map, const Entry& e, 
   dopt.op = cfg.descriptor;
   dopt.length = cfg.delta_length;
   if (index::OutputCount(static_cast<int64_t>(n), dopt) <= 0) {
-    return Status::Unprocessable("traverse '" + traverse + "' has " + std::to_string(n) + " frames, fewer than L=" +
-                                 std::to_string(cfg.delta_length));
+    return Status::Unprocessable("traverse '" + traverse + "' has " + std::to_string(n) +
+                                 " frames, fewer than L=" + std::to_string(cfg.delta_length));
   }
   return Status::Ok();
 }
@@ -278,7 +280,9 @@ Result<ChunkResult> MapStore::PutChunk(const std::string& map, const std::string
                                  "-D descriptors, chunk has " + std::to_string(frames.dim()));
   }
   const int64_t bad = index::FirstNonFiniteRow(frames);
-  if (bad >= 0) return Status::Unprocessable("frame " + std::to_string(offset + static_cast<uint64_t>(bad)) + " contains NaN or Inf");
+  if (bad >= 0)
+    return Status::Unprocessable("frame " + std::to_string(offset + static_cast<uint64_t>(bad)) +
+                                 " contains NaN or Inf");
   if (FindTraverse(e->record, traverse) >= 0) {
     return Status::AlreadyExists("traverse '" + traverse + "' is already committed; delete it first");
   }
@@ -418,7 +422,8 @@ Status MapStore::PutFrameAttribute(const std::string& map, const std::string& tr
   rec.generation += 1;
   KvStore::Batch b;
   b.Put(Cf::kMeta, keys::MapRecord(map), EncodeMapRecord(rec));
-  b.Put(Cf::kBlobs, keys::Blob(rec.id, attr == Attribute::kPositions ? BlobKind::kPositions : BlobKind::kFrameIds, ti.id),
+  b.Put(Cf::kBlobs,
+        keys::Blob(rec.id, attr == Attribute::kPositions ? BlobKind::kPositions : BlobKind::kFrameIds, ti.id),
         std::string_view(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(double)));
   DELTAMAP_RETURN_IF_ERROR(I.kv->Write(b, I.opts.sync));
   std::lock_guard<std::mutex> l(I.mu);

@@ -41,9 +41,12 @@ bool MapConfig::operator==(const MapConfig& o) const {
 
 Status ValidateMapConfig(const MapConfig& c) {
   if (c.dim < 1 || c.dim > 65536) return Status::InvalidArgument("dim must be in [1, 65536]");
-  if (c.descriptor != index::DescriptorOp::kRaw) DELTAMAP_RETURN_IF_ERROR(index::ValidateLength(c.descriptor, c.delta_length));
-  if (c.pca_components < 0 || c.pca_components > 4096) return Status::InvalidArgument("pca_components must be in [0, 4096]");
-  if (c.seqmatch_length < 1 || c.seqmatch_length > 1000) return Status::InvalidArgument("seqmatch_length must be in [1, 1000]");
+  if (c.descriptor != index::DescriptorOp::kRaw)
+    DELTAMAP_RETURN_IF_ERROR(index::ValidateLength(c.descriptor, c.delta_length));
+  if (c.pca_components < 0 || c.pca_components > 4096)
+    return Status::InvalidArgument("pca_components must be in [0, 4096]");
+  if (c.seqmatch_length < 1 || c.seqmatch_length > 1000)
+    return Status::InvalidArgument("seqmatch_length must be in [1, 1000]");
   if (c.flann.branching < 2 || c.flann.iterations < 1 || c.flann.trees < 1 || c.flann.checks < 0) {
     return Status::InvalidArgument("bad FLANN parameters");
   }

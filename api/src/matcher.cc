@@ -25,7 +25,7 @@ Result<index::Matrix> DistanceMatrix(const MapSnapshot& map, index::MatrixView f
   const TraverseInfo& ti = map.traverses[traverse];
   if (frames.rows() * ti.frames > max_entries) {
     return Status::Unprocessable("a " + std::to_string(frames.rows()) + " x " + std::to_string(ti.frames) +
-                                     " distance matrix exceeds the limit of " + std::to_string(max_entries) + " entries");
+                                 " distance matrix exceeds the limit of " + std::to_string(max_entries) + " entries");
   }
   DELTAMAP_ASSIGN_OR_RETURN(const index::Sequence seq, QueryVectors(map, frames));
   const index::Matrix& q = seq.vectors;
@@ -41,8 +41,10 @@ Result<index::Matrix> DistanceMatrix(const MapSnapshot& map, index::MatrixView f
   return out;
 }
 
-Result<std::vector<FrameMatch>> MatchQuery(const MapSnapshot& map, index::MatrixView frames, const MatchParams& params) {
-  if (params.candidates < 1 || params.candidates > 1000) return Status::InvalidArgument("candidates must be in [1, 1000]");
+Result<std::vector<FrameMatch>> MatchQuery(const MapSnapshot& map, index::MatrixView frames,
+                                           const MatchParams& params) {
+  if (params.candidates < 1 || params.candidates > 1000)
+    return Status::InvalidArgument("candidates must be in [1, 1000]");
   DELTAMAP_ASSIGN_OR_RETURN(const index::Sequence seq, QueryVectors(map, frames));
   const index::Matrix& q = seq.vectors;
   index::Neighbors nn;

@@ -56,7 +56,9 @@ Status Authorize(const HttpRequest& req, Role role, const RestOptions& o) {
 }  // namespace
 
 RestApi::RestApi(MapStore& store, SessionManager& sessions, RestOptions opts)
-    : store_(store), sessions_(sessions), opts_(std::move(opts)),
+    : store_(store),
+      sessions_(sessions),
+      opts_(std::move(opts)),
       builds_(std::make_unique<BuildPool>(std::max<size_t>(1, opts_.build_workers))) {}
 
 RestApi::~RestApi() = default;  // the pool's destructor waits for its builds

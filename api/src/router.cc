@@ -26,8 +26,10 @@ bool Fits(const Route& r, const std::vector<std::string>& parts, std::map<std::s
   if (r.parts.size() != parts.size()) return false;
   for (size_t i = 0; i < parts.size(); ++i) {
     const std::string& t = r.parts[i];
-    if (IsParam(t)) (*params)[t.substr(1, t.size() - 2)] = parts[i];
-    else if (t != parts[i]) return false;
+    if (IsParam(t))
+      (*params)[t.substr(1, t.size() - 2)] = parts[i];
+    else if (t != parts[i])
+      return false;
   }
   return true;
 }

@@ -52,8 +52,8 @@ struct Route {
 };
 
 struct RouteMatch {
-  const Route* route = nullptr;    // null: no route for this method and path
-  bool path_known = false;         // the path matches a template under another method (405)
+  const Route* route = nullptr;  // null: no route for this method and path
+  bool path_known = false;       // the path matches a template under another method (405)
   std::map<std::string, std::string> params;
 };
 RouteMatch FindRoute(const std::string& method, const std::string& path);

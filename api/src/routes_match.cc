@@ -28,8 +28,9 @@ HttpResponse MatchesNpy(const std::vector<FrameMatch>& m) {
   std::vector<double> v;
   v.reserve(m.size() * 6);
   for (const auto& f : m) {
-    v.insert(v.end(), {static_cast<double>(f.query_frame), static_cast<double>(f.traverse), static_cast<double>(f.frame),
-                       f.row >= 0 ? f.score : NAN, f.row >= 0 ? f.single_frame_score : NAN, f.ratio});
+    v.insert(v.end(),
+             {static_cast<double>(f.query_frame), static_cast<double>(f.traverse), static_cast<double>(f.frame),
+              f.row >= 0 ? f.score : NAN, f.row >= 0 ? f.single_frame_score : NAN, f.ratio});
   }
   HttpResponse r;
   r.content_type = "application/x-npy";
@@ -101,7 +102,8 @@ HttpResponse Distances(const Call& c) {
     for (size_t i = 0; i < snap->traverses.size(); ++i) {
       if (snap->traverses[i].name == name) ti = i;
     }
-    if (ti == snap->traverses.size()) return Fail(c, Status::NotFound("map '" + map + "' has no traverse '" + name + "'"));
+    if (ti == snap->traverses.size())
+      return Fail(c, Status::NotFound("map '" + map + "' has no traverse '" + name + "'"));
   }
   auto d = DistanceMatrix(*snap, frames->view(), ti, c.svc.opts.max_distance_entries);
   if (!d.ok()) return Fail(c, d.status());

@@ -1,7 +1,7 @@
 #include "deltamap/api/session.h"
 
-#include <chrono>
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <limits>
 #include <random>
@@ -9,9 +9,11 @@
 namespace deltamap::api {
 
 FrameStream::FrameStream(std::shared_ptr<const MapSnapshot> map, const SessionOptions& opts)
-    : map_(std::move(map)), opts_(opts),
-      mode_(opts.search != SearchMode::kAuto ? opts.search
-            : map_->index->type() == index::IndexType::kExact ? SearchMode::kGlobal : SearchMode::kTracking),
+    : map_(std::move(map)),
+      opts_(opts),
+      mode_(opts.search != SearchMode::kAuto                  ? opts.search
+            : map_->index->type() == index::IndexType::kExact ? SearchMode::kGlobal
+                                                              : SearchMode::kTracking),
       space_(map_->space()),
       stream_(space_) {
   const size_t k = map_->stored_dim;
@@ -159,13 +161,18 @@ double SessionManager::Now() const {
 }
 
 Result<SessionInfo> SessionManager::Open(const std::string& map, const SessionOptions& opts, double* retry_after_s) {
-  if (opts.seqmatch_length < 0 || opts.seqmatch_length > 1000) return Status::InvalidArgument("seqmatch_length must be in [0, 1000]");
+  if (opts.seqmatch_length < 0 || opts.seqmatch_length > 1000)
+    return Status::InvalidArgument("seqmatch_length must be in [0, 1000]");
   if (opts.candidates < 1 || opts.candidates > 1000) return Status::InvalidArgument("candidates must be in [1, 1000]");
   if (!(opts.max_ratio > 0) || opts.max_ratio > 1.0f) return Status::InvalidArgument("max_ratio must be in (0, 1]");
-  if (opts.track_window < 1 || opts.track_window > 100000) return Status::InvalidArgument("track_window must be in [1, 100000]");
-  if (opts.global_every < 1 || opts.global_every > 100000) return Status::InvalidArgument("global_every must be in [1, 100000]");
-  if (opts.global_checks < 0 || opts.global_checks > 1000000) return Status::InvalidArgument("global_checks must be in [0, 1000000]");
-  if (opts.search_checks < 0 || opts.search_checks > 1000000) return Status::InvalidArgument("search_checks must be in [0, 1000000]");
+  if (opts.track_window < 1 || opts.track_window > 100000)
+    return Status::InvalidArgument("track_window must be in [1, 100000]");
+  if (opts.global_every < 1 || opts.global_every > 100000)
+    return Status::InvalidArgument("global_every must be in [1, 100000]");
+  if (opts.global_checks < 0 || opts.global_checks > 1000000)
+    return Status::InvalidArgument("global_checks must be in [0, 1000000]");
+  if (opts.search_checks < 0 || opts.search_checks > 1000000)
+    return Status::InvalidArgument("search_checks must be in [0, 1000000]");
   if (!(opts.track_max_ratio > 0) || opts.track_max_ratio > 1.0f) {
     return Status::InvalidArgument("track_max_ratio must be in (0, 1]");
   }
@@ -227,10 +234,11 @@ Result<std::vector<FrameResult>> SessionManager::Post(const std::string& id, uin
   }
   if (frames.dim() != s->stream->dim()) {
     return Status::Unprocessable("dimension mismatch: map '" + s->map + "' takes " + std::to_string(s->stream->dim()) +
-                                   "-D descriptors, batch has " + std::to_string(frames.dim()));
+                                 "-D descriptors, batch has " + std::to_string(frames.dim()));
   }
   const int64_t bad = index::FirstNonFiniteRow(frames);
-  if (bad >= 0) return Status::Unprocessable("frame " + std::to_string(seq + static_cast<uint64_t>(bad)) + " contains NaN or Inf");
+  if (bad >= 0)
+    return Status::Unprocessable("frame " + std::to_string(seq + static_cast<uint64_t>(bad)) + " contains NaN or Inf");
   std::vector<FrameResult> out;
   out.reserve(frames.rows());
   s->stream->PushBatch(frames, seq, &out);

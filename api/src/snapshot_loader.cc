@@ -16,20 +16,20 @@ Result<StoredMaps> ReadStoredMaps(const KvStore& kv) {
   StoredMaps out;
   DELTAMAP_ASSIGN_OR_RETURN(auto nid, kv.Get(Cf::kMeta, keys::Counter(keys::kNextMapId)));
   if (nid && nid->size() == 4) out.next_map_id = storage::ReadBe32(nid->data());
-  DELTAMAP_RETURN_IF_ERROR(kv.Scan(Cf::kMeta, keys::MapRecordBegin(), keys::MapRecordEnd(),
-                                   [&](std::string_view k, std::string_view v) {
-                                     if (auto name = keys::ParseMapRecord(k)) {
-                                       out.records.emplace_back(std::string(*name), DecodeMapRecord(v));
-                                     }
-                                     return true;
-                                   }));
-  DELTAMAP_RETURN_IF_ERROR(kv.Scan(Cf::kMeta, keys::ManifestBegin(), keys::ManifestEnd(),
-                                   [&](std::string_view k, std::string_view v) {
-                                     const auto key = keys::ParseManifest(k);
-                                     const auto meta = DecodeManifestValue(v);
-                                     if (key && meta) out.staging[key->map][key->traverse][key->offset] = *meta;
-                                     return true;
-                                   }));
+  DELTAMAP_RETURN_IF_ERROR(
+      kv.Scan(Cf::kMeta, keys::MapRecordBegin(), keys::MapRecordEnd(), [&](std::string_view k, std::string_view v) {
+        if (auto name = keys::ParseMapRecord(k)) {
+          out.records.emplace_back(std::string(*name), DecodeMapRecord(v));
+        }
+        return true;
+      }));
+  DELTAMAP_RETURN_IF_ERROR(
+      kv.Scan(Cf::kMeta, keys::ManifestBegin(), keys::ManifestEnd(), [&](std::string_view k, std::string_view v) {
+        const auto key = keys::ParseManifest(k);
+        const auto meta = DecodeManifestValue(v);
+        if (key && meta) out.staging[key->map][key->traverse][key->offset] = *meta;
+        return true;
+      }));
   return out;
 }
 
@@ -83,7 +83,8 @@ Status LoadTraverseVectors(const KvStore& kv, uint32_t map_id, const TraverseInf
     std::memcpy(dst, v.data(), v.size());
     for (size_t c = 0; c < k; ++c) {
       if (!std::isfinite(dst[c])) {
-        bad = Status::Corruption("traverse '" + t.name + "': vector record " + std::to_string(vk->row) + " is not finite");
+        bad = Status::Corruption("traverse '" + t.name + "': vector record " + std::to_string(vk->row) +
+                                 " is not finite");
         return false;
       }
     }
@@ -164,10 +165,12 @@ Result<std::shared_ptr<const MapSnapshot>> LoadSnapshot(KvStore& kv, const MapSt
     s.positions.emplace_back();
     s.frame_ids.emplace_back();
     if (t.has_positions) {
-      DELTAMAP_ASSIGN_OR_RETURN(s.positions.back(), LoadFrameAttribute(kv, r.id, t, BlobKind::kPositions, 2, "positions"));
+      DELTAMAP_ASSIGN_OR_RETURN(s.positions.back(),
+                                LoadFrameAttribute(kv, r.id, t, BlobKind::kPositions, 2, "positions"));
     }
     if (t.has_frame_ids) {
-      DELTAMAP_ASSIGN_OR_RETURN(s.frame_ids.back(), LoadFrameAttribute(kv, r.id, t, BlobKind::kFrameIds, 1, "frame ids"));
+      DELTAMAP_ASSIGN_OR_RETURN(s.frame_ids.back(),
+                                LoadFrameAttribute(kv, r.id, t, BlobKind::kFrameIds, 1, "frame ids"));
     }
   }
   index::Matrix vectors;

@@ -47,7 +47,8 @@ Status DecodeChunk(std::string_view v, uint32_t dim, index::Matrix* out) {
   if (d != dim || v.size() != kChunkHead + static_cast<size_t>(rows) * d * 4) {
     return Status::Corruption("staged chunk has a bad shape");
   }
-  if (Hash64(v.data() + kChunkHead, v.size() - kChunkHead) != h) return Status::Corruption("staged chunk checksum mismatch");
+  if (Hash64(v.data() + kChunkHead, v.size() - kChunkHead) != h)
+    return Status::Corruption("staged chunk checksum mismatch");
   out->Resize(rows, d);
   std::memcpy(out->data(), v.data() + kChunkHead, v.size() - kChunkHead);
   return Status::Ok();
@@ -96,7 +97,8 @@ Status ChunkReader::ForEach(const Visit& fn, const std::vector<uint64_t>* only) 
   std::string value;
   for (const auto& [off, c] : manifest_) {
     if (only && !std::binary_search(only->begin(), only->end(), off)) continue;
-    DELTAMAP_ASSIGN_OR_RETURN(bool found, kv_.GetInto(storage::Cf::kStaging, storage::keys::Staging(map_id_, traverse_, off), &value));
+    DELTAMAP_ASSIGN_OR_RETURN(
+        bool found, kv_.GetInto(storage::Cf::kStaging, storage::keys::Staging(map_id_, traverse_, off), &value));
     if (!found) return Status::Corruption("staged chunk at offset " + std::to_string(off) + " is missing");
     DELTAMAP_RETURN_IF_ERROR(DecodeChunk(value, dim_, &chunk));
     DELTAMAP_RETURN_IF_ERROR(fn(off, chunk));

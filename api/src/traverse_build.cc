@@ -22,7 +22,8 @@ std::vector<uint64_t> ChoosePcaSampleChunks(const Manifest& manifest, uint64_t o
   const size_t want =
       std::max<size_t>(1, static_cast<size_t>(std::ceil(static_cast<double>(sample_rows) / std::max(1.0, per_chunk))));
   std::vector<uint64_t> pick;
-  for (size_t i = 0; i < want && i < offs.size(); ++i) pick.push_back(offs[i * offs.size() / std::min(want, offs.size())]);
+  for (size_t i = 0; i < want && i < offs.size(); ++i)
+    pick.push_back(offs[i * offs.size() / std::min(want, offs.size())]);
   std::sort(pick.begin(), pick.end());
   pick.erase(std::unique(pick.begin(), pick.end()), pick.end());
   return pick;
@@ -64,7 +65,8 @@ Result<index::Matrix> GatherPcaSample(const ChunkReader& reader, const Manifest&
 
 // Step 1 (first traverse only): the map's PCA, or null when it has none.
 Result<std::shared_ptr<const index::Pca>> FitMapPca(const ChunkReader& reader, const MapStoreOptions& opts,
-                                                    const BuildInput& in, uint64_t out_rows, const ProgressFn& progress) {
+                                                    const BuildInput& in, uint64_t out_rows,
+                                                    const ProgressFn& progress) {
   const MapConfig& cfg = in.record.config;
   if (cfg.pca_components <= 0 || static_cast<uint32_t>(cfg.pca_components) >= cfg.dim) {
     return std::shared_ptr<const index::Pca>();
@@ -91,7 +93,8 @@ Status ProjectStaged(const ChunkReader& reader, const index::MapSpace& space, ui
   index::Matrix scratch;
   uint64_t produced = 0, seen = 0;
   DELTAMAP_RETURN_IF_ERROR(reader.ForEach([&](uint64_t, const index::Matrix& c) -> Status {
-    const index::MatrixView projected = stream.Project(c.view(), index::MapSpace::Stream::Projection::kBatched, &scratch);
+    const index::MatrixView projected =
+        stream.Project(c.view(), index::MapSpace::Stream::Projection::kBatched, &scratch);
     for (size_t r = 0; r < projected.rows(); ++r) {
       if (produced < out_rows && stream.Next(projected.row(r), all->row(old_rows + produced))) ++produced;
     }
@@ -115,7 +118,8 @@ Status WriteNewVectors(KvStore& kv, const MapStoreOptions& opts, uint32_t map_id
   KvStore::Batch batch;
   for (uint64_t r = 0; r < out_rows; ++r) {
     const float* v = vectors.row(old_rows + r);
-    batch.PutMoved(Cf::kVectors, keys::Vector(map_id, trav_id, r), std::string(reinterpret_cast<const char*>(v), k * 4));
+    batch.PutMoved(Cf::kVectors, keys::Vector(map_id, trav_id, r),
+                   std::string(reinterpret_cast<const char*>(v), k * 4));
     if (batch.Count() >= opts.write_batch_rows) {
       DELTAMAP_RETURN_IF_ERROR(kv.WriteNoWal(batch));
       batch.Clear();
@@ -245,8 +249,10 @@ Result<BuildOutput> RemoveTraverse(KvStore& kv, const MapStoreOptions& opts, con
   out.record.index_type = index::IndexTypeName(iopt.type);
   KvStore::Batch b;
   b.Put(Cf::kMeta, keys::MapRecord(old->name), EncodeMapRecord(out.record));
-  if (idx) b.Put(Cf::kBlobs, keys::Blob(record.id, BlobKind::kIndex), blob);
-  else b.Delete(Cf::kBlobs, keys::Blob(record.id, BlobKind::kIndex));
+  if (idx)
+    b.Put(Cf::kBlobs, keys::Blob(record.id, BlobKind::kIndex), blob);
+  else
+    b.Delete(Cf::kBlobs, keys::Blob(record.id, BlobKind::kIndex));
   const std::string vp = keys::VectorsOfTraverse(record.id, removed.id);
   b.DeleteRange(Cf::kVectors, vp, keys::PrefixEnd(vp));
   b.Delete(Cf::kBlobs, keys::Blob(record.id, BlobKind::kPositions, removed.id));

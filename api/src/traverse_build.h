@@ -34,9 +34,9 @@ size_t ThinSample(index::Matrix* sample, size_t filled, size_t keep);
 // What a commit starts from, read under the map's write lock.
 struct BuildInput {
   std::string map, traverse;
-  MapRecord record;                          // the committed record
-  std::shared_ptr<const MapSnapshot> old;    // its served generation
-  Manifest manifest;                         // the traverse's staged chunks, gap-free from 0
+  MapRecord record;                        // the committed record
+  std::shared_ptr<const MapSnapshot> old;  // its served generation
+  Manifest manifest;                       // the traverse's staged chunks, gap-free from 0
 };
 
 // The new generation, published (durable) but not yet served.

@@ -33,7 +33,8 @@ Status ReadInt(const Json& j, const char* key, int64_t lo, int64_t hi, int64_t* 
 Status ReadUint(const Json& j, const char* key, uint64_t* out) {
   const auto it = j.find(key);
   if (it == j.end()) return Status::Ok();
-  if (!it->is_number_unsigned()) return Status::InvalidArgument(std::string("'") + key + "' must be a non-negative integer");
+  if (!it->is_number_unsigned())
+    return Status::InvalidArgument(std::string("'") + key + "' must be a non-negative integer");
   *out = it->get<uint64_t>();
   return Status::Ok();
 }
@@ -86,7 +87,10 @@ constexpr int64_t kIntMax = std::numeric_limits<int32_t>::max();
 constexpr int64_t kIntMin = std::numeric_limits<int32_t>::min();
 
 OJson TraverseJson(const TraverseInfo& t) {
-  return {{"name", t.name}, {"frames", t.frames}, {"vectors", t.rows}, {"first_centre", t.first_centre},
+  return {{"name", t.name},
+          {"frames", t.frames},
+          {"vectors", t.rows},
+          {"first_centre", t.first_centre},
           {"has_positions", t.has_positions}};
 }
 
@@ -112,7 +116,8 @@ OJson MapStatusJson(const MapStatus& s) {
 }
 
 Result<MapState> ParseMapState(const std::string& s) {
-  for (MapState m : {MapState::kEmpty, MapState::kIngesting, MapState::kBuilding, MapState::kReady, MapState::kFailed}) {
+  for (MapState m :
+       {MapState::kEmpty, MapState::kIngesting, MapState::kBuilding, MapState::kReady, MapState::kFailed}) {
     if (s == MapStateName(m)) return m;
   }
   return Status::InvalidArgument("unknown map state '" + s + "'");
@@ -173,8 +178,11 @@ Result<MapStatus> MapStatusFromJson(const Json& j) {
 OJson FrameJson(const FrameAnswer& f) {
   OJson j = {{"seq", f.seq}, {"status", f.status}, {"centre", f.centre}};
   if (f.has_match) {
-    OJson m = {{"traverse", f.traverse}, {"frame", f.frame}, {"score", static_cast<float>(f.score)},
-              {"single_frame_score", static_cast<float>(f.single_frame_score)}, {"ratio", static_cast<float>(f.ratio)}};
+    OJson m = {{"traverse", f.traverse},
+               {"frame", f.frame},
+               {"score", static_cast<float>(f.score)},
+               {"single_frame_score", static_cast<float>(f.single_frame_score)},
+               {"ratio", static_cast<float>(f.ratio)}};
     m["position"] = f.has_position ? OJson::array({static_cast<float>(f.x), static_cast<float>(f.y)}) : OJson();
     j["match"] = m;
     j["current_frame_estimate"] = f.current_frame_estimate;
@@ -355,11 +363,15 @@ std::string EncodeBuildAccepted(const BuildAccepted& b) {
 // ---- Sessions.
 
 std::string EncodeSessionOptions(const SessionOptions& o) {
-  return Dump(OJson{{"seqmatch_length", o.seqmatch_length}, {"candidates", o.candidates},
-                   {"max_ratio", o.max_ratio},             {"search", SearchModeName(o.search)},
-                   {"track_window", o.track_window},       {"global_every", o.global_every},
-                   {"global_checks", o.global_checks},     {"search_checks", o.search_checks},
-                   {"track_max_ratio", o.track_max_ratio}});
+  return Dump(OJson{{"seqmatch_length", o.seqmatch_length},
+                    {"candidates", o.candidates},
+                    {"max_ratio", o.max_ratio},
+                    {"search", SearchModeName(o.search)},
+                    {"track_window", o.track_window},
+                    {"global_every", o.global_every},
+                    {"global_checks", o.global_checks},
+                    {"search_checks", o.search_checks},
+                    {"track_max_ratio", o.track_max_ratio}});
 }
 
 Result<SessionOptions> DecodeSessionOptions(std::string_view body) {
@@ -381,8 +393,11 @@ Result<SessionOptions> DecodeSessionOptions(std::string_view body) {
 }
 
 std::string EncodeSessionOpened(const SessionInfo& s) {
-  return Dump(OJson{{"session_id", s.id}, {"expires_in_s", static_cast<float>(s.expires_in_s)}, {"map", s.map},
-                   {"generation", s.generation}, {"search", SearchModeName(s.search)}});
+  return Dump(OJson{{"session_id", s.id},
+                    {"expires_in_s", static_cast<float>(s.expires_in_s)},
+                    {"map", s.map},
+                    {"generation", s.generation},
+                    {"search", SearchModeName(s.search)}});
 }
 
 Result<SessionInfo> DecodeSessionOpened(std::string_view body) {
@@ -403,14 +418,14 @@ Result<SessionInfo> DecodeSessionOpened(std::string_view body) {
 
 std::string EncodeSessionState(const SessionInfo& s) {
   return Dump(OJson{{"session_id", s.id},
-                   {"map", s.map},
-                   {"generation", s.generation},
-                   {"next_seq", s.next_seq},
-                   {"expires_in_s", static_cast<float>(s.expires_in_s)},
-                   {"search", SearchModeName(s.search)},
-                   {"tracking", s.tracking},
-                   {"global_searches", s.global_searches},
-                   {"local_searches", s.local_searches}});
+                    {"map", s.map},
+                    {"generation", s.generation},
+                    {"next_seq", s.next_seq},
+                    {"expires_in_s", static_cast<float>(s.expires_in_s)},
+                    {"search", SearchModeName(s.search)},
+                    {"tracking", s.tracking},
+                    {"global_searches", s.global_searches},
+                    {"local_searches", s.local_searches}});
 }
 
 // ---- Frames.

@@ -5,9 +5,9 @@
 
 #include <cstdio>
 #include <cstdlib>
-#include <sstream>
 #include <iostream>
 #include <map>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -194,9 +194,10 @@ int Describe(int argc, char** argv) {
   auto seq = di::ComputeDescriptors(in->view(), d);
   FailIf(seq.status());
   FailIf(dc::WriteFile(a.positional[1], di::EncodeNpy(seq->vectors.view())));
-  std::fprintf(stderr, "deltamap: %zu frames -> %zu %s descriptors, first centre frame %lld%s\n", in->rows(),
-               seq->vectors.rows(), di::DescriptorOpName(d.op), static_cast<long long>(seq->first_centre),
-               seq->fallback_frames ? (", " + std::to_string(seq->fallback_frames) + " zero-sum fallbacks").c_str() : "");
+  std::fprintf(
+      stderr, "deltamap: %zu frames -> %zu %s descriptors, first centre frame %lld%s\n", in->rows(),
+      seq->vectors.rows(), di::DescriptorOpName(d.op), static_cast<long long>(seq->first_centre),
+      seq->fallback_frames ? (", " + std::to_string(seq->fallback_frames) + " zero-sum fallbacks").c_str() : "");
   return 0;
 }
 
@@ -209,8 +210,10 @@ int Match(int argc, char** argv) {
   dc::MatchOptions o;
   o.descriptor = DescriptorFrom(a);
   if (a.values.count("--pca")) o.pca_components = static_cast<int>(ToInt("--pca", a.values.at("--pca")));
-  if (a.values.count("--seqmatch")) o.seqmatch.length = static_cast<int>(ToInt("--seqmatch", a.values.at("--seqmatch")));
-  if (a.values.count("--min-pairs")) o.seqmatch.min_pairs = static_cast<int>(ToInt("--min-pairs", a.values.at("--min-pairs")));
+  if (a.values.count("--seqmatch"))
+    o.seqmatch.length = static_cast<int>(ToInt("--seqmatch", a.values.at("--seqmatch")));
+  if (a.values.count("--min-pairs"))
+    o.seqmatch.min_pairs = static_cast<int>(ToInt("--min-pairs", a.values.at("--min-pairs")));
   if (a.flags.count("--causal")) o.seqmatch.alignment = di::SeqAlignment::kCausal;
   if (a.flags.count("--velocity")) o.seqmatch.velocity_search = true;
   if (a.values.count("--index")) {
@@ -219,14 +222,19 @@ int Match(int argc, char** argv) {
     o.index.type = *t;
   }
   if (a.values.count("--checks")) o.index.checks = static_cast<int>(ToInt("--checks", a.values.at("--checks")));
-  if (a.values.count("--candidates")) o.candidates = static_cast<int>(ToInt("--candidates", a.values.at("--candidates")));
+  if (a.values.count("--candidates"))
+    o.candidates = static_cast<int>(ToInt("--candidates", a.values.at("--candidates")));
   if (o.candidates < 1) Fail("--candidates must be >= 1");
   if (a.values.count("--seqmatch-mode")) {
     const std::string m = a.values.at("--seqmatch-mode");
-    if (m == "auto") o.seq_mode = dc::MatchOptions::SeqMode::kAuto;
-    else if (m == "full") o.seq_mode = dc::MatchOptions::SeqMode::kFull;
-    else if (m == "candidates") o.seq_mode = dc::MatchOptions::SeqMode::kCandidates;
-    else Fail("--seqmatch-mode must be auto, full or candidates");
+    if (m == "auto")
+      o.seq_mode = dc::MatchOptions::SeqMode::kAuto;
+    else if (m == "full")
+      o.seq_mode = dc::MatchOptions::SeqMode::kFull;
+    else if (m == "candidates")
+      o.seq_mode = dc::MatchOptions::SeqMode::kCandidates;
+    else
+      Fail("--seqmatch-mode must be auto, full or candidates");
   }
   o.verbose = a.flags.count("--verbose") > 0;
   auto ref = dc::ReadNpyFile(a.positional[0]);
@@ -237,23 +245,24 @@ int Match(int argc, char** argv) {
   auto rep = dc::MatchTraverses(std::move(ref).value(), std::move(qry).value(), o);
   FailIf(rep.status());
   const std::string csv = dc::MatchesToCsv(rep->rows);
-  if (a.values.count("--out")) FailIf(dc::WriteFile(a.values.at("--out"), csv));
-  else std::fwrite(csv.data(), 1, csv.size(), stdout);
+  if (a.values.count("--out"))
+    FailIf(dc::WriteFile(a.values.at("--out"), csv));
+  else
+    std::fwrite(csv.data(), 1, csv.size(), stdout);
   if (o.verbose) {
     std::fprintf(stderr,
                  "deltamap: %zu x %zu vs %zu x %zu, index %s; descriptors %.3fs, pca %.3fs (explained %.3f), "
                  "search %.3fs, seqmatch %.3fs\n",
-                 ref_rows, ref_dim, qry_rows, qry_dim, rep->index_description.c_str(),
-                 rep->seconds_descriptors, rep->seconds_pca, rep->explained_variance, rep->seconds_search,
-                 rep->seconds_seqmatch);
+                 ref_rows, ref_dim, qry_rows, qry_dim, rep->index_description.c_str(), rep->seconds_descriptors,
+                 rep->seconds_pca, rep->explained_variance, rep->seconds_search, rep->seconds_seqmatch);
   }
   return 0;
 }
 
 int Eval(int argc, char** argv) {
-  Args a = Parse(argc, argv, 2,
-                 {"--radius", "--recall-k", "--ref-positions", "--query-positions", "--pr-csv", "--pr-svg"},
-                 {"--by-ratio", "--json"});
+  Args a =
+      Parse(argc, argv, 2, {"--radius", "--recall-k", "--ref-positions", "--query-positions", "--pr-csv", "--pr-svg"},
+            {"--by-ratio", "--json"});
   if (a.positional.size() != 1) Fail("eval needs one matches.csv or answers file");
   dc::EvalOptions o;
   if (a.values.count("--radius")) o.radii = ToDoubles("--radius", a.values.at("--radius"));
@@ -309,7 +318,8 @@ deltamap::api::MapConfig MapConfigFromFlags(const Args& a, long dim) {
   }
   if (a.values.count("-L")) cfg.delta_length = static_cast<int>(ToInt("-L", a.values.at("-L")));
   if (a.values.count("--pca")) cfg.pca_components = static_cast<int>(ToInt("--pca", a.values.at("--pca")));
-  if (a.values.count("--seqmatch")) cfg.seqmatch_length = static_cast<int>(ToInt("--seqmatch", a.values.at("--seqmatch")));
+  if (a.values.count("--seqmatch"))
+    cfg.seqmatch_length = static_cast<int>(ToInt("--seqmatch", a.values.at("--seqmatch")));
   if (a.values.count("--index")) {
     auto c = deltamap::api::ParseIndexChoice(a.values.at("--index"));
     FailIf(c.status());
@@ -351,8 +361,7 @@ int Maps(int argc, char** argv) {
 }
 
 int Upload(int argc, char** argv) {
-  Args a = Parse(argc, argv, 2,
-                 With({"--chunk-frames", "--positions", "--op", "-L", "--pca", "--seqmatch", "--index"}),
+  Args a = Parse(argc, argv, 2, With({"--chunk-frames", "--positions", "--op", "-L", "--pca", "--seqmatch", "--index"}),
                  {"--no-wait", "--create"});
   if (a.positional.size() != 3) Fail("usage: deltamap upload MAP TRAVERSE frames.npy [options]");
   auto c = Connect(a);
@@ -363,11 +372,12 @@ int Upload(int argc, char** argv) {
   if (a.flags.count("--create")) o.create = MapConfigFromFlags(a, 0);  // dim from the file
   auto r = dc::Upload(*c, a.positional[0], a.positional[1], a.positional[2], o, Term());
   FailIf(r.status());
-  std::printf("{\"map\": \"%s\", \"traverse\": \"%s\", \"frames\": %llu, \"resumed_from\": %llu, "
-              "\"chunks_sent\": %llu, \"upload_seconds\": %.3f, \"build_seconds\": %.3f, \"state\": \"%s\"}\n",
-              a.positional[0].c_str(), a.positional[1].c_str(), static_cast<unsigned long long>(r->frames),
-              static_cast<unsigned long long>(r->resumed_from), static_cast<unsigned long long>(r->chunks_sent),
-              r->upload_s, r->build_s, r->state.c_str());
+  std::printf(
+      "{\"map\": \"%s\", \"traverse\": \"%s\", \"frames\": %llu, \"resumed_from\": %llu, "
+      "\"chunks_sent\": %llu, \"upload_seconds\": %.3f, \"build_seconds\": %.3f, \"state\": \"%s\"}\n",
+      a.positional[0].c_str(), a.positional[1].c_str(), static_cast<unsigned long long>(r->frames),
+      static_cast<unsigned long long>(r->resumed_from), static_cast<unsigned long long>(r->chunks_sent), r->upload_s,
+      r->build_s, r->state.c_str());
   return 0;
 }
 
@@ -386,7 +396,8 @@ int Stream(int argc, char** argv) {
   std::fprintf(stderr, "deltamap: session %s: %llu frames, %llu matched, %.2f s (%.0f frames/s), %llu retries\n",
                r->session_id.c_str(), static_cast<unsigned long long>(r->frames),
                static_cast<unsigned long long>(r->matched), r->seconds,
-               static_cast<double>(r->frames) / std::max(r->seconds, 1e-9), static_cast<unsigned long long>(r->retries));
+               static_cast<double>(r->frames) / std::max(r->seconds, 1e-9),
+               static_cast<unsigned long long>(r->retries));
   return 0;
 }
 
@@ -401,7 +412,8 @@ int Report(int argc, char** argv) {
   o.reference = a.values.at("--reference");
   o.query = a.values.at("--query");
   if (a.values.count("-L")) o.delta_length = static_cast<int>(ToInt("-L", a.values.at("-L")));
-  if (a.values.count("--seqmatch")) o.seqmatch_length = static_cast<int>(ToInt("--seqmatch", a.values.at("--seqmatch")));
+  if (a.values.count("--seqmatch"))
+    o.seqmatch_length = static_cast<int>(ToInt("--seqmatch", a.values.at("--seqmatch")));
   if (a.values.count("--pca")) o.pca_components = static_cast<int>(ToInt("--pca", a.values.at("--pca")));
   if (a.values.count("--radius")) o.radius = ToDoubles("--radius", a.values.at("--radius"))[0];
   o.recall_k = RecallKs(a, o.recall_k);
@@ -474,9 +486,10 @@ int Synth(int argc, char** argv) {
 int Store(int argc, char** argv) {
   if (argc < 3) Fail("store needs a command (create, ingest, positions, status, delete, backup, match)");
   const std::string sub = argv[2];
-  Args a = Parse(argc, argv, 3,
-                 {"--data-dir", "--dim", "--op", "-L", "--pca", "--seqmatch", "--index", "--chunk", "--candidates", "--out"},
-                 {"--causal"});
+  Args a =
+      Parse(argc, argv, 3,
+            {"--data-dir", "--dim", "--op", "-L", "--pca", "--seqmatch", "--index", "--chunk", "--candidates", "--out"},
+            {"--causal"});
   const std::string dir = a.values.count("--data-dir") ? a.values.at("--data-dir") : "";
   if (dir.empty()) Fail("store " + sub + " needs --data-dir DIR");
   auto need = [&](size_t n, const char* what) {
@@ -489,7 +502,8 @@ int Store(int argc, char** argv) {
     FailIf(dc::StoreCreate(dir, a.positional[0], cfg, std::cout));
   } else if (sub == "ingest") {
     need(3, "MAP TRAVERSE frames.npy");
-    const size_t chunk = a.values.count("--chunk") ? static_cast<size_t>(ToInt("--chunk", a.values.at("--chunk"))) : 4096;
+    const size_t chunk =
+        a.values.count("--chunk") ? static_cast<size_t>(ToInt("--chunk", a.values.at("--chunk"))) : 4096;
     FailIf(dc::StoreIngest(dir, a.positional[0], a.positional[1], a.positional[2], chunk, std::cout));
   } else if (sub == "positions") {
     need(3, "MAP TRAVERSE positions.npy");
@@ -509,8 +523,10 @@ int Store(int argc, char** argv) {
   } else if (sub == "match") {
     need(2, "MAP query.npy");
     deltamap::api::MatchParams p;
-    if (a.values.count("--seqmatch")) p.seqmatch_length = static_cast<int>(ToInt("--seqmatch", a.values.at("--seqmatch")));
-    if (a.values.count("--candidates")) p.candidates = static_cast<int>(ToInt("--candidates", a.values.at("--candidates")));
+    if (a.values.count("--seqmatch"))
+      p.seqmatch_length = static_cast<int>(ToInt("--seqmatch", a.values.at("--seqmatch")));
+    if (a.values.count("--candidates"))
+      p.candidates = static_cast<int>(ToInt("--candidates", a.values.at("--candidates")));
     p.causal = a.flags.count("--causal") > 0;
     FailIf(dc::StoreMatch(dir, a.positional[0], a.positional[1], p, a.values.count("--out") ? a.values.at("--out") : "",
                           std::cout));
@@ -523,8 +539,7 @@ int Store(int argc, char** argv) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h" ||
-      std::string(argv[1]) == "help") {
+  if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h" || std::string(argv[1]) == "help") {
     std::fputs(kUsage, argc < 2 ? stderr : stdout);
     return argc < 2 ? 2 : 0;
   }
@@ -533,7 +548,8 @@ int main(int argc, char** argv) {
   if (cmd == "match") return Match(argc, argv);
   if (cmd == "eval") {
     for (int i = 2; i < argc; ++i) {
-      if (std::string(argv[i]) == "--report" || std::string(argv[i]).rfind("--report=", 0) == 0) return Report(argc, argv);
+      if (std::string(argv[i]) == "--report" || std::string(argv[i]).rfind("--report=", 0) == 0)
+        return Report(argc, argv);
     }
     return Eval(argc, argv);
   }

@@ -52,12 +52,14 @@ Result<std::unique_ptr<NpyRowReader>> NpyRowReader::Open(const std::string& path
   auto h = index::ParseNpyHeader(head);
   if (!h.ok()) return Status(h.status().code(), path + ": " + h.status().message());
   r->h_ = std::move(h).value();
-  if (r->h_.shape.size() != 2) return Status::InvalidArgument(path + ": wrong rank: expected a 2-D array (frames, dim)");
+  if (r->h_.shape.size() != 2)
+    return Status::InvalidArgument(path + ": wrong rank: expected a 2-D array (frames, dim)");
   std::fseek(r->f_, 0, SEEK_END);
   const long size = std::ftell(r->f_);
   const uint64_t need = r->h_.shape[0] * r->h_.shape[1] * r->h_.item_size;
   if (static_cast<uint64_t>(size) - r->h_.data_offset != need) {
-    return Status::InvalidArgument(path + ": invalid .npy: data size does not match the shape (truncated or trailing data)");
+    return Status::InvalidArgument(path +
+                                   ": invalid .npy: data size does not match the shape (truncated or trailing data)");
   }
   std::fseek(r->f_, static_cast<long>(r->h_.data_offset), SEEK_SET);
   return r;

@@ -43,10 +43,12 @@ struct HttpClient::Impl {
 Result<std::unique_ptr<HttpClient>> HttpClient::Create(const std::string& base_url, std::string api_key,
                                                        double timeout_s) {
   std::string u = base_url;
-  if (u.rfind("https://", 0) == 0) return Status::InvalidArgument("https is not supported; use http:// (behind a TLS proxy)");
+  if (u.rfind("https://", 0) == 0)
+    return Status::InvalidArgument("https is not supported; use http:// (behind a TLS proxy)");
   if (u.rfind("http://", 0) == 0) u = u.substr(7);
   while (!u.empty() && u.back() == '/') u.pop_back();
-  if (u.find('/') != std::string::npos) return Status::InvalidArgument("server URL must be http://HOST:PORT, got '" + base_url + "'");
+  if (u.find('/') != std::string::npos)
+    return Status::InvalidArgument("server URL must be http://HOST:PORT, got '" + base_url + "'");
   const size_t colon = u.rfind(':');
   std::unique_ptr<HttpClient> c(new HttpClient());
   c->impl_ = std::make_unique<Impl>();
@@ -113,10 +115,10 @@ std::string ReplyError(const HttpReply& r) {
 
 Status ReplyStatus(const HttpReply& r) {
   if (r.status / 100 == 2) return Status::Ok();
-  const StatusCode code = r.status == 404   ? StatusCode::kNotFound
-                          : r.status == 409 ? StatusCode::kFailedPrecondition
-                          : r.status == 401 ? StatusCode::kUnauthenticated
-                          : r.status == 403 ? StatusCode::kPermissionDenied
+  const StatusCode code = r.status == 404       ? StatusCode::kNotFound
+                          : r.status == 409     ? StatusCode::kFailedPrecondition
+                          : r.status == 401     ? StatusCode::kUnauthenticated
+                          : r.status == 403     ? StatusCode::kPermissionDenied
                           : r.status / 100 == 4 ? StatusCode::kInvalidArgument
                                                 : StatusCode::kUnavailable;
   return Status(code, ReplyError(r));

@@ -141,8 +141,8 @@ std::vector<MatchRow> RowsOf(const index::SeqMatchResult& sr, const index::Seque
 
 Result<MatchReport> MatchTraverses(index::Matrix ref_frames, index::Matrix qry_frames, const MatchOptions& opts) {
   if (ref_frames.dim() != qry_frames.dim()) {
-    return Status::InvalidArgument("reference has dimension " + std::to_string(ref_frames.dim()) +
-                                   " but query has " + std::to_string(qry_frames.dim()));
+    return Status::InvalidArgument("reference has dimension " + std::to_string(ref_frames.dim()) + " but query has " +
+                                   std::to_string(qry_frames.dim()));
   }
   DELTAMAP_RETURN_IF_ERROR(index::ValidateSeqMatchOptions(opts.seqmatch));
   MatchReport report;
@@ -188,7 +188,10 @@ std::vector<std::string> Split(const std::string& s, char sep) {
   return out;
 }
 bool ParseDouble(const std::string& s, double* v) {
-  if (s == "inf") { *v = std::numeric_limits<double>::infinity(); return true; }
+  if (s == "inf") {
+    *v = std::numeric_limits<double>::infinity();
+    return true;
+  }
   char* end = nullptr;
   *v = std::strtod(s.c_str(), &end);
   return end && *end == '\0' && !s.empty();
@@ -206,7 +209,8 @@ Result<std::vector<index::MatchRecord>> ParseMatchesCsv(const std::string& text,
   if (!std::getline(in, line)) return Status::InvalidArgument("matches file is empty");
   const auto header = Split(line, ',');
   auto col = [&](const std::string& name) -> int {
-    for (size_t i = 0; i < header.size(); ++i) if (header[i] == name) return static_cast<int>(i);
+    for (size_t i = 0; i < header.size(); ++i)
+      if (header[i] == name) return static_cast<int>(i);
     return -1;
   };
   const int cq = col("query"), cm = col("match"), cd = col(by_ratio ? "ratio" : "distance"), cr = col("ranked");
@@ -328,7 +332,14 @@ std::string PrCurvesSvg(const std::vector<PrSeries>& series, const std::string& 
   s << "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n";
   std::string esc;
   for (char c : title) {
-    if (c == '<') esc += "&lt;"; else if (c == '>') esc += "&gt;"; else if (c == '&') esc += "&amp;"; else esc += c;
+    if (c == '<')
+      esc += "&lt;";
+    else if (c == '>')
+      esc += "&gt;";
+    else if (c == '&')
+      esc += "&amp;";
+    else
+      esc += c;
   }
   s << "<text x=\"" << W / 2 << "\" y=\"22\" text-anchor=\"middle\" font-size=\"14\">" << esc << "</text>\n";
   for (int i = 0; i <= 10; ++i) {

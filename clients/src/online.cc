@@ -21,9 +21,7 @@ namespace {
 
 namespace wire = api::wire;
 
-double Now() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
+double Now() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
 std::string Esc(const std::string& s) {  // path segment
   std::string out;
@@ -49,9 +47,12 @@ void ProgressEnd(const Terminal& t) {
 std::string Duration(double s) {
   if (!std::isfinite(s) || s < 0) return "?";
   char b[32];
-  if (s < 60) std::snprintf(b, sizeof(b), "%.0fs", s);
-  else if (s < 3600) std::snprintf(b, sizeof(b), "%dm%02ds", static_cast<int>(s) / 60, static_cast<int>(s) % 60);
-  else std::snprintf(b, sizeof(b), "%dh%02dm", static_cast<int>(s) / 3600, static_cast<int>(s) % 3600 / 60);
+  if (s < 60)
+    std::snprintf(b, sizeof(b), "%.0fs", s);
+  else if (s < 3600)
+    std::snprintf(b, sizeof(b), "%dm%02ds", static_cast<int>(s) / 60, static_cast<int>(s) % 60);
+  else
+    std::snprintf(b, sizeof(b), "%dh%02dm", static_cast<int>(s) / 3600, static_cast<int>(s) % 3600 / 60);
   return b;
 }
 
@@ -73,7 +74,8 @@ auto GetDecoded(HttpClient& c, const std::string& target, Decode decode) -> decl
   auto r = c.Request("GET", target);
   DELTAMAP_RETURN_IF_ERROR(Expect2xx(r));
   auto v = decode(r->body);
-  if (!v.ok()) return Status::Internal("the server sent a malformed answer for " + target + ": " + v.status().message());
+  if (!v.ok())
+    return Status::Internal("the server sent a malformed answer for " + target + ": " + v.status().message());
   return v;
 }
 
@@ -212,8 +214,8 @@ Result<UploadResult> Upload(HttpClient& c, const std::string& map, const std::st
     if (name == traverse) res.resumed_from = std::min<uint64_t>(contiguous, res.frames);
   }
   if (res.resumed_from > 0) {
-    std::fprintf(stderr, "deltamap: resuming upload of %s/%s at frame %llu of %llu (already on the server)\n", map.c_str(),
-                 traverse.c_str(), static_cast<unsigned long long>(res.resumed_from),
+    std::fprintf(stderr, "deltamap: resuming upload of %s/%s at frame %llu of %llu (already on the server)\n",
+                 map.c_str(), traverse.c_str(), static_cast<unsigned long long>(res.resumed_from),
                  static_cast<unsigned long long>(res.frames));
   }
   DELTAMAP_RETURN_IF_ERROR(reader->Seek(res.resumed_from));
@@ -246,8 +248,8 @@ Result<UploadResult> Upload(HttpClient& c, const std::string& map, const std::st
   }
   if (!opts.positions.empty()) {
     DELTAMAP_ASSIGN_OR_RETURN(std::string pos, ReadFile(opts.positions));
-    DELTAMAP_RETURN_IF_ERROR(Expect2xx(c.Request("PUT", base + "/traverses/" + Esc(traverse) + "/positions", pos,
-                                                 "application/x-npy")));
+    DELTAMAP_RETURN_IF_ERROR(
+        Expect2xx(c.Request("PUT", base + "/traverses/" + Esc(traverse) + "/positions", pos, "application/x-npy")));
   }
   return res;
 }

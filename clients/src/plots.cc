@@ -22,7 +22,8 @@ const Rgb kPalette[] = {{0.12, 0.47, 0.71}, {0.84, 0.15, 0.16}, {0.17, 0.63, 0.1
 void Text(cairo_t* cr, double x, double y, const std::string& s, double size, double align_x = 0, bool bold = false,
           double angle = 0) {
   cairo_save(cr);
-  cairo_select_font_face(cr, "sans-serif", CAIRO_FONT_SLANT_NORMAL, bold ? CAIRO_FONT_WEIGHT_BOLD : CAIRO_FONT_WEIGHT_NORMAL);
+  cairo_select_font_face(cr, "sans-serif", CAIRO_FONT_SLANT_NORMAL,
+                         bold ? CAIRO_FONT_WEIGHT_BOLD : CAIRO_FONT_WEIGHT_NORMAL);
   cairo_set_font_size(cr, size);
   cairo_text_extents_t e;
   cairo_text_extents(cr, s.c_str(), &e);
@@ -88,8 +89,10 @@ void DrawChart(cairo_t* cr, const Chart& c) {
     const double dash[] = {6, 4};
     cairo_set_dash(cr, dash, se.dashed ? 2 : 0, 0);
     for (size_t i = 0; i < se.xy.size(); ++i) {
-      if (i == 0) cairo_move_to(cr, X(se.xy[i].first), Y(se.xy[i].second));
-      else cairo_line_to(cr, X(se.xy[i].first), Y(se.xy[i].second));
+      if (i == 0)
+        cairo_move_to(cr, X(se.xy[i].first), Y(se.xy[i].second));
+      else
+        cairo_line_to(cr, X(se.xy[i].first), Y(se.xy[i].second));
     }
     cairo_stroke(cr);
     if (se.markers) {
@@ -146,31 +149,49 @@ Status WriteChart(const Chart& chart, const std::string& svg_path, const std::st
     cairo_destroy(cr);
     const cairo_status_t w = cairo_surface_write_to_png(s, png_path.c_str());
     cairo_surface_destroy(s);
-    if (w != CAIRO_STATUS_SUCCESS) return Status::Internal("cannot write '" + png_path + "': " + cairo_status_to_string(w));
+    if (w != CAIRO_STATUS_SUCCESS)
+      return Status::Internal("cannot write '" + png_path + "': " + cairo_status_to_string(w));
   }
   return Status::Ok();
 }
 
-Status WriteDistanceImage(const index::Matrix& dist, const MatrixOverlay& ov, const std::string& png_path, int max_px) {
-  const size_t nq = dist.rows(), nr = dist.dim();
-  if (nq == 0 || nr == 0) return Status::InvalidArgument("empty distance matrix");
-  const size_t block = std::max<size_t>(1, (std::max(nq, nr) + static_cast<size_t>(max_px) - 1) / static_cast<size_t>(max_px));
-  const int w = static_cast<int>((nr + block - 1) / block), h = static_cast<int>((nq + block - 1) / block);
-  // Block minimum, then a contrast stretch between the 2nd and 98th percentiles.
-  std::vector<float> img(static_cast<size_t>(w) * static_cast<size_t>(h), std::numeric_limits<float>::quiet_NaN());
-  for (size_t q = 0; q < nq; ++q) {
-    for (size_t r = 0; r < nr; ++r) {
+namespace {
+
+// The block minimum of each block x block tile (NaN where a tile has no
+// finite entry) and the 2nd and 98th percentiles of the finite tiles.
+Status BlockMinimum(const index::Matrix& dist, size_t block, int w, int h, std::vector<float>* img, float* lo,
+                    float* hi) {
+  img->assign(static_cast<size_t>(w) * static_cast<size_t>(h), std::numeric_limits<float>::quiet_NaN());
+  for (size_t q = 0; q < dist.rows(); ++q) {
+    for (size_t r = 0; r < dist.dim(); ++r) {
       const float v = dist.at(q, r);
       if (std::isnan(v)) continue;
-      float& px = img[(q / block) * static_cast<size_t>(w) + r / block];
+      float& px = (*img)[(q / block) * static_cast<size_t>(w) + r / block];
       if (std::isnan(px) || v < px) px = v;
     }
   }
   std::vector<float> finite;
-  for (float v : img) if (!std::isnan(v)) finite.push_back(v);
+  for (float v : *img)
+    if (!std::isnan(v)) finite.push_back(v);
   if (finite.empty()) return Status::InvalidArgument("distance matrix has no finite entries");
   std::sort(finite.begin(), finite.end());
-  const float lo = finite[finite.size() * 2 / 100], hi = finite[std::min(finite.size() - 1, finite.size() * 98 / 100)];
+  *lo = finite[finite.size() * 2 / 100];
+  *hi = finite[std::min(finite.size() - 1, finite.size() * 98 / 100)];
+  return Status::Ok();
+}
+
+}  // namespace
+
+Status WriteDistanceImage(const index::Matrix& dist, const MatrixOverlay& ov, const std::string& png_path, int max_px) {
+  const size_t nq = dist.rows(), nr = dist.dim();
+  if (nq == 0 || nr == 0) return Status::InvalidArgument("empty distance matrix");
+  const size_t block =
+      std::max<size_t>(1, (std::max(nq, nr) + static_cast<size_t>(max_px) - 1) / static_cast<size_t>(max_px));
+  const int w = static_cast<int>((nr + block - 1) / block), h = static_cast<int>((nq + block - 1) / block);
+  // Block minimum, then a contrast stretch between the 2nd and 98th percentiles.
+  std::vector<float> img;
+  float lo = 0, hi = 0;
+  DELTAMAP_RETURN_IF_ERROR(BlockMinimum(dist, block, w, h, &img, &lo, &hi));
   const int ml = 70, mr = 20, mt = 44, mb = 64;
   const int W = w + ml + mr, H = h + mt + mb;
   cairo_surface_t* s = cairo_image_surface_create(CAIRO_FORMAT_RGB24, W, H);
@@ -207,8 +228,10 @@ Status WriteDistanceImage(const index::Matrix& dist, const MatrixOverlay& ov, co
   for (size_t i = 0; i < ov.truth.size(); ++i) {
     const auto& [q, r] = ov.truth[i];
     const bool cont = i > 0 && std::llabs(ov.truth[i - 1].second - r) <= 20 && ov.truth[i - 1].first + 1 >= q;
-    if (cont) cairo_line_to(cr, X(static_cast<double>(r)), Y(static_cast<double>(q)));
-    else cairo_move_to(cr, X(static_cast<double>(r)), Y(static_cast<double>(q)));
+    if (cont)
+      cairo_line_to(cr, X(static_cast<double>(r)), Y(static_cast<double>(q)));
+    else
+      cairo_move_to(cr, X(static_cast<double>(r)), Y(static_cast<double>(q)));
   }
   cairo_stroke(cr);
   cairo_set_source_rgba(cr, 0.95, 0.1, 0.1, 0.85);
@@ -245,7 +268,8 @@ Status WriteDistanceImage(const index::Matrix& dist, const MatrixOverlay& ov, co
   cairo_destroy(cr);
   const cairo_status_t st = cairo_surface_write_to_png(s, png_path.c_str());
   cairo_surface_destroy(s);
-  if (st != CAIRO_STATUS_SUCCESS) return Status::Internal("cannot write '" + png_path + "': " + cairo_status_to_string(st));
+  if (st != CAIRO_STATUS_SUCCESS)
+    return Status::Internal("cannot write '" + png_path + "': " + cairo_status_to_string(st));
   return Status::Ok();
 }
 

@@ -4,10 +4,10 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <sstream>
 
 #include "deltamap/api/wire.h"
@@ -27,9 +27,7 @@ std::string F4(double v) {
   return b;
 }
 
-const char* OpTitle(const std::string& op) {
-  return op == "raw" ? "Raw" : op == "smooth" ? "Smoothed" : "Delta";
-}
+const char* OpTitle(const std::string& op) { return op == "raw" ? "Raw" : op == "smooth" ? "Smoothed" : "Delta"; }
 
 Status Ok2xx(const Result<HttpReply>& r, const std::string& what) {
   if (!r.ok()) return r.status();
@@ -56,8 +54,8 @@ Result<api::MapStatus> BuildMap(HttpClient& c, const std::string& name, const st
   return api::wire::DecodeMapStatus(st->body);
 }
 
-Result<std::vector<index::MatchRecord>> BatchMatch(HttpClient& c, const std::string& name, const std::string& query_bytes,
-                                                   int seqmatch, size_t candidates) {
+Result<std::vector<index::MatchRecord>> BatchMatch(HttpClient& c, const std::string& name,
+                                                   const std::string& query_bytes, int seqmatch, size_t candidates) {
   auto r = c.Request("POST",
                      "/v1/maps/" + name + "/match?ranked=1&seqmatch_length=" + std::to_string(seqmatch) +
                          "&candidates=" + std::to_string(candidates),
@@ -85,6 +83,7 @@ ReportRow Score(const std::string& name, const std::string& op, bool seq, bool s
 
 // What every step of a report reads: the options, the server, the data.
 struct Ctx {
+  Ctx(HttpClient& client, const ReportOptions& opts, const Terminal& t) : c(client), o(opts), term(t) {}
   HttpClient& c;
   const ReportOptions& o;
   const Terminal& term;
@@ -268,20 +267,37 @@ Status WritePcaChart(const Ctx& x, const Report& rep) {
 
 Status WriteResultsJson(const Ctx& x, const Report& rep) {
   const ReportOptions& o = x.o;
-  json res = {{"reference", o.reference}, {"query", o.query}, {"reference_frames", x.n_ref}, {"query_frames", x.n_qry},
-              {"dim", x.dim}, {"delta_length", o.delta_length}, {"seqmatch_length", o.seqmatch_length},
-              {"pca_components", o.pca_components}, {"radius", o.radius},
-              {"radius_unit", x.positions ? "m" : "frames"}, {"recall_k", o.recall_k}, {"server", x.c.base_url()}};
+  json res = {{"reference", o.reference},
+              {"query", o.query},
+              {"reference_frames", x.n_ref},
+              {"query_frames", x.n_qry},
+              {"dim", x.dim},
+              {"delta_length", o.delta_length},
+              {"seqmatch_length", o.seqmatch_length},
+              {"pca_components", o.pca_components},
+              {"radius", o.radius},
+              {"radius_unit", x.positions ? "m" : "frames"},
+              {"recall_k", o.recall_k},
+              {"server", x.c.base_url()}};
   json rows = json::array();
   for (const auto& r : rep.rows) {
-    rows.push_back({{"name", r.name}, {"descriptor", r.descriptor}, {"seqmatch", r.seqmatch}, {"stream", r.stream},
-                    {"queries", r.queries}, {"top1", r.top1}, {"r_at_100p", r.r100p}, {"recall_at_k", r.recall_at_k},
+    rows.push_back({{"name", r.name},
+                    {"descriptor", r.descriptor},
+                    {"seqmatch", r.seqmatch},
+                    {"stream", r.stream},
+                    {"queries", r.queries},
+                    {"top1", r.top1},
+                    {"r_at_100p", r.r100p},
+                    {"recall_at_k", r.recall_at_k},
                     {"pr_auc", r.pr_auc}});
   }
   res["rows"] = rows;
   json pca = json::array();
   for (const auto& p : rep.pca) {
-    pca.push_back({{"descriptor", p.descriptor}, {"k", p.k}, {"stored_dim", p.stored_dim}, {"top1", p.top1},
+    pca.push_back({{"descriptor", p.descriptor},
+                   {"k", p.k},
+                   {"stored_dim", p.stored_dim},
+                   {"top1", p.top1},
                    {"explained_variance", p.explained_variance}});
   }
   res["pca_sweep"] = pca;
@@ -304,7 +320,8 @@ void MarkdownMain(const Ctx& x, const Report& rep, std::ostringstream& md) {
   if (!o.command.empty()) md << "Made by:\n\n```sh\n" << o.command << "\n```\n\n";
   md << "- Reference: `" << fs::path(o.reference).filename().string() << "` (" << x.n_ref << " × " << x.dim
      << "), query: `" << fs::path(o.query).filename().string() << "` (" << x.n_qry << " × " << x.dim << ").\n";
-  md << "- Ground truth: " << (x.positions ? "positions (N × 2), " : "frame identity (query frame i is reference frame i), ")
+  md << "- Ground truth: "
+     << (x.positions ? "positions (N × 2), " : "frame identity (query frame i is reference frame i), ")
      << "a match is correct within " << RadiusText(o.radius) << unit << ".\n";
   md << "- Every row went through the deltamapd API (`" << x.c.base_url() << "`): one map per descriptor (L = " << x.L
      << (o.pca_components ? ", PCA k = " + std::to_string(o.pca_components) : ", no PCA")
@@ -395,7 +412,7 @@ Status MakeCtx(Ctx* x) {
 }  // namespace
 
 Result<Report> RunReport(HttpClient& c, const ReportOptions& o, const Terminal& term) {
-  Ctx x{c, o, term};
+  Ctx x(c, o, term);
   DELTAMAP_RETURN_IF_ERROR(MakeCtx(&x));
   MadeMaps made(c, o.keep_maps);
   Report rep;

@@ -39,8 +39,8 @@ std::string Fmt(const char* f, double v) {
 }
 
 void PrintStatus(const api::MapStatus& s, std::ostream& out) {
-  out << "map " << s.name << ": " << api::MapStateName(s.state) << ", generation " << s.generation << ", "
-      << s.frames << " vectors of dim " << s.stored_dim << " (input " << s.config.dim << "-D, "
+  out << "map " << s.name << ": " << api::MapStateName(s.state) << ", generation " << s.generation << ", " << s.frames
+      << " vectors of dim " << s.stored_dim << " (input " << s.config.dim << "-D, "
       << index::DescriptorOpName(s.config.descriptor) << " L=" << s.config.delta_length << ", pca "
       << s.config.pca_components << ", seqmatch " << s.config.seqmatch_length << ", index "
       << api::IndexChoiceName(s.config.index) << (s.index_description.empty() ? "" : " = " + s.index_description)
@@ -49,9 +49,9 @@ void PrintStatus(const api::MapStatus& s, std::ostream& out) {
   out << "\n";
   if (!s.message.empty()) out << "  message: " << s.message << "\n";
   for (const auto& t : s.traverses) {
-    out << "  traverse " << t.name << ": " << t.frames << " frames, " << t.rows << " vectors (centres " << t.first_centre
-        << ".." << t.first_centre + static_cast<int64_t>(t.rows) - 1 << ")" << (t.has_positions ? ", positions" : "")
-        << (t.has_frame_ids ? ", frame ids" : "") << "\n";
+    out << "  traverse " << t.name << ": " << t.frames << " frames, " << t.rows << " vectors (centres "
+        << t.first_centre << ".." << t.first_centre + static_cast<int64_t>(t.rows) - 1 << ")"
+        << (t.has_positions ? ", positions" : "") << (t.has_frame_ids ? ", frame ids" : "") << "\n";
   }
   for (const auto& [t, n] : s.staging) out << "  staging " << t << ": " << n << " contiguous frames\n";
 }
@@ -82,7 +82,8 @@ Status StoreIngest(const std::string& dir, const std::string& map, const std::st
   if (start) {
     // Position the reader after the staged prefix by reading through it.
     index::Matrix skip;
-    for (uint64_t off = 0; off < start; off += chunk) DELTAMAP_RETURN_IF_ERROR(reader->Next(std::min<uint64_t>(chunk, start - off), &skip));
+    for (uint64_t off = 0; off < start; off += chunk)
+      DELTAMAP_RETURN_IF_ERROR(reader->Next(std::min<uint64_t>(chunk, start - off), &skip));
     std::fprintf(stderr, "deltamap: resuming %s/%s at frame %llu\n", map.c_str(), traverse.c_str(),
                  static_cast<unsigned long long>(start));
   }
@@ -112,13 +113,14 @@ Status StoreIngest(const std::string& dir, const std::string& map, const std::st
   if (tty) std::fprintf(stderr, "\n");
   if (!res.ok()) return res.status();
   const double secs = std::chrono::duration<double>(Clock::now() - t0).count();
-  out << "committed " << map << "/" << traverse << ": " << reader->rows() << " frames in " << Fmt("%.2f", secs) << " s\n";
+  out << "committed " << map << "/" << traverse << ": " << reader->rows() << " frames in " << Fmt("%.2f", secs)
+      << " s\n";
   PrintStatus(*res, out);
   return Status::Ok();
 }
 
-Status StorePositions(const std::string& dir, const std::string& map, const std::string& traverse, const std::string& npy,
-                      std::ostream& out) {
+Status StorePositions(const std::string& dir, const std::string& map, const std::string& traverse,
+                      const std::string& npy, std::ostream& out) {
   DELTAMAP_ASSIGN_OR_RETURN(auto store, OpenStore(dir));
   DELTAMAP_ASSIGN_OR_RETURN(std::string bytes, ReadFile(npy));
   uint64_t rows = 0;

@@ -150,8 +150,13 @@ Result<Sequence> ComputeDescriptors(MatrixView frames, const DescriptorOptions& 
 // ---------------------------------------------------------------- streaming
 
 StreamingDelta::StreamingDelta(size_t dim, int length, int resum_every)
-    : dim_(dim), length_(length), half_(length / 2), resum_every_(std::max(1, resum_every)),
-      ring_(static_cast<size_t>(length) * dim), sum_new_(dim), sum_old_(dim) {
+    : dim_(dim),
+      length_(length),
+      half_(length / 2),
+      resum_every_(std::max(1, resum_every)),
+      ring_(static_cast<size_t>(length) * dim),
+      sum_new_(dim),
+      sum_old_(dim) {
   assert(ValidateLength(DescriptorOp::kDelta, length).ok());
 }
 

@@ -13,8 +13,10 @@ GroundTruth GroundTruth::Identity(int64_t offset) {
 
 Result<GroundTruth> GroundTruth::Positions(std::vector<double> ref_xy, std::vector<double> query_xy) {
   if (ref_xy.size() % 2 || query_xy.size() % 2) return Status::InvalidArgument("positions must be N x 2");
-  for (double v : ref_xy) if (!std::isfinite(v)) return Status::InvalidArgument("reference positions contain NaN/Inf");
-  for (double v : query_xy) if (!std::isfinite(v)) return Status::InvalidArgument("query positions contain NaN/Inf");
+  for (double v : ref_xy)
+    if (!std::isfinite(v)) return Status::InvalidArgument("reference positions contain NaN/Inf");
+  for (double v : query_xy)
+    if (!std::isfinite(v)) return Status::InvalidArgument("query positions contain NaN/Inf");
   GroundTruth g;
   g.positions_ = true;
   g.ref_xy_ = std::move(ref_xy);

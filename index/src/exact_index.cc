@@ -4,8 +4,8 @@
 #include <cstring>
 #include <limits>
 
-#include "deltamap/index/nn_index.h"
 #include "deltamap/base/bytes.h"
+#include "deltamap/index/nn_index.h"
 #include "gemm.h"
 #include "index_internal.h"
 
@@ -57,7 +57,8 @@ class ExactIndex final : public NnIndex {
           const float* s = &sims[i * rn];
           if (k == 1) {  // fast path: argmax, first index wins ties
             size_t best = 0;
-            for (size_t j = 1; j < rn; ++j) if (s[j] > s[best]) best = j;
+            for (size_t j = 1; j < rn; ++j)
+              if (s[j] > s[best]) best = j;
             tops[i].Offer(1.0f - s[best], static_cast<int64_t>(rb + best));
           } else {
             for (size_t j = 0; j < rn; ++j) tops[i].Offer(1.0f - s[j], static_cast<int64_t>(rb + j));
@@ -197,14 +198,16 @@ Result<std::string_view> DecodeBlob(std::string_view blob, BlobHeader* h) {
   }
   if (payload_len != r.remaining()) return Status::Corruption("index blob: payload length mismatch (truncated?)");
   const std::string_view payload = blob.substr(r.pos());
-  if (Crc32(payload.data(), payload.size()) != payload_crc) return Status::Corruption("index blob: payload checksum mismatch");
+  if (Crc32(payload.data(), payload.size()) != payload_crc)
+    return Status::Corruption("index blob: payload checksum mismatch");
   return payload;
 }
 
 Result<std::unique_ptr<NnIndex>> LoadIndex(Matrix&& normalised, const IndexOptions& opts, std::string_view blob) {
   BlobHeader h;
   DELTAMAP_ASSIGN_OR_RETURN(std::string_view payload, DecodeBlob(blob, &h));
-  if (h.type != static_cast<uint32_t>(opts.type)) return Status::Corruption("index blob: index type differs from the map's");
+  if (h.type != static_cast<uint32_t>(opts.type))
+    return Status::Corruption("index blob: index type differs from the map's");
   if ((opts.type == IndexType::kFlannKMeans && (h.branching != opts.branching || h.iterations != opts.iterations)) ||
       (opts.type == IndexType::kFlannKdTree && h.trees != opts.trees)) {
     return Status::Corruption("index blob: index parameters differ from the map's");

@@ -135,7 +135,8 @@ class FlannIndex final : public NnIndex {
   using Concrete = flann::NNIndex<flann::L2<float>>;
   static flann::IndexParams ParamsFor(const IndexOptions& o) {
     switch (o.type) {
-      case IndexType::kFlannKMeans: return flann::KMeansIndexParams(o.branching, o.iterations, flann::FLANN_CENTERS_RANDOM);
+      case IndexType::kFlannKMeans:
+        return flann::KMeansIndexParams(o.branching, o.iterations, flann::FLANN_CENTERS_RANDOM);
       case IndexType::kFlannKdTree: return flann::KDTreeIndexParams(o.trees);
       default: return flann::LinearIndexParams();
     }

@@ -6,11 +6,11 @@
 #include "kernels/gemm_kernel.inc"
 
 #ifdef DELTAMAP_HAVE_AVX2_KERNEL
-extern "C" void deltamap_sgemm_nt_avx2(const float* a, long m, long lda, const float* b, long n, long ldb,
-                                       long k, float* c, long ldc);
+extern "C" void deltamap_sgemm_nt_avx2(const float* a, long m, long lda, const float* b, long n, long ldb, long k,
+                                       float* c, long ldc);
 extern "C" void deltamap_set_threads_avx2(int threads);
-extern "C" void deltamap_sgemm_nt_avx512(const float* a, long m, long lda, const float* b, long n, long ldb,
-                                         long k, float* c, long ldc);
+extern "C" void deltamap_sgemm_nt_avx512(const float* a, long m, long lda, const float* b, long n, long ldb, long k,
+                                         float* c, long ldc);
 extern "C" void deltamap_set_threads_avx512(int threads);
 extern "C" void deltamap_sgemm_nt_stable_avx2(const float* a, long m, long lda, const float* b, long n, long ldb,
                                               long k, float* c, long ldc);
@@ -34,8 +34,8 @@ Kernel Detect() {
     if (s == "avx2") return Kernel::kAvx2;
   }
   __builtin_cpu_init();
-  if (__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
-      __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("fma")) {
+  if (__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("avx512vl") &&
+      __builtin_cpu_supports("fma")) {
     return Kernel::kAvx512;
   }
   if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) return Kernel::kAvx2;
@@ -78,9 +78,8 @@ void SgemmNT(MatrixView a, MatrixView b, float* c, size_t ldc) {
     return;
   }
 #endif
-  GemmBody(a.data(), static_cast<long>(a.rows()), static_cast<long>(a.stride()), b.data(),
-           static_cast<long>(b.rows()), static_cast<long>(b.stride()), static_cast<long>(a.dim()), c,
-           static_cast<long>(ldc));
+  GemmBody(a.data(), static_cast<long>(a.rows()), static_cast<long>(a.stride()), b.data(), static_cast<long>(b.rows()),
+           static_cast<long>(b.stride()), static_cast<long>(a.dim()), c, static_cast<long>(ldc));
 }
 
 void SgemmNTRowStable(MatrixView a, MatrixView b, float* c, size_t ldc) {
@@ -104,8 +103,8 @@ void Sgemm(bool ta, bool tb, float beta, MatrixView a, MatrixView b, float* c, s
   const Kernel kernel = Active();
   if (kernel != Kernel::kPortable) {
     auto fn = kernel == Kernel::kAvx512 ? deltamap_sgemm_general_avx512 : deltamap_sgemm_general_avx2;
-    fn(ta, tb, beta, a.data(), ar, ac, static_cast<long>(a.stride()), b.data(), br, bc, static_cast<long>(b.stride()), c,
-       static_cast<long>(ldc));
+    fn(ta, tb, beta, a.data(), ar, ac, static_cast<long>(a.stride()), b.data(), br, bc, static_cast<long>(b.stride()),
+       c, static_cast<long>(ldc));
     return;
   }
 #endif

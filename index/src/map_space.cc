@@ -36,15 +36,16 @@ Status MapSpace::ToMapSpace(Sequence* seq, bool normalise) const {
   return Status::Ok();
 }
 
-MapSpace::Stream::Stream(const MapSpace& space)
-    : space_(space), stream_(space.op_, space.dim(), space.length_) {}
+MapSpace::Stream::Stream(const MapSpace& space) : space_(space), stream_(space.op_, space.dim(), space.length_) {}
 
 MatrixView MapSpace::Stream::Project(MatrixView frames, Projection p, Matrix* scratch) const {
   const Pca* pca = space_.pca_.get();
   if (!pca) return frames;
   // Both projections only fail on a dimension mismatch, excluded by REQUIRES.
-  if (p == Projection::kRowStable) (void)pca->ProjectNoCentreRowStable(frames, scratch);
-  else (void)pca->ProjectNoCentre(frames, scratch);
+  if (p == Projection::kRowStable)
+    (void)pca->ProjectNoCentreRowStable(frames, scratch);
+  else
+    (void)pca->ProjectNoCentre(frames, scratch);
   return scratch->view();
 }
 

@@ -33,9 +33,12 @@ bool FindValue(std::string_view h, std::string_view key, size_t* pos) {
 float HalfToFloat(uint16_t h) {
   const uint32_t sign = (h >> 15) & 1, exp = (h >> 10) & 0x1F, mant = h & 0x3FF;
   float v;
-  if (exp == 0) v = std::ldexp(static_cast<float>(mant), -24);
-  else if (exp == 31) v = mant ? std::numeric_limits<float>::quiet_NaN() : std::numeric_limits<float>::infinity();
-  else v = std::ldexp(static_cast<float>(mant | 0x400), static_cast<int>(exp) - 25);
+  if (exp == 0)
+    v = std::ldexp(static_cast<float>(mant), -24);
+  else if (exp == 31)
+    v = mant ? std::numeric_limits<float>::quiet_NaN() : std::numeric_limits<float>::infinity();
+  else
+    v = std::ldexp(static_cast<float>(mant | 0x400), static_cast<int>(exp) - 25);
   return sign ? -v : v;
 }
 
@@ -160,11 +163,12 @@ Result<NpyHeader> CheckMatrix(std::string_view b, const NpyLimits& limits) {
     return Bad("wrong rank: expected a 2-D array (frames, dim), got " + std::to_string(h.shape.size()) + "-D");
   }
   const uint64_t rows = h.shape[0], cols = h.shape[1];
-  if (rows > limits.max_rows) return Status::ResourceExhausted("array has " + std::to_string(rows) + " rows, over the limit");
+  if (rows > limits.max_rows)
+    return Status::ResourceExhausted("array has " + std::to_string(rows) + " rows, over the limit");
   if (cols == 0 || cols > limits.max_dim) return Bad("dimension " + std::to_string(cols) + " out of range");
   if (limits.expect_dim && cols != limits.expect_dim) {
-    return Status::InvalidArgument("dimension mismatch: expected " + std::to_string(limits.expect_dim) + " columns, got " +
-                                   std::to_string(cols));
+    return Status::InvalidArgument("dimension mismatch: expected " + std::to_string(limits.expect_dim) +
+                                   " columns, got " + std::to_string(cols));
   }
   const uint64_t need = rows * cols * h.item_size;
   const uint64_t have = b.size() - h.data_offset;

@@ -90,7 +90,8 @@ void Finish(const std::vector<std::pair<float, int64_t>>& scored, const SeqMatch
             int64_t* ranked) {
   std::vector<std::pair<float, int64_t>> finite;
   finite.reserve(scored.size());
-  for (const auto& p : scored) if (std::isfinite(p.first)) finite.push_back(p);
+  for (const auto& p : scored)
+    if (std::isfinite(p.first)) finite.push_back(p);
   const size_t k = static_cast<size_t>(std::max(1, o.top_k));
   for (size_t r = 0; r < k; ++r) ranked[r] = -1;
   if (finite.empty()) return;
@@ -133,8 +134,8 @@ Status ValidateSeqMatchOptions(const SeqMatchOptions& o) {
   }
   if (o.top_k < 1) return Status::InvalidArgument("top_k must be >= 1");
   if (o.ratio_window < 0) return Status::InvalidArgument("ratio_window must be >= 0");
-  if (o.velocity_search && !(o.v_min > 0 && o.v_min <= 1.0 && o.v_max >= 1.0 && o.v_step > 0 &&
-                             (o.v_max - o.v_min) / o.v_step <= 100)) {
+  if (o.velocity_search &&
+      !(o.v_min > 0 && o.v_min <= 1.0 && o.v_max >= 1.0 && o.v_step > 0 && (o.v_max - o.v_min) / o.v_step <= 100)) {
     return Status::InvalidArgument("velocity range must satisfy 0 < v_min <= 1 <= v_max, step > 0, <= 101 slopes");
   }
   return Status::Ok();
@@ -148,7 +149,9 @@ Result<SeqMatchResult> SeqMatchFull(const Matrix& dist, const SeqMatchOptions& o
   res.top_k = static_cast<size_t>(opts.top_k);
   res.matches.resize(static_cast<size_t>(n_q));
   res.ranked.assign(static_cast<size_t>(n_q) * res.top_k, -1);
-  auto d = [&](int64_t i, int64_t j) { return static_cast<double>(dist.at(static_cast<size_t>(i), static_cast<size_t>(j))); };
+  auto d = [&](int64_t i, int64_t j) {
+    return static_cast<double>(dist.at(static_cast<size_t>(i), static_cast<size_t>(j)));
+  };
   auto has_q = [&](int64_t jj) { return jj >= 0 && jj < n_q; };
 #pragma omp parallel for schedule(dynamic, 16)
   for (int64_t j = 0; j < n_q; ++j) {
@@ -253,9 +256,7 @@ Result<SeqMatchResult> SeqMatchCandidates(MatrixView ref, MatrixView qry, const 
     return CosDist(ref.row(static_cast<size_t>(i)), qry.row(static_cast<size_t>(jj)), ref.dim());
   };
   auto has_q = [&](int64_t jj) { return jj >= 0 && jj < n_q; };
-  auto ids_at = [&](int64_t jj) {
-    return std::span<const int64_t>(&knn.ids[static_cast<size_t>(jj) * knn.k], knn.k);
-  };
+  auto ids_at = [&](int64_t jj) { return std::span<const int64_t>(&knn.ids[static_cast<size_t>(jj) * knn.k], knn.k); };
 #pragma omp parallel for schedule(dynamic, 64)
   for (int64_t j = 0; j < n_q; ++j) {
     SeqMatch& m = res.matches[static_cast<size_t>(j)];

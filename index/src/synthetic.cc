@@ -39,7 +39,8 @@ SyntheticPair MakeSyntheticPair(const SyntheticOptions& o) {
   FloatBuffer route = MakeRoute(m, d, o.correlation, rng);
   if (o.spectrum_decay != 0.0) {
     std::vector<float> sc(d);
-    for (size_t k = 0; k < d; ++k) sc[k] = static_cast<float>(std::pow(1.0 + static_cast<double>(k), -o.spectrum_decay));
+    for (size_t k = 0; k < d; ++k)
+      sc[k] = static_cast<float>(std::pow(1.0 + static_cast<double>(k), -o.spectrum_decay));
     for (size_t i = 0; i < m; ++i)
       for (size_t k = 0; k < d; ++k) route[i * d + k] *= sc[k];
   }

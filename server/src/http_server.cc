@@ -7,8 +7,8 @@
 
 #include <atomic>
 #include <chrono>
-#include <future>
 #include <cstdio>
+#include <future>
 #include <limits>
 #include <optional>
 #include <random>
@@ -95,8 +95,10 @@ struct HttpServer::Impl {
       : api(a), metrics(m), opts(std::move(o)), ioc(std::max(1, opts.io_threads)), acceptor(net::make_strand(ioc)) {}
 
   void Log(const std::string& line) {
-    if (opts.log_line) opts.log_line(line);
-    else std::fprintf(stdout, "%s\n", line.c_str()), std::fflush(stdout);
+    if (opts.log_line)
+      opts.log_line(line);
+    else
+      std::fprintf(stdout, "%s\n", line.c_str()), std::fflush(stdout);
   }
   void Accept();
 };
@@ -121,7 +123,8 @@ class Conn : public std::enable_shared_from_this<Conn> {
     // (Not boost::none: Beast 1.74 compares `len > optional`, which is true
     // for an empty optional.)
     header_->body_limit(std::numeric_limits<std::uint64_t>::max());
-    stream_.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(Clock(srv_.opts.read_timeout_s)));
+    stream_.expires_after(
+        std::chrono::duration_cast<std::chrono::steady_clock::duration>(Clock(srv_.opts.read_timeout_s)));
     http::async_read_header(stream_, buf_, *header_, beast::bind_front_handler(&Conn::OnHeader, shared_from_this()));
   }
 
@@ -152,13 +155,14 @@ class Conn : public std::enable_shared_from_this<Conn> {
     if (cl && *cl > limit) {  // refuse before reading a byte of the body
       keep_alive_ = false;
       return Reply(Error(413, "body of " + std::to_string(*cl) + " bytes exceeds the limit of " +
-                                                       std::to_string(limit) + " bytes for " + method_ + " " + path));
+                                  std::to_string(limit) + " bytes for " + method_ + " " + path));
     }
     body_.emplace(std::move(*header_));
     body_->body_limit(limit);
     if (beast::iequals(body_->get()[http::field::expect], "100-continue")) {
       auto cont = std::make_shared<http::response<http::empty_body>>(http::status::continue_, 11);
-      stream_.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(Clock(srv_.opts.write_timeout_s)));
+      stream_.expires_after(
+          std::chrono::duration_cast<std::chrono::steady_clock::duration>(Clock(srv_.opts.write_timeout_s)));
       http::async_write(stream_, *cont, [self = shared_from_this(), cont](beast::error_code e, std::size_t) {
         if (e) return self->Close();
         self->ReadBody();
@@ -169,7 +173,8 @@ class Conn : public std::enable_shared_from_this<Conn> {
   }
 
   void ReadBody() {
-    stream_.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(Clock(srv_.opts.read_timeout_s)));
+    stream_.expires_after(
+        std::chrono::duration_cast<std::chrono::steady_clock::duration>(Clock(srv_.opts.read_timeout_s)));
     http::async_read(stream_, buf_, *body_, beast::bind_front_handler(&Conn::OnBody, shared_from_this()));
   }
 
@@ -223,27 +228,30 @@ class Conn : public std::enable_shared_from_this<Conn> {
     msg->prepare_payload();
     const int status = res.status;
     const size_t out = msg->body().size();
-    stream_.expires_after(std::chrono::duration_cast<std::chrono::steady_clock::duration>(Clock(srv_.opts.write_timeout_s)));
-    http::async_write(stream_, *msg, [self = shared_from_this(), msg, keep, status, out](beast::error_code ec, std::size_t) {
-      self->Finish(status, out);
-      if (ec || !keep) return self->Close();
-      self->ReadHeader();
-    });
+    stream_.expires_after(
+        std::chrono::duration_cast<std::chrono::steady_clock::duration>(Clock(srv_.opts.write_timeout_s)));
+    http::async_write(stream_, *msg,
+                      [self = shared_from_this(), msg, keep, status, out](beast::error_code ec, std::size_t) {
+                        self->Finish(status, out);
+                        if (ec || !keep) return self->Close();
+                        self->ReadHeader();
+                      });
   }
 
   void Finish(int status, size_t out) {
     const double dur = NowS() - start_;
     if (srv_.metrics) srv_.metrics->ObserveRequest(route_.empty() ? "unmatched" : route_, status, dur);
-    nlohmann::json line = {{"ts", std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count()},
-                           {"level", status >= 500 ? "error" : "info"},
-                           {"msg", "request"},
-                           {"request_id", request_id_},
-                           {"method", method_},
-                           {"route", route_.empty() ? "unmatched" : route_},
-                           {"status", status},
-                           {"dur_ms", dur * 1000.0},
-                           {"bytes_in", bytes_in_},
-                           {"bytes_out", out}};
+    nlohmann::json line = {
+        {"ts", std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count()},
+        {"level", status >= 500 ? "error" : "info"},
+        {"msg", "request"},
+        {"request_id", request_id_},
+        {"method", method_},
+        {"route", route_.empty() ? "unmatched" : route_},
+        {"status", status},
+        {"dur_ms", dur * 1000.0},
+        {"bytes_in", bytes_in_},
+        {"bytes_out", out}};
     srv_.Log(line.dump());
     route_.clear();
     bytes_in_ = 0;
@@ -293,7 +301,9 @@ Status HttpServer::Start() {
   if (!ec) I.acceptor.set_option(net::socket_base::reuse_address(true), ec);
   if (!ec) I.acceptor.bind(ep, ec);
   if (!ec) I.acceptor.listen(net::socket_base::max_listen_connections, ec);
-  if (ec) return Status::Unavailable("cannot listen on " + I.opts.host + ":" + std::to_string(I.opts.port) + ": " + ec.message());
+  if (ec)
+    return Status::Unavailable("cannot listen on " + I.opts.host + ":" + std::to_string(I.opts.port) + ": " +
+                               ec.message());
   I.port = I.acceptor.local_endpoint().port();
   I.workers = std::make_unique<net::thread_pool>(static_cast<size_t>(std::max(1, I.opts.workers)));
   I.guard.emplace(net::make_work_guard(I.ioc));

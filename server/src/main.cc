@@ -74,7 +74,8 @@ Config ParseConfig(int argc, char** argv) {
     std::string a = argv[i];
     if (a == "--help" || a == "-h") {
       std::printf("usage: deltamapd [--flag VALUE ...]\n\n");
-      for (const auto& f : kFlags) std::printf("  --%-18s %s (env %s, default '%s')\n", f.name, f.help, EnvName(f.name).c_str(), f.def);
+      for (const auto& f : kFlags)
+        std::printf("  --%-18s %s (env %s, default '%s')\n", f.name, f.help, EnvName(f.name).c_str(), f.def);
       std::exit(0);
     }
     if (a == "--version") {

@@ -14,12 +14,14 @@ namespace deltamap::server {
 
 struct Metrics::Impl {
   std::shared_ptr<prometheus::Registry> reg = std::make_shared<prometheus::Registry>();
-  prometheus::Family<prometheus::Counter>& requests =
-      prometheus::BuildCounter().Name("deltamap_http_requests_total").Help("HTTP requests by route and status class").Register(*reg);
+  prometheus::Family<prometheus::Counter>& requests = prometheus::BuildCounter()
+                                                          .Name("deltamap_http_requests_total")
+                                                          .Help("HTTP requests by route and status class")
+                                                          .Register(*reg);
   prometheus::Family<prometheus::Histogram>& latency = prometheus::BuildHistogram()
-                                                            .Name("deltamap_http_request_duration_seconds")
-                                                            .Help("HTTP request latency by route")
-                                                            .Register(*reg);
+                                                           .Name("deltamap_http_request_duration_seconds")
+                                                           .Help("HTTP request latency by route")
+                                                           .Register(*reg);
   prometheus::Counter& frames = prometheus::BuildCounter()
                                     .Name("deltamap_frames_matched_total")
                                     .Help("Query frames matched")
@@ -38,20 +40,20 @@ struct Metrics::Impl {
                                       .Name("deltamap_search_duration_seconds")
                                       .Help("Search + SeqMatch time per session batch or match request")
                                       .Register(*reg)
-                                      .Add({}, prometheus::Histogram::BucketBoundaries{0.0005, 0.001, 0.0025, 0.005, 0.01,
-                                                                                       0.02, 0.05, 0.1, 0.25, 1});
-  prometheus::Histogram& build = prometheus::BuildHistogram()
-                                     .Name("deltamap_index_build_duration_seconds")
-                                     .Help("Commit time of a traverse (descriptors, PCA, index)")
-                                     .Register(*reg)
-                                     .Add({}, prometheus::Histogram::BucketBoundaries{0.1, 0.5, 1, 5, 10, 30, 60, 120, 300});
+                                      .Add({}, prometheus::Histogram::BucketBoundaries{0.0005, 0.001, 0.0025, 0.005,
+                                                                                       0.01, 0.02, 0.05, 0.1, 0.25, 1});
+  prometheus::Histogram& build =
+      prometheus::BuildHistogram()
+          .Name("deltamap_index_build_duration_seconds")
+          .Help("Commit time of a traverse (descriptors, PCA, index)")
+          .Register(*reg)
+          .Add({}, prometheus::Histogram::BucketBoundaries{0.1, 0.5, 1, 5, 10, 30, 60, 120, 300});
   std::mutex mu;  // guards the label caches below
   std::map<std::pair<std::string, std::string>, prometheus::Counter*> req_by;
   std::map<std::string, prometheus::Histogram*> lat_by;
 };
 
-Metrics::Metrics() : impl_(std::make_unique<Impl>()) {
-}
+Metrics::Metrics() : impl_(std::make_unique<Impl>()) {}
 Metrics::~Metrics() = default;
 
 void Metrics::ObserveRequest(const std::string& route, int status, double seconds) {
@@ -62,8 +64,9 @@ void Metrics::ObserveRequest(const std::string& route, int status, double second
   c->Increment();
   auto& h = impl_->lat_by[route];
   if (!h) {
-    h = &impl_->latency.Add({{"route", route}}, prometheus::Histogram::BucketBoundaries{
-                                                     0.001, 0.0025, 0.005, 0.01, 0.02, 0.05, 0.1, 0.25, 0.5, 1, 2.5, 10});
+    h = &impl_->latency.Add(
+        {{"route", route}},
+        prometheus::Histogram::BucketBoundaries{0.001, 0.0025, 0.005, 0.01, 0.02, 0.05, 0.1, 0.25, 0.5, 1, 2.5, 10});
   }
   h->Observe(seconds);
 }
@@ -79,8 +82,6 @@ void Metrics::SetMapPoints(const std::string& map, double n) {
 void Metrics::ObserveSearch(double seconds) { impl_->search.Observe(seconds); }
 void Metrics::ObserveBuild(double seconds) { impl_->build.Observe(seconds); }
 
-std::string Metrics::Serialize() const {
-  return prometheus::TextSerializer().Serialize(impl_->reg->Collect());
-}
+std::string Metrics::Serialize() const { return prometheus::TextSerializer().Serialize(impl_->reg->Collect()); }
 
 }  // namespace deltamap::server

@@ -61,7 +61,11 @@ std::string Counter(std::string_view name) {
   return k;
 }
 
-std::string ManifestOfMap(uint32_t map) { return std::string(1, kManifestTag) + Be32(map); }
+std::string ManifestOfMap(uint32_t map) {
+  std::string k(1, kManifestTag);
+  AppendBe32(&k, map);
+  return k;
+}
 std::string ManifestOfTraverse(uint32_t map, std::string_view traverse) {
   std::string k = ManifestOfMap(map);
   AppendShortString(&k, traverse);
@@ -87,7 +91,11 @@ std::optional<ManifestKey> ParseManifest(std::string_view key) {
 }
 
 std::string VectorsOfMap(uint32_t map) { return Be32(map); }
-std::string VectorsOfTraverse(uint32_t map, uint32_t traverse) { return Be32(map) + Be32(traverse); }
+std::string VectorsOfTraverse(uint32_t map, uint32_t traverse) {
+  std::string k = Be32(map);
+  AppendBe32(&k, traverse);
+  return k;
+}
 std::string Vector(uint32_t map, uint32_t traverse, uint64_t row) {
   std::string k = VectorsOfTraverse(map, traverse);
   AppendBe64(&k, row);

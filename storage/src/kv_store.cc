@@ -135,9 +135,12 @@ Status KvStore::WriteImpl(Batch& batch, bool sync, bool no_wal) {
   for (auto& [op, cf, a, b] : batch.impl_->ops) {
     auto* h = impl_->cf(static_cast<Cf>(cf));
     rocksdb::Status s;
-    if (op == 'P') s = wb.Put(h, a, b);
-    else if (op == 'D') s = wb.Delete(h, a);
-    else s = wb.DeleteRange(h, a, b);
+    if (op == 'P')
+      s = wb.Put(h, a, b);
+    else if (op == 'D')
+      s = wb.Delete(h, a);
+    else
+      s = wb.DeleteRange(h, a, b);
     if (!s.ok()) return FromRocks(s, "building write batch");
   }
   rocksdb::WriteOptions wo;
@@ -213,6 +216,5 @@ Status KvStore::Close() {
   impl_->db = nullptr;
   return FromRocks(s, "close");
 }
-
 
 }  // namespace deltamap::storage

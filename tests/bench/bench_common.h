@@ -2,9 +2,9 @@
 #pragma once
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
-#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -58,8 +58,6 @@ class RouteGenerator {
   bool has_spare_ = false;
   float spare_ = 0;
 };
-
-
 
 // The query side of a benchmark route: the reference route (RouteGenerator
 // with the same seed) seen under another condition: a fixed per-dimension

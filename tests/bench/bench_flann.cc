@@ -82,8 +82,10 @@ int main(int argc, char** argv) {
   for (const auto& c : configs) {
     IndexOptions o;
     o.type = c.type;
-    if (c.type == IndexType::kFlannKMeans) o.branching = c.branching_or_trees;
-    else o.trees = c.branching_or_trees;
+    if (c.type == IndexType::kFlannKMeans)
+      o.branching = c.branching_or_trees;
+    else
+      o.trees = c.branching_or_trees;
     if (!only.empty() && only != IndexTypeName(c.type)) continue;
     if (only_branching && c.type == IndexType::kFlannKMeans && c.branching_or_trees != only_branching) continue;
     t0 = bench::Now();

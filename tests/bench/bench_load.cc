@@ -28,11 +28,11 @@
 // burst no fleet produces.
 //
 // Loopback only: the target is 127.0.0.1.
+#include <unistd.h>
 #include <atomic>
 #include <cstdio>
 #include <fstream>
 #include <iterator>
-#include <unistd.h>
 #include <mutex>
 #include <stdexcept>
 #include <thread>
@@ -168,10 +168,9 @@ int main(int argc, char** argv) {
             seq = 0;
             ++restarts;
           }
-          const std::string body =
-              index::EncodeNpy(route.view().Slice(static_cast<size_t>(start) + seq, batch));
-          const std::string answer = Post(s, "/v1/sessions/" + id + "/frames?seq=" + std::to_string(seq), body,
-                                          "application/x-npy", &status);
+          const std::string body = index::EncodeNpy(route.view().Slice(static_cast<size_t>(start) + seq, batch));
+          const std::string answer =
+              Post(s, "/v1/sessions/" + id + "/frames?seq=" + std::to_string(seq), body, "application/x-npy", &status);
           mine.push_back(bench::Now() - due);
           if (due >= t_start + warmup) mine_steady.push_back(mine.back());
           if (!trace_path.empty()) my_trace.emplace_back(due - t_start, mine.back() * 1e3, t);
@@ -215,17 +214,18 @@ int main(int argc, char** argv) {
     return v.empty() ? 0.0 : v[std::min(v.size() - 1, static_cast<size_t>(p * v.size()))];
   };
   auto pct = [&](double p) { return pct_of(latencies, p); };
-  std::printf("sessions %d, batch %zu frames of %zu-D, %.0f s, %s\n", sessions, batch, dim, seconds,
-              rate > 0 ? ("open loop at " + std::to_string(static_cast<int>(rate)) + " frames/s").c_str()
-                       : "closed loop");
+  std::printf(
+      "sessions %d, batch %zu frames of %zu-D, %.0f s, %s\n", sessions, batch, dim, seconds,
+      rate > 0 ? ("open loop at " + std::to_string(static_cast<int>(rate)) + " frames/s").c_str() : "closed loop");
   std::printf("throughput    %8.0f frames/s (%llu frames, %llu errors, %llu route restarts)\n",
               static_cast<double>(frames) / seconds, static_cast<unsigned long long>(frames.load()),
               static_cast<unsigned long long>(errors.load()), static_cast<unsigned long long>(restarts.load()));
   std::printf("batch latency p50 %.1f ms  p95 %.1f ms  p99 %.1f ms  max %.1f ms\n", pct(0.5) * 1e3, pct(0.95) * 1e3,
               pct(0.99) * 1e3, latencies.empty() ? 0.0 : latencies.back() * 1e3);
-  std::printf("  after %.0f s  p50 %.1f ms  p95 %.1f ms  p99 %.1f ms  max %.1f ms  (every vehicle past its first batches)\n",
-              warmup, pct_of(steady, 0.5) * 1e3, pct_of(steady, 0.95) * 1e3, pct_of(steady, 0.99) * 1e3,
-              steady.empty() ? 0.0 : steady.back() * 1e3);
+  std::printf(
+      "  after %.0f s  p50 %.1f ms  p95 %.1f ms  p99 %.1f ms  max %.1f ms  (every vehicle past its first batches)\n",
+      warmup, pct_of(steady, 0.5) * 1e3, pct_of(steady, 0.95) * 1e3, pct_of(steady, 0.99) * 1e3,
+      steady.empty() ? 0.0 : steady.back() * 1e3);
   std::printf("matches       %8.3f within +-2 frames (%llu matched frames)\n",
               matched ? static_cast<double>(correct) / static_cast<double>(matched) : 0.0,
               static_cast<unsigned long long>(matched.load()));

@@ -44,7 +44,8 @@ int main(int argc, char** argv) {
     ratio = pca->explained_variance_ratio();
     std::printf("  run %d: %.2f s (explained variance %.4f)\n", r + 1, times.back(), ratio);
   }
-  std::printf("randomized: median %.2f s over %d runs, explained variance %.4f\n", bench::Median(times), repeats, ratio);
+  std::printf("randomized: median %.2f s over %d runs, explained variance %.4f\n", bench::Median(times), repeats,
+              ratio);
   if (baseline_n > 0) {
     PcaOptions o;
     o.components = k;

@@ -75,7 +75,8 @@ int Ingest(int argc, char** argv) {
     std::fprintf(stderr, "%s\n", s.ToString().c_str());
     return 1;
   }
-  std::printf("ingest %zu x %zu frames, k=%d, chunks of %zu, index %s\n", n, dim, k, chunk, api::IndexChoiceName(*choice));
+  std::printf("ingest %zu x %zu frames, k=%d, chunks of %zu, index %s\n", n, dim, k, chunk,
+              api::IndexChoiceName(*choice));
   bench::RouteGenerator gen(dim, 99);
   index::Matrix frames;
   double upload = 0;
@@ -156,8 +157,9 @@ int Open(int argc, char** argv) {
                 static_cast<unsigned long long>(s.frames), s.stored_dim, s.index_description.c_str());
     const double bound = 1.5 * static_cast<double>(s.frames) * s.stored_dim * 4 / 1048576.0 + 100;
     std::printf("open to ready            %8.2f s\n", secs);
-    std::printf("resident memory          %8.0f MB (process before open: %.0f MB; bound 1.5*N*k*4 + 100 MB = %.0f MB)\n",
-                RssMb(), rss0, bound);
+    std::printf(
+        "resident memory          %8.0f MB (process before open: %.0f MB; bound 1.5*N*k*4 + 100 MB = %.0f MB)\n",
+        RssMb(), rss0, bound);
   }
   return 0;
 }
@@ -219,7 +221,8 @@ int SessionRecall(int argc, char** argv) {
       ++rows;
       tracked += fs.tracking();
       // Accuracy counts the frames whose delta window is all on one side of the jump.
-      const bool straddles = r.centre + 2 >= static_cast<int64_t>(jump_at) && r.centre < static_cast<int64_t>(jump_at) + 2;
+      const bool straddles =
+          r.centre + 2 >= static_cast<int64_t>(jump_at) && r.centre < static_cast<int64_t>(jump_at) + 2;
       if (r.has_match && !straddles) {
         ++matched;
         correct += right;
@@ -236,8 +239,8 @@ int SessionRecall(int argc, char** argv) {
   searched.queries = rows;
   std::printf("map: %zu vectors, %s; search %s (global every %d, window +-%d)\n", snap->rows(),
               snap->index->Describe().c_str(), api::SearchModeName(so.search), so.global_every, so.track_window);
-  std::printf("frames searched          %8zu  (%zu vehicles x %zu frames, %.0f%% of them localised)\n", rows,
-              vehicles, frames, 100.0 * static_cast<double>(tracked) / static_cast<double>(rows));
+  std::printf("frames searched          %8zu  (%zu vehicles x %zu frames, %.0f%% of them localised)\n", rows, vehicles,
+              frames, 100.0 * static_cast<double>(tracked) / static_cast<double>(rows));
   std::printf("searches                 %8llu global, %llu local windows\n", static_cast<unsigned long long>(global),
               static_cast<unsigned long long>(local));
   // A different id at the same distance (a tie) is not a miss.
@@ -245,10 +248,12 @@ int SessionRecall(int argc, char** argv) {
               index::RecallAt1(searched, exact));
   std::printf("matches within +-2       %8.4f  (%zu matched)\n",
               matched ? static_cast<double>(correct) / static_cast<double>(matched) : 0.0, matched);
- std::sort(relocalise.begin(), relocalise.end());
-  std::printf("relocalised after jump   %8.0f frames median, %.0f max (frames after the jump until the match is right)\n",
-              bench::Median(relocalise), relocalise.empty() ? 0.0 : relocalise.back());
-  std::printf("stream time              %8.3f ms per frame (one thread)\n", 1e3 * stream_s / static_cast<double>(vehicles * frames));
+  std::sort(relocalise.begin(), relocalise.end());
+  std::printf(
+      "relocalised after jump   %8.0f frames median, %.0f max (frames after the jump until the match is right)\n",
+      bench::Median(relocalise), relocalise.empty() ? 0.0 : relocalise.back());
+  std::printf("stream time              %8.3f ms per frame (one thread)\n",
+              1e3 * stream_s / static_cast<double>(vehicles * frames));
   return 0;
 }
 

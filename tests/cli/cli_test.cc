@@ -9,8 +9,8 @@
 #include <fstream>
 #include <string>
 
-#include "../testing/temp_dir.h"
 #include "../testing/shell.h"
+#include "../testing/temp_dir.h"
 
 namespace {
 
@@ -32,14 +32,15 @@ TEST_F(CliTest, SynthMatchEvalEndToEnd) {
   ASSERT_EQ(s.code, 0) << s.out;
   ASSERT_TRUE(fs::exists(P("ref.npy")) && fs::exists(P("query_positions.npy")));
   ProcResult m = Sh(Bin() + " match " + P("ref.npy") + " " + P("query.npy") + " --op delta -L 8 --seqmatch 10 --out " +
-             P("m.csv"));
+                    P("m.csv"));
   ASSERT_EQ(m.code, 0) << m.out;
   std::ifstream csv(P("m.csv"));
   std::string header;
   std::getline(csv, header);
   EXPECT_EQ(header, "query,match,distance,single_frame_distance,ratio,ranked");
-  ProcResult e = Sh(Bin() + " eval " + P("m.csv") + " --radius 10,25 --ref-positions " + P("ref_positions.npy") +
-             " --query-positions " + P("query_positions.npy") + " --pr-svg " + P("pr.svg") + " --pr-csv " + P("pr.csv"));
+  ProcResult e =
+      Sh(Bin() + " eval " + P("m.csv") + " --radius 10,25 --ref-positions " + P("ref_positions.npy") +
+         " --query-positions " + P("query_positions.npy") + " --pr-svg " + P("pr.svg") + " --pr-csv " + P("pr.csv"));
   ASSERT_EQ(e.code, 0) << e.out;
   EXPECT_NE(e.out.find("radius in m"), std::string::npos) << e.out;
   // The 10 m row: top-1 must be high for delta + SeqMatch on this data.

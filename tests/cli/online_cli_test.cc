@@ -13,13 +13,13 @@
 #include <sstream>
 #include <string>
 
+#include "../testing/server_process.h"
+#include "../testing/shell.h"
+#include "../testing/temp_dir.h"
 #include "deltamap/clients/http_client.h"
 #include "deltamap/clients/offline.h"
 #include "deltamap/clients/online.h"
 #include "deltamap/index/eval.h"
-#include "../testing/temp_dir.h"
-#include "../testing/server_process.h"
-#include "../testing/shell.h"
 
 namespace {
 
@@ -53,7 +53,8 @@ class OnlineCliTest : public ::testing::Test {
   double ChunkRequests() {
     auto c = dc::HttpClient::Create(server_->url());
     auto r = (*c)->Request("GET", "/metrics");
-    const std::string key = "deltamap_http_requests_total{code=\"2xx\",route=\"/v1/maps/{map}/traverses/{traverse}/chunks\"} ";
+    const std::string key =
+        "deltamap_http_requests_total{code=\"2xx\",route=\"/v1/maps/{map}/traverses/{traverse}/chunks\"} ";
     const size_t p = r->body.find(key);
     return p == std::string::npos ? 0 : std::atof(r->body.c_str() + p + key.size());
   }
@@ -148,8 +149,8 @@ TEST_F(OnlineCliTest, KilledUploadResumesWithoutResendingThenStreamsAndEvaluates
 TEST_F(OnlineCliTest, ProgressIsDrawnOnATerminalOnly) {
   // `script` gives the command a pseudo-terminal.
   if (Sh("command -v script").first != 0) GTEST_SKIP() << "script(1) not installed";
-  auto tty = Sh("script -qec \"" + C("upload m ref " + P("ref.npy") + " --create --pca 8 --chunk-frames 50") +
-                "\" /dev/null");
+  auto tty =
+      Sh("script -qec \"" + C("upload m ref " + P("ref.npy") + " --create --pca 8 --chunk-frames 50") + "\" /dev/null");
   ASSERT_EQ(tty.first, 0) << tty.second;
   EXPECT_NE(tty.second.find("frames/s"), std::string::npos) << tty.second;
   EXPECT_NE(tty.second.find("ETA"), std::string::npos) << tty.second;
@@ -212,9 +213,9 @@ TEST_F(OnlineCliTest, ReportTableEqualsMetricsComputedIndependently) {
       if (r.match < 0) continue;  // frames without a descriptor
       recs.push_back({r.query, r.match, r.distance, r.ranked});
     }
-    const std::vector<double> want = {static_cast<double>(recs.size()), di::TopOneAccuracy(recs, *gt, 10),
+    const std::vector<double> want = {static_cast<double>(recs.size()),        di::TopOneAccuracy(recs, *gt, 10),
                                       di::RecallAt100Precision(recs, *gt, 10), di::RecallAtK(recs, *gt, 10, 1),
-                                      di::RecallAtK(recs, *gt, 10, 5), di::PrArea(di::PrCurve(recs, *gt, 10))};
+                                      di::RecallAtK(recs, *gt, 10, 5),         di::PrArea(di::PrCurve(recs, *gt, 10))};
     const std::vector<double> got = TableRow(md, c.row);
     ASSERT_EQ(got.size(), want.size()) << c.row << "\n" << md;
     for (size_t i = 0; i < want.size(); ++i) EXPECT_NEAR(got[i], want[i], 5e-5) << c.row << " column " << i;

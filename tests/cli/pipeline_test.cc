@@ -5,12 +5,12 @@
 #include <filesystem>
 #include <sstream>
 
+#include "../testing/temp_dir.h"
+#include "../testing/test_util.h"
 #include "deltamap/clients/offline.h"
 #include "deltamap/index/eval.h"
 #include "deltamap/index/npy.h"
 #include "deltamap/index/synthetic.h"
-#include "../testing/temp_dir.h"
-#include "../testing/test_util.h"
 
 namespace deltamap::clients {
 namespace {
@@ -150,8 +150,8 @@ TEST(EvalOutputTest, CsvRoundTripAndReportValuesEqualIndependentMetrics) {
   ASSERT_OK(WriteFile((dir / "m.csv").string(), csv));
   ASSERT_OK(WriteFile((dir / "r.npy").string(),
                       index::EncodeNpyDoubles(Data().pair.reference_xy, Data().pair.reference.rows(), 2)));
-  ASSERT_OK(WriteFile((dir / "q.npy").string(),
-                      index::EncodeNpyDoubles(Data().pair.query_xy, Data().pair.query.rows(), 2)));
+  ASSERT_OK(
+      WriteFile((dir / "q.npy").string(), index::EncodeNpyDoubles(Data().pair.query_xy, Data().pair.query.rows(), 2)));
   EvalOptions eo;
   eo.radii = {10};
   eo.recall_k = {1, 5};

@@ -7,11 +7,11 @@
 #include <filesystem>
 #include <string>
 
+#include "../testing/shell.h"
+#include "../testing/temp_dir.h"
+#include "../testing/test_util.h"
 #include "deltamap/api/map_store.h"
 #include "deltamap/clients/offline.h"
-#include "../testing/temp_dir.h"
-#include "../testing/shell.h"
-#include "../testing/test_util.h"
 
 namespace {
 
@@ -36,8 +36,8 @@ class StoreCliTest : public ::testing::Test {
 };
 
 double Top1At10m(const std::string& b, const std::string& dir, const std::string& csv) {
-  auto e = Sh(b + " eval " + csv + " --radius 10 --ref-positions " + dir + "/ref_positions.npy --query-positions " + dir +
-              "/query_positions.npy");
+  auto e = Sh(b + " eval " + csv + " --radius 10 --ref-positions " + dir + "/ref_positions.npy --query-positions " +
+              dir + "/query_positions.npy");
   EXPECT_EQ(e.first, 0) << e.second;
   const size_t row = e.second.find("\n10 ");
   return row == std::string::npos ? -1.0 : std::stod(e.second.substr(row + 4));

@@ -10,12 +10,12 @@
 #include <chrono>
 #include <thread>
 
+#include "../unit/api/store_test_util.h"
 #include "deltamap/api/rest.h"
 #include "deltamap/api/session.h"
 #include "deltamap/index/npy.h"
 #include "deltamap/server/http_server.h"
 #include "deltamap/server/metrics.h"
-#include "../unit/api/store_test_util.h"
 
 namespace deltamap::server {
 namespace {
@@ -123,9 +123,11 @@ void WaitReady(uint16_t port, const std::string& map) {
 
 // Creates map `m` (L = 8, k = 16) and uploads `frames` as traverse `ref`.
 void CreateMapWithTraverse(uint16_t port, const index::Matrix& frames) {
-  const std::string cfg = "{\"dim\": " + std::to_string(frames.dim()) + ", \"delta_length\": 8, \"pca_components\": 16}";
+  const std::string cfg =
+      "{\"dim\": " + std::to_string(frames.dim()) + ", \"delta_length\": 8, \"pca_components\": 16}";
   ASSERT_EQ(Send(port, "PUT", "/v1/maps/m", cfg, "application/json").status, 201);
-  ASSERT_EQ(Send(port, "PUT", "/v1/maps/m/traverses/ref", index::EncodeNpy(frames.view()), "application/x-npy").status, 202);
+  ASSERT_EQ(Send(port, "PUT", "/v1/maps/m/traverses/ref", index::EncodeNpy(frames.view()), "application/x-npy").status,
+            202);
   WaitReady(port, "m");
 }
 
@@ -183,7 +185,8 @@ TEST(ServerTest, UploadStreamRestartOverRealHttp) {
   EXPECT_EQ(Send(s.port(), "GET", "/readyz").status, 200);
   auto m = Send(s.port(), "GET", "/metrics");
   EXPECT_EQ(m.status, 200);
-  EXPECT_NE(m.body.find("deltamap_http_requests_total{code=\"2xx\",route=\"/v1/sessions/{id}/frames\"}"), std::string::npos)
+  EXPECT_NE(m.body.find("deltamap_http_requests_total{code=\"2xx\",route=\"/v1/sessions/{id}/frames\"}"),
+            std::string::npos)
       << m.body.substr(0, 2000);
   {
     std::lock_guard<std::mutex> g(s.log_mu);
@@ -265,7 +268,8 @@ TEST(ServerTest, BadInputMatrixOverHttpLeavesTheServerServingAndTheMapIntact) {
     EXPECT_TRUE(b.contains("error") && b["error"].contains("request_id")) << r.body;
   }
   // A 2 GB Content-Length, without and with Expect: 100-continue.
-  EXPECT_EQ(Send(s.port(), "PUT", "/v1/maps/m/traverses/big", "", "application/x-npy", false, "2000000000").status, 413);
+  EXPECT_EQ(Send(s.port(), "PUT", "/v1/maps/m/traverses/big", "", "application/x-npy", false, "2000000000").status,
+            413);
   EXPECT_EQ(Send(s.port(), "PUT", "/v1/maps/m/traverses/big", "", "application/x-npy", true, "2000000000").status, 413);
   // A session on a map still empty.
   ASSERT_EQ(Send(s.port(), "PUT", "/v1/maps/e", R"({"dim": 32})", "application/json").status, 201);
@@ -280,8 +284,10 @@ TEST(ServerTest, ChunkedUploadOverHttpThenGracefulShutdown) {
   Server s;
   s.Start(s.dir.path());
   const auto pair = api::testing::Pair(700, 32, 81);
-  ASSERT_EQ(Send(s.port(), "PUT", "/v1/maps/m", R"({"dim": 32, "delta_length": 8, "pca_components": 16})",
-                 "application/json").status, 201);
+  ASSERT_EQ(
+      Send(s.port(), "PUT", "/v1/maps/m", R"({"dim": 32, "delta_length": 8, "pca_components": 16})", "application/json")
+          .status,
+      201);
   for (size_t off = 0; off < 700; off += 250) {
     const std::string body = index::EncodeNpy(pair.reference.view().Slice(off, std::min<size_t>(250, 700 - off)));
     const std::string target = "/v1/maps/m/traverses/ref/chunks?offset=" + std::to_string(off);
@@ -316,10 +322,21 @@ TEST(ServerTest, KeysOverHttp) {
   s.Start(s.dir.path(), ro);
   const std::string body = R"({"dim": 8})";
   EXPECT_EQ(Send(s.port(), "PUT", "/v1/maps/m", body, "application/json").status, 401);
-  EXPECT_EQ(Send(s.port(), "PUT", "/v1/maps/m", body, "application/json", false, "", "Authorization: Bearer nope\r\n").status, 401);
-  EXPECT_EQ(Send(s.port(), "PUT", "/v1/maps/m", body, "application/json", false, "", "Authorization: Bearer veh-secret\r\n").status, 403);
-  EXPECT_EQ(Send(s.port(), "PUT", "/v1/maps/m", body, "application/json", false, "", "Authorization: Bearer adm-secret\r\n").status, 201);
-  EXPECT_EQ(Send(s.port(), "GET", "/v1/maps/m", "", "application/json", false, "", "Authorization: Bearer veh-secret\r\n").status, 200);
+  EXPECT_EQ(
+      Send(s.port(), "PUT", "/v1/maps/m", body, "application/json", false, "", "Authorization: Bearer nope\r\n").status,
+      401);
+  EXPECT_EQ(
+      Send(s.port(), "PUT", "/v1/maps/m", body, "application/json", false, "", "Authorization: Bearer veh-secret\r\n")
+          .status,
+      403);
+  EXPECT_EQ(
+      Send(s.port(), "PUT", "/v1/maps/m", body, "application/json", false, "", "Authorization: Bearer adm-secret\r\n")
+          .status,
+      201);
+  EXPECT_EQ(
+      Send(s.port(), "GET", "/v1/maps/m", "", "application/json", false, "", "Authorization: Bearer veh-secret\r\n")
+          .status,
+      200);
   EXPECT_EQ(Send(s.port(), "GET", "/readyz").status, 200);  // probes and metrics stay open
   EXPECT_EQ(Send(s.port(), "GET", "/metrics").status, 200);
   s.Stop();

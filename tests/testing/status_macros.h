@@ -5,13 +5,13 @@
 
 #include "deltamap/base/status.h"
 
-#define ASSERT_OK(expr)                                         \
-  do {                                                          \
-    const ::deltamap::Status s_ = (expr);                       \
-    ASSERT_TRUE(s_.ok()) << s_.ToString();                      \
+#define ASSERT_OK(expr)                    \
+  do {                                     \
+    const ::deltamap::Status s_ = (expr);  \
+    ASSERT_TRUE(s_.ok()) << s_.ToString(); \
   } while (0)
-#define EXPECT_OK(expr)                                         \
-  do {                                                          \
-    const ::deltamap::Status s_ = (expr);                       \
-    EXPECT_TRUE(s_.ok()) << s_.ToString();                      \
+#define EXPECT_OK(expr)                    \
+  do {                                     \
+    const ::deltamap::Status s_ = (expr);  \
+    EXPECT_TRUE(s_.ok()) << s_.ToString(); \
   } while (0)

@@ -16,8 +16,8 @@ class TempDir {
  public:
   explicit TempDir(const std::string& tag = "deltamap") {
     static std::atomic<int> n{0};
-    path_ = std::filesystem::temp_directory_path() /
-            (tag + "_" + std::to_string(::getpid()) + "_" + std::to_string(n++));
+    path_ =
+        std::filesystem::temp_directory_path() / (tag + "_" + std::to_string(::getpid()) + "_" + std::to_string(n++));
     std::filesystem::remove_all(path_);
     std::filesystem::create_directories(path_);
   }

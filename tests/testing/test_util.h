@@ -8,8 +8,8 @@
 #include <vector>
 
 #include "deltamap/base/status.h"
-#include "status_macros.h"
 #include "deltamap/index/matrix.h"
+#include "status_macros.h"
 
 namespace deltamap::testing {
 

@@ -4,13 +4,12 @@
 #include "lanes.h"
 
 namespace {
-using RowMajorMap = Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>, 0,
-                               Eigen::OuterStride<>>;
-using OutMap = Eigen::Map<Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>, 0,
-                          Eigen::OuterStride<>>;
+using RowMajorMap =
+    Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>, 0, Eigen::OuterStride<>>;
+using OutMap =
+    Eigen::Map<Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>, 0, Eigen::OuterStride<>>;
 
-inline void GemmBody(const float* a, long m, long lda, const float* b, long n, long ldb, long k, float* c,
-                     long ldc) {
+inline void GemmBody(const float* a, long m, long lda, const float* b, long n, long ldb, long k, float* c, long ldc) {
   RowMajorMap A(a, m, k, Eigen::OuterStride<>(lda));
   RowMajorMap B(b, n, k, Eigen::OuterStride<>(ldb));
   OutMap C(c, m, n, Eigen::OuterStride<>(ldc));
@@ -24,12 +23,18 @@ inline void GemmGeneral(int ta, int tb, float beta, const float* a, long a_rows,
   RowMajorMap B(b, b_rows, b_cols, Eigen::OuterStride<>(ldb));
   const long m = ta ? a_cols : a_rows, n = tb ? b_rows : b_cols;
   OutMap C(c, m, n, Eigen::OuterStride<>(ldc));
-  if (beta == 0.0f) C.setZero();
-  else if (beta != 1.0f) C *= beta;
-  if (!ta && !tb) C.noalias() += A * B;
-  else if (ta && !tb) C.noalias() += A.transpose() * B;
-  else if (!ta && tb) C.noalias() += A * B.transpose();
-  else C.noalias() += A.transpose() * B.transpose();
+  if (beta == 0.0f)
+    C.setZero();
+  else if (beta != 1.0f)
+    C *= beta;
+  if (!ta && !tb)
+    C.noalias() += A * B;
+  else if (ta && !tb)
+    C.noalias() += A.transpose() * B;
+  else if (!ta && tb)
+    C.noalias() += A * B.transpose();
+  else
+    C.noalias() += A.transpose() * B.transpose();
 }
 // C = A * B^T where every element is one dot product of a row of A and a row
 // of B, accumulated in a fixed order (64 interleaved partial sums, reduced

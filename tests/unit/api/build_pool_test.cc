@@ -45,10 +45,12 @@ TEST(BuildPoolTest, OneWorkerRunsJobsInOrderAndCountsTheQueuePerMap) {
   };
   {
     BuildPool pool(1);
-    EXPECT_EQ(pool.Submit("a", [&] {
-      gate.Wait();
-      note(0);
-    }), 0u);
+    EXPECT_EQ(pool.Submit("a",
+                          [&] {
+                            gate.Wait();
+                            note(0);
+                          }),
+              0u);
     WaitFor([&] { return pool.running() == 1; });
     EXPECT_EQ(pool.Submit("b", [&] { note(1); }), 1u);
     EXPECT_EQ(pool.Submit("a", [&] { note(2); }), 2u);

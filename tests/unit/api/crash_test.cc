@@ -145,12 +145,13 @@ TEST(CrashSafetyTest, EveryKillLeavesACompleteGeneration) {
     Workload(
         **s,
         [&](const std::string& m) {
-      if (m != "chunk" && m != "create") {  // after a commit / rebuild: record the states
-        for (const char* name : {"a", "b"}) {
-          auto snap = (*s)->Snapshot(name);
-          if (snap && (valid[name].empty() || Observe(*snap) != valid[name].back())) valid[name].push_back(Observe(*snap));
-        }
-      }
+          if (m != "chunk" && m != "create") {  // after a commit / rebuild: record the states
+            for (const char* name : {"a", "b"}) {
+              auto snap = (*s)->Snapshot(name);
+              if (snap && (valid[name].empty() || Observe(*snap) != valid[name].back()))
+                valid[name].push_back(Observe(*snap));
+            }
+          }
         },
         /*paced=*/false);
     total_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -204,8 +205,8 @@ TEST(CrashSafetyTest, EveryKillLeavesACompleteGeneration) {
     // random fraction of the step's calibrated length later. Anchoring on the
     // mark, not on the time since fork, keeps the kills on their steps when
     // the machine is busy (ctest -j runs other suites beside this one).
-    const double into = std::uniform_real_distribution<double>(0.0, 1.0)(rng) *
-                        (timeline[step + 1].t - timeline[step].t);
+    const double into =
+        std::uniform_real_distribution<double>(0.0, 1.0)(rng) * (timeline[step + 1].t - timeline[step].t);
     const pid_t pid = SpawnChild(dir);
     ASSERT_GT(pid, 0);
     int status = 0;

@@ -92,7 +92,8 @@ TEST(MapStoreTest, ChunkedCommitEqualsOfflinePipeline) {
   index::NormalizeRows(&want);
   double worst = 0;
   for (size_t r = 0; r < want.rows(); ++r)
-    for (size_t c = 0; c < 16; ++c) worst = std::max(worst, std::fabs(double(want.at(r, c)) - snap->index->vectors().at(r, c)));
+    for (size_t c = 0; c < 16; ++c)
+      worst = std::max(worst, std::fabs(double(want.at(r, c)) - snap->index->vectors().at(r, c)));
   EXPECT_LT(worst, 1e-4);
   EXPECT_GT(st->explained_variance, 0.0);
 }
@@ -107,8 +108,10 @@ TEST(MapStoreTest, ChunkRetriesConflictsAndGaps) {
   auto again = s->PutChunk("m", "t", 0, c0);
   ASSERT_OK(again.status());
   EXPECT_TRUE(again->duplicate);
-  EXPECT_EQ(s->PutChunk("m", "t", 0, p.reference.view().Slice(1, 100)).status().code(), StatusCode::kFailedPrecondition);
-  EXPECT_EQ(s->PutChunk("m", "t", 50, p.reference.view().Slice(50, 100)).status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_EQ(s->PutChunk("m", "t", 0, p.reference.view().Slice(1, 100)).status().code(),
+            StatusCode::kFailedPrecondition);
+  EXPECT_EQ(s->PutChunk("m", "t", 50, p.reference.view().Slice(50, 100)).status().code(),
+            StatusCode::kFailedPrecondition);
   ASSERT_OK(s->PutChunk("m", "t", 200, p.reference.view().Slice(200, 100)).status());
   auto gap = s->Commit("m", "t");
   ASSERT_FALSE(gap.ok());
@@ -153,7 +156,8 @@ TEST(MapStoreTest, RestartServesTheSameGenerationAndResults) {
     EXPECT_EQ(std::vector<float>(snap->index->vectors().data(), snap->index->vectors().data() + snap->rows() * 16),
               vectors_before);
     EXPECT_TRUE(events.empty()) << events[0];  // the index came from its blob, no rebuild
-    EXPECT_EQ(snap->index->type(), choice == IndexChoice::kFlann ? index::IndexType::kFlannKMeans : index::IndexType::kExact);
+    EXPECT_EQ(snap->index->type(),
+              choice == IndexChoice::kFlann ? index::IndexType::kFlannKMeans : index::IndexType::kExact);
   }
 }
 
@@ -313,7 +317,8 @@ TEST(MapStoreTest, CorruptVectorRecordFailsOnlyThatMap) {
   EXPECT_EQ(bad->state, MapState::kFailed);
   EXPECT_NE(bad->message.find("vector record 17"), std::string::npos) << bad->message;
   EXPECT_FALSE(s->Snapshot("bad"));
-  EXPECT_EQ(s->PutChunk("bad", "x", 0, p.reference.view().Slice(0, 10)).status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_EQ(s->PutChunk("bad", "x", 0, p.reference.view().Slice(0, 10)).status().code(),
+            StatusCode::kFailedPrecondition);
   auto good = s->Snapshot("good");
   ASSERT_TRUE(good);
   index::Neighbors nn;

@@ -59,8 +59,8 @@ struct Fixture {
   void CreateAndUpload() {
     auto c = Call(Req("PUT", "/v1/maps/m", R"({"dim": 32, "delta_length": 8, "pca_components": 16})"));
     ASSERT_EQ(c.status, 201) << c.body;
-    auto u = Call(Req("PUT", "/v1/maps/m/traverses/ref", index::EncodeNpy(pair.reference.view()),
-                      {}, {{"content-type", "application/x-npy"}}));
+    auto u = Call(Req("PUT", "/v1/maps/m/traverses/ref", index::EncodeNpy(pair.reference.view()), {},
+                      {{"content-type", "application/x-npy"}}));
     ASSERT_EQ(u.status, 202) << u.body;
     WaitReady("m");
   }
@@ -129,7 +129,10 @@ TEST(RestTest, SessionStreamsAndRetries) {
     for (size_t c = 0; c < 32; ++c) row.push_back(f.pair.query.at(r, c));
     batch["descriptors"].push_back(row);
   }
-  EXPECT_EQ(f.Call(Req("POST", "/v1/sessions/" + id + "/frames", batch.dump(), {}, {{"content-type", "application/json"}})).status, 200);
+  EXPECT_EQ(
+      f.Call(Req("POST", "/v1/sessions/" + id + "/frames", batch.dump(), {}, {{"content-type", "application/json"}}))
+          .status,
+      200);
   auto gap = f.Call(Req("POST", "/v1/sessions/" + id + "/frames", index::EncodeNpy(f.pair.query.view().Slice(110, 5)),
                         {{"seq", "110"}}));
   EXPECT_EQ(gap.status, 409);
@@ -172,7 +175,8 @@ TEST(RestTest, RawDtypesRankedMatchesAndDistances) {
   }
   EXPECT_GT(with_match, 150u);
   // A wrong size for the dtype, and an unknown dtype.
-  auto short_body = f.Call(Req("POST", "/v1/maps/m/match", f64.substr(8), {}, {{"x-shape", "200,32"}, {"x-dtype", "<f8"}}));
+  auto short_body =
+      f.Call(Req("POST", "/v1/maps/m/match", f64.substr(8), {}, {{"x-shape", "200,32"}, {"x-dtype", "<f8"}}));
   EXPECT_EQ(short_body.status, 400) << short_body.body;
   auto bad_dtype = f.Call(Req("POST", "/v1/maps/m/match", f64, {}, {{"x-shape", "200,32"}, {"x-dtype", "|O"}}));
   EXPECT_EQ(bad_dtype.status, 415) << bad_dtype.body;
@@ -225,19 +229,26 @@ TEST(RestTest, BadInputGetsItsStatusAndAJsonError) {
     const char* code;
   };
   const std::vector<Case> cases = {
-      {Req("POST", "/v1/sessions/" + sid + "/frames", index::EncodeNpy(nan.view()), {{"seq", "0"}}), 422, "Unprocessable"},
-      {Req("POST", "/v1/sessions/" + sid + "/frames", index::EncodeNpy(index::Matrix(3, 31).view()), {{"seq", "0"}}), 422, "Unprocessable"},
+      {Req("POST", "/v1/sessions/" + sid + "/frames", index::EncodeNpy(nan.view()), {{"seq", "0"}}), 422,
+       "Unprocessable"},
+      {Req("POST", "/v1/sessions/" + sid + "/frames", index::EncodeNpy(index::Matrix(3, 31).view()), {{"seq", "0"}}),
+       422, "Unprocessable"},
       {Req("POST", "/v1/sessions/" + sid + "/frames", "", {{"seq", "0"}}), 400, "InvalidArgument"},
       {Req("POST", "/v1/sessions/" + sid + "/frames", truncated, {{"seq", "0"}}), 400, "InvalidArgument"},
       {Req("POST", "/v1/sessions/" + sid + "/frames", object_npy, {{"seq", "0"}}), 415, "Unsupported"},
-      {Req("POST", "/v1/sessions/" + sid + "/frames", "{not json", {{"seq", "0"}}, {{"content-type", "application/json"}}), 400, "InvalidArgument"},
+      {Req("POST", "/v1/sessions/" + sid + "/frames", "{not json", {{"seq", "0"}},
+           {{"content-type", "application/json"}}),
+       400, "InvalidArgument"},
       {Req("PUT", "/v1/maps/x", "{\"dim\": "), 400, "InvalidArgument"},
       {Req("GET", "/v1/maps/nope"), 404, "NotFound"},
-      {Req("POST", "/v1/sessions/nope/frames", index::EncodeNpy(f.pair.query.view().Slice(0, 2)), {{"seq", "0"}}), 404, "NotFound"},
+      {Req("POST", "/v1/sessions/nope/frames", index::EncodeNpy(f.pair.query.view().Slice(0, 2)), {{"seq", "0"}}), 404,
+       "NotFound"},
       {Req("POST", "/v1/maps/nope/sessions"), 404, "NotFound"},
       {Req("GET", "/v1/nothing"), 404, "NotFound"},
-      {Req("POST", "/v1/maps/m/traverses/t/chunks", index::EncodeNpy(f.pair.query.view().Slice(0, 2))), 400, "InvalidArgument"},
-      {Req("POST", "/v1/maps/m/traverses/t/chunks", "abc", {{"offset", "0"}}, {{"content-type", "text/plain"}}), 415, "Unsupported"},
+      {Req("POST", "/v1/maps/m/traverses/t/chunks", index::EncodeNpy(f.pair.query.view().Slice(0, 2))), 400,
+       "InvalidArgument"},
+      {Req("POST", "/v1/maps/m/traverses/t/chunks", "abc", {{"offset", "0"}}, {{"content-type", "text/plain"}}), 415,
+       "Unsupported"},
   };
   for (const auto& c : cases) {
     auto r = f.Call(c.req);

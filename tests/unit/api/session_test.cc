@@ -237,7 +237,7 @@ TEST(SessionTest, IdleSessionsExpireAndTheCapIsEnforced) {
   EXPECT_GT(retry, 0);
   now += 30;
   ASSERT_OK(sm.Post(a->id, 0, f.pair.query.view().Slice(0, 3)).status());  // a stays alive
-  now += 40;                                                             // b idle 70 s > 60 s
+  now += 40;                                                               // b idle 70 s > 60 s
   EXPECT_EQ(sm.Expire(), 1u);
   EXPECT_EQ(sm.evictions(), 1u);
   EXPECT_EQ(sm.Get(b->id).status().code(), StatusCode::kNotFound);

@@ -4,8 +4,8 @@
 // store) match the response schema the spec gives for their status: field
 // names, types, required fields, enums, and no field the spec does not list.
 #include <gtest/gtest.h>
-#include <nlohmann/json.hpp>
 #include <yaml-cpp/yaml.h>
+#include <nlohmann/json.hpp>
 
 #include <chrono>
 #include <set>
@@ -175,7 +175,7 @@ void DriveEveryRoute(SpecDriver& d) {
   d.Call("GET", "/livez");
   d.Call("GET", "/version");
   d.Call("GET", "/metrics");
-  d.Call("GET", "/v1/maps/none");                                    // 404
+  d.Call("GET", "/v1/maps/none");                                      // 404
   d.Call("PUT", "/v1/maps/m", R"({"dim": 16, "delta_length": 4.5})");  // 400
   d.Call("PUT", "/v1/maps/m", R"({"dim": 16, "delta_length": 4, "pca_components": 8})");
   d.Call("PUT", "/v1/maps/m", R"({"dim": 16, "delta_length": 4, "pca_components": 8})");  // 200: exists
@@ -242,8 +242,8 @@ TEST(SpecTest, RealAnswersOfEveryRouteMatchTheirSchemas) {
     try {
       Check(s, &errs);
     } catch (const std::exception& e) {
-      errs.push_back(s.method + " " + s.tmpl + " " + std::to_string(s.status) + ": the spec could not be read: " +
-                     e.what());
+      errs.push_back(s.method + " " + s.tmpl + " " + std::to_string(s.status) +
+                     ": the spec could not be read: " + e.what());
     }
     if (s.status < 300) ok_routes.insert(s.method + " " + s.tmpl);
     statuses.insert(std::to_string(s.status));

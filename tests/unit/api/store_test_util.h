@@ -8,10 +8,10 @@
 #include <filesystem>
 #include <string>
 
-#include "deltamap/api/map_store.h"
-#include "deltamap/index/synthetic.h"
 #include "../../testing/temp_dir.h"
 #include "../../testing/test_util.h"
+#include "deltamap/api/map_store.h"
+#include "deltamap/index/synthetic.h"
 
 namespace deltamap::api::testing {
 

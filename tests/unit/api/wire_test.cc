@@ -38,14 +38,13 @@ TEST(WireTest, MapConfigDefaultsAndStrictFields) {
     const char* body;
     const char* names;  // a word the error must contain
   };
-  for (const Case& c : {Case{R"({})", "dim"}, Case{R"({"dim": 4294967312})", "dim"}, Case{R"({"dim": -3})", "dim"},
-                        Case{R"({"dim": 16, "delta_length": 4.9})", "delta_length"},
-                        Case{R"({"dim": 16, "delta_length": "4"})", "delta_length"},
-                        Case{R"({"dim": 16, "descriptor": 3})", "descriptor"},
-                        Case{R"({"dim": 16, "descriptor": "fancy"})", "fancy"},
-                        Case{R"({"dim": 16, "flann": {"checks": 1e3}})", "checks"},
-                        Case{R"({"dim": 16, "flann": []})", "flann"}, Case{R"([1, 2])", "object"},
-                        Case{R"({"dim": 16)", "malformed"}}) {
+  for (const Case& c :
+       {Case{R"({})", "dim"}, Case{R"({"dim": 4294967312})", "dim"}, Case{R"({"dim": -3})", "dim"},
+        Case{R"({"dim": 16, "delta_length": 4.9})", "delta_length"},
+        Case{R"({"dim": 16, "delta_length": "4"})", "delta_length"},
+        Case{R"({"dim": 16, "descriptor": 3})", "descriptor"}, Case{R"({"dim": 16, "descriptor": "fancy"})", "fancy"},
+        Case{R"({"dim": 16, "flann": {"checks": 1e3}})", "checks"}, Case{R"({"dim": 16, "flann": []})", "flann"},
+        Case{R"([1, 2])", "object"}, Case{R"({"dim": 16)", "malformed"}}) {
     auto r = DecodeMapConfig(c.body);
     ASSERT_FALSE(r.ok()) << c.body;
     EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument) << c.body;

@@ -5,9 +5,9 @@
 #include <cmath>
 #include <limits>
 
+#include "../../testing/test_util.h"
 #include "deltamap/index/pca.h"
 #include "deltamap/index/synthetic.h"
-#include "../../testing/test_util.h"
 
 namespace deltamap::index {
 namespace {

@@ -28,7 +28,7 @@ TEST(EvalTest, PublishedExample) {
   EXPECT_NEAR(TopOneAccuracy(recs, gt, 1), 4.0 / 6.0, 1e-12);
   EXPECT_NEAR(RecallAt100Precision(recs, gt, 1), 0.5, 1e-12);
   const auto curve = PrCurve(recs, gt, 1);
-  const double want[6][3] = {{.10, 1, .25}, {.20, 1, .5}, {.25, 2.0 / 3, .5},
+  const double want[6][3] = {{.10, 1, .25},   {.20, 1, .5}, {.25, 2.0 / 3, .5},
                              {.30, .75, .75}, {.50, .8, 1}, {.60, 2.0 / 3, 1}};
   ASSERT_EQ(curve.size(), 6u);
   for (size_t i = 0; i < 6; ++i) {
@@ -80,8 +80,12 @@ TEST(EvalTest, PositionsGiveMetricRadius) {
   EXPECT_NEAR(gt->Error(2, 2), 5.0, 1e-12);
   EXPECT_NEAR(gt->Error(2, 3), std::hypot(7.0, 4.0), 1e-12);
   std::vector<MatchRecord> recs(2);
-  recs[0].query = 1; recs[0].ref = 1; recs[0].distance = .1;
-  recs[1].query = 2; recs[1].ref = 3; recs[1].distance = .2;
+  recs[0].query = 1;
+  recs[0].ref = 1;
+  recs[0].distance = .1;
+  recs[1].query = 2;
+  recs[1].ref = 3;
+  recs[1].distance = .2;
   EXPECT_NEAR(TopOneAccuracy(recs, *gt, 5.0), 0.5, 1e-12);
   EXPECT_NEAR(TopOneAccuracy(recs, *gt, 8.1), 1.0, 1e-12);
   EXPECT_FALSE(GroundTruth::Positions({1, 2, 3}, {1, 2}).ok());

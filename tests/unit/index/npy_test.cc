@@ -45,16 +45,18 @@ TEST(NpyTest, Float32RoundTripMatchesNumpyLayout) {
 }
 
 TEST(NpyTest, AcceptsU8F8F2AndVersion2) {
-  auto u8 = ParseNpyMatrix(Npy("{'descr': '|u1', 'fortran_order': False, 'shape': (2, 3), }", std::string("\x01\x02\x03\xff\x00\x07", 6)));
+  auto u8 = ParseNpyMatrix(
+      Npy("{'descr': '|u1', 'fortran_order': False, 'shape': (2, 3), }", std::string("\x01\x02\x03\xff\x00\x07", 6)));
   ASSERT_OK(u8.status());
   EXPECT_EQ(u8->at(1, 0), 255.0f);
   EXPECT_EQ(u8->at(1, 2), 7.0f);
-  auto f8 = ParseNpyMatrix(Npy("{'shape': (1, 2), 'fortran_order': False, 'descr': '<f8'}", Bytes<double>({0.5, -2.25})));
+  auto f8 =
+      ParseNpyMatrix(Npy("{'shape': (1, 2), 'fortran_order': False, 'descr': '<f8'}", Bytes<double>({0.5, -2.25})));
   ASSERT_OK(f8.status());  // key order does not matter
   EXPECT_EQ(f8->at(0, 1), -2.25f);
   // half: 1.0 = 0x3C00, -2.0 = 0xC000, 0.5 = 0x3800
-  auto f2 = ParseNpyMatrix(Npy("{'descr': '<f2', 'fortran_order': False, 'shape': (3, 1), }",
-                               Bytes<uint16_t>({0x3C00, 0xC000, 0x3800})));
+  auto f2 = ParseNpyMatrix(
+      Npy("{'descr': '<f2', 'fortran_order': False, 'shape': (3, 1), }", Bytes<uint16_t>({0x3C00, 0xC000, 0x3800})));
   ASSERT_OK(f2.status());
   EXPECT_EQ(f2->at(0, 0), 1.0f);
   EXPECT_EQ(f2->at(1, 0), -2.0f);
@@ -95,7 +97,8 @@ TEST(NpyTest, MalformedInputsGiveClearErrors) {
       {"rank 3", Npy("{'descr': '<f4', 'fortran_order': False, 'shape': (1, 2, 2), }", payload), "wrong rank"},
       {"truncated data", Npy(ok_dict, payload.substr(0, 12)), "truncated data"},
       {"trailing data", Npy(ok_dict, payload + "xx"), "trailing data"},
-      {"unsupported dtype", Npy("{'descr': '<i8', 'fortran_order': False, 'shape': (2, 2), }", payload), "not supported"},
+      {"unsupported dtype", Npy("{'descr': '<i8', 'fortran_order': False, 'shape': (2, 2), }", payload),
+       "not supported"},
       {"truncated header", Npy(ok_dict, payload).substr(0, 40), "truncated header"},
   };
   for (const auto& c : cases) {

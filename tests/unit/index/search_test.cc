@@ -3,11 +3,11 @@
 #include <algorithm>
 #include <cmath>
 
+#include "../../testing/test_util.h"
 #include "deltamap/index/descriptors.h"
 #include "deltamap/index/nn_index.h"
 #include "deltamap/index/pca.h"
 #include "deltamap/index/synthetic.h"
-#include "../../testing/test_util.h"
 
 namespace deltamap::index {
 namespace {

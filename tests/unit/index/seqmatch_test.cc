@@ -4,9 +4,9 @@
 
 #include <cmath>
 
+#include "../../testing/test_util.h"
 #include "deltamap/index/descriptors.h"
 #include "deltamap/index/synthetic.h"
-#include "../../testing/test_util.h"
 
 namespace deltamap::index {
 namespace {
@@ -93,7 +93,7 @@ TEST(SeqMatchFullTest, DiagonalsNeverCrossSegments) {
   EXPECT_EQ(joint->matches[2].ref, 4);
   EXPECT_NEAR(joint->matches[2].score, 0.25f, 1e-6);  // mixes both traverses
   EXPECT_EQ(split->matches[2].ref, 4);
-  EXPECT_NEAR(split->matches[2].score, 0.0f, 1e-6);   // only rows 4 and 5 count
+  EXPECT_NEAR(split->matches[2].score, 0.0f, 1e-6);  // only rows 4 and 5 count
 }
 
 struct Encoded {
@@ -124,7 +124,8 @@ Encoded MakeEncoded(double speed_min, double speed_max, uint64_t seed) {
 
 double Accuracy(const SeqMatchResult& r, const std::vector<int64_t>& gt, int64_t radius) {
   size_t ok = 0;
-  for (size_t j = 0; j < r.matches.size(); ++j) ok += r.matches[j].ref >= 0 && std::llabs(r.matches[j].ref - gt[j]) <= radius;
+  for (size_t j = 0; j < r.matches.size(); ++j)
+    ok += r.matches[j].ref >= 0 && std::llabs(r.matches[j].ref - gt[j]) <= radius;
   return static_cast<double>(ok) / static_cast<double>(r.matches.size());
 }
 

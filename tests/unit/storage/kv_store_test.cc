@@ -7,8 +7,8 @@
 #include <string>
 #include <vector>
 
-#include "../../testing/temp_dir.h"
 #include "../../testing/status_macros.h"
+#include "../../testing/temp_dir.h"
 
 namespace deltamap::storage {
 namespace {

@@ -31,7 +31,7 @@ class BuildPool {
   size_t Submit(const std::string& map, std::function<void()> job);
   size_t queued(const std::string& map) const;   // waiting, not yet running, jobs of `map`
   size_t pending(const std::string& map) const;  // waiting or running jobs of `map`
-  size_t queued() const;                        // waiting jobs of every map
+  size_t queued() const;                         // waiting jobs of every map
   size_t running() const;
 
  private:

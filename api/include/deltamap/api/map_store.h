@@ -36,8 +36,8 @@ struct MapStoreOptions {
   // Descriptors sampled for the PCA fit of a large traverse: 256 rows per
   // component at k = 128, half the fit cost of 65,536. Default: 32768.
   size_t pca_sample_rows = 32768;
-  size_t write_batch_rows = 8192;   // vectors per staging-free write batch
-  size_t exact_max_rows = 100000;   // IndexChoice::kAuto uses exact search up to this many rows
+  size_t write_batch_rows = 8192;  // vectors per staging-free write batch
+  size_t exact_max_rows = 100000;  // IndexChoice::kAuto uses exact search up to this many rows
   uint64_t max_chunk_rows = 1u << 20;
 };
 

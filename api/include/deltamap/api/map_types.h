@@ -33,11 +33,11 @@ Result<IndexChoice> ParseIndexChoice(const std::string& s);
 struct MapConfig {
   uint32_t dim = 0;  // input descriptor dimension D (required)
   index::DescriptorOp descriptor = index::DescriptorOp::kDelta;
-  int delta_length = 4;         // L, even. Default: 4 (best measured on Nordland with SeqMatch)
-  int pca_components = 128;     // k; 0 = no PCA. Capped at min(D, reference sample rows)
-  int seqmatch_length = 10;     // default Ls for sessions and batch match
+  int delta_length = 4;                    // L, even. Default: 4 (best measured on Nordland with SeqMatch)
+  int pca_components = 128;                // k; 0 = no PCA. Capped at min(D, reference sample rows)
+  int seqmatch_length = 10;                // default Ls for sessions and batch match
   IndexChoice index = IndexChoice::kAuto;  // auto: exact up to exact_max_rows, else FLANN k-means
-  index::IndexOptions flann;    // FLANN parameters (type is set from `index`)
+  index::IndexOptions flann;               // FLANN parameters (type is set from `index`)
   bool operator==(const MapConfig& o) const;
 };
 Status ValidateMapConfig(const MapConfig& c);
@@ -45,10 +45,10 @@ Status ValidateMapConfig(const MapConfig& c);
 struct TraverseInfo {
   uint32_t id = 0;
   std::string name;
-  uint64_t frames = 0;        // raw frames uploaded
-  int64_t first_centre = 0;   // frame index of row 0
-  uint64_t rows = 0;          // stored vectors
-  uint64_t row_offset = 0;    // first row of this traverse in the map's index
+  uint64_t frames = 0;       // raw frames uploaded
+  int64_t first_centre = 0;  // frame index of row 0
+  uint64_t rows = 0;         // stored vectors
+  uint64_t row_offset = 0;   // first row of this traverse in the map's index
   bool has_positions = false;
   bool has_frame_ids = false;
 };
@@ -82,7 +82,7 @@ struct MapStatus {
   std::string phase;      // of the running build: "pca", "project", "index", "commit"
   std::string message;    // why the map failed, or the last event
   uint64_t generation = 0;
-  uint64_t frames = 0;    // stored rows over all traverses
+  uint64_t frames = 0;  // stored rows over all traverses
   std::vector<TraverseInfo> traverses;
   MapConfig config;
   uint32_t stored_dim = 0;
@@ -94,7 +94,7 @@ struct MapStatus {
 };
 
 struct ChunkResult {
-  bool duplicate = false;   // this exact chunk was already stored
+  bool duplicate = false;  // this exact chunk was already stored
   uint64_t offset = 0;
   uint64_t rows = 0;
   uint64_t contiguous = 0;  // frames staged without a gap from offset 0

@@ -22,9 +22,9 @@ struct MatchParams {
 
 struct FrameMatch {
   int64_t query_frame = 0;
-  int64_t row = -1;         // index row of the match, -1 = none (boundary frame)
-  int64_t traverse = -1;    // index into MapSnapshot::traverses
-  int64_t frame = -1;       // frame number within that traverse
+  int64_t row = -1;       // index row of the match, -1 = none (boundary frame)
+  int64_t traverse = -1;  // index into MapSnapshot::traverses
+  int64_t frame = -1;     // frame number within that traverse
   float score = std::numeric_limits<float>::infinity();
   float single_frame_score = std::numeric_limits<float>::infinity();
   float ratio = 1.0f;

@@ -57,15 +57,15 @@ HttpResponse ErrorResponse(const Status& s, const std::string& request_id, int h
 class ApiObserver {
  public:
   virtual ~ApiObserver() = default;
-  virtual void OnFramesMatched(size_t frames) = 0;    // per session batch or match request
-  virtual void OnSearchSeconds(double seconds) = 0;   // search + SeqMatch of one batch or request
-  virtual void OnBuildSeconds(double seconds) = 0;    // one successful commit
+  virtual void OnFramesMatched(size_t frames) = 0;   // per session batch or match request
+  virtual void OnSearchSeconds(double seconds) = 0;  // search + SeqMatch of one batch or request
+  virtual void OnBuildSeconds(double seconds) = 0;   // one successful commit
 };
 
 struct RestOptions {
-  std::string admin_key;    // map writes and deletes; empty = open
-  std::string vehicle_key;  // sessions and matching; empty = open
-  size_t max_body_bytes = size_t{256} << 20;   // uploads (whole traverse, chunks)
+  std::string admin_key;                           // map writes and deletes; empty = open
+  std::string vehicle_key;                         // sessions and matching; empty = open
+  size_t max_body_bytes = size_t{256} << 20;       // uploads (whole traverse, chunks)
   size_t max_small_body_bytes = size_t{16} << 20;  // sessions, JSON config
   size_t max_distance_entries = size_t{64} << 20;  // query frames x reference frames of /distances (256 MB)
   size_t build_workers = 1;  // builds (commits, traverse deletions) run at once; more wait in a queue

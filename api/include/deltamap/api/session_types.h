@@ -30,11 +30,11 @@ struct SessionOptions {
   int candidates = 10;      // top-K per frame
   float max_ratio = 1.0f;   // matches with a larger distinctiveness ratio are "no_match". Default: 1 (keep all)
   SearchMode search = SearchMode::kAuto;
-  int track_window = 64;        // reference frames either side of the prediction
-  int global_every = 10;        // while tracking, a global search every N frames
-  int global_checks = 128;      // FLANN leaves checked by that search (0 = the index's budget)
-  int search_checks = 0;        // FLANN leaves checked by a search while not tracking (0 = the index's budget)
-  float track_max_ratio = 0.9f; // a match must be at least this distinctive to keep the track
+  int track_window = 64;         // reference frames either side of the prediction
+  int global_every = 10;         // while tracking, a global search every N frames
+  int global_checks = 128;       // FLANN leaves checked by that search (0 = the index's budget)
+  int search_checks = 0;         // FLANN leaves checked by a search while not tracking (0 = the index's budget)
+  float track_max_ratio = 0.9f;  // a match must be at least this distinctive to keep the track
 };
 
 enum class FrameStatus { kWarmingUp, kMatched, kNoMatch };
@@ -47,7 +47,7 @@ struct FrameResult {
   bool has_match = false;
   int64_t traverse = -1;  // index into the map's traverses
   std::string traverse_name;
-  int64_t frame = -1;     // reference frame matched to `centre`
+  int64_t frame = -1;  // reference frame matched to `centre`
   bool has_position = false;
   double x = 0, y = 0;
   float score = 0, single_frame_score = 0, ratio = 1;

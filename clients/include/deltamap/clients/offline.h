@@ -54,8 +54,8 @@ inline index::SeqMatchOptions SingleFrame() {
 }
 
 struct MatchOptions {
-  index::DescriptorOptions descriptor;  // op, L, mode
-  int pca_components = 0;               // 0 = no PCA
+  index::DescriptorOptions descriptor;              // op, L, mode
+  int pca_components = 0;                           // 0 = no PCA
   index::SeqMatchOptions seqmatch = SingleFrame();  // length 1 = no SeqMatch
   index::IndexOptions index;
   int candidates = 10;  // top-K per frame for candidate SeqMatch / recall@K
@@ -66,7 +66,7 @@ struct MatchOptions {
 struct MatchRow {
   int64_t query = 0;
   int64_t match = -1;
-  double distance = 0;              // sequence score (or single-frame distance)
+  double distance = 0;  // sequence score (or single-frame distance)
   double single_frame_distance = 0;
   double ratio = 1;
   std::vector<int64_t> ranked;

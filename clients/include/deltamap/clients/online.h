@@ -31,8 +31,8 @@ Status MapsDelete(HttpClient& c, const std::string& map, std::ostream& out);
 
 struct UploadOptions {
   size_t chunk_frames = 1000;
-  std::string positions;      // optional N x 2 .npy, uploaded after the commit
-  bool wait = true;           // wait for the build to finish
+  std::string positions;                 // optional N x 2 .npy, uploaded after the commit
+  bool wait = true;                      // wait for the build to finish
   std::optional<api::MapConfig> create;  // create the map first with this config (dim taken from the file)
   // Called after each acknowledged chunk with the number sent so far (tests
   // use it to kill an upload at a known point).
@@ -41,10 +41,10 @@ struct UploadOptions {
 };
 struct UploadResult {
   uint64_t frames = 0;
-  uint64_t resumed_from = 0;   // frames already staged on the server when we started
+  uint64_t resumed_from = 0;  // frames already staged on the server when we started
   uint64_t chunks_sent = 0;
   double upload_s = 0, build_s = 0;
-  std::string state;           // the map's state at the end
+  std::string state;  // the map's state at the end
 };
 // Chunked upload of a traverse, resumable: frames the server already holds
 // staged for this traverse (from an interrupted run) are not sent again.
@@ -57,12 +57,12 @@ Result<std::string> WaitForBuild(HttpClient& c, const std::string& map, const Te
 
 struct StreamOptions {
   size_t batch = 10;
-  double fps = 0;                    // 0 = as fast as the server answers
-  std::string session_json = "{}";   // options for the session open call
-  std::string answers_path;          // save every answer, one JSON object per line
-  std::string* answers = nullptr;    // the same lines, appended in memory
-  bool print = true;                 // one tab-separated line per frame on `out`
-  int retries = 5;                   // per batch, on a lost connection, 429 or 503
+  double fps = 0;                   // 0 = as fast as the server answers
+  std::string session_json = "{}";  // options for the session open call
+  std::string answers_path;         // save every answer, one JSON object per line
+  std::string* answers = nullptr;   // the same lines, appended in memory
+  bool print = true;                // one tab-separated line per frame on `out`
+  int retries = 5;                  // per batch, on a lost connection, 429 or 503
 };
 struct StreamResult {
   std::string session_id;

@@ -22,8 +22,8 @@ struct ChartSeries {
 struct Chart {
   std::string title, x_label, y_label;
   double x_min = 0, x_max = 1, y_min = 0, y_max = 1;
-  bool log2_x = false;                 // x axis in powers of two (PCA dimensions)
-  std::vector<double> x_ticks;         // empty = 0, 0.2, ..., 1 over the range
+  bool log2_x = false;          // x axis in powers of two (PCA dimensions)
+  std::vector<double> x_ticks;  // empty = 0, 0.2, ..., 1 over the range
   std::vector<std::string> x_tick_labels;
   std::vector<ChartSeries> series;
 };

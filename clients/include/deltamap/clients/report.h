@@ -24,14 +24,14 @@ namespace deltamap::clients {
 
 struct ReportOptions {
   std::string dir;
-  std::string reference, query;                  // .npy N x D
-  std::string ref_positions, query_positions;    // optional N x 2 .npy (radius in metres)
+  std::string reference, query;                // .npy N x D
+  std::string ref_positions, query_positions;  // optional N x 2 .npy (radius in metres)
   std::string title = "deltamap evaluation";
-  std::string command;                           // recorded in report.md
-  int delta_length = 4;                          // L (smoothing and delta)
-  int seqmatch_length = 10;                      // Ls
-  int pca_components = 0;                        // for the main table; 0 = none
-  double radius = 1;                             // frames (or metres with positions)
+  std::string command;       // recorded in report.md
+  int delta_length = 4;      // L (smoothing and delta)
+  int seqmatch_length = 10;  // Ls
+  int pca_components = 0;    // for the main table; 0 = none
+  double radius = 1;         // frames (or metres with positions)
   std::vector<size_t> recall_k = {1, 5, 10};
   std::vector<int> pca_sweep = {8, 16, 32, 64, 128, 256, 512, 0};  // 0 = full (no PCA); empty = skip
   size_t stream_batch = 10;
@@ -40,8 +40,8 @@ struct ReportOptions {
 };
 
 struct ReportRow {
-  std::string name;       // e.g. "Delta L=4 + SeqMatch 10 (stream)"
-  std::string descriptor; // raw | smooth | delta
+  std::string name;        // e.g. "Delta L=4 + SeqMatch 10 (stream)"
+  std::string descriptor;  // raw | smooth | delta
   bool seqmatch = false, stream = false;
   size_t queries = 0;
   double top1 = 0, r100p = 0, pr_auc = 0;

@@ -44,8 +44,8 @@ struct DescriptorOptions {
 
 // A sequence of per-frame descriptors labelled by centre frame index.
 struct Sequence {
-  Matrix vectors;            // rows x dim
-  int64_t first_centre = 0;  // vector t stands for frame first_centre + t
+  Matrix vectors;               // rows x dim
+  int64_t first_centre = 0;     // vector t stands for frame first_centre + t
   int64_t fallback_frames = 0;  // kReferenceCompat only: frames replaced by raw
   int64_t centre(size_t t) const { return first_centre + static_cast<int64_t>(t); }
 };
@@ -90,9 +90,9 @@ class StreamingDelta {
   int half_;
   int resum_every_;
   int64_t seen_ = 0;
-  std::vector<float> ring_;       // length_ * dim_, slot = t % length_
-  std::vector<double> sum_new_;   // sum of the newest half frames
-  std::vector<double> sum_old_;   // sum of the oldest half frames
+  std::vector<float> ring_;      // length_ * dim_, slot = t % length_
+  std::vector<double> sum_new_;  // sum of the newest half frames
+  std::vector<double> sum_old_;  // sum of the oldest half frames
 };
 
 // Streaming smoothed descriptor (moving mean of the last L frames), labelled
@@ -138,7 +138,7 @@ struct MultiDelta {
 Result<MultiDelta> ComputeMultiDelta(MatrixView frames, const std::vector<int>& spans);
 // Distance matrix in frame coordinates: n_ref_frames x n_qry_frames, row-major.
 // Entries where no span pair is defined are +inf.
-Result<Matrix> MultiDeltaDistances(const MultiDelta& ref, int64_t n_ref_frames,
-                                   const MultiDelta& qry, int64_t n_qry_frames);
+Result<Matrix> MultiDeltaDistances(const MultiDelta& ref, int64_t n_ref_frames, const MultiDelta& qry,
+                                   int64_t n_qry_frames);
 
 }  // namespace deltamap::index

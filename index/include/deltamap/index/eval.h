@@ -15,10 +15,10 @@
 namespace deltamap::index {
 
 struct MatchRecord {
-  int64_t query = 0;  // query frame index
-  int64_t ref = -1;   // matched reference frame index, -1 = none
+  int64_t query = 0;                                          // query frame index
+  int64_t ref = -1;                                           // matched reference frame index, -1 = none
   double distance = std::numeric_limits<double>::infinity();  // lower = more confident
-  std::vector<int64_t> ranked;  // optional top-K reference frames, best first
+  std::vector<int64_t> ranked;                                // optional top-K reference frames, best first
 };
 
 // Computes the localisation error of (query, ref) pairs.

@@ -32,7 +32,9 @@ struct LargeAllocator {
   T* allocate(size_t n) { return static_cast<T*>(internal::AllocateLarge(n * sizeof(T))); }
   void deallocate(T* p, size_t n) { internal::FreeLarge(p, n * sizeof(T)); }
   template <typename U>
-  bool operator==(const LargeAllocator<U>&) const { return true; }
+  bool operator==(const LargeAllocator<U>&) const {
+    return true;
+  }
 };
 using FloatBuffer = std::vector<float, LargeAllocator<float>>;
 
@@ -49,9 +51,15 @@ class MatrixView {
   size_t stride() const { return stride_; }
   bool empty() const { return rows_ == 0; }
   const float* data() const { return data_; }
-  const float* row(size_t r) const { assert(r < rows_); return data_ + r * stride_; }
+  const float* row(size_t r) const {
+    assert(r < rows_);
+    return data_ + r * stride_;
+  }
   std::span<const float> row_span(size_t r) const { return {row(r), dim_}; }
-  float at(size_t r, size_t c) const { assert(c < dim_); return row(r)[c]; }
+  float at(size_t r, size_t c) const {
+    assert(c < dim_);
+    return row(r)[c];
+  }
   // Rows [begin, begin + count).
   MatrixView Slice(size_t begin, size_t count) const {
     assert(begin + count <= rows_);
@@ -96,8 +104,14 @@ class Matrix {
   bool empty() const { return rows_ == 0; }
   float* data() { return data_.data(); }
   const float* data() const { return data_.data(); }
-  float* row(size_t r) { assert(r < rows_); return data_.data() + r * dim_; }
-  const float* row(size_t r) const { assert(r < rows_); return data_.data() + r * dim_; }
+  float* row(size_t r) {
+    assert(r < rows_);
+    return data_.data() + r * dim_;
+  }
+  const float* row(size_t r) const {
+    assert(r < rows_);
+    return data_.data() + r * dim_;
+  }
   float& at(size_t r, size_t c) { return data_[r * dim_ + c]; }
   float at(size_t r, size_t c) const { return data_[r * dim_ + c]; }
   MatrixView view() const { return MatrixView(data_.data(), rows_, dim_); }

@@ -33,7 +33,7 @@ enum class SeqAlignment { kCentred, kCausal };
 struct SeqMatchOptions {
   int length = 10;  // Ls >= 1; 1 means single-frame matching
   SeqAlignment alignment = SeqAlignment::kCentred;
-  int min_pairs = 1;  // truncated diagonals shorter than this are not scored. Default: 1.
+  int min_pairs = 1;             // truncated diagonals shorter than this are not scored. Default: 1.
   bool velocity_search = false;  // search slopes v in [v_min, v_max] step v_step
   double v_min = 0.8, v_max = 1.2, v_step = 0.1;
   // Distinctiveness: best score over the best score of references further
@@ -43,8 +43,8 @@ struct SeqMatchOptions {
 };
 
 struct SeqMatch {
-  int64_t ref = -1;  // matched reference row (-1: no diagonal could be scored)
-  float score = std::numeric_limits<float>::infinity();               // sequence score
+  int64_t ref = -1;                                      // matched reference row (-1: no diagonal could be scored)
+  float score = std::numeric_limits<float>::infinity();  // sequence score
   float single_frame_score = std::numeric_limits<float>::infinity();  // best single-frame distance of the query frame
   float ratio = 1.0f;     // distinctiveness in [0, 1], lower is more distinctive
   float velocity = 1.0f;  // slope of the winning diagonal
@@ -53,7 +53,7 @@ struct SeqMatch {
 struct SeqMatchResult {
   std::vector<SeqMatch> matches;  // one per query row
   size_t top_k = 0;
-  std::vector<int64_t> ranked;    // queries x top_k reference rows, best first (-1 padded)
+  std::vector<int64_t> ranked;  // queries x top_k reference rows, best first (-1 padded)
 };
 
 // Reference rows [starts[s], starts[s+1]) form traverse s. Empty = one traverse.

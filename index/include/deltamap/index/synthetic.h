@@ -20,15 +20,15 @@ namespace deltamap::index {
 struct SyntheticOptions {
   size_t dim = 64;
   size_t reference_frames = 2000;
-  double correlation = 0.9;   // OU coefficient per frame; closer to 1 = smoother route
-  double appearance = 2.0;    // scale of the shared appearance b relative to p
-  double ref_noise = 0.15;    // per-frame noise, reference
-  double query_noise = 2.0;   // per-frame noise, query
-  double offset = 3.0;        // condition offset c, per-dimension std
-  double gain_spread = 0.3;   // condition gains g = 1 + gain_spread * N(0,1)
-  double speed_min = 0.8;     // query speed range (reference frames per query frame)
+  double correlation = 0.9;  // OU coefficient per frame; closer to 1 = smoother route
+  double appearance = 2.0;   // scale of the shared appearance b relative to p
+  double ref_noise = 0.15;   // per-frame noise, reference
+  double query_noise = 2.0;  // per-frame noise, query
+  double offset = 3.0;       // condition offset c, per-dimension std
+  double gain_spread = 0.3;  // condition gains g = 1 + gain_spread * N(0,1)
+  double speed_min = 0.8;    // query speed range (reference frames per query frame)
   double speed_max = 1.2;
-  double speed_period = 400;  // query frames per full speed cycle
+  double speed_period = 400;     // query frames per full speed cycle
   double frame_spacing_m = 5.0;  // metres between reference frames, for positions
   // Route variation in dimension c is scaled by (1 + c)^-spectrum_decay, the
   // decaying spectrum of PCA-reduced descriptors. 0 = white (every dimension
@@ -38,8 +38,8 @@ struct SyntheticOptions {
 };
 
 struct SyntheticPair {
-  Matrix reference;  // reference_frames x dim
-  Matrix query;      // query frames x dim (covers the same route)
+  Matrix reference;                   // reference_frames x dim
+  Matrix query;                       // query frames x dim (covers the same route)
   std::vector<int64_t> ground_truth;  // nearest reference frame of each query frame
   std::vector<double> reference_xy;   // reference_frames x 2, metres
   std::vector<double> query_xy;       // query frames x 2, metres

@@ -39,8 +39,8 @@ class HttpServer {
  public:
   HttpServer(api::RestApi& api, Metrics* metrics, ServerOptions opts);
   ~HttpServer();
-  Status Start();           // binds and starts serving
-  uint16_t port() const;    // the bound port
+  Status Start();         // binds and starts serving
+  uint16_t port() const;  // the bound port
   void Shutdown(double grace_s);
   size_t in_flight() const;
 

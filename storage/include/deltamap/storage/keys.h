@@ -48,8 +48,8 @@ inline constexpr std::string_view kNextMapId = "next_map_id";
 std::string Manifest(uint32_t map, std::string_view traverse, uint64_t offset);
 std::string ManifestOfTraverse(uint32_t map, std::string_view traverse);  // prefix
 std::string ManifestOfMap(uint32_t map);                                  // prefix
-std::string ManifestBegin();  // first key of every map's manifests
-std::string ManifestEnd();    // end of that range
+std::string ManifestBegin();                                              // first key of every map's manifests
+std::string ManifestEnd();                                                // end of that range
 struct ManifestKey {
   uint32_t map = 0;
   std::string traverse;

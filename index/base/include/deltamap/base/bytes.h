@@ -24,7 +24,9 @@ class ByteWriter {
  public:
   void Raw(const void* p, size_t n) { out_.append(static_cast<const char*>(p), n); }
   template <typename T>
-  void Put(T v) { Raw(&v, sizeof(T)); }  // host order; all targets are little-endian
+  void Put(T v) {
+    Raw(&v, sizeof(T));
+  }  // host order; all targets are little-endian
   std::string& str() { return out_; }
   std::string Take() { return std::move(out_); }
 
@@ -42,7 +44,9 @@ class ByteReader {
     return true;
   }
   template <typename T>
-  bool Get(T* v) { return Raw(v, sizeof(T)); }
+  bool Get(T* v) {
+    return Raw(v, sizeof(T));
+  }
   size_t remaining() const { return in_.size() - pos_; }
   size_t pos() const { return pos_; }
 

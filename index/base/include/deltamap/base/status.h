@@ -67,7 +67,7 @@ class [[nodiscard]] Status {
 template <typename T>
 class [[nodiscard]] Result {
  public:
-  Result(T value) : value_(std::move(value)) {}  // NOLINT: implicit by design
+  Result(T value) : value_(std::move(value)) {}         // NOLINT: implicit by design
   Result(Status status) : status_(std::move(status)) {  // NOLINT
     assert(!status_.ok() && "Result built from an OK Status without a value");
     if (status_.ok()) status_ = Status::Internal("Result built from OK status without a value");
@@ -76,9 +76,18 @@ class [[nodiscard]] Result {
   bool ok() const { return status_.ok(); }
   const Status& status() const { return status_; }
 
-  T& value() & { assert(ok()); return *value_; }
-  const T& value() const& { assert(ok()); return *value_; }
-  T&& value() && { assert(ok()); return std::move(*value_); }
+  T& value() & {
+    assert(ok());
+    return *value_;
+  }
+  const T& value() const& {
+    assert(ok());
+    return *value_;
+  }
+  T&& value() && {
+    assert(ok());
+    return std::move(*value_);
+  }
   T* operator->() { return &value(); }
   const T* operator->() const { return &value(); }
   T& operator*() & { return value(); }
@@ -95,9 +104,9 @@ class [[nodiscard]] Result {
 #define DELTAMAP_CONCAT_(a, b) DELTAMAP_CONCAT_INNER_(a, b)
 
 // Returns from the enclosing function if `expr` (a Status) is not OK.
-#define DELTAMAP_RETURN_IF_ERROR(expr)              \
-  do {                                              \
-    ::deltamap::Status deltamap_status_ = (expr);   \
+#define DELTAMAP_RETURN_IF_ERROR(expr)                   \
+  do {                                                   \
+    ::deltamap::Status deltamap_status_ = (expr);        \
     if (!deltamap_status_.ok()) return deltamap_status_; \
   } while (0)
 
