@@ -50,6 +50,11 @@ size_t BuildPool::running() const {
   return running_;
 }
 
+void BuildPool::WaitIdle() {
+  std::unique_lock<std::mutex> l(mu_);
+  idle_cv_.wait(l, [this] { return queue_.empty() && running_ == 0; });
+}
+
 void BuildPool::Work() {
   std::unique_lock<std::mutex> l(mu_);
   for (;;) {
@@ -68,6 +73,7 @@ void BuildPool::Work() {
     l.lock();
     --running_;
     if (--running_by_map_[job.map] == 0) running_by_map_.erase(job.map);
+    idle_cv_.notify_all();
   }
 }
 

@@ -65,6 +65,8 @@ RestApi::~RestApi() = default;  // the pool's destructor waits for its builds
 
 size_t RestApi::builds_running() const { return builds_->running() + builds_->queued(); }
 
+void RestApi::WaitForBuilds() { builds_->WaitIdle(); }
+
 HttpResponse RestApi::Handle(const HttpRequest& req) {
   const RouteMatch m = FindRoute(req.method, req.path);
   if (!m.route) {

@@ -195,6 +195,8 @@ int main(int argc, char** argv) {
   server.Shutdown(Num(cfg, "shutdown-grace"));
   stop = true;
   housekeeping.join();
+  if (api.builds_running()) Log("info", "waiting for builds", {{"builds", api.builds_running()}});
+  api.WaitForBuilds();  // a build must never run under a closed store
   if (auto s = store->Close(); !s.ok()) Log("error", "closing the store failed", {{"detail", s.ToString()}});
   Log("info", "stopped");
   return 0;

@@ -88,3 +88,24 @@ TEST(BuildPoolTest, BoundedThreadsAndAThrowingJobDoesNotStopThePool) {
 
 }  // namespace
 }  // namespace deltamap::api
+
+namespace deltamap::api {
+namespace {
+
+TEST(BuildPoolTest, WaitIdleReturnsOnceEveryJobHasRun) {
+  BuildPool pool(1);
+  std::atomic<int> done{0};
+  for (int i = 0; i < 5; ++i) {
+    pool.Submit("m", [&] {
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+      ++done;
+    });
+  }
+  pool.WaitIdle();
+  EXPECT_EQ(done.load(), 5);
+  EXPECT_EQ(pool.pending("m"), 0u);
+  pool.WaitIdle();  // idle already: returns at once
+}
+
+}  // namespace
+}  // namespace deltamap::api

@@ -33,6 +33,8 @@ class BuildPool {
   size_t pending(const std::string& map) const;  // waiting or running jobs of `map`
   size_t queued() const;                         // waiting jobs of every map
   size_t running() const;
+  // Blocks until no job is queued or running.
+  void WaitIdle();
 
  private:
   struct Job {
@@ -42,7 +44,8 @@ class BuildPool {
   void Work();
 
   mutable std::mutex mu_;
-  std::condition_variable cv_;
+  std::condition_variable cv_;       // work arrived, or stopping
+  std::condition_variable idle_cv_;  // a job finished
   std::deque<Job> queue_;
   std::map<std::string, size_t> queued_by_map_, running_by_map_;
   size_t running_ = 0;

@@ -90,7 +90,10 @@ class RestApi {
   static std::string RouteOf(const std::string& method, const std::string& path);
 
   void SetShuttingDown() { shutting_down_ = true; }
-  size_t builds_running() const;
+  size_t builds_running() const;  // running or queued
+  // Blocks until every queued and running build has finished (before the
+  // store is closed at shutdown).
+  void WaitForBuilds();
 
  private:
   MapStore& store_;
