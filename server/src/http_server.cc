@@ -75,9 +75,8 @@ std::string NewRequestId() {
 
 double NowS() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
-}  // namespace
-
-struct HttpServer::Impl {
+// The server's shared state, seen by every connection.
+struct ServerCore {
   api::RestApi& api;
   Metrics* metrics;
   ServerOptions opts;
@@ -91,7 +90,7 @@ struct HttpServer::Impl {
   uint16_t port = 0;
   bool started = false;
 
-  Impl(api::RestApi& a, Metrics* m, ServerOptions o)
+  ServerCore(api::RestApi& a, Metrics* m, ServerOptions o)
       : api(a), metrics(m), opts(std::move(o)), ioc(std::max(1, opts.io_threads)), acceptor(net::make_strand(ioc)) {}
 
   void Log(const std::string& line) {
@@ -103,11 +102,9 @@ struct HttpServer::Impl {
   void Accept();
 };
 
-namespace {
-
 class Conn : public std::enable_shared_from_this<Conn> {
  public:
-  Conn(tcp::socket s, HttpServer::Impl& srv) : stream_(std::move(s)), srv_(srv) {}
+  Conn(tcp::socket s, ServerCore& srv) : stream_(std::move(s)), srv_(srv) {}
   void Run() {
     net::dispatch(stream_.get_executor(), beast::bind_front_handler(&Conn::ReadHeader, shared_from_this()));
   }
@@ -265,7 +262,7 @@ class Conn : public std::enable_shared_from_this<Conn> {
 
   beast::tcp_stream stream_;
   beast::flat_buffer buf_;
-  HttpServer::Impl& srv_;
+  ServerCore& srv_;
   std::optional<http::request_parser<http::empty_body>> header_;
   std::optional<http::request_parser<http::string_body>> body_;
   std::string method_, target_, request_id_, route_;
@@ -278,13 +275,17 @@ class Conn : public std::enable_shared_from_this<Conn> {
 
 }  // namespace
 
-void HttpServer::Impl::Accept() {
+void ServerCore::Accept() {
   acceptor.async_accept(net::make_strand(ioc), [this](beast::error_code ec, tcp::socket socket) {
     if (closing) return;
     if (!ec) std::make_shared<Conn>(std::move(socket), *this)->Run();
     Accept();
   });
 }
+
+struct HttpServer::Impl : ServerCore {
+  using ServerCore::ServerCore;
+};
 
 HttpServer::HttpServer(api::RestApi& api, Metrics* metrics, ServerOptions opts)
     : impl_(std::make_unique<Impl>(api, metrics, std::move(opts))) {}

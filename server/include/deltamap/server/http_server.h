@@ -44,9 +44,8 @@ class HttpServer {
   void Shutdown(double grace_s);
   size_t in_flight() const;
 
-  struct Impl;  // defined in http_server.cc
-
  private:
+  struct Impl;
   std::unique_ptr<Impl> impl_;
 };
 
