@@ -44,20 +44,45 @@ Status CheckDim(uint32_t want, size_t got, const char* what) {
   return Status::Ok();
 }
 
+// One decimal field of X-Shape: 1-10 digits, no sign, no leading zero.
+bool ParseShapeField(std::string_view f, uint64_t* out) {
+  if (f.empty() || f.size() > 10 || f[0] == '0') return false;
+  uint64_t v = 0;
+  for (char c : f) {
+    if (c < '0' || c > '9') return false;
+    v = v * 10 + static_cast<uint64_t>(c - '0');
+  }
+  *out = v;
+  return true;
+}
+
+// X-Shape is exactly "N,D" with positive decimal N and D.
+Status ParseShape(const std::string& shape, uint64_t* n, uint64_t* d) {
+  const size_t comma = shape.find(',');
+  if (comma == std::string::npos || !ParseShapeField(std::string_view(shape).substr(0, comma), n) ||
+      !ParseShapeField(std::string_view(shape).substr(comma + 1), d)) {
+    return Status::InvalidArgument("X-Shape must be 'N,D' (two positive integers), got '" + shape + "'");
+  }
+  return Status::Ok();
+}
+
 // Raw values with X-Shape: N,D and X-Dtype (so a shell script can send the
-// data part of any .npy it slices).
+// data part of any .npy it slices). The shape must account for the body
+// exactly, so nothing is allocated beyond what the body holds.
 Result<index::Matrix> ParseRaw(const HttpRequest& req, const std::string& shape, uint32_t dim) {
   uint64_t n = 0, d = 0;
-  if (std::sscanf(shape.c_str(), "%lu,%lu", &n, &d) != 2 || n == 0 || d == 0) {
-    return Status::InvalidArgument("X-Shape must be 'N,D', got '" + shape + "'");
-  }
+  DELTAMAP_RETURN_IF_ERROR(ParseShape(shape, &n, &d));
   const std::string descr = req.header("x-dtype").empty() ? "<f4" : req.header("x-dtype");
   auto raw = index::RawArrayHeader(descr, n, d);
-  if (!raw.ok()) return Status(raw.status().code(), "X-Dtype '" + descr + "': " + raw.status().message());
+  if (!raw.ok())
+    return Status(raw.status().code(), "X-Dtype '" + descr + "', X-Shape '" + shape + "': " + raw.status().message());
   const index::NpyHeader& h = *raw;
-  if (req.body.size() != n * d * h.item_size) {
-    return Status::InvalidArgument("raw body has " + std::to_string(req.body.size()) + " bytes, X-Shape " + shape +
-                                   " of " + h.descr + " needs " + std::to_string(n * d * h.item_size));
+  // n <= 2^34 and d <= 2^34 (10 digits), item <= 8: the product fits in 128 bits; check it in 64.
+  uint64_t need = 0;
+  if (__builtin_mul_overflow(n, d, &need) || __builtin_mul_overflow(need, h.item_size, &need) ||
+      req.body.size() != need) {
+    return Status::InvalidArgument("raw body has " + std::to_string(req.body.size()) + " bytes, which X-Shape " +
+                                   shape + " of " + h.descr + " does not account for exactly");
   }
   DELTAMAP_RETURN_IF_ERROR(CheckDim(dim, d, "X-Shape"));
   index::Matrix m;

@@ -461,6 +461,12 @@ Result<MapStatus> MapStore::GetStatus(const std::string& map) const {
   return Impl::StatusOf(map, *e);
 }
 
+Result<uint32_t> MapStore::MapId(const std::string& map) const {
+  DELTAMAP_ASSIGN_OR_RETURN(auto e, impl_->Require(map));
+  std::lock_guard<std::mutex> l(impl_->mu);
+  return e->record.id;
+}
+
 std::vector<MapStatus> MapStore::List() const {
   std::lock_guard<std::mutex> l(impl_->mu);
   std::vector<MapStatus> out;

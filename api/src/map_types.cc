@@ -54,10 +54,13 @@ Status ValidateMapConfig(const MapConfig& c) {
 }
 
 Status CheckName(const std::string& what, const std::string& s) {
-  const bool ok = !s.empty() && s.size() <= 64 && std::all_of(s.begin(), s.end(), [](char c) {
+  const bool chars = !s.empty() && s.size() <= kMaxNameLength && std::all_of(s.begin(), s.end(), [](char c) {
     return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.';
   });
-  if (!ok) return Status::InvalidArgument(what + " name must be 1-64 characters of [A-Za-z0-9_.-]");
+  if (!chars || s == "." || s == "..") {
+    return Status::InvalidArgument(what + " name must be 1-" + std::to_string(kMaxNameLength) +
+                                   " characters of [A-Za-z0-9_.-], not '.' or '..'");
+  }
   return Status::Ok();
 }
 

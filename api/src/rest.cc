@@ -2,6 +2,9 @@
 // its handler; everything a route does is in its routes_*.cc file.
 #include "deltamap/api/rest.h"
 
+#include <cstdio>
+#include <new>
+
 #include "deltamap/api/build_pool.h"
 #include "deltamap/api/wire.h"
 #include "router.h"
@@ -15,6 +18,7 @@ int HttpStatusFor(StatusCode code) {
     case StatusCode::kUnauthenticated: return 401;
     case StatusCode::kPermissionDenied: return 403;
     case StatusCode::kNotFound: return 404;
+    case StatusCode::kGone: return 410;
     case StatusCode::kAlreadyExists: return 409;
     case StatusCode::kFailedPrecondition: return 409;
     case StatusCode::kResourceExhausted: return 429;  // 413 for bodies is decided by the route
@@ -34,26 +38,71 @@ HttpResponse ErrorResponse(const Status& s, const std::string& request_id, int h
   return r;
 }
 
+bool KeyEquals(std::string_view presented, std::string_view configured) {
+  // Every byte of the presented key is visited; a configured key shorter
+  // than it is read cyclically, and the lengths are compared the same way.
+  unsigned diff = presented.size() != configured.size();
+  if (configured.empty()) return false;
+  for (size_t i = 0; i < presented.size(); ++i)
+    diff |= static_cast<unsigned char>(presented[i] ^ configured[i % configured.size()]);
+  return diff == 0;
+}
+
 namespace {
 
-// Authorization: Bearer <key>. The admin key can do everything; a role whose
-// key is not configured is open.
+std::string BearerKey(const HttpRequest& req) {
+  const std::string auth = req.header("authorization");
+  return auth.rfind("Bearer ", 0) == 0 ? auth.substr(7) : "";
+}
+
+// Authorization: Bearer <key>. See RestOptions for who may call what.
 Status Authorize(const HttpRequest& req, Role role, const RestOptions& o) {
   if (role == Role::kOpen || (o.admin_key.empty() && o.vehicle_key.empty())) return Status::Ok();
-  const std::string auth = req.header("authorization");
-  const std::string key = auth.rfind("Bearer ", 0) == 0 ? auth.substr(7) : "";
+  if (role == Role::kVehicle && o.vehicle_key.empty()) return Status::Ok();
+  if (role == Role::kAdmin && o.admin_key.empty()) {
+    return Status::PermissionDenied("admin routes are closed: this server has no admin key configured");
+  }
+  const std::string key = BearerKey(req);
   if (key.empty()) return Status::Unauthenticated("missing 'Authorization: Bearer <key>'");
-  const bool admin = !o.admin_key.empty() && key == o.admin_key;
-  const bool vehicle = !o.vehicle_key.empty() && key == o.vehicle_key;
-  const bool open_role = role == Role::kAdmin ? o.admin_key.empty() : o.vehicle_key.empty();
-  if (!admin && !vehicle && !open_role) return Status::Unauthenticated("unknown key");
-  if (role == Role::kAdmin && !admin && !o.admin_key.empty()) {
+  const bool admin = KeyEquals(key, o.admin_key);
+  if (admin || (role == Role::kVehicle && KeyEquals(key, o.vehicle_key))) return Status::Ok();
+  if (role == Role::kAdmin && KeyEquals(key, o.vehicle_key)) {
     return Status::PermissionDenied("this route needs the admin key");
   }
-  return Status::Ok();
+  return Status::Unauthenticated("unknown key");
+}
+
+// Runs a handler; an exception (out of memory, a library failure) becomes a
+// JSON 503/500 with the request id and a log line, never a dead server.
+HttpResponse Guarded(const Route& r, const Call& call, const RestOptions& o) {
+  std::string what;
+  try {
+    return r.handler(call);
+  } catch (const std::bad_alloc&) {
+    what = "out of memory";
+  } catch (const std::exception& e) {
+    what = e.what();
+  } catch (...) {
+    what = "unknown exception";
+  }
+  const std::string detail = r.method + " " + r.tmpl + " (request " + call.rid() + "): " + what;
+  if (o.log_error)
+    o.log_error("handler_exception", detail);
+  else
+    std::fprintf(stderr, "deltamap: handler_exception: %s\n", detail.c_str());
+  if (what == "out of memory") {
+    return ErrorResponse(Status::Unavailable("the server ran out of memory for this request; retry later"), call.rid());
+  }
+  return ErrorResponse(Status::Internal("internal error while serving the request: " + what), call.rid());
 }
 
 }  // namespace
+
+bool Authenticated(const HttpRequest& req, const RestOptions& o) {
+  if (o.admin_key.empty() && o.vehicle_key.empty()) return true;
+  const std::string key = BearerKey(req);
+  return !key.empty() && (KeyEquals(key, o.admin_key) || KeyEquals(key, o.vehicle_key));
+}
 
 RestApi::RestApi(MapStore& store, SessionManager& sessions, RestOptions opts)
     : store_(store),
@@ -76,7 +125,7 @@ HttpResponse RestApi::Handle(const HttpRequest& req) {
   }
   if (Status s = Authorize(req, m.route->role, opts_); !s.ok()) return ErrorResponse(s, req.request_id);
   Services svc{store_, sessions_, *builds_, opts_, shutting_down_};
-  return m.route->handler(Call{req, m.params, svc});
+  return Guarded(*m.route, Call{req, m.params, svc}, opts_);
 }
 
 size_t RestApi::BodyLimit(const std::string& method, const std::string& path) const {

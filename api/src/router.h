@@ -57,6 +57,8 @@ struct RouteMatch {
   std::map<std::string, std::string> params;
 };
 RouteMatch FindRoute(const std::string& method, const std::string& path);
+// Whether the request carries a configured key (or no key is configured).
+bool Authenticated(const HttpRequest& req, const RestOptions& opts);
 const std::vector<Route>& RouteTable();
 
 // The groups the table is made of.

@@ -74,6 +74,15 @@ HttpResponse Match(const Call& c) {
   if (!frames.ok()) return Fail(c, frames.status());
   auto params = ParamsOf(c.req);
   if (!params.ok()) return Fail(c, params.status());
+  const size_t entries = frames->rows() * static_cast<size_t>(params->candidates);
+  if (entries > c.svc.opts.max_match_entries) {
+    return Fail(c,
+                Status::ResourceExhausted(std::to_string(frames->rows()) + " query frames x " +
+                                          std::to_string(params->candidates) + " candidates exceeds the limit of " +
+                                          std::to_string(c.svc.opts.max_match_entries) +
+                                          " candidate entries per match; send fewer frames or candidates"),
+                413);
+  }
   const auto t0 = std::chrono::steady_clock::now();
   auto m = MatchQuery(*snap, frames->view(), *params);
   if (!m.ok()) return Fail(c, m.status());

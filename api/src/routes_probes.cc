@@ -11,13 +11,16 @@ HttpResponse Livez(const Call&) { return JsonResponse(200, wire::EncodeLiveness(
 HttpResponse Version(const Call& c) { return JsonResponse(200, wire::EncodeVersion(c.svc.opts.version)); }
 
 // Ready once no map is building its first generation (a rebuild of a served
-// map keeps serving the previous one).
+// map keeps serving the previous one). The maps and their states are listed
+// only to a caller with a key (or when no key is configured): an open probe
+// says ready or not, never what the server holds.
 HttpResponse Readyz(const Call& c) {
   if (c.svc.shutting_down) return JsonResponse(503, wire::EncodeReadiness("shutting_down", {}));
+  const bool show = Authenticated(c.req, c.svc.opts);
   std::vector<std::pair<std::string, std::string>> maps;
   bool ready = true;
   for (const auto& s : c.svc.store.List()) {
-    maps.emplace_back(s.name, MapStateName(s.state));
+    if (show) maps.emplace_back(s.name, MapStateName(s.state));
     ready &= s.state != MapState::kBuilding || s.generation > 0;
   }
   return JsonResponse(ready ? 200 : 503, wire::EncodeReadiness(ready ? "ready" : "loading", maps));

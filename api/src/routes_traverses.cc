@@ -3,6 +3,8 @@
 // pool and answer 202; their progress is in the map status.
 #include <algorithm>
 #include <chrono>
+#include <cstdio>
+#include <functional>
 
 #include "deltamap/api/wire.h"
 #include "deltamap/index/npy.h"
@@ -19,17 +21,39 @@ Result<uint32_t> DimOf(const MapStore& store, const std::string& map) {
   return s.config.dim;
 }
 
+// Runs a build job; a failure is logged (the map status carries the
+// message) and an exception never leaves the pool's thread.
+void RunBuild(const RestOptions& opts, const std::string& what, const std::function<Status()>& build) {
+  std::string failure;
+  try {
+    const Status s = build();
+    if (!s.ok()) failure = s.ToString();
+  } catch (const std::exception& e) {
+    failure = std::string("exception: ") + e.what();
+  } catch (...) {
+    failure = "unknown exception";
+  }
+  if (failure.empty()) return;
+  if (opts.log_error)
+    opts.log_error("build_failed", what + ": " + failure);
+  else
+    std::fprintf(stderr, "deltamap: build_failed: %s: %s\n", what.c_str(), failure.c_str());
+}
+
 // Queues the commit of a staged traverse; the caller has checked CheckCommit.
 HttpResponse QueueCommit(const Call& c, wire::BuildAccepted accepted) {
   MapStore& store = c.svc.store;
-  ApiObserver* observer = c.svc.opts.observer;
+  const RestOptions& opts = c.svc.opts;
   const std::string map = accepted.map, traverse = accepted.traverse;
-  accepted.queued = c.svc.builds.Submit(map, [&store, observer, map, traverse] {
-    const auto t0 = std::chrono::steady_clock::now();
-    const bool ok = store.Commit(map, traverse).ok();  // failures show in the map status
-    if (ok && observer) {
-      observer->OnBuildSeconds(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
-    }
+  accepted.queued = c.svc.builds.Submit(map, [&store, &opts, map, traverse] {
+    RunBuild(opts, "commit of " + map + "/" + traverse, [&]() -> Status {
+      const auto t0 = std::chrono::steady_clock::now();
+      DELTAMAP_RETURN_IF_ERROR(store.Commit(map, traverse).status());
+      if (opts.observer) {
+        opts.observer->OnBuildSeconds(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+      }
+      return Status::Ok();
+    });
   });
   return JsonResponse(202, wire::EncodeBuildAccepted(accepted));
 }
@@ -89,7 +113,10 @@ HttpResponse DeleteTraverse(const Call& c) {
   a.map = map;
   a.traverse = trav;
   a.state = "deleting";
-  a.queued = c.svc.builds.Submit(map, [&store, map, trav] { (void)store.DeleteTraverse(map, trav); });
+  const RestOptions& opts = c.svc.opts;
+  a.queued = c.svc.builds.Submit(map, [&store, &opts, map, trav] {
+    RunBuild(opts, "deletion of " + map + "/" + trav, [&] { return store.DeleteTraverse(map, trav); });
+  });
   return JsonResponse(202, wire::EncodeBuildAccepted(a));
 }
 

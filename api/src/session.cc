@@ -160,6 +160,20 @@ double SessionManager::Now() const {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
+// "s-" and 128 bits from the kernel's CSPRNG (getrandom / /dev/urandom),
+// as 32 hex digits: ids cannot be guessed, so a session cannot be hijacked
+// by counting.
+std::string SessionManager::NewSessionId() {
+  static const char* kHex = "0123456789abcdef";
+  std::random_device urandom("/dev/urandom");
+  std::string id = "s-";
+  for (int w = 0; w < 4; ++w) {
+    const uint32_t v = urandom();
+    for (int i = 7; i >= 0; --i) id.push_back(kHex[(v >> (4 * i)) & 15]);
+  }
+  return id;
+}
+
 Result<SessionInfo> SessionManager::Open(const std::string& map, const SessionOptions& opts, double* retry_after_s) {
   if (opts.seqmatch_length < 0 || opts.seqmatch_length > 1000)
     return Status::InvalidArgument("seqmatch_length must be in [0, 1000]");
@@ -188,13 +202,11 @@ Result<SessionInfo> SessionManager::Open(const std::string& map, const SessionOp
     return Status::ResourceExhausted("too many sessions (" + std::to_string(limits_.max_sessions) + ")");
   }
   auto s = std::make_shared<Session>();
-  std::random_device rd;
-  char buf[40];
-  std::snprintf(buf, sizeof(buf), "s-%08x%08x-%llu", rd(), rd(), static_cast<unsigned long long>(++counter_));
-  s->id = buf;
+  s->id = NewSessionId();
   s->map = map;
   s->opts = opts;
   s->generation = snap->generation;
+  s->map_id = snap->id;
   s->stream = std::make_unique<FrameStream>(snap, opts);
   s->last_used = Now();
   sessions_[s->id] = s;
@@ -221,6 +233,12 @@ Result<std::vector<FrameResult>> SessionManager::Post(const std::string& id, uin
   DELTAMAP_ASSIGN_OR_RETURN(std::shared_ptr<Session> s, Find(id));
   std::lock_guard<std::mutex> sl(s->mu);
   s->last_used = Now();
+  const auto current = store_.MapId(s->map);
+  if (!current.ok() || *current != s->map_id) {
+    (void)Close(id);
+    return Status::Gone("map '" + s->map + "' was deleted after session '" + id +
+                        "' opened; the session is closed (open a new one on the map)");
+  }
   if (frames.rows() == 0) return Status::Unprocessable("batch has no frames");
   if (frames.rows() > limits_.max_batch_frames) {
     return Status::ResourceExhausted("batch of " + std::to_string(frames.rows()) + " frames exceeds the limit of " +

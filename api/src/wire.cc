@@ -1,5 +1,6 @@
 #include "deltamap/api/wire.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -75,7 +76,52 @@ Status ReadDouble(const Json& j, const char* key, double* out) {
   return Status::Ok();
 }
 
+namespace {
+
+// The deepest nesting of arrays and objects in a JSON text and an upper
+// bound on its number of values (strings skipped), found without building
+// anything: the parser's tree costs ~80 bytes per level and ~16 bytes per
+// value, and nlohmann's tree cannot even be freed once memory has run out.
+struct JsonShape {
+  size_t depth = 0;
+  size_t values = 1;
+};
+JsonShape ScanJson(std::string_view t) {
+  JsonShape out;
+  size_t depth = 0;
+  bool in_string = false;
+  for (size_t i = 0; i < t.size(); ++i) {
+    const char c = t[i];
+    if (in_string) {
+      if (c == '\\')
+        ++i;
+      else if (c == '"')
+        in_string = false;
+    } else if (c == '"') {
+      in_string = true;
+    } else if (c == '[' || c == '{') {
+      out.depth = std::max(out.depth, ++depth);
+      ++out.values;
+    } else if ((c == ']' || c == '}') && depth > 0) {
+      --depth;
+    } else if (c == ',') {
+      ++out.values;
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
 Result<Json> ParseObject(std::string_view body) {
+  const JsonShape shape = ScanJson(body);
+  if (shape.depth > kMaxJsonDepth) {
+    return Status::InvalidArgument("JSON body nests deeper than " + std::to_string(kMaxJsonDepth) + " levels");
+  }
+  if (shape.values > kMaxJsonValues) {
+    return Status::InvalidArgument("JSON body has more than " + std::to_string(kMaxJsonValues) +
+                                   " values; send descriptors as .npy or raw with X-Shape");
+  }
   Json j = Json::parse(body.begin(), body.end(), nullptr, false);
   if (j.is_discarded() || !j.is_object()) return Status::InvalidArgument("malformed JSON body: expected an object");
   return j;

@@ -40,7 +40,12 @@ Status ReadIntAs(const Json& j, const char* key, int64_t lo, int64_t hi, T* out)
   return Status::Ok();
 }
 
-// Parses a JSON object body; kInvalidArgument when it is not one.
+// Parses a JSON object body; kInvalidArgument when it is not one, nests
+// deeper than kMaxJsonDepth, or ... (both checked before the parser builds
+// anything).
+inline constexpr size_t kMaxJsonDepth = 64;
+// ... or holds more values than a full session batch of 1,000 x 4,096 floats.
+inline constexpr size_t kMaxJsonValues = size_t{1} << 22;
 Result<Json> ParseObject(std::string_view body);
 
 }  // namespace deltamap::api::wire

@@ -7,6 +7,7 @@ const char* StatusCodeName(StatusCode code) {
     case StatusCode::kOk: return "OK";
     case StatusCode::kInvalidArgument: return "InvalidArgument";
     case StatusCode::kNotFound: return "NotFound";
+    case StatusCode::kGone: return "Gone";
     case StatusCode::kUnprocessable: return "Unprocessable";
     case StatusCode::kAlreadyExists: return "AlreadyExists";
     case StatusCode::kFailedPrecondition: return "FailedPrecondition";

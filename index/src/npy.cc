@@ -81,6 +81,12 @@ Result<size_t> NpyItemSize(const std::string& descr) {
 }
 
 Result<NpyHeader> RawArrayHeader(const std::string& descr, uint64_t rows, uint64_t cols) {
+  const NpyLimits limits;
+  if (rows == 0 || cols == 0) {
+    return Status::InvalidArgument("shape " + std::to_string(rows) + " x " + std::to_string(cols) + " is empty");
+  }
+  if (rows > limits.max_rows) return Status::ResourceExhausted(std::to_string(rows) + " rows is over the limit");
+  if (cols > limits.max_dim) return Status::InvalidArgument("dimension " + std::to_string(cols) + " out of range");
   NpyHeader h;
   h.descr = descr;
   h.shape = {rows, cols};

@@ -196,6 +196,14 @@ class Conn : public std::enable_shared_from_this<Conn> {
     route_ = api::RestApi::RouteOf(req.method, req.path);
     ++srv_.in_flight;
     if (req.method == "GET" && req.path == "/metrics" && srv_.metrics) {
+      if (!srv_.opts.metrics_key.empty()) {
+        const std::string auth = req.header("authorization");
+        const std::string key = auth.rfind("Bearer ", 0) == 0 ? auth.substr(7) : "";
+        if (!api::KeyEquals(key, srv_.opts.metrics_key)) {
+          return Reply(api::ErrorResponse(
+              Status::Unauthenticated("/metrics needs 'Authorization: Bearer <metrics key>'"), request_id_));
+        }
+      }
       api::HttpResponse r;
       r.content_type = "text/plain; version=0.0.4; charset=utf-8";
       r.body = srv_.metrics->Serialize();

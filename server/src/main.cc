@@ -5,6 +5,8 @@
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
+#include <fstream>
+#include <iterator>
 #include <map>
 #include <string>
 #include <thread>
@@ -32,8 +34,13 @@ const Flag kFlags[] = {
     {"listen", "127.0.0.1:8080", "HOST:PORT to serve on (port 0 = any)", false},
     {"io-threads", "1", "Beast I/O threads", false},
     {"workers", "2", "worker threads for FLANN, Eigen and RocksDB work", false},
-    {"admin-key", "", "bearer key for map writes and deletes (empty = open)", true},
-    {"vehicle-key", "", "bearer key for sessions and matching (empty = open)", true},
+    {"admin-key", "", "bearer key for map writes and deletes (with only a vehicle key set, admin routes are closed)",
+     true},
+    {"vehicle-key", "", "bearer key for sessions and matching (empty = vehicle routes open)", true},
+    {"admin-key-file", "", "read the admin key from this file instead (keeps it out of ps)", false},
+    {"vehicle-key-file", "", "read the vehicle key from this file instead", false},
+    {"metrics-key", "", "bearer key /metrics requires (empty = /metrics open)", true},
+    {"metrics-key-file", "", "read the metrics key from this file instead", false},
     {"session-ttl", "300", "seconds before an idle session expires", false},
     {"max-sessions", "1024", "open sessions at most (429 with Retry-After beyond)", false},
     {"max-batch-frames", "1000", "frames per session batch at most", false},
@@ -61,6 +68,19 @@ void Log(const std::string& level, const std::string& msg, nlohmann::json extra 
 }
 
 using Config = std::map<std::string, std::string>;
+
+// --NAME-file: the key is the file's content without trailing white space.
+void ReadKeyFile(Config* cfg, const std::string& name) {
+  const std::string path = (*cfg)[name + "-file"];
+  if (path.empty()) return;
+  if (!(*cfg)[name].empty()) Die("--" + name + " and --" + name + "-file are both set; use one");
+  std::ifstream in(path, std::ios::binary);
+  if (!in) Die("cannot read --" + name + "-file '" + path + "'");
+  std::string key((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  while (!key.empty() && std::isspace(static_cast<unsigned char>(key.back()))) key.pop_back();
+  if (key.empty()) Die("--" + name + "-file '" + path + "' is empty");
+  (*cfg)[name] = key;
+}
 
 // Defaults, then DELTAMAP_* variables, then flags. Exits on --help,
 // --version and any bad flag.
@@ -95,6 +115,7 @@ Config ParseConfig(int argc, char** argv) {
     if (!cfg.count(key)) Die("unknown flag --" + key + " (see --help)");
     cfg[key] = val;
   }
+  for (const char* k : {"admin-key", "vehicle-key", "metrics-key"}) ReadKeyFile(&cfg, k);
   return cfg;
 }
 
@@ -115,6 +136,7 @@ deltamap::server::ServerOptions ServerOptionsOf(const Config& cfg) {
   so.port = static_cast<uint16_t>(std::stoi(listen.substr(colon + 1)));
   so.io_threads = static_cast<int>(Num(cfg, "io-threads"));
   so.workers = static_cast<int>(Num(cfg, "workers"));
+  so.metrics_key = cfg.at("metrics-key");
   return so;
 }
 
@@ -123,9 +145,16 @@ void LogStart(const Config& cfg) {
   nlohmann::json effective = nlohmann::json::object();
   for (const auto& f : kFlags) effective[f.name] = f.secret && !cfg.at(f.name).empty() ? "<redacted>" : cfg.at(f.name);
   Log("info", "starting deltamapd", {{"version", deltamap::server::Version()}, {"config", effective}});
-  if (cfg.at("admin-key").empty() && cfg.at("vehicle-key").empty()) {
+  const bool admin = !cfg.at("admin-key").empty(), vehicle = !cfg.at("vehicle-key").empty();
+  if (!admin && !vehicle) {
     Log("warn", "NO API KEYS CONFIGURED: every route is open to anyone who can reach " + cfg.at("listen") +
                     " (set --admin-key and --vehicle-key, or DELTAMAP_ADMIN_KEY / DELTAMAP_VEHICLE_KEY)");
+  } else if (!admin) {
+    Log("warn",
+        "only a vehicle key is configured: admin routes (map writes and deletes) are closed until an "
+        "admin key is set");
+  } else if (!vehicle) {
+    Log("warn", "no vehicle key is configured: vehicle routes (sessions, matching) are open");
   }
 }
 
@@ -147,6 +176,7 @@ deltamap::api::RestOptions RestOptionsOf(const Config& cfg, deltamap::api::ApiOb
   ro.max_body_bytes = static_cast<size_t>(Num(cfg, "max-body-bytes"));
   ro.version = deltamap::server::Version();
   ro.observer = observer;
+  ro.log_error = [](const std::string& what, const std::string& detail) { Log("error", what, {{"detail", detail}}); };
   return ro;
 }
 

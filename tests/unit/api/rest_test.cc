@@ -11,60 +11,17 @@
 
 #include "deltamap/api/matcher.h"
 #include "deltamap/index/npy.h"
-#include "store_test_util.h"
+#include "rest_test_util.h"
 
 namespace deltamap::api {
 namespace {
 
 using nlohmann::json;
+using testing::Body;
+using testing::Fixture;
 using testing::Pair;
+using testing::Req;
 using testing::TempDir;
-
-HttpRequest Req(const std::string& method, const std::string& path, std::string body = "",
-                std::map<std::string, std::string> query = {}, std::map<std::string, std::string> headers = {}) {
-  HttpRequest r;
-  r.method = method;
-  r.path = path;
-  r.body = std::move(body);
-  r.query = std::move(query);
-  r.headers = std::move(headers);
-  r.request_id = "req-1";
-  return r;
-}
-
-json Body(const HttpResponse& r) { return json::parse(r.body, nullptr, false); }
-
-struct Fixture {
-  TempDir dir;
-  std::unique_ptr<MapStore> store;
-  std::unique_ptr<SessionManager> sessions;
-  std::unique_ptr<RestApi> api;
-  index::SyntheticPair pair = Pair(800, 32, 41);
-  explicit Fixture(RestOptions o = {}) {
-    MapStoreOptions so;
-    so.path = dir.path();
-    store = std::move(MapStore::Open(so)).value();
-    sessions = std::make_unique<SessionManager>(*store, SessionLimits{});
-    api = std::make_unique<RestApi>(*store, *sessions, o);
-  }
-  HttpResponse Call(const HttpRequest& r) { return api->Handle(r); }
-  void WaitReady(const std::string& map) {
-    for (int i = 0; i < 600; ++i) {
-      auto s = store->GetStatus(map);
-      if (s.ok() && s->state == MapState::kReady) return;
-      std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    }
-    FAIL() << "map " << map << " never became ready";
-  }
-  void CreateAndUpload() {
-    auto c = Call(Req("PUT", "/v1/maps/m", R"({"dim": 32, "delta_length": 8, "pca_components": 16})"));
-    ASSERT_EQ(c.status, 201) << c.body;
-    auto u = Call(Req("PUT", "/v1/maps/m/traverses/ref", index::EncodeNpy(pair.reference.view()), {},
-                      {{"content-type", "application/x-npy"}}));
-    ASSERT_EQ(u.status, 202) << u.body;
-    WaitReady("m");
-  }
-};
 
 TEST(RestTest, MapLifecycleAndIdempotentCreate) {
   Fixture f;
@@ -296,6 +253,10 @@ TEST(RestTest, RoutesAndBodyLimits) {
 
 namespace deltamap::api {
 namespace {
+
+using testing::Body;
+using testing::Fixture;
+using testing::Req;
 
 TEST(RestTest, CommitsThatCannotSucceedAreRefusedAtTheRequest) {
   Fixture f;

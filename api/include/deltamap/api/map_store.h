@@ -85,6 +85,9 @@ class MapStore {
   // The serving generation, or null (unknown map, failed, or nothing committed).
   std::shared_ptr<const MapSnapshot> Snapshot(const std::string& map) const;
   Result<MapStatus> GetStatus(const std::string& map) const;
+  // The id of the map now called `map` (a deleted and re-created map has a
+  // new id); kNotFound when there is none. Cheap: one lookup under a mutex.
+  Result<uint32_t> MapId(const std::string& map) const;
   std::vector<MapStatus> List() const;
 
   // Consistent copy of the whole store into `dir`; MapStore::Open(dir) restores it.

@@ -100,8 +100,10 @@ struct ChunkResult {
   uint64_t contiguous = 0;  // frames staged without a gap from offset 0
 };
 
-// Map and traverse names: 1-64 characters of [A-Za-z0-9_.-]; `what` names
-// the kind in the error ("map", "traverse").
+// Map and traverse names: 1-128 characters of [A-Za-z0-9_.-], and not "."
+// or ".." (they would read as path steps in URLs and file names); `what`
+// names the kind in the error ("map", "traverse").
+inline constexpr size_t kMaxNameLength = 128;
 Status CheckName(const std::string& what, const std::string& name);
 
 // Completes and freezes a snapshot: row offsets and segment starts from the

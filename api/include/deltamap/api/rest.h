@@ -14,9 +14,11 @@
 
 #include <atomic>
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
@@ -52,6 +54,10 @@ int HttpStatusFor(StatusCode code);
 // `http_status` is given (413 for an oversized body, 405, 431).
 HttpResponse ErrorResponse(const Status& s, const std::string& request_id, int http_status = 0);
 
+// Constant-time comparison of a presented key with a configured one (the
+// time taken depends only on the presented key's length).
+bool KeyEquals(std::string_view presented, std::string_view configured);
+
 // What the API reports for metrics; server/ adapts it to Prometheus.
 // Called from request and build threads; implementations must be thread-safe.
 class ApiObserver {
@@ -68,9 +74,13 @@ struct RestOptions {
   size_t max_body_bytes = size_t{256} << 20;       // uploads (whole traverse, chunks)
   size_t max_small_body_bytes = size_t{16} << 20;  // sessions, JSON config
   size_t max_distance_entries = size_t{64} << 20;  // query frames x reference frames of /distances (256 MB)
+  size_t max_match_entries = size_t{16} << 20;     // query frames x candidates of a batch match (~512 MB of lists)
   size_t build_workers = 1;  // builds (commits, traverse deletions) run at once; more wait in a queue
   std::string version = "0.1.0";
   ApiObserver* observer = nullptr;  // not owned; may be null
+  // One line per failure the caller did not cause (an exception in a handler
+  // or a build, a build that failed); stderr when unset.
+  std::function<void(const std::string& what, const std::string& detail)> log_error;
 };
 
 class BuildPool;

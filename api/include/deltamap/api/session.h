@@ -98,7 +98,9 @@ class SessionManager {
   // kResourceExhausted (session cap: retry after *retry_after_s).
   Result<SessionInfo> Open(const std::string& map, const SessionOptions& opts, double* retry_after_s = nullptr);
   // Frames [seq, seq + rows). See the header comment for retries and gaps;
-  // *expected_seq is set on a gap.
+  // *expected_seq is set on a gap. kGone (and the session is closed) when
+  // its map was deleted since it opened, even if a map of the same name
+  // exists again.
   Result<std::vector<FrameResult>> Post(const std::string& id, uint64_t seq, index::MatrixView frames,
                                         uint64_t* expected_seq = nullptr);
   Result<SessionInfo> Get(const std::string& id);
@@ -111,6 +113,7 @@ class SessionManager {
  private:
   struct Session {
     std::string id, map;
+    uint32_t map_id = 0;  // of the generation it pinned
     SessionOptions opts;
     std::unique_ptr<FrameStream> stream;
     uint64_t generation = 0;
@@ -122,6 +125,7 @@ class SessionManager {
     std::mutex mu;
   };
   double Now() const;
+  static std::string NewSessionId();
   Result<std::shared_ptr<Session>> Find(const std::string& id) const;
   const MapStore& store_;
   SessionLimits limits_;
@@ -129,7 +133,6 @@ class SessionManager {
   mutable std::mutex mu_;
   std::map<std::string, std::shared_ptr<Session>> sessions_;
   uint64_t evictions_ = 0;
-  uint64_t counter_ = 0;
 };
 
 }  // namespace deltamap::api

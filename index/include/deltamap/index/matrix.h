@@ -11,6 +11,8 @@
 #include <cstddef>
 #include <cstdint>
 #include <span>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 namespace deltamap::index {
@@ -77,7 +79,7 @@ class MatrixView {
 class Matrix {
  public:
   Matrix() = default;
-  Matrix(size_t rows, size_t dim, float fill = 0.0f) : rows_(rows), dim_(dim), data_(rows * dim, fill) {}
+  Matrix(size_t rows, size_t dim, float fill = 0.0f) : rows_(rows), dim_(dim), data_(CheckedSize(rows, dim), fill) {}
   Matrix(size_t rows, size_t dim, FloatBuffer data) : rows_(rows), dim_(dim), data_(std::move(data)) {
     assert(data_.size() == rows * dim);
   }
@@ -121,11 +123,21 @@ class Matrix {
   // Zero-filled rows x dim. Reuses the buffer when the element count is
   // unchanged (no page faults for repeated same-size chunks), else releases
   // it first.
+  // rows x dim, or std::length_error when it overflows (callers validate
+  // sizes from input first; this is the last line of defence).
+  static size_t CheckedSize(size_t rows, size_t dim) {
+    size_t n = 0;
+    if (__builtin_mul_overflow(rows, dim, &n)) {
+      throw std::length_error("matrix of " + std::to_string(rows) + " x " + std::to_string(dim) + " floats");
+    }
+    return n;
+  }
   void Resize(size_t rows, size_t dim) {
-    if (rows * dim != data_.size()) FloatBuffer().swap(data_);
+    const size_t n = CheckedSize(rows, dim);
+    if (n != data_.size()) FloatBuffer().swap(data_);
     rows_ = rows;
     dim_ = dim;
-    data_.assign(rows * dim, 0.0f);
+    data_.assign(n, 0.0f);
   }
   // Frees the buffer (rows() becomes 0).
   void Clear() { Resize(0, 0); }

@@ -40,6 +40,7 @@ Result<size_t> NpyItemSize(const std::string& descr);
 // The header of raw C-ordered array data of a given dtype and shape (no .npy
 // framing: data_offset 0), for bodies that carry the shape and dtype out of
 // band. Errors as NpyItemSize.
+// Bounded as a .npy header is (NpyLimits): 1..max_rows rows, 1..max_dim columns.
 Result<NpyHeader> RawArrayHeader(const std::string& descr, uint64_t rows, uint64_t cols);
 // Parses and validates the header only (what a server needs before reading a body).
 Result<NpyHeader> ParseNpyHeader(std::string_view bytes, const NpyLimits& limits = {});

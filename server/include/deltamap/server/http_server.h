@@ -31,6 +31,8 @@ struct ServerOptions {
   double read_timeout_s = 30;
   double write_timeout_s = 30;
   size_t max_header_bytes = 16384;
+  // Bearer key /metrics requires; empty = /metrics is open.
+  std::string metrics_key;
   // One JSON object per line (request logs); stdout when unset.
   std::function<void(const std::string&)> log_line;
 };

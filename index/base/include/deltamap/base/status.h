@@ -19,6 +19,7 @@ enum class StatusCode {
   kInvalidArgument,     // malformed input: HTTP 400
   kUnprocessable,       // well-formed input with invalid content (wrong dim, NaN): HTTP 422
   kNotFound,            // HTTP 404
+  kGone,                // existed, and was deleted (a session's map): HTTP 410
   kAlreadyExists,       // HTTP 409
   kFailedPrecondition,  // wrong state (map building, sequence gap): HTTP 409
   kResourceExhausted,   // limits: HTTP 413 / 429
@@ -40,6 +41,7 @@ class [[nodiscard]] Status {
   static Status Ok() { return Status(); }
   static Status InvalidArgument(std::string m) { return {StatusCode::kInvalidArgument, std::move(m)}; }
   static Status NotFound(std::string m) { return {StatusCode::kNotFound, std::move(m)}; }
+  static Status Gone(std::string m) { return {StatusCode::kGone, std::move(m)}; }
   static Status Unprocessable(std::string m) { return {StatusCode::kUnprocessable, std::move(m)}; }
   static Status Unauthenticated(std::string m) { return {StatusCode::kUnauthenticated, std::move(m)}; }
   static Status PermissionDenied(std::string m) { return {StatusCode::kPermissionDenied, std::move(m)}; }
