@@ -39,6 +39,10 @@ class ServerProcess {
     posix_spawn_file_actions_destroy(&fa);
     for (int i = 0; i < 600 && pid_ > 0 && port_ == 0; ++i) {
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      if (waitpid(pid_, &status_, WNOHANG) == pid_) {  // it exited before serving
+        pid_ = -1;
+        break;
+      }
       std::ifstream f(log_);
       std::stringstream ss;
       ss << f.rdbuf();
@@ -63,6 +67,17 @@ class ServerProcess {
   ServerProcess(const ServerProcess&) = delete;
   ServerProcess& operator=(const ServerProcess&) = delete;
 
+  // Sends `sig`, waits for the process and returns its wait status (then
+  // the destructor does nothing).
+  int Stop(int sig = SIGTERM) {
+    if (pid_ > 0) {
+      kill(pid_, sig);
+      waitpid(pid_, &status_, 0);
+      pid_ = -1;
+    }
+    return status_;
+  }
+  pid_t pid() const { return pid_; }
   int port() const { return port_; }
   std::string url() const { return "http://127.0.0.1:" + std::to_string(port_); }
   const std::string& log_path() const { return log_; }
@@ -71,6 +86,7 @@ class ServerProcess {
   std::string log_;
   pid_t pid_ = -1;
   int port_ = 0;
+  int status_ = 0;  // wait status once it has exited
 };
 
 }  // namespace deltamap::testing

@@ -1,0 +1,129 @@
+// The real deltamapd binary as an operator runs it: keys from files, the
+// metrics key, the start-up warnings, and SIGTERM while builds run.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include "../testing/server_process.h"
+#include "../testing/temp_dir.h"
+#include "../testing/test_util.h"
+#include "deltamap/clients/http_client.h"
+#include "deltamap/index/npy.h"
+
+namespace {
+
+namespace dc = deltamap::clients;
+using deltamap::testing::ServerProcess;
+using deltamap::testing::TempDir;
+
+std::string Slurp(const std::string& path) {
+  std::ifstream f(path);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+void WriteText(const std::string& path, const std::string& text) { std::ofstream(path) << text; }
+
+std::unique_ptr<dc::HttpClient> Client(const ServerProcess& s, const std::string& key = "") {
+  auto c = dc::HttpClient::Create(s.url(), key);
+  EXPECT_TRUE(c.ok());
+  return std::move(c).value();
+}
+
+TEST(DaemonTest, KeysFromFilesStayOutOfTheCommandLineAndTheLog) {
+  TempDir d("deltamap_daemon");
+  WriteText(d.path("admin.key"), "adm-secret-123\n");
+  WriteText(d.path("vehicle.key"), "veh-secret-456\n");
+  WriteText(d.path("metrics.key"), "met-secret-789");
+  ServerProcess s(DELTAMAP_SERVER_BIN, d.root().string(),
+                  {"--admin-key-file", d.path("admin.key"), "--vehicle-key-file", d.path("vehicle.key"),
+                   "--metrics-key-file", d.path("metrics.key")});
+  ASSERT_GT(s.port(), 0) << Slurp(s.log_path());
+  const std::string cmdline = Slurp("/proc/" + std::to_string(s.pid()) + "/cmdline");
+  EXPECT_EQ(cmdline.find("secret"), std::string::npos);
+  auto admin = Client(s, "adm-secret-123");
+  auto vehicle = Client(s, "veh-secret-456");
+  auto nokey = Client(s);
+  auto r = admin->Request("PUT", "/v1/maps/m", R"({"dim": 8})", "application/json");
+  ASSERT_TRUE(r.ok());
+  EXPECT_EQ(r->status, 201) << r->body;
+  EXPECT_EQ(vehicle->Request("PUT", "/v1/maps/n", R"({"dim": 8})", "application/json")->status, 403);
+  EXPECT_EQ(vehicle->Request("GET", "/v1/maps/m")->status, 200);
+  EXPECT_EQ(nokey->Request("GET", "/v1/maps/m")->status, 401);
+  // /metrics needs its own key.
+  EXPECT_EQ(nokey->Request("GET", "/metrics")->status, 401);
+  EXPECT_EQ(vehicle->Request("GET", "/metrics")->status, 401);
+  auto m = Client(s, "met-secret-789")->Request("GET", "/metrics");
+  ASSERT_TRUE(m.ok());
+  EXPECT_EQ(m->status, 200);
+  EXPECT_NE(m->body.find("deltamap_http_requests_total"), std::string::npos);
+  s.Stop();
+  const std::string log = Slurp(s.log_path());
+  EXPECT_EQ(log.find("secret"), std::string::npos) << log;
+  EXPECT_NE(log.find("<redacted>"), std::string::npos);
+}
+
+TEST(DaemonTest, AVehicleOnlyServerSaysAdminRoutesAreClosed) {
+  TempDir d("deltamap_daemon");
+  ServerProcess s(DELTAMAP_SERVER_BIN, d.root().string(), {"--vehicle-key", "v"});
+  ASSERT_GT(s.port(), 0) << Slurp(s.log_path());
+  auto r = Client(s, "v")->Request("PUT", "/v1/maps/m", R"({"dim": 8})", "application/json");
+  ASSERT_TRUE(r.ok());
+  EXPECT_EQ(r->status, 403) << r->body;
+  EXPECT_NE(Slurp(s.log_path()).find("admin routes (map writes and deletes) are closed"), std::string::npos);
+}
+
+TEST(DaemonTest, ABadKeyFileStopsStartWithAClearMessage) {
+  TempDir d("deltamap_daemon");
+  WriteText(d.path("empty.key"), "\n");
+  for (const std::vector<std::string>& args :
+       {std::vector<std::string>{"--admin-key-file", d.path("empty.key")},
+        std::vector<std::string>{"--admin-key-file", d.path("missing.key")},
+        std::vector<std::string>{"--admin-key", "a", "--admin-key-file", d.path("empty.key")}}) {
+    ServerProcess s(DELTAMAP_SERVER_BIN, d.root().string(), args);
+    EXPECT_EQ(s.port(), 0);
+    const int st = s.Stop(SIGKILL);
+    EXPECT_TRUE(WIFEXITED(st) && WEXITSTATUS(st) == 2) << st;
+    EXPECT_NE(Slurp(s.log_path()).find("key-file"), std::string::npos) << Slurp(s.log_path());
+  }
+}
+
+// Finding 5: SIGTERM during a build closed the store under the build thread.
+// Now shutdown lets queued and running builds finish, exits 0, and every
+// accepted commit is served after a restart.
+TEST(DaemonTest, SigtermWhileBuildsRunExitsCleanlyAndKeepsEveryAcceptedCommit) {
+  TempDir d("deltamap_daemon");
+  const auto frames = deltamap::testing::Gaussian(12000, 256, 3);
+  {
+    ServerProcess s(DELTAMAP_SERVER_BIN, d.root().string());
+    ASSERT_GT(s.port(), 0) << Slurp(s.log_path());
+    auto c = Client(s);
+    // FLANN k-means with many iterations: each build takes a noticeable time.
+    const std::string cfg = R"({"dim": 256, "pca_components": 64, "index": "flann", "flann": {"iterations": 40}})";
+    ASSERT_EQ(c->Request("PUT", "/v1/maps/m", cfg, "application/json")->status, 201);
+    const std::string body = deltamap::index::EncodeNpy(frames.view());
+    for (int t = 0; t < 4; ++t) {
+      auto r = c->Request("PUT", "/v1/maps/m/traverses/t" + std::to_string(t), body, "application/x-npy");
+      ASSERT_TRUE(r.ok());
+      ASSERT_EQ(r->status, 202) << r->body;
+    }
+    const int st = s.Stop(SIGTERM);  // builds are queued or running now
+    ASSERT_TRUE(WIFEXITED(st)) << "deltamapd died of signal " << WTERMSIG(st) << "\n" << Slurp(s.log_path());
+    EXPECT_EQ(WEXITSTATUS(st), 0) << Slurp(s.log_path());
+    EXPECT_NE(Slurp(s.log_path()).find("waiting for builds"), std::string::npos) << "SIGTERM came after the builds";
+  }
+  ServerProcess again(DELTAMAP_SERVER_BIN, d.root().string());
+  ASSERT_GT(again.port(), 0) << Slurp(again.log_path());
+  auto st = Client(again)->Request("GET", "/v1/maps/m");
+  ASSERT_TRUE(st.ok());
+  EXPECT_NE(st->body.find("\"state\":\"ready\""), std::string::npos) << st->body;
+  for (int t = 0; t < 4; ++t) {
+    EXPECT_NE(st->body.find("\"name\":\"t" + std::to_string(t) + "\""), std::string::npos) << st->body;
+  }
+}
+
+}  // namespace
