@@ -86,6 +86,8 @@ struct ServerCore {
   tcp::acceptor acceptor;
   std::vector<std::thread> threads;
   std::atomic<size_t> in_flight{0};
+  std::atomic<size_t> connections{0};
+  std::optional<net::steady_timer> accept_backoff;
   std::atomic<bool> closing{false};
   uint16_t port = 0;
   bool started = false;
@@ -104,13 +106,32 @@ struct ServerCore {
 
 class Conn : public std::enable_shared_from_this<Conn> {
  public:
-  Conn(tcp::socket s, ServerCore& srv) : stream_(std::move(s)), srv_(srv) {}
+  Conn(tcp::socket s, ServerCore& srv) : stream_(std::move(s)), srv_(srv) { ++srv_.connections; }
+  ~Conn() { --srv_.connections; }
+  // Over the connection cap: a 503 at once, then close.
+  void Reject() {
+    keep_alive_ = false;
+    start_ = NowS();
+    request_id_ = NewRequestId();
+    net::dispatch(stream_.get_executor(), [self = shared_from_this()] {
+      self->Reply(
+          self->Error(503, Status::Unavailable("too many connections (" +
+                                               std::to_string(self->srv_.opts.max_connections) + "); retry later")));
+    });
+  }
   void Run() {
     net::dispatch(stream_.get_executor(), beast::bind_front_handler(&Conn::ReadHeader, shared_from_this()));
   }
 
  private:
   using Clock = std::chrono::duration<double>;
+
+  // The peer closed, reset, or sent nothing in time: nobody to answer.
+  static bool PeerLeft(const beast::error_code& ec) {
+    return ec == http::error::end_of_stream || ec == net::error::eof || ec == beast::error::timeout ||
+           ec == net::error::connection_reset || ec == net::error::operation_aborted ||
+           ec == http::error::partial_message;
+  }
 
   void ReadHeader() {
     header_.emplace();
@@ -128,13 +149,16 @@ class Conn : public std::enable_shared_from_this<Conn> {
   void OnHeader(beast::error_code ec, std::size_t) {
     if (ec == http::error::header_limit) {
       keep_alive_ = false;
-      return Reply(Error(431, "request header exceeds " + std::to_string(srv_.opts.max_header_bytes) + " bytes"));
+      return Reply(Error(431, Status::ResourceExhausted("request header exceeds " +
+                                                        std::to_string(srv_.opts.max_header_bytes) + " bytes")));
     }
-    if (ec) {
-      if (ec != http::error::end_of_stream && ec != net::error::eof && ec != beast::error::timeout) {
-        srv_.Log(nlohmann::json{{"level", "warn"}, {"msg", "bad request header"}, {"detail", ec.message()}}.dump());
-      }
-      return Close();
+    if (PeerLeft(ec)) return Close();
+    if (ec) {  // malformed framing: say so before closing
+      srv_.Log(nlohmann::json{{"level", "warn"}, {"msg", "bad request header"}, {"detail", ec.message()}}.dump());
+      keep_alive_ = false;
+      start_ = NowS();
+      request_id_ = NewRequestId();
+      return Reply(Error(400, Status::InvalidArgument("malformed HTTP request: " + ec.message())));
     }
     start_ = NowS();
     const auto& h = header_->get();
@@ -151,8 +175,9 @@ class Conn : public std::enable_shared_from_this<Conn> {
     const auto cl = header_->content_length();
     if (cl && *cl > limit) {  // refuse before reading a byte of the body
       keep_alive_ = false;
-      return Reply(Error(413, "body of " + std::to_string(*cl) + " bytes exceeds the limit of " +
-                                  std::to_string(limit) + " bytes for " + method_ + " " + path));
+      return Reply(
+          Error(413, Status::ResourceExhausted("body of " + std::to_string(*cl) + " bytes exceeds the limit of " +
+                                               std::to_string(limit) + " bytes for " + method_ + " " + path)));
     }
     body_.emplace(std::move(*header_));
     body_->body_limit(limit);
@@ -169,20 +194,32 @@ class Conn : public std::enable_shared_from_this<Conn> {
     ReadBody();
   }
 
+  // The body is read piece by piece and the read timeout restarts with every
+  // piece: it bounds a stall, not the length of a slow but steady upload.
   void ReadBody() {
+    if (body_->is_done()) {  // no body (or all of it came with the header)
+      return net::dispatch(stream_.get_executor(), [self = shared_from_this()] { self->OnBody({}, 0); });
+    }
     stream_.expires_after(
         std::chrono::duration_cast<std::chrono::steady_clock::duration>(Clock(srv_.opts.read_timeout_s)));
-    http::async_read(stream_, buf_, *body_, beast::bind_front_handler(&Conn::OnBody, shared_from_this()));
+    http::async_read_some(stream_, buf_, *body_, beast::bind_front_handler(&Conn::OnBodyPiece, shared_from_this()));
+  }
+
+  void OnBodyPiece(beast::error_code ec, std::size_t n) {
+    if (!ec && !body_->is_done()) return ReadBody();
+    OnBody(ec, n);
   }
 
   void OnBody(beast::error_code ec, std::size_t) {
     if (ec == http::error::body_limit) {
       keep_alive_ = false;
-      return Reply(Error(413, "body exceeds the limit for " + method_ + " " + target_));
+      return Reply(Error(413, Status::ResourceExhausted("body exceeds the limit for " + method_ + " " + target_)));
     }
     if (ec) {
       srv_.Log(nlohmann::json{{"level", "warn"}, {"msg", "bad request body"}, {"detail", ec.message()}}.dump());
-      return Close();
+      if (PeerLeft(ec)) return Close();
+      keep_alive_ = false;
+      return Reply(Error(400, Status::InvalidArgument("malformed HTTP request body: " + ec.message())));
     }
     auto msg = body_->release();
     api::HttpRequest req;
@@ -215,10 +252,10 @@ class Conn : public std::enable_shared_from_this<Conn> {
     });
   }
 
-  // Framing limits answered before the API sees the request.
-  api::HttpResponse Error(int status, const std::string& message) {
+  // Framing errors and limits answered before the API sees the request.
+  api::HttpResponse Error(int status, const Status& s) {
     ++srv_.in_flight;
-    return api::ErrorResponse(Status::ResourceExhausted(message), request_id_, status);
+    return api::ErrorResponse(s, request_id_, status);
   }
 
   void Reply(api::HttpResponse res) {
@@ -286,7 +323,24 @@ class Conn : public std::enable_shared_from_this<Conn> {
 void ServerCore::Accept() {
   acceptor.async_accept(net::make_strand(ioc), [this](beast::error_code ec, tcp::socket socket) {
     if (closing) return;
-    if (!ec) std::make_shared<Conn>(std::move(socket), *this)->Run();
+    if (ec == net::error::no_descriptors || ec == net::error::no_buffer_space || ec == net::error::no_memory) {
+      // Out of file descriptors: the pending connection stays queued, so an
+      // immediate retry would fail again at once and burn a core. Back off.
+      Log(nlohmann::json{{"level", "warn"}, {"msg", "accept failed, backing off"}, {"detail", ec.message()}}.dump());
+      if (!accept_backoff) accept_backoff.emplace(acceptor.get_executor());
+      accept_backoff->expires_after(std::chrono::milliseconds(100));
+      accept_backoff->async_wait([this](beast::error_code) {
+        if (!closing) Accept();
+      });
+      return;
+    }
+    if (!ec) {
+      auto conn = std::make_shared<Conn>(std::move(socket), *this);
+      if (opts.max_connections && connections > opts.max_connections)
+        conn->Reject();
+      else
+        conn->Run();
+    }
     Accept();
   });
 }

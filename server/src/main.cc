@@ -46,6 +46,7 @@ const Flag kFlags[] = {
     {"max-batch-frames", "1000", "frames per session batch at most", false},
     {"max-body-bytes", "268435456", "upload body limit (traverses, chunks, match)", false},
     {"shutdown-grace", "25", "seconds to drain requests on SIGTERM", false},
+    {"max-connections", "4096", "open connections at most (503 beyond; keep the fd limit above it)", false},
 };
 
 [[noreturn]] void Die(const std::string& msg) {
@@ -137,6 +138,7 @@ deltamap::server::ServerOptions ServerOptionsOf(const Config& cfg) {
   so.io_threads = static_cast<int>(Num(cfg, "io-threads"));
   so.workers = static_cast<int>(Num(cfg, "workers"));
   so.metrics_key = cfg.at("metrics-key");
+  so.max_connections = static_cast<size_t>(Num(cfg, "max-connections"));
   return so;
 }
 

@@ -1,7 +1,13 @@
 // The real deltamapd binary as an operator runs it: keys from files, the
 // metrics key, the start-up warnings, and SIGTERM while builds run.
+#include <arpa/inet.h>
 #include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
+#include <unistd.h>
+
+#include <thread>
 
 #include <fstream>
 #include <sstream>
@@ -124,6 +130,48 @@ TEST(DaemonTest, SigtermWhileBuildsRunExitsCleanlyAndKeepsEveryAcceptedCommit) {
   for (int t = 0; t < 4; ++t) {
     EXPECT_NE(st->body.find("\"name\":\"t" + std::to_string(t) + "\""), std::string::npos) << st->body;
   }
+}
+
+// CPU seconds (user + system) the process has used.
+double CpuSeconds(pid_t pid) {
+  std::istringstream in(Slurp("/proc/" + std::to_string(pid) + "/stat"));
+  std::string f;
+  double ticks = 0;
+  for (int i = 1; i <= 15 && in >> f; ++i) {
+    if (i == 14 || i == 15) ticks += std::stod(f);
+  }
+  return ticks / static_cast<double>(sysconf(_SC_CLK_TCK));
+}
+
+// Finding 10: on EMFILE the accept loop retried at once and burned ~90 % of
+// a core. Now it backs off, and serves again once descriptors are free.
+TEST(DaemonTest, RunningOutOfDescriptorsDoesNotSpinTheAcceptLoop) {
+  TempDir d("deltamap_daemon");
+  ServerProcess s(DELTAMAP_SERVER_BIN, d.root().string(), {}, {"/usr/bin/prlimit", "--nofile=96:96"});
+  ASSERT_GT(s.port(), 0) << Slurp(s.log_path());
+  std::vector<int> socks;
+  for (int i = 0; i < 150; ++i) {
+    const int fd = socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_port = htons(static_cast<uint16_t>(s.port()));
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    if (connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof(a)) == 0)
+      socks.push_back(fd);
+    else
+      close(fd);
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  const double c0 = CpuSeconds(s.pid());
+  std::this_thread::sleep_for(std::chrono::seconds(2));
+  const double used = CpuSeconds(s.pid()) - c0;
+  EXPECT_LT(used, 0.4) << "the server used " << used << " s of CPU in 2 s while out of descriptors";
+  EXPECT_NE(Slurp(s.log_path()).find("accept failed, backing off"), std::string::npos);
+  for (int fd : socks) close(fd);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  auto live = Client(s)->Request("GET", "/livez");
+  ASSERT_TRUE(live.ok()) << live.status().ToString();
+  EXPECT_EQ(live->status, 200);
 }
 
 }  // namespace

@@ -1,6 +1,10 @@
 // deltamapd's HTTP server over real sockets on 127.0.0.1:0, with a real
 // RocksDB in a temp dir. The client is a small synchronous Beast client.
+#include <arpa/inet.h>
 #include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
 
 #include <boost/asio.hpp>
 #include <boost/beast/core.hpp>
@@ -86,14 +90,13 @@ struct Server {
   std::unique_ptr<HttpServer> http;
   std::vector<std::string> logs;
   std::mutex log_mu;
-  void Start(const std::string& path, api::RestOptions ro = {}) {
+  void Start(const std::string& path, api::RestOptions ro = {}, ServerOptions so = {}) {
     api::MapStoreOptions o;
     o.path = path;
     store = std::move(api::MapStore::Open(o)).value();
     sessions = std::make_unique<api::SessionManager>(*store, api::SessionLimits{});
     ro.max_small_body_bytes = 1 << 20;
     rest = std::make_unique<api::RestApi>(*store, *sessions, ro);
-    ServerOptions so;
     so.port = 0;
     so.log_line = [this](const std::string& l) {
       std::lock_guard<std::mutex> g(log_mu);
@@ -339,6 +342,114 @@ TEST(ServerTest, KeysOverHttp) {
       200);
   EXPECT_EQ(Send(s.port(), "GET", "/readyz").status, 200);  // probes and metrics stay open
   EXPECT_EQ(Send(s.port(), "GET", "/metrics").status, 200);
+  s.Stop();
+}
+
+}  // namespace
+}  // namespace deltamap::server
+
+namespace deltamap::server {
+namespace {
+
+// A raw TCP client on loopback, for framing the HTTP client would not send.
+class RawConn {
+ public:
+  explicit RawConn(uint16_t port) {
+    fd_ = socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_port = htons(port);
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    connected_ = connect(fd_, reinterpret_cast<sockaddr*>(&a), sizeof(a)) == 0;
+    timeval tv{5, 0};
+    setsockopt(fd_, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
+  }
+  ~RawConn() { close(fd_); }
+  bool connected() const { return connected_; }
+  void Send(const std::string& s) {
+    ASSERT_EQ(::send(fd_, s.data(), s.size(), MSG_NOSIGNAL), static_cast<ssize_t>(s.size()));
+  }
+  // Everything until the peer closes or 5 s pass.
+  std::string ReadAll() {
+    std::string out;
+    char buf[4096];
+    for (;;) {
+      const ssize_t n = recv(fd_, buf, sizeof(buf), 0);
+      if (n <= 0) break;
+      out.append(buf, static_cast<size_t>(n));
+      if (out.find("\r\n\r\n") != std::string::npos && out.find("}") != std::string::npos) break;
+    }
+    return out;
+  }
+
+ private:
+  int fd_ = -1;
+  bool connected_ = false;
+};
+
+// Finding 10: malformed framing was closed without a word.
+TEST(ServerHardeningTest, MalformedFramingGetsA400BeforeTheClose) {
+  Server s;
+  s.Start(s.dir.path());
+  for (const std::string& bad :
+       {std::string("GARBAGE\r\n\r\n"), std::string("GET /livez HTTP/1.1\r\nContent-Length: x\r\n\r\n"),
+        std::string("POST /v1/maps HTTP/1.1\r\nTransfer-Encoding: chunked\r\n\r\nzz\r\n")}) {
+    RawConn c(s.port());
+    ASSERT_TRUE(c.connected());
+    c.Send(bad);
+    const std::string r = c.ReadAll();
+    EXPECT_EQ(r.rfind("HTTP/1.1 400", 0), 0u) << bad << " -> " << r;
+    EXPECT_NE(r.find("malformed HTTP request"), std::string::npos) << r;
+  }
+  EXPECT_EQ(Send(s.port(), "GET", "/livez").status, 200);
+  s.Stop();
+}
+
+// Finding 10: there was no connection cap.
+TEST(ServerHardeningTest, ConnectionsBeyondTheCapGetA503) {
+  Server s;
+  ServerOptions so;
+  so.max_connections = 2;
+  s.Start(s.dir.path(), {}, so);
+  RawConn a(s.port()), b(s.port());
+  ASSERT_TRUE(a.connected() && b.connected());
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));  // both accepted
+  RawConn c(s.port());
+  const std::string r = c.ReadAll();
+  EXPECT_EQ(r.rfind("HTTP/1.1 503", 0), 0u) << r;
+  EXPECT_NE(r.find("too many connections"), std::string::npos) << r;
+  a.Send("GET /livez HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+  EXPECT_EQ(a.ReadAll().rfind("HTTP/1.1 200", 0), 0u) << "the connections within the cap are served";
+  s.Stop();
+}
+
+// Finding 10: the read timeout covered the whole body, so a steady slow
+// upload was cut. Now it restarts with every piece of the body.
+TEST(ServerHardeningTest, ASlowButSteadyBodyIsNotCut) {
+  Server s;
+  ServerOptions so;
+  so.read_timeout_s = 1;
+  s.Start(s.dir.path(), {}, so);
+  const std::string body = "{\"dim\": 16, \"pad\": \"" + std::string(2000, 'x') + "\"}";
+  RawConn c(s.port());
+  c.Send(
+      "PUT /v1/maps/slow HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nConnection: close\r\n"
+      "Content-Length: " +
+      std::to_string(body.size()) + "\r\n\r\n");
+  for (size_t off = 0; off < body.size(); off += 700) {  // 2.4 s in all, 0.6 s between pieces
+    c.Send(body.substr(off, 700));
+    std::this_thread::sleep_for(std::chrono::milliseconds(600));
+  }
+  const std::string r = c.ReadAll();
+  EXPECT_EQ(r.rfind("HTTP/1.1 201", 0), 0u) << r;
+  // A body that stalls for longer than the timeout is still cut.
+  RawConn stall(s.port());
+  stall.Send("PUT /v1/maps/stall HTTP/1.1\r\nHost: x\r\nContent-Length: 100\r\n\r\n{\"dim\"");
+  const auto t0 = std::chrono::steady_clock::now();
+  const std::string cut = stall.ReadAll();
+  const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_EQ(cut.find("201"), std::string::npos) << cut;
+  EXPECT_LT(waited, 4.0);
   s.Stop();
 }
 

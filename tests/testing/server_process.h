@@ -23,10 +23,16 @@ namespace deltamap::testing {
 
 class ServerProcess {
  public:
-  // binary: path to deltamapd; dir: an existing directory for data and log.
-  ServerProcess(const std::string& binary, const std::string& dir, std::vector<std::string> extra = {})
+  // binary: path to deltamapd; dir: an existing directory for data and log;
+  // wrapper: a command that execs the rest (e.g. {"/usr/bin/prlimit", "--nofile=64"}).
+  ServerProcess(const std::string& binary, const std::string& dir, std::vector<std::string> extra = {},
+                std::vector<std::string> wrapper = {})
       : log_(dir + "/server.log") {
-    std::vector<std::string> args = {binary, "--data-dir", dir + "/data", "--listen", "127.0.0.1:0"};
+    std::vector<std::string> args = wrapper;
+    for (const std::string& a :
+         {binary, std::string("--data-dir"), dir + "/data", std::string("--listen"), std::string("127.0.0.1:0")}) {
+      args.push_back(a);
+    }
     args.insert(args.end(), extra.begin(), extra.end());
     std::vector<char*> argv;
     for (auto& a : args) argv.push_back(a.data());
@@ -35,7 +41,7 @@ class ServerProcess {
     posix_spawn_file_actions_init(&fa);
     posix_spawn_file_actions_addopen(&fa, 1, log_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
     posix_spawn_file_actions_adddup2(&fa, 1, 2);
-    if (posix_spawn(&pid_, binary.c_str(), &fa, nullptr, argv.data(), environ) != 0) pid_ = -1;
+    if (posix_spawn(&pid_, args[0].c_str(), &fa, nullptr, argv.data(), environ) != 0) pid_ = -1;
     posix_spawn_file_actions_destroy(&fa);
     for (int i = 0; i < 600 && pid_ > 0 && port_ == 0; ++i) {
       std::this_thread::sleep_for(std::chrono::milliseconds(20));

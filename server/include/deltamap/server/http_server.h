@@ -28,9 +28,13 @@ struct ServerOptions {
   uint16_t port = 8080;  // 0 = any free port (see port())
   int io_threads = 1;
   int workers = 2;
+  // A request's header must arrive within read_timeout_s; its body may take
+  // as long as it needs but may not stall for more than read_timeout_s.
   double read_timeout_s = 30;
   double write_timeout_s = 30;
   size_t max_header_bytes = 16384;
+  // Open connections at most; one more gets a 503 and is closed. 0 = no cap.
+  size_t max_connections = 4096;
   // Bearer key /metrics requires; empty = /metrics is open.
   std::string metrics_key;
   // One JSON object per line (request logs); stdout when unset.
