@@ -306,10 +306,11 @@ Result<ChunkResult> MapStore::PutChunk(const std::string& map, const std::string
   KvStore::Batch b;
   b.PutMoved(Cf::kStaging, keys::Staging(e->record.id, traverse, offset), std::move(value));
   b.Put(Cf::kMeta, keys::Manifest(e->record.id, traverse, offset), EncodeManifestValue(meta));
-  // No WAL: staged chunks are a resumable cache of the upload. A chunk lost in
-  // a crash is lost with its manifest entry (atomic flush), so the status
-  // says what to re-send; commits are WAL-logged and fsynced.
-  DELTAMAP_RETURN_IF_ERROR(I.kv->WriteNoWal(b));
+  // Through the WAL, not fsynced: an acknowledged chunk survives a crash of
+  // the server process (the kernel holds the WAL), so an interrupted upload
+  // resumes where its acknowledgements ended; a power loss may lose the last
+  // chunks, and the status then says what to re-send. Commits are fsynced.
+  DELTAMAP_RETURN_IF_ERROR(I.kv->Write(b, /*sync=*/false));
   std::lock_guard<std::mutex> l(I.mu);
   e->staging[traverse][offset] = meta;
   res.contiguous = Contiguous(e->staging[traverse]);

@@ -174,4 +174,30 @@ TEST(DaemonTest, RunningOutOfDescriptorsDoesNotSpinTheAcceptLoop) {
   EXPECT_EQ(live->status, 200);
 }
 
+// Finding 10: acknowledged chunks were written without the WAL and lost on
+// a server SIGKILL, so a resumed upload started again from frame 0.
+TEST(DaemonTest, AcknowledgedChunksSurviveAServerKill) {
+  TempDir d("deltamap_daemon");
+  const auto frames = deltamap::testing::Gaussian(300, 16, 9);
+  {
+    ServerProcess s(DELTAMAP_SERVER_BIN, d.root().string());
+    ASSERT_GT(s.port(), 0) << Slurp(s.log_path());
+    auto c = Client(s);
+    ASSERT_EQ(c->Request("PUT", "/v1/maps/m", R"({"dim": 16})", "application/json")->status, 201);
+    for (int off = 0; off < 300; off += 100) {
+      auto r = c->Request("POST", "/v1/maps/m/traverses/t/chunks?offset=" + std::to_string(off),
+                          deltamap::index::EncodeNpy(frames.view().Slice(static_cast<size_t>(off), 100)),
+                          "application/x-npy");
+      ASSERT_TRUE(r.ok());
+      ASSERT_EQ(r->status, 200) << r->body;
+    }
+    s.Stop(SIGKILL);  // no flush, no close
+  }
+  ServerProcess again(DELTAMAP_SERVER_BIN, d.root().string());
+  ASSERT_GT(again.port(), 0) << Slurp(again.log_path());
+  auto st = Client(again)->Request("GET", "/v1/maps/m");
+  ASSERT_TRUE(st.ok());
+  EXPECT_NE(st->body.find("\"contiguous_frames\":300"), std::string::npos) << st->body;
+}
+
 }  // namespace
