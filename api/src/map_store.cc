@@ -15,6 +15,7 @@
 #include <malloc.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <map>
 #include <mutex>
@@ -49,6 +50,16 @@ struct MapStore::Impl {
   mutable std::mutex mu;
   std::map<std::string, std::shared_ptr<Entry>> maps;
   uint32_t next_map_id = 1;
+  std::atomic<uint64_t> staged_bytes{0};  // counted against opts.max_staging_bytes
+
+  static uint64_t PayloadBytes(const Manifest& m, uint32_t dim) { return StagedRows(m) * dim * sizeof(float); }
+  // REQUIRES: mu held. Forgets a traverse's staging (its data is deleted by the caller).
+  void DropStaging(Entry& e, const std::string& traverse) {
+    auto it = e.staging.find(traverse);
+    if (it == e.staging.end()) return;
+    staged_bytes -= PayloadBytes(it->second, e.record.config.dim);
+    e.staging.erase(it);
+  }
 
   void Log(const std::string& ev, const std::string& map, const std::string& detail) const {
     if (opts.log) opts.log(ev, map, detail);
@@ -169,6 +180,7 @@ Status MapStore::Impl::LoadAll(StoredMaps stored) {
     } else {
       e->record = std::move(rec).value();
       e->staging = std::move(stored.staging[e->record.id]);
+      for (const auto& [t, m] : e->staging) staged_bytes += PayloadBytes(m, e->record.config.dim);
       next_map_id = std::max(next_map_id, e->record.id + 1);
     }
     maps[name] = e;
@@ -259,6 +271,7 @@ Status MapStore::DeleteMap(const std::string& name) {
   }
   DELTAMAP_RETURN_IF_ERROR(I.kv->Write(b, I.opts.sync));
   std::lock_guard<std::mutex> l(I.mu);
+  while (!e->staging.empty()) I.DropStaging(*e, e->staging.begin()->first);
   e->deleted = true;
   I.maps.erase(name);
   return Status::Ok();
@@ -303,6 +316,14 @@ Result<ChunkResult> MapStore::PutChunk(const std::string& map, const std::string
     return res;
   }
   const ChunkMeta meta{frames.rows(), hash};
+  const uint64_t bytes = frames.rows() * frames.dim() * sizeof(float);
+  if (I.opts.max_staging_bytes && I.staged_bytes.fetch_add(bytes) + bytes > I.opts.max_staging_bytes) {
+    I.staged_bytes -= bytes;
+    return Status::InsufficientStorage("staging is full: " + std::to_string(I.staged_bytes.load()) + " of " +
+                                       std::to_string(I.opts.max_staging_bytes) +
+                                       " bytes of uploads in progress; commit or delete staged traverses first");
+  }
+  if (!I.opts.max_staging_bytes) I.staged_bytes += bytes;
   KvStore::Batch b;
   b.PutMoved(Cf::kStaging, keys::Staging(e->record.id, traverse, offset), std::move(value));
   b.Put(Cf::kMeta, keys::Manifest(e->record.id, traverse, offset), EncodeManifestValue(meta));
@@ -310,7 +331,10 @@ Result<ChunkResult> MapStore::PutChunk(const std::string& map, const std::string
   // the server process (the kernel holds the WAL), so an interrupted upload
   // resumes where its acknowledgements ended; a power loss may lose the last
   // chunks, and the status then says what to re-send. Commits are fsynced.
-  DELTAMAP_RETURN_IF_ERROR(I.kv->Write(b, /*sync=*/false));
+  if (Status st = I.kv->Write(b, /*sync=*/false); !st.ok()) {
+    I.staged_bytes -= bytes;
+    return st;
+  }
   std::lock_guard<std::mutex> l(I.mu);
   e->staging[traverse][offset] = meta;
   res.contiguous = Contiguous(e->staging[traverse]);
@@ -346,7 +370,7 @@ Result<MapStatus> MapStore::Commit(const std::string& map, const std::string& tr
   if (built.ok()) {
     I.Serve(*e, std::move(built).value());
     std::lock_guard<std::mutex> l(I.mu);
-    e->staging.erase(traverse);
+    I.DropStaging(*e, traverse);
   }
   I.FinishBuild(*e, built.status());
   if (!built.ok()) return built.status();
@@ -383,7 +407,7 @@ Status MapStore::DeleteTraverse(const std::string& map, const std::string& trave
     b.DeleteRange(Cf::kMeta, mp, keys::PrefixEnd(mp));
     DELTAMAP_RETURN_IF_ERROR(I.kv->Write(b, I.opts.sync));
     std::lock_guard<std::mutex> l(I.mu);
-    e->staging.erase(traverse);
+    I.DropStaging(*e, traverse);
     return Status::Ok();
   }
   std::shared_ptr<const MapSnapshot> old;
@@ -474,6 +498,8 @@ std::vector<MapStatus> MapStore::List() const {
   for (const auto& [name, e] : impl_->maps) out.push_back(Impl::StatusOf(name, *e));
   return out;
 }
+
+uint64_t MapStore::staged_bytes() const { return impl_->staged_bytes; }
 
 Status MapStore::Backup(const std::string& dir) {
   if (!impl_->kv) return Status::Unavailable("store is closed");

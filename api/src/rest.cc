@@ -25,6 +25,7 @@ int HttpStatusFor(StatusCode code) {
     case StatusCode::kUnsupported: return 415;
     case StatusCode::kUnprocessable: return 422;
     case StatusCode::kUnavailable: return 503;
+    case StatusCode::kInsufficientStorage: return 507;
     case StatusCode::kCorruption: return 500;
     case StatusCode::kInternal: return 500;
   }

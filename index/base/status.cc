@@ -16,6 +16,7 @@ const char* StatusCodeName(StatusCode code) {
     case StatusCode::kPermissionDenied: return "PermissionDenied";
     case StatusCode::kUnsupported: return "Unsupported";
     case StatusCode::kUnavailable: return "Unavailable";
+    case StatusCode::kInsufficientStorage: return "InsufficientStorage";
     case StatusCode::kCorruption: return "Corruption";
     case StatusCode::kInternal: return "Internal";
   }

@@ -46,6 +46,7 @@ const Flag kFlags[] = {
     {"max-batch-frames", "1000", "frames per session batch at most", false},
     {"max-body-bytes", "268435456", "upload body limit (traverses, chunks, match)", false},
     {"shutdown-grace", "25", "seconds to drain requests on SIGTERM", false},
+    {"max-staging-bytes", "0", "bytes of uploads in progress over all maps at most (507 beyond; 0 = no quota)", false},
     {"max-connections", "4096", "open connections at most (503 beyond; keep the fd limit above it)", false},
 };
 
@@ -163,6 +164,7 @@ void LogStart(const Config& cfg) {
 std::unique_ptr<deltamap::api::MapStore> OpenStore(const Config& cfg) {
   deltamap::api::MapStoreOptions mo;
   mo.path = cfg.at("data-dir");
+  mo.max_staging_bytes = static_cast<uint64_t>(Num(cfg, "max-staging-bytes"));
   mo.log = [](const std::string& ev, const std::string& map, const std::string& detail) {
     Log("warn", ev, {{"map", map}, {"detail", detail}});
   };

@@ -365,3 +365,50 @@ TEST(MapStoreTest, SecondProcessGetsALockErrorNotAHang) {
 
 }  // namespace
 }  // namespace deltamap::api
+
+namespace deltamap::api {
+namespace {
+
+// Finding 10: staging had no quota.
+TEST(MapStoreTest, StagingQuotaRefusesChunksBeyondItAndFreesOnCommitAndDelete) {
+  TempDir d;
+  const auto p = testing::Pair(400, 16, 21);
+  const uint64_t chunk_bytes = 100 * 16 * sizeof(float);
+  auto open = [&] {
+    MapStoreOptions o;
+    o.path = d.path();
+    o.max_staging_bytes = 3 * chunk_bytes;
+    return std::move(MapStore::Open(o)).value();
+  };
+  {
+    auto s = open();
+    ASSERT_OK(s->CreateMap("m", testing::SmallConfig(16), nullptr));
+    for (uint64_t off = 0; off < 300; off += 100)
+      ASSERT_OK(s->PutChunk("m", "a", off, p.reference.view().Slice(off, 100)).status());
+    EXPECT_EQ(s->staged_bytes(), 3 * chunk_bytes);
+    auto over = s->PutChunk("m", "b", 0, p.reference.view().Slice(0, 100));
+    ASSERT_FALSE(over.ok());
+    EXPECT_EQ(over.status().code(), StatusCode::kInsufficientStorage);
+    EXPECT_NE(over.status().message().find("staging is full"), std::string::npos) << over.status().message();
+    // The same chunk again is a retry, not new bytes.
+    auto again = s->PutChunk("m", "a", 100, p.reference.view().Slice(100, 100));
+    ASSERT_OK(again.status());
+    EXPECT_TRUE(again->duplicate);
+  }
+  {
+    auto s = open();  // the count survives a restart
+    EXPECT_EQ(s->staged_bytes(), 3 * chunk_bytes);
+    EXPECT_FALSE(s->PutChunk("m", "b", 0, p.reference.view().Slice(0, 100)).ok());
+    ASSERT_OK(s->Commit("m", "a").status());
+    EXPECT_EQ(s->staged_bytes(), 0u);
+    ASSERT_OK(s->PutChunk("m", "b", 0, p.reference.view().Slice(0, 100)).status());
+    ASSERT_OK(s->DeleteTraverse("m", "b"));
+    EXPECT_EQ(s->staged_bytes(), 0u);
+    ASSERT_OK(s->PutChunk("m", "c", 0, p.reference.view().Slice(0, 100)).status());
+    ASSERT_OK(s->DeleteMap("m"));
+    EXPECT_EQ(s->staged_bytes(), 0u);
+  }
+}
+
+}  // namespace
+}  // namespace deltamap::api

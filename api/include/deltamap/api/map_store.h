@@ -39,6 +39,10 @@ struct MapStoreOptions {
   size_t write_batch_rows = 8192;  // vectors per staging-free write batch
   size_t exact_max_rows = 100000;  // IndexChoice::kAuto uses exact search up to this many rows
   uint64_t max_chunk_rows = 1u << 20;
+  // Raw frames staged for uploads in progress, over all maps, in bytes
+  // (float32 payload). A chunk beyond it is kInsufficientStorage (507).
+  // Default: 0 = no quota.
+  uint64_t max_staging_bytes = 0;
 };
 
 using ProgressFn = std::function<void(const std::string& phase, double fraction)>;
@@ -93,6 +97,7 @@ class MapStore {
   // Consistent copy of the whole store into `dir`; MapStore::Open(dir) restores it.
   Status Backup(const std::string& dir);
   Status Close();
+  uint64_t staged_bytes() const;  // float32 payload of every staged chunk
 
  private:
   struct Impl;

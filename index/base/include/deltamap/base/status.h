@@ -16,19 +16,20 @@ namespace deltamap {
 
 enum class StatusCode {
   kOk = 0,
-  kInvalidArgument,     // malformed input: HTTP 400
-  kUnprocessable,       // well-formed input with invalid content (wrong dim, NaN): HTTP 422
-  kNotFound,            // HTTP 404
-  kGone,                // existed, and was deleted (a session's map): HTTP 410
-  kAlreadyExists,       // HTTP 409
-  kFailedPrecondition,  // wrong state (map building, sequence gap): HTTP 409
-  kResourceExhausted,   // limits: HTTP 413 / 429
-  kUnauthenticated,     // HTTP 401
-  kPermissionDenied,    // HTTP 403
-  kUnsupported,         // unsupported media type / dtype: HTTP 415
-  kUnavailable,         // not ready / shutting down: HTTP 503
-  kCorruption,          // damaged stored data: HTTP 500
-  kInternal,            // bugs and library failures: HTTP 500
+  kInvalidArgument,      // malformed input: HTTP 400
+  kUnprocessable,        // well-formed input with invalid content (wrong dim, NaN): HTTP 422
+  kNotFound,             // HTTP 404
+  kGone,                 // existed, and was deleted (a session's map): HTTP 410
+  kAlreadyExists,        // HTTP 409
+  kFailedPrecondition,   // wrong state (map building, sequence gap): HTTP 409
+  kResourceExhausted,    // limits: HTTP 413 / 429
+  kUnauthenticated,      // HTTP 401
+  kPermissionDenied,     // HTTP 403
+  kUnsupported,          // unsupported media type / dtype: HTTP 415
+  kUnavailable,          // not ready / shutting down: HTTP 503
+  kInsufficientStorage,  // a storage quota or the disk is full: HTTP 507
+  kCorruption,           // damaged stored data: HTTP 500
+  kInternal,             // bugs and library failures: HTTP 500
 };
 
 const char* StatusCodeName(StatusCode code);
@@ -50,6 +51,7 @@ class [[nodiscard]] Status {
   static Status ResourceExhausted(std::string m) { return {StatusCode::kResourceExhausted, std::move(m)}; }
   static Status Unsupported(std::string m) { return {StatusCode::kUnsupported, std::move(m)}; }
   static Status Unavailable(std::string m) { return {StatusCode::kUnavailable, std::move(m)}; }
+  static Status InsufficientStorage(std::string m) { return {StatusCode::kInsufficientStorage, std::move(m)}; }
   static Status Corruption(std::string m) { return {StatusCode::kCorruption, std::move(m)}; }
   static Status Internal(std::string m) { return {StatusCode::kInternal, std::move(m)}; }
 
