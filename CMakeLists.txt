@@ -15,10 +15,20 @@ option(DELTAMAP_BUILD_BENCHMARKS "Build the benchmarks under tests/bench" ON)
 option(DELTAMAP_WERROR "Treat warnings as errors" OFF)
 option(DELTAMAP_NATIVE "Compile everything with -march=native (not portable)" OFF)
 option(DELTAMAP_AVX2_KERNELS "Build the runtime-dispatched AVX2/FMA GEMM kernel" ON)
+set(DELTAMAP_SANITIZE "" CACHE STRING "Sanitizers to build with, e.g. address,undefined (empty = none)")
 
 add_compile_options(-Wall -Wextra -Wpedantic)
 if(DELTAMAP_WERROR)
   add_compile_options(-Werror)
+endif()
+if(DELTAMAP_SANITIZE)
+  # Every undefined-behaviour report fails the test that triggered it. The
+  # vptr check is off: it misreads Boost.System 1.74's error categories
+  # ("does not point to an object of type error_category") on every
+  # comparison of an Asio error code.
+  add_compile_options(-fsanitize=${DELTAMAP_SANITIZE} -fno-sanitize=vptr -fno-omit-frame-pointer
+                      -fno-sanitize-recover=all -g)
+  add_link_options(-fsanitize=${DELTAMAP_SANITIZE})
 endif()
 if(DELTAMAP_NATIVE)
   add_compile_options(-march=native)

@@ -3,6 +3,9 @@
 # into ./build. Idempotent; run as root or with sudo available.
 #   DELTAMAP_BUILD_DIR   build directory (default: build)
 #   DELTAMAP_SKIP_APT=1  skip the package install (dependencies already present)
+#   DELTAMAP_WITH_ASAN=1 also build the test suite with AddressSanitizer and
+#                        UndefinedBehaviorSanitizer into build-asan (the test
+#                        command of the README runs both builds' tests)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -25,3 +28,9 @@ fi
 BUILD_DIR="${DELTAMAP_BUILD_DIR:-build}"
 cmake -S . -B "$BUILD_DIR" -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build "$BUILD_DIR" -j"$(nproc)"
+
+if [[ "${DELTAMAP_WITH_ASAN:-0}" == 1 ]]; then
+  cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=Release -DDELTAMAP_SANITIZE=address,undefined \
+        -DDELTAMAP_BUILD_BENCHMARKS=OFF >/dev/null
+  cmake --build build-asan -j"$(nproc)"
+fi

@@ -22,6 +22,12 @@ namespace dm = deltamap;
 namespace di = deltamap::index;
 namespace dc = deltamap::clients;
 
+#if defined(__SANITIZE_ADDRESS__)
+// fontconfig (under cairo's text) keeps its caches for the process lifetime;
+// LeakSanitizer should not report them as this program's leaks.
+extern "C" const char* __lsan_default_suppressions() { return "leak:libfontconfig\n"; }
+#endif
+
 namespace {
 
 const char* kUsage = R"(usage: deltamap <command> [options]

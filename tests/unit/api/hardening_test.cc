@@ -82,6 +82,9 @@ TEST(HardeningTest, BatchMatchCandidatesAreBoundedByTheRequestBudget) {
 // allocated (a 24 MiB uint8 body is 96 MiB of floats) gets a 503 JSON error
 // and the API goes on answering.
 TEST(HardeningTest, AllocationFailureInAHandlerIsA503NotACrash) {
+#if defined(__SANITIZE_ADDRESS__)
+  GTEST_SKIP() << "AddressSanitizer reserves terabytes of address space; RLIMIT_AS cannot model memory here";
+#endif
   Fixture f;
   ASSERT_EQ(f.Call(Req("PUT", "/v1/maps/wide", R"({"dim": 4096})")).status, 201);
   const HttpRequest put =
