@@ -13,7 +13,7 @@
 
 #include "deltamap/api/rest.h"
 #include "deltamap/index/npy.h"
-#include "store_test_util.h"
+#include "rest_test_util.h"
 
 namespace deltamap::api {
 namespace {
@@ -139,14 +139,8 @@ class SpecDriver {
   }
   json Call(const std::string& method, const std::string& path, std::string body = "",
             std::map<std::string, std::string> query = {}, std::map<std::string, std::string> headers = {}) {
-    HttpRequest r;
-    r.method = method;
-    r.path = path;
-    r.body = std::move(body);
-    r.query = std::move(query);
-    r.headers = std::move(headers);
-    r.request_id = "spec";
-    const HttpResponse res = api_->Handle(r);
+    const HttpResponse res =
+        api_->Handle(testing::Req(method, path, std::move(body), std::move(query), std::move(headers)));
     seen_.push_back({method, RestApi::RouteOf(method, path), res.status, res.content_type, res.body});
     return json::parse(res.body, nullptr, false);
   }
