@@ -56,16 +56,6 @@ Status ReadBool(const Json& j, const char* key, bool* out) {
   return Status::Ok();
 }
 
-Status ReadFloat(const Json& j, const char* key, float* out) {
-  const auto it = j.find(key);
-  if (it == j.end()) return Status::Ok();
-  if (!it->is_number() || !std::isfinite(it->get<double>())) {
-    return Status::InvalidArgument(std::string("'") + key + "' must be a finite number");
-  }
-  *out = it->get<float>();
-  return Status::Ok();
-}
-
 Status ReadDouble(const Json& j, const char* key, double* out) {
   const auto it = j.find(key);
   if (it == j.end()) return Status::Ok();
@@ -73,6 +63,13 @@ Status ReadDouble(const Json& j, const char* key, double* out) {
     return Status::InvalidArgument(std::string("'") + key + "' must be a finite number");
   }
   *out = it->get<double>();
+  return Status::Ok();
+}
+
+Status ReadFloat(const Json& j, const char* key, float* out) {
+  double v = *out;
+  DELTAMAP_RETURN_IF_ERROR(ReadDouble(j, key, &v));
+  *out = static_cast<float>(v);
   return Status::Ok();
 }
 
