@@ -317,13 +317,13 @@ Result<ChunkResult> MapStore::PutChunk(const std::string& map, const std::string
   }
   const ChunkMeta meta{frames.rows(), hash};
   const uint64_t bytes = frames.rows() * frames.dim() * sizeof(float);
-  if (I.opts.max_staging_bytes && I.staged_bytes.fetch_add(bytes) + bytes > I.opts.max_staging_bytes) {
+  const uint64_t staged = I.staged_bytes.fetch_add(bytes) + bytes;  // reserved; given back on refusal or failure
+  if (I.opts.max_staging_bytes && staged > I.opts.max_staging_bytes) {
     I.staged_bytes -= bytes;
     return Status::InsufficientStorage("staging is full: " + std::to_string(I.staged_bytes.load()) + " of " +
                                        std::to_string(I.opts.max_staging_bytes) +
                                        " bytes of uploads in progress; commit or delete staged traverses first");
   }
-  if (!I.opts.max_staging_bytes) I.staged_bytes += bytes;
   KvStore::Batch b;
   b.PutMoved(Cf::kStaging, keys::Staging(e->record.id, traverse, offset), std::move(value));
   b.Put(Cf::kMeta, keys::Manifest(e->record.id, traverse, offset), EncodeManifestValue(meta));
