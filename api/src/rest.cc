@@ -49,12 +49,12 @@ bool KeyEquals(std::string_view presented, std::string_view configured) {
   return diff == 0;
 }
 
-namespace {
-
 std::string BearerKey(const HttpRequest& req) {
   const std::string auth = req.header("authorization");
   return auth.rfind("Bearer ", 0) == 0 ? auth.substr(7) : "";
 }
+
+namespace {
 
 // Authorization: Bearer <key>. See RestOptions for who may call what.
 Status Authorize(const HttpRequest& req, Role role, const RestOptions& o) {

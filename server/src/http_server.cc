@@ -234,9 +234,7 @@ class Conn : public std::enable_shared_from_this<Conn> {
     ++srv_.in_flight;
     if (req.method == "GET" && req.path == "/metrics" && srv_.metrics) {
       if (!srv_.opts.metrics_key.empty()) {
-        const std::string auth = req.header("authorization");
-        const std::string key = auth.rfind("Bearer ", 0) == 0 ? auth.substr(7) : "";
-        if (!api::KeyEquals(key, srv_.opts.metrics_key)) {
+        if (!api::KeyEquals(api::BearerKey(req), srv_.opts.metrics_key)) {
           return Reply(api::ErrorResponse(
               Status::Unauthenticated("/metrics needs 'Authorization: Bearer <metrics key>'"), request_id_));
         }

@@ -57,6 +57,8 @@ HttpResponse ErrorResponse(const Status& s, const std::string& request_id, int h
 // Constant-time comparison of a presented key with a configured one (the
 // time taken depends only on the presented key's length).
 bool KeyEquals(std::string_view presented, std::string_view configured);
+// The key of an `Authorization: Bearer <key>` header, or "" without one.
+std::string BearerKey(const HttpRequest& req);
 
 // What the API reports for metrics; server/ adapts it to Prometheus.
 // Called from request and build threads; implementations must be thread-safe.
