@@ -68,19 +68,14 @@ std::string Bar(double frac, int width = 24) {
 
 Status Expect2xx(const Result<HttpReply>& r) { return r.ok() ? ReplyStatus(*r) : r.status(); }
 
-// A 2xx body decoded by `decode`; a body it refuses is the server's fault.
-template <typename Decode>
-auto GetDecoded(HttpClient& c, const std::string& target, Decode decode) -> decltype(decode(std::string_view())) {
+Result<api::MapStatus> GetMapStatus(HttpClient& c, const std::string& map) {
+  const std::string target = "/v1/maps/" + Esc(map);
   auto r = c.Request("GET", target);
   DELTAMAP_RETURN_IF_ERROR(Expect2xx(r));
-  auto v = decode(r->body);
-  if (!v.ok())
-    return Status::Internal("the server sent a malformed answer for " + target + ": " + v.status().message());
-  return v;
-}
-
-Result<api::MapStatus> GetMapStatus(HttpClient& c, const std::string& map) {
-  return GetDecoded(c, "/v1/maps/" + Esc(map), wire::DecodeMapStatus);
+  auto s = wire::DecodeMapStatus(r->body);
+  if (!s.ok())
+    return Status::Internal("the server sent a malformed answer for " + target + ": " + s.status().message());
+  return s;
 }
 
 // The next n rows of a .npy as one raw body, with the headers that carry its
