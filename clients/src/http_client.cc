@@ -1,12 +1,13 @@
 #include "deltamap/clients/http_client.h"
 
+#include "deltamap/api/wire.h"
+
 #include <utility>  // before Asio: Boost 1.74 awaitable.hpp uses std::exchange
 
 #include <boost/asio/connect.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
-#include <nlohmann/json.hpp>
 
 #include <chrono>
 
@@ -104,11 +105,8 @@ Result<HttpReply> HttpClient::Request(const std::string& method, const std::stri
 }
 
 std::string ReplyError(const HttpReply& r) {
-  auto j = nlohmann::json::parse(r.body, nullptr, false);
-  std::string msg;
-  if (!j.is_discarded() && j.is_object() && j.contains("error") && j["error"].is_object()) {
-    msg = j["error"].value("message", "");
-  }
+  const auto e = api::wire::DecodeError(r.body);
+  std::string msg = e.ok() ? e->message : "";
   if (msg.empty()) msg = r.body.substr(0, 300);
   return "HTTP " + std::to_string(r.status) + ": " + msg;
 }
