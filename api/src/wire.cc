@@ -387,16 +387,6 @@ std::string EncodeChunkAck(const ChunkResult& r) {
   return Dump(OJson{{"offset", r.offset}, {"rows", r.rows}, {"duplicate", r.duplicate}, {"contiguous", r.contiguous}});
 }
 
-Result<ChunkResult> DecodeChunkAck(std::string_view body) {
-  DELTAMAP_ASSIGN_OR_RETURN(Json j, ParseObject(body));
-  ChunkResult r;
-  DELTAMAP_RETURN_IF_ERROR(ReadUint(j, "offset", &r.offset));
-  DELTAMAP_RETURN_IF_ERROR(ReadUint(j, "rows", &r.rows));
-  DELTAMAP_RETURN_IF_ERROR(ReadBool(j, "duplicate", &r.duplicate));
-  DELTAMAP_RETURN_IF_ERROR(ReadUint(j, "contiguous", &r.contiguous));
-  return r;
-}
-
 std::string EncodeBuildAccepted(const BuildAccepted& b) {
   OJson j = {{"map", b.map}, {"traverse", b.traverse}, {"state", b.state}, {"queued", b.queued}};
   if (b.frames) j["frames"] = *b.frames;

@@ -54,7 +54,6 @@ std::string EncodeTraverseList(const std::vector<TraverseInfo>& traverses);
 // ---- Uploads.
 // POST .../chunks answer.
 std::string EncodeChunkAck(const ChunkResult& r);
-Result<ChunkResult> DecodeChunkAck(std::string_view body);
 // 202 answer of a whole-traverse PUT, a commit and a traverse deletion.
 struct BuildAccepted {
   std::string map, traverse;
