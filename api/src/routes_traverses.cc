@@ -69,7 +69,11 @@ HttpResponse PutTraverse(const Call& c) {
     auto r = c.svc.store.PutChunk(map, trav, off, frames->view().Slice(off, n));
     if (!r.ok()) return Fail(c, r.status());
   }
-  if (Status s = c.svc.store.CheckCommit(map, trav); !s.ok()) return Fail(c, s);
+  if (Status s = c.svc.store.CheckCommit(map, trav); !s.ok()) {
+    // Too few frames to commit: a whole upload leaves nothing staged behind.
+    if (s.code() == StatusCode::kUnprocessable) (void)c.svc.store.DeleteTraverse(map, trav);
+    return Fail(c, s);
+  }
   wire::BuildAccepted a;
   a.map = map;
   a.traverse = trav;

@@ -279,6 +279,9 @@ TEST(RestTest, CommitsThatCannotSucceedAreRefusedAtTheRequest) {
   auto few = f.Call(Req("PUT", "/v1/maps/m/traverses/short", index::EncodeNpy(f.pair.reference.view().Slice(0, 5))));
   EXPECT_EQ(few.status, 422) << few.body;
   EXPECT_NE(few.body.find("fewer than L=8"), std::string::npos) << few.body;
+  const json staging = Body(f.Call(Req("GET", "/v1/maps/m")))["staging"];
+  EXPECT_EQ(staging.size(), 1u) << staging.dump();  // only "t"
+  for (const auto& st : staging) EXPECT_EQ(st["traverse"], "t") << "a refused whole upload left its frames staged";
   // Fill the gap: the commit is accepted, then refused once committed.
   ASSERT_EQ(chunk(100, 100).status, 200);
   auto ok = f.Call(Req("POST", "/v1/maps/m/traverses/t/commit"));
