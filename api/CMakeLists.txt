@@ -11,6 +11,7 @@ target_link_libraries(deltamap_api_wire PUBLIC deltamap_index PRIVATE nlohmann_j
 
 add_library(deltamap_api STATIC
   src/build_pool.cc
+  src/catalog.cc
   src/handler_util.cc
   src/map_record.cc
   src/map_store.cc
@@ -27,5 +28,5 @@ add_library(deltamap_api STATIC
   src/staging.cc
   src/traverse_build.cc)
 target_include_directories(deltamap_api PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(deltamap_api PUBLIC deltamap_api_wire deltamap_index
-                                   PRIVATE deltamap_storage nlohmann_json::nlohmann_json)
+target_link_libraries(deltamap_api PUBLIC deltamap_api_wire deltamap_index deltamap_storage  # map_store.h names storage::Engine
+                                   PRIVATE nlohmann_json::nlohmann_json)

@@ -3,19 +3,22 @@
 # into ./build. Idempotent; run as root or with sudo available.
 #   DELTAMAP_BUILD_DIR   build directory (default: build)
 #   DELTAMAP_SKIP_APT=1  skip the package install (dependencies already present)
-#   DELTAMAP_WITH_ASAN=1 also build the test suite with AddressSanitizer and
+#   DELTAMAP_WITH_ASAN=1 also build the test suite and the libFuzzer targets
+#                        with clang, AddressSanitizer and
 #                        UndefinedBehaviorSanitizer into build-asan (the test
-#                        command of the README runs both builds' tests)
+#                        command of the README runs both builds' tests, and
+#                        the fuzz targets for a bounded time from their corpora)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 # libcairo2-dev: the evaluation report's figures; python3 and curl: the Python
 # client's and the curl evaluation script's tests; universal-ctags: the
 # product-code size check (tests/lint/check_sizes.py); libyaml-cpp-dev: the
-# OpenAPI spec test (tests/unit/api/spec_test.cc).
+# OpenAPI spec test (tests/unit/api/spec_test.cc); clang-14, libclang-rt-14-dev
+# and libomp-14-dev: the sanitizer build and the libFuzzer targets.
 PACKAGES=(cmake g++ make pkg-config libflann-dev liblz4-dev libeigen3-dev libboost-dev librocksdb-dev
           nlohmann-json3-dev prometheus-cpp-dev libgtest-dev libgmock-dev libcairo2-dev python3 curl
-          universal-ctags libyaml-cpp-dev)
+          universal-ctags libyaml-cpp-dev clang-14 libclang-rt-14-dev libomp-14-dev)
 
 if [[ "${DELTAMAP_SKIP_APT:-0}" != 1 ]]; then
   SUDO=""
@@ -30,7 +33,11 @@ cmake -S . -B "$BUILD_DIR" -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build "$BUILD_DIR" -j"$(nproc)"
 
 if [[ "${DELTAMAP_WITH_ASAN:-0}" == 1 ]]; then
-  cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=Release -DDELTAMAP_SANITIZE=address,undefined \
-        -DDELTAMAP_BUILD_BENCHMARKS=OFF >/dev/null
+  # A build directory configured with another compiler cannot be reused.
+  if [[ -f build-asan/CMakeCache.txt ]] && ! grep -q "CMAKE_CXX_COMPILER:.*clang++-14" build-asan/CMakeCache.txt; then
+    rm -rf build-asan
+  fi
+  CXX=clang++-14 cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=Release -DDELTAMAP_SANITIZE=address,undefined \
+        -DDELTAMAP_FUZZ=ON -DDELTAMAP_BUILD_BENCHMARKS=OFF >/dev/null
   cmake --build build-asan -j"$(nproc)"
 fi

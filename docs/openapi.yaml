@@ -69,7 +69,7 @@ components:
       type: object
       additionalProperties: false
       required: [name, state, progress, phase, message, generation, frames, traverses, staging, config, stored_dim,
-                 explained_variance, index, builds_queued]
+                 explained_variance, index, builds_queued, storage_error]
       properties:
         name: {type: string}
         state: {type: string, enum: [empty, ingesting, building, ready, failed]}
@@ -93,6 +93,9 @@ components:
         explained_variance: {type: number}
         index: {type: string}
         builds_queued: {type: integer}
+        storage_error:
+          type: string
+          description: "empty while the map's database takes writes; else why not (\"disk full: ...\"); writes resume by themselves when space returns"
     MapList:
       type: object
       additionalProperties: false

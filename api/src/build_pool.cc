@@ -1,5 +1,7 @@
 #include "deltamap/api/build_pool.h"
 
+#include <algorithm>
+
 namespace deltamap::api {
 
 BuildPool::BuildPool(size_t workers) {
@@ -55,13 +57,18 @@ void BuildPool::WaitIdle() {
   idle_cv_.wait(l, [this] { return queue_.empty() && running_ == 0; });
 }
 
+std::deque<BuildPool::Job>::iterator BuildPool::NextRunnable() {
+  return std::find_if(queue_.begin(), queue_.end(), [this](const Job& j) { return !running_by_map_.count(j.map); });
+}
+
 void BuildPool::Work() {
   std::unique_lock<std::mutex> l(mu_);
   for (;;) {
-    cv_.wait(l, [this] { return stopping_ || !queue_.empty(); });
+    cv_.wait(l, [this] { return (stopping_ && queue_.empty()) || NextRunnable() != queue_.end(); });
     if (queue_.empty()) return;  // stopping, and every queued job has run
-    Job job = std::move(queue_.front());
-    queue_.pop_front();
+    auto it = NextRunnable();
+    Job job = std::move(*it);
+    queue_.erase(it);
     if (--queued_by_map_[job.map] == 0) queued_by_map_.erase(job.map);
     ++running_;
     ++running_by_map_[job.map];
@@ -74,6 +81,7 @@ void BuildPool::Work() {
     --running_;
     if (--running_by_map_[job.map] == 0) running_by_map_.erase(job.map);
     idle_cv_.notify_all();
+    cv_.notify_all();  // a job of this map may run now
   }
 }
 

@@ -7,9 +7,16 @@
 //    it is held only for short reads and swaps, never across I/O or a build.
 //  - Entry::write_mu serialises the writes to one map (chunks, commits,
 //    deletions, attributes); it is taken before Impl::mu, never after, and
-//    it is held across the write's I/O.
+//    it is held across a short write's I/O, never across a build.
+//  - A build (commit, traverse deletion) claims its map under write_mu by
+//    setting state kBuilding, runs without any lock, and publishes under
+//    write_mu again. Every write checks the claim under write_mu (Writable)
+//    and answers kFailedPrecondition (409) at once while it is held, so a
+//    build never makes a request wait and nothing changes the map under it.
 //  - Readers (Snapshot, GetStatus, List) take only Impl::mu and copy a
 //    shared_ptr or a status out.
+//  - Impl::catalog_mu serialises the catalog (create, delete, backup, close);
+//    it is taken before any Entry::write_mu.
 #include "deltamap/api/map_store.h"
 
 #include <malloc.h>
@@ -17,9 +24,11 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <filesystem>
 #include <map>
 #include <mutex>
 
+#include "catalog.h"
 #include "deltamap/storage/keys.h"
 #include "map_record.h"
 #include "snapshot_loader.h"
@@ -43,14 +52,16 @@ struct MapStore::Impl {
     std::map<std::string, Manifest> staging;
     std::mutex write_mu;
     bool deleted = false;
+    std::shared_ptr<KvStore> kv;  // the map's database; null when it could not be opened
   };
 
   MapStoreOptions opts;
-  std::unique_ptr<KvStore> kv;
+  std::mutex catalog_mu;
+  std::unique_ptr<Catalog> catalog;
   mutable std::mutex mu;
   std::map<std::string, std::shared_ptr<Entry>> maps;
-  uint32_t next_map_id = 1;
-  std::atomic<uint64_t> staged_bytes{0};  // counted against opts.max_staging_bytes
+  std::atomic<uint64_t> staged_bytes{0};   // counted against opts.max_staging_bytes
+  std::atomic<bool> cancel_builds{false};  // set by CancelBuilds(): every build stops at its next step
 
   static uint64_t PayloadBytes(const Manifest& m, uint32_t dim) { return StagedRows(m) * dim * sizeof(float); }
   // REQUIRES: mu held. Forgets a traverse's staging (its data is deleted by the caller).
@@ -72,11 +83,15 @@ struct MapStore::Impl {
     return it->second;
   }
 
-  // REQUIRES: write_mu or mu held. Whether the map still takes writes.
-  static Status Writable(const std::string& name, const Entry& e) {
+  // REQUIRES: write_mu held. Whether the map takes writes now.
+  Status Writable(const std::string& name, const Entry& e) const {
+    std::lock_guard<std::mutex> l(mu);
     if (e.deleted) return Status::NotFound("map '" + name + "' does not exist");
     if (e.state == MapState::kFailed)
       return Status::FailedPrecondition("map '" + name + "' failed to load: " + e.message);
+    if (e.state == MapState::kBuilding)
+      return Status::FailedPrecondition("map '" + name + "' is building (" + e.phase +
+                                        "); it takes writes again when the build ends");
     return Status::Ok();
   }
 
@@ -105,45 +120,53 @@ struct MapStore::Impl {
       if (e.snapshot->index) s.index_description = e.snapshot->index->Describe();
     }
     for (const auto& [t, m] : e.staging) s.staging.emplace_back(t, Contiguous(m));
+    if (e.kv) s.storage_error = e.kv->storage_error();
     return s;
   }
 
+  // REQUIRES: write_mu and mu held, Writable. Claims the map for a build.
+  static void Claim(Entry& e, const std::string& phase) {
+    e.state = MapState::kBuilding;
+    e.phase = phase;
+    e.progress = 0.0;
+  }
+
+  // A running build's progress (the map is claimed).
   void SetPhase(Entry& e, const std::string& phase, double f) {
     std::lock_guard<std::mutex> l(mu);
-    e.state = MapState::kBuilding;
     e.phase = phase;
     e.progress = f;
   }
 
-  // Ends a build or rebuild: serving state again, with the error if any.
-  void FinishBuild(Entry& e, const Status& st) {
-    std::lock_guard<std::mutex> l(mu);
+  // REQUIRES: write_mu and mu held. Ends a build: the claim is released and
+  // the map serves again, with the error if any.
+  static void FinishBuild(Entry& e, const Status& st) {
     e.state = MapState::kReady;  // refined by StateOf
     e.phase.clear();
     e.progress = st.ok() ? 1.0 : 0.0;
     e.message = st.ok() ? "" : st.message();
   }
 
-  // Swaps a new generation in.
-  void Serve(Entry& e, BuildOutput out) {
-    std::lock_guard<std::mutex> l(mu);
+  // REQUIRES: mu held. Swaps a new generation in.
+  static void Serve(Entry& e, BuildOutput out) {
     e.record = std::move(out.record);
     e.snapshot = std::move(out.snapshot);
   }
 
   // Ok when a commit of `traverse` can start (takes mu; a commit calls it
-  // again under write_mu, where the answer cannot change).
+  // again under write_mu, where the answer cannot change). Not building.
   Status CheckCommittable(const std::string& map, const Entry& e, const std::string& traverse,
                           Manifest* manifest) const;
-  Status LoadAll(StoredMaps stored);
+  Status LoadAll();
+  std::shared_ptr<Entry> LoadMap(const std::string& name, uint32_t id);
 };
 
 Status MapStore::Impl::CheckCommittable(const std::string& map, const Entry& e, const std::string& traverse,
                                         Manifest* manifest) const {
+  DELTAMAP_RETURN_IF_ERROR(Writable(map, e));
   MapConfig cfg;
   {
     std::lock_guard<std::mutex> l(mu);
-    DELTAMAP_RETURN_IF_ERROR(Writable(map, e));
     if (FindTraverse(e.record, traverse) >= 0) {
       return Status::AlreadyExists("traverse '" + traverse + "' is already committed");
     }
@@ -166,43 +189,39 @@ Status MapStore::Impl::CheckCommittable(const std::string& map, const Entry& e, 
   return Status::Ok();
 }
 
-// Entries for every stored record and manifest; orphans removed; every map
-// loaded, a damaged one failing alone.
-Status MapStore::Impl::LoadAll(StoredMaps stored) {
-  next_map_id = stored.next_map_id;
-  std::map<uint32_t, const MapRecord*> live;
-  for (auto& [name, rec] : stored.records) {
-    auto e = std::make_shared<Entry>();
-    if (!rec.ok()) {
-      e->state = MapState::kFailed;
-      e->message = rec.status().message();
-      Log("map_failed", name, e->message);
-    } else {
-      e->record = std::move(rec).value();
-      e->staging = std::move(stored.staging[e->record.id]);
-      for (const auto& [t, m] : e->staging) staged_bytes += PayloadBytes(m, e->record.config.dim);
-      next_map_id = std::max(next_map_id, e->record.id + 1);
-    }
-    maps[name] = e;
-  }
-  for (const auto& [name, e] : maps) {
-    if (e->state != MapState::kFailed) live[e->record.id] = &e->record;
-  }
-  DELTAMAP_ASSIGN_OR_RETURN(size_t orphans, RemoveOrphanVectors(*kv, live, opts.sync));
-  if (orphans) Log("orphans_removed", "", std::to_string(orphans) + " uncommitted traverse(s) removed");
-  for (auto& [name, e] : maps) {
-    if (e->state == MapState::kFailed) continue;
-    auto snap = LoadSnapshot(*kv, opts, name, e->record);
-    if (!snap.ok()) {
-      e->state = MapState::kFailed;
-      e->message = snap.status().message();
-      Log("map_failed", name, e->message);
-      continue;
-    }
-    e->snapshot = std::move(snap).value();
-    e->state = MapState::kReady;  // StateOf refines it (empty / ingesting / ready)
-  }
+// An entry for every map of the catalog, each loaded from its own database;
+// a damaged or missing one fails alone.
+Status MapStore::Impl::LoadAll() {
+  for (const auto& [name, id] : catalog->maps()) maps[name] = LoadMap(name, id);
   return Status::Ok();
+}
+
+std::shared_ptr<MapStore::Impl::Entry> MapStore::Impl::LoadMap(const std::string& name, uint32_t id) {
+  auto e = std::make_shared<Entry>();
+  e->record.id = id;
+  const auto fail = [&](const Status& st) {
+    e->state = MapState::kFailed;
+    e->message = st.message();
+    Log("map_failed", name, e->message);
+    return e;
+  };
+  auto kv = catalog->OpenMap(id, /*create=*/false);
+  if (!kv.ok()) return fail(kv.status());
+  e->kv = std::move(kv).value();
+  auto stored = ReadStoredMap(*e->kv, name);
+  if (!stored.ok()) return fail(stored.status());
+  if (!stored->record.ok()) return fail(stored->record.status());
+  e->record = std::move(stored->record).value();
+  e->staging = std::move(stored->staging);
+  for (const auto& [t, m] : e->staging) staged_bytes += PayloadBytes(m, e->record.config.dim);
+  auto orphans = RemoveOrphanVectors(*e->kv, e->record, opts.sync);
+  if (!orphans.ok()) return fail(orphans.status());
+  if (*orphans) Log("orphans_removed", name, std::to_string(*orphans) + " uncommitted traverse(s) removed");
+  auto snap = LoadSnapshot(*e->kv, opts, name, e->record);
+  if (!snap.ok()) return fail(snap.status());
+  e->snapshot = std::move(snap).value();
+  e->state = MapState::kReady;  // StateOf refines it (empty / ingesting / ready)
+  return e;
 }
 
 MapStore::MapStore() : impl_(std::make_unique<Impl>()) {}
@@ -213,11 +232,11 @@ Result<std::unique_ptr<MapStore>> MapStore::Open(const MapStoreOptions& opts) {
   Impl& I = *ms->impl_;
   I.opts = opts;
   storage::StoreOptions so;
-  so.path = opts.path;
   so.sync_commits = opts.sync;
-  DELTAMAP_ASSIGN_OR_RETURN(I.kv, KvStore::Open(so));
-  DELTAMAP_ASSIGN_OR_RETURN(StoredMaps stored, ReadStoredMaps(*I.kv));
-  DELTAMAP_RETURN_IF_ERROR(I.LoadAll(std::move(stored)));
+  so.engine = opts.engine ? opts.engine : storage::Engine::Create();
+  DELTAMAP_ASSIGN_OR_RETURN(I.catalog,
+                            Catalog::Open(opts.path, so, [&I](const std::string& d) { I.Log("cleaned", "", d); }));
+  DELTAMAP_RETURN_IF_ERROR(I.LoadAll());
   malloc_trim(0);  // loading freed blobs and scan buffers: give the pages back
   return ms;
 }
@@ -226,53 +245,61 @@ Status MapStore::CreateMap(const std::string& name, const MapConfig& config, boo
   Impl& I = *impl_;
   DELTAMAP_RETURN_IF_ERROR(CheckName("map", name));
   DELTAMAP_RETURN_IF_ERROR(ValidateMapConfig(config));
-  std::lock_guard<std::mutex> l(I.mu);
-  auto it = I.maps.find(name);
-  if (it != I.maps.end()) {
-    if (it->second->state != MapState::kFailed && it->second->record.config == config) {
-      if (created) *created = false;
-      return Status::Ok();
+  std::lock_guard<std::mutex> c(I.catalog_mu);
+  if (!I.catalog) return Status::Unavailable("store is closed");
+  {
+    std::lock_guard<std::mutex> l(I.mu);
+    auto it = I.maps.find(name);
+    if (it != I.maps.end()) {
+      if (it->second->state != MapState::kFailed && it->second->record.config == config) {
+        if (created) *created = false;
+        return Status::Ok();
+      }
+      return Status::AlreadyExists("map '" + name + "' exists with a different configuration");
     }
-    return Status::AlreadyExists("map '" + name + "' exists with a different configuration");
   }
   auto e = std::make_shared<Impl::Entry>();
-  e->record.id = I.next_map_id;
+  e->record.id = I.catalog->next_id();
   e->record.config = config;
+  // Its database first, the catalog entry last: a crash between leaves a
+  // directory no entry names, removed at the next open.
+  DELTAMAP_ASSIGN_OR_RETURN(e->kv, I.catalog->OpenMap(e->record.id, /*create=*/true));
   KvStore::Batch b;
-  std::string next;
-  storage::AppendBe32(&next, I.next_map_id + 1);
-  b.Put(Cf::kMeta, keys::Counter(keys::kNextMapId), next);
   b.Put(Cf::kMeta, keys::MapRecord(name), EncodeMapRecord(e->record));
-  DELTAMAP_RETURN_IF_ERROR(I.kv->Write(b, I.opts.sync));
-  ++I.next_map_id;
+  Status st = e->kv->Write(b, I.opts.sync);
+  if (st.ok()) st = I.catalog->Add(name, e->record.id);
+  if (!st.ok()) {
+    (void)e->kv->Close();
+    (void)I.catalog->Remove(name, e->record.id, nullptr);
+    return st;
+  }
   MapSnapshot s;
   s.name = name;
   s.id = e->record.id;
   s.config = config;
   e->snapshot = MakeSnapshot(std::move(s));
+  std::lock_guard<std::mutex> l(I.mu);
   I.maps[name] = e;
   if (created) *created = true;
   return Status::Ok();
 }
 
+// Closes the map's database and removes its directory: no write to it, so a
+// full disk cannot stop a deletion, and the space is back at once.
 Status MapStore::DeleteMap(const std::string& name) {
   Impl& I = *impl_;
+  std::lock_guard<std::mutex> c(I.catalog_mu);
+  if (!I.catalog) return Status::Unavailable("store is closed");
   DELTAMAP_ASSIGN_OR_RETURN(auto e, I.Require(name));
   std::lock_guard<std::mutex> w(e->write_mu);
-  const uint32_t id = e->record.id;
-  KvStore::Batch b;
-  b.Delete(Cf::kMeta, keys::MapRecord(name));
-  if (e->state != MapState::kFailed || id != 0) {
-    const std::string vp = keys::VectorsOfMap(id), mp = keys::ManifestOfMap(id);
-    b.DeleteRange(Cf::kVectors, vp, keys::PrefixEnd(vp));
-    b.DeleteRange(Cf::kBlobs, keys::BlobsOfMap(id), keys::PrefixEnd(keys::BlobsOfMap(id)));
-    b.DeleteRange(Cf::kStaging, keys::StagingOfMap(id), keys::PrefixEnd(keys::StagingOfMap(id)));
-    b.DeleteRange(Cf::kMeta, mp, keys::PrefixEnd(mp));
-  }
-  DELTAMAP_RETURN_IF_ERROR(I.kv->Write(b, I.opts.sync));
+  if (Status st = I.Writable(name, *e); !st.ok() && e->state != MapState::kFailed) return st;
+  if (e->kv) DELTAMAP_RETURN_IF_ERROR(e->kv->Close());
+  DELTAMAP_RETURN_IF_ERROR(
+      I.catalog->Remove(name, e->record.id, [&I, &name](const std::string& d) { I.Log("delete_pending", name, d); }));
   std::lock_guard<std::mutex> l(I.mu);
   while (!e->staging.empty()) I.DropStaging(*e, e->staging.begin()->first);
   e->deleted = true;
+  e->kv.reset();
   I.maps.erase(name);
   return Status::Ok();
 }
@@ -287,7 +314,7 @@ Result<ChunkResult> MapStore::PutChunk(const std::string& map, const std::string
     return Status::ResourceExhausted("chunk has more than " + std::to_string(I.opts.max_chunk_rows) + " frames");
   }
   std::lock_guard<std::mutex> w(e->write_mu);
-  DELTAMAP_RETURN_IF_ERROR(Impl::Writable(map, *e));
+  DELTAMAP_RETURN_IF_ERROR(I.Writable(map, *e));
   if (frames.dim() != e->record.config.dim) {
     return Status::Unprocessable("dimension mismatch: map '" + map + "' takes " + std::to_string(e->record.config.dim) +
                                  "-D descriptors, chunk has " + std::to_string(frames.dim()));
@@ -331,7 +358,7 @@ Result<ChunkResult> MapStore::PutChunk(const std::string& map, const std::string
   // the server process (the kernel holds the WAL), so an interrupted upload
   // resumes where its acknowledgements ended; a power loss may lose the last
   // chunks, and the status then says what to re-send. Commits are fsynced.
-  if (Status st = I.kv->Write(b, /*sync=*/false); !st.ok()) {
+  if (Status st = e->kv->Write(b, /*sync=*/false); !st.ok()) {
     I.staged_bytes -= bytes;
     return st;
   }
@@ -352,27 +379,32 @@ Result<MapStatus> MapStore::Commit(const std::string& map, const std::string& tr
   Impl& I = *impl_;
   DELTAMAP_RETURN_IF_ERROR(CheckName("traverse", traverse));
   DELTAMAP_ASSIGN_OR_RETURN(auto e, I.Require(map));
-  std::lock_guard<std::mutex> w(e->write_mu);
   BuildInput in;
-  DELTAMAP_RETURN_IF_ERROR(I.CheckCommittable(map, *e, traverse, &in.manifest));
-  in.map = map;
-  in.traverse = traverse;
-  in.record = e->record;
   {
+    std::lock_guard<std::mutex> w(e->write_mu);
+    DELTAMAP_RETURN_IF_ERROR(I.CheckCommittable(map, *e, traverse, &in.manifest));
+    in.map = map;
+    in.traverse = traverse;
+    in.record = e->record;
+    in.cancel = &I.cancel_builds;
     std::lock_guard<std::mutex> l(I.mu);
     in.old = e->snapshot;
+    I.Claim(*e, "starting");
   }
   const ProgressFn phase = [&](const std::string& p, double f) {
     I.SetPhase(*e, p, f);
     if (progress) progress(p, f);
   };
-  auto built = BuildTraverse(*I.kv, I.opts, in, phase);
-  if (built.ok()) {
-    I.Serve(*e, std::move(built).value());
+  auto built = BuildTraverse(*e->kv, I.opts, in, phase);
+  {
+    std::lock_guard<std::mutex> w(e->write_mu);
     std::lock_guard<std::mutex> l(I.mu);
-    I.DropStaging(*e, traverse);
+    if (built.ok()) {
+      I.Serve(*e, std::move(built).value());
+      I.DropStaging(*e, traverse);
+    }
+    I.FinishBuild(*e, built.status());
   }
-  I.FinishBuild(*e, built.status());
   if (!built.ok()) return built.status();
   if (progress) progress("done", 1.0);
   std::lock_guard<std::mutex> l(I.mu);
@@ -390,33 +422,33 @@ Result<bool> MapStore::DeleteNeedsRebuild(const std::string& map, const std::str
 Status MapStore::DeleteTraverse(const std::string& map, const std::string& traverse) {
   Impl& I = *impl_;
   DELTAMAP_ASSIGN_OR_RETURN(auto e, I.Require(map));
-  std::lock_guard<std::mutex> w(e->write_mu);
-  if (e->deleted) return Status::NotFound("map '" + map + "' does not exist");
+  std::unique_lock<std::mutex> w(e->write_mu);
+  DELTAMAP_RETURN_IF_ERROR(I.Writable(map, *e));
   const uint32_t id = e->record.id;
   const int64_t pos = FindTraverse(e->record, traverse);
-  bool staged = false;
+  std::shared_ptr<const MapSnapshot> old;
   {
     std::lock_guard<std::mutex> l(I.mu);
-    staged = e->staging.count(traverse) > 0;
+    const bool staged = e->staging.count(traverse) > 0;
+    if (pos < 0 && !staged) return Status::NotFound("traverse '" + traverse + "' does not exist in map '" + map + "'");
+    old = e->snapshot;
+    if (pos >= 0) I.Claim(*e, "index");
   }
   if (pos < 0) {  // a traverse only staged: drop its chunks
-    if (!staged) return Status::NotFound("traverse '" + traverse + "' does not exist in map '" + map + "'");
     KvStore::Batch b;
     const std::string sp = keys::StagingOfTraverse(id, traverse), mp = keys::ManifestOfTraverse(id, traverse);
     b.DeleteRange(Cf::kStaging, sp, keys::PrefixEnd(sp));
     b.DeleteRange(Cf::kMeta, mp, keys::PrefixEnd(mp));
-    DELTAMAP_RETURN_IF_ERROR(I.kv->Write(b, I.opts.sync));
+    DELTAMAP_RETURN_IF_ERROR(e->kv->Write(b, I.opts.sync));
     std::lock_guard<std::mutex> l(I.mu);
     I.DropStaging(*e, traverse);
     return Status::Ok();
   }
-  std::shared_ptr<const MapSnapshot> old;
-  {
-    std::lock_guard<std::mutex> l(I.mu);
-    old = e->snapshot;
-  }
-  I.SetPhase(*e, "index", 0.0);
-  auto out = RemoveTraverse(*I.kv, I.opts, e->record, old, static_cast<size_t>(pos));
+  const MapRecord record = e->record;
+  w.unlock();  // claimed: the rebuild runs without the lock
+  auto out = RemoveTraverse(*e->kv, I.opts, record, old, static_cast<size_t>(pos));
+  w.lock();
+  std::lock_guard<std::mutex> l(I.mu);
   if (out.ok()) I.Serve(*e, std::move(out).value());
   I.FinishBuild(*e, out.status());
   return out.status();
@@ -427,7 +459,7 @@ Status MapStore::PutFrameAttribute(const std::string& map, const std::string& tr
   Impl& I = *impl_;
   DELTAMAP_ASSIGN_OR_RETURN(auto e, I.Require(map));
   std::lock_guard<std::mutex> w(e->write_mu);
-  if (e->deleted) return Status::NotFound("map '" + map + "' does not exist");
+  DELTAMAP_RETURN_IF_ERROR(I.Writable(map, *e));
   const int64_t pos = FindTraverse(e->record, traverse);
   if (pos < 0) return Status::NotFound("traverse '" + traverse + "' is not committed in map '" + map + "'");
   const size_t t = static_cast<size_t>(pos);
@@ -450,7 +482,7 @@ Status MapStore::PutFrameAttribute(const std::string& map, const std::string& tr
   b.Put(Cf::kBlobs,
         keys::Blob(rec.id, attr == Attribute::kPositions ? BlobKind::kPositions : BlobKind::kFrameIds, ti.id),
         std::string_view(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(double)));
-  DELTAMAP_RETURN_IF_ERROR(I.kv->Write(b, I.opts.sync));
+  DELTAMAP_RETURN_IF_ERROR(e->kv->Write(b, I.opts.sync));
   std::lock_guard<std::mutex> l(I.mu);
   MapSnapshot s = *e->snapshot;
   s.generation = rec.generation;
@@ -501,19 +533,61 @@ std::vector<MapStatus> MapStore::List() const {
 
 uint64_t MapStore::staged_bytes() const { return impl_->staged_bytes; }
 
+void MapStore::CancelBuilds() { impl_->cancel_builds = true; }
+
+size_t MapStore::storage_errors() const {
+  std::vector<std::shared_ptr<KvStore>> dbs;
+  {
+    std::lock_guard<std::mutex> l(impl_->mu);
+    for (const auto& [name, e] : impl_->maps) dbs.push_back(e->kv);
+  }
+  size_t n = 0;
+  for (const auto& kv : dbs) n += kv && !kv->storage_error().empty();
+  std::lock_guard<std::mutex> c(impl_->catalog_mu);
+  return n + (impl_->catalog && !impl_->catalog->kv().storage_error().empty());
+}
+
+// The catalog, then each map's database as of its last write (a map is
+// never written during its checkpoint).
 Status MapStore::Backup(const std::string& dir) {
-  if (!impl_->kv) return Status::Unavailable("store is closed");
-  return impl_->kv->Checkpoint(dir);
+  Impl& I = *impl_;
+  std::lock_guard<std::mutex> c(I.catalog_mu);
+  if (!I.catalog) return Status::Unavailable("store is closed");
+  std::error_code ec;
+  std::filesystem::create_directories(std::filesystem::path(dir) / "maps", ec);
+  if (ec) return Status::Internal("creating '" + dir + "/maps': " + ec.message());
+  DELTAMAP_RETURN_IF_ERROR(I.catalog->kv().Checkpoint(dir + "/catalog"));
+  std::vector<std::shared_ptr<Impl::Entry>> entries;
+  {
+    std::lock_guard<std::mutex> l(I.mu);
+    for (const auto& [name, e] : I.maps) entries.push_back(e);
+  }
+  for (const auto& e : entries) {
+    std::lock_guard<std::mutex> w(e->write_mu);
+    if (!e->kv || e->deleted) continue;
+    DELTAMAP_RETURN_IF_ERROR(e->kv->Checkpoint(dir + "/maps/" + std::to_string(e->record.id)));
+  }
+  return Status::Ok();
 }
 
 Status MapStore::Close() {
-  if (!impl_ || !impl_->kv) return Status::Ok();
+  if (!impl_) return Status::Ok();
+  std::lock_guard<std::mutex> c(impl_->catalog_mu);
+  if (!impl_->catalog) return Status::Ok();
+  std::map<std::string, std::shared_ptr<Impl::Entry>> maps;
   {
     std::lock_guard<std::mutex> l(impl_->mu);
-    impl_->maps.clear();
+    maps.swap(impl_->maps);
   }
-  Status s = impl_->kv->Close();
-  impl_->kv.reset();
+  Status s;
+  for (auto& [name, e] : maps) {
+    std::lock_guard<std::mutex> w(e->write_mu);
+    if (!e->kv) continue;
+    if (Status st = e->kv->Close(); !st.ok() && s.ok()) s = st;
+    e->kv.reset();
+  }
+  if (Status st = impl_->catalog->Close(); !st.ok() && s.ok()) s = st;
+  impl_->catalog.reset();
   return s;
 }
 

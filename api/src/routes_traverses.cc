@@ -24,10 +24,11 @@ Result<uint32_t> DimOf(const MapStore& store, const std::string& map) {
 // Runs a build job; a failure is logged (the map status carries the
 // message) and an exception never leaves the pool's thread.
 void RunBuild(const RestOptions& opts, const std::string& what, const std::function<Status()>& build) {
-  std::string failure;
+  std::string failure, event = "build_failed";
   try {
     const Status s = build();
     if (!s.ok()) failure = s.ToString();
+    if (s.code() == StatusCode::kUnavailable) event = "build_cancelled";
   } catch (const std::exception& e) {
     failure = std::string("exception: ") + e.what();
   } catch (...) {
@@ -35,9 +36,9 @@ void RunBuild(const RestOptions& opts, const std::string& what, const std::funct
   }
   if (failure.empty()) return;
   if (opts.log_error)
-    opts.log_error("build_failed", what + ": " + failure);
+    opts.log_error(event, what + ": " + failure);
   else
-    std::fprintf(stderr, "deltamap: build_failed: %s: %s\n", what.c_str(), failure.c_str());
+    std::fprintf(stderr, "deltamap: %s: %s: %s\n", event.c_str(), what.c_str(), failure.c_str());
 }
 
 // Queues the commit of a staged traverse; the caller has checked CheckCommit.

@@ -12,50 +12,39 @@ using storage::Cf;
 using storage::KvStore;
 namespace keys = storage::keys;
 
-Result<StoredMaps> ReadStoredMaps(const KvStore& kv) {
-  StoredMaps out;
-  DELTAMAP_ASSIGN_OR_RETURN(auto nid, kv.Get(Cf::kMeta, keys::Counter(keys::kNextMapId)));
-  if (nid && nid->size() == 4) out.next_map_id = storage::ReadBe32(nid->data());
-  DELTAMAP_RETURN_IF_ERROR(
-      kv.Scan(Cf::kMeta, keys::MapRecordBegin(), keys::MapRecordEnd(), [&](std::string_view k, std::string_view v) {
-        if (auto name = keys::ParseMapRecord(k)) {
-          out.records.emplace_back(std::string(*name), DecodeMapRecord(v));
-        }
-        return true;
-      }));
-  DELTAMAP_RETURN_IF_ERROR(
-      kv.Scan(Cf::kMeta, keys::ManifestBegin(), keys::ManifestEnd(), [&](std::string_view k, std::string_view v) {
-        const auto key = keys::ParseManifest(k);
-        const auto meta = DecodeManifestValue(v);
-        if (key && meta) out.staging[key->map][key->traverse][key->offset] = *meta;
-        return true;
-      }));
+Result<StoredMap> ReadStoredMap(const KvStore& kv, const std::string& name) {
+  StoredMap out;
+  DELTAMAP_ASSIGN_OR_RETURN(auto rec, kv.Get(Cf::kMeta, keys::MapRecord(name)));
+  out.record = rec ? DecodeMapRecord(*rec) : Result<MapRecord>(Status::Corruption("its map record is missing"));
+  if (!out.record.ok()) return out;
+  const std::string mp = keys::ManifestOfMap(out.record->id);
+  DELTAMAP_RETURN_IF_ERROR(kv.Scan(Cf::kMeta, mp, keys::PrefixEnd(mp), [&](std::string_view k, std::string_view v) {
+    const auto key = keys::ParseManifest(k);
+    const auto meta = DecodeManifestValue(v);
+    if (key && meta) out.staging[key->traverse][key->offset] = *meta;
+    return true;
+  }));
   return out;
 }
 
-Result<size_t> RemoveOrphanVectors(KvStore& kv, const std::map<uint32_t, const MapRecord*>& live, bool sync) {
-  std::map<uint32_t, std::vector<uint32_t>> seen;  // map id -> traverse ids with vectors
-  DELTAMAP_RETURN_IF_ERROR(kv.Scan(Cf::kVectors, "", "", [&](std::string_view k, std::string_view) {
+Result<size_t> RemoveOrphanVectors(KvStore& kv, const MapRecord& record, bool sync) {
+  std::vector<uint32_t> seen;  // traverse ids with vectors
+  const std::string vp = keys::VectorsOfMap(record.id);
+  DELTAMAP_RETURN_IF_ERROR(kv.Scan(Cf::kVectors, vp, keys::PrefixEnd(vp), [&](std::string_view k, std::string_view) {
     if (const auto key = keys::ParseVector(k)) {
-      auto& v = seen[key->map];
-      if (v.empty() || v.back() != key->traverse) v.push_back(key->traverse);
+      if (seen.empty() || seen.back() != key->traverse) seen.push_back(key->traverse);
     }
     return true;
   }));
   KvStore::Batch cleanup;
   size_t orphans = 0;
-  for (const auto& [map, travs] : seen) {
-    const auto it = live.find(map);
-    for (uint32_t t : travs) {
-      bool referenced = false;
-      if (it != live.end()) {
-        for (const auto& ti : it->second->traverses) referenced |= ti.id == t;
-      }
-      if (referenced) continue;
-      const std::string p = keys::VectorsOfTraverse(map, t);
-      cleanup.DeleteRange(Cf::kVectors, p, keys::PrefixEnd(p));
-      ++orphans;
-    }
+  for (uint32_t t : seen) {
+    bool referenced = false;
+    for (const auto& ti : record.traverses) referenced |= ti.id == t;
+    if (referenced) continue;
+    const std::string p = keys::VectorsOfTraverse(record.id, t);
+    cleanup.DeleteRange(Cf::kVectors, p, keys::PrefixEnd(p));
+    ++orphans;
   }
   if (orphans) DELTAMAP_RETURN_IF_ERROR(kv.Write(cleanup, sync));
   return orphans;

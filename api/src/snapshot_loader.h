@@ -24,18 +24,18 @@ namespace deltamap::api {
 
 using EventLog = std::function<void(const std::string& event, const std::string& map, const std::string& detail)>;
 
-struct StoredMaps {
-  uint32_t next_map_id = 1;
-  // Every record by map name; an undecodable one as its error.
-  std::vector<std::pair<std::string, Result<MapRecord>>> records;
-  // Staging manifests by map id, then traverse name.
-  std::map<uint32_t, std::map<std::string, Manifest>> staging;
+// What one map's database holds besides its vectors: the record (an
+// undecodable or missing one as its error) and the staging manifests by
+// traverse name.
+struct StoredMap {
+  Result<MapRecord> record = Status::Corruption("not read");
+  std::map<std::string, Manifest> staging;
 };
-Result<StoredMaps> ReadStoredMaps(const storage::KvStore& kv);
+Result<StoredMap> ReadStoredMap(const storage::KvStore& kv, const std::string& name);
 
-// Deletes the vectors of every (map, traverse) id pair that no record in
-// `live` (by map id) references. Returns how many traverses were removed.
-Result<size_t> RemoveOrphanVectors(storage::KvStore& kv, const std::map<uint32_t, const MapRecord*>& live, bool sync);
+// Deletes the vectors of every traverse id of the map that the record does
+// not reference (an interrupted commit). Returns how many traverses went.
+Result<size_t> RemoveOrphanVectors(storage::KvStore& kv, const MapRecord& record, bool sync);
 
 // Every committed vector of a record, in index row order. Any bad key or
 // value is kCorruption naming the traverse and row.

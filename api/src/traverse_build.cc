@@ -63,6 +63,13 @@ Result<index::Matrix> GatherPcaSample(const ChunkReader& reader, const Manifest&
   return sample;
 }
 
+// Ok, or kUnavailable once the build was asked to stop.
+Status Proceed(const std::atomic<bool>* cancel) {
+  if (cancel && cancel->load())
+    return Status::Unavailable("build cancelled: the server is shutting down; commit again");
+  return Status::Ok();
+}
+
 // Step 1 (first traverse only): the map's PCA, or null when it has none.
 Result<std::shared_ptr<const index::Pca>> FitMapPca(const ChunkReader& reader, const MapStoreOptions& opts,
                                                     const BuildInput& in, uint64_t out_rows,
@@ -87,12 +94,14 @@ Result<std::shared_ptr<const index::Pca>> FitMapPca(const ChunkReader& reader, c
 // Step 2: every staged frame through the map's streaming encoder (window
 // carried across chunks), into rows [old_rows, ...) of *all.
 Status ProjectStaged(const ChunkReader& reader, const index::MapSpace& space, uint64_t n, uint64_t old_rows,
-                     uint64_t out_rows, index::Matrix* all, const ProgressFn& progress) {
+                     uint64_t out_rows, index::Matrix* all, const std::atomic<bool>* cancel,
+                     const ProgressFn& progress) {
   progress("project", 0.0);
   index::MapSpace::Stream stream(space);
   index::Matrix scratch;
   uint64_t produced = 0, seen = 0;
   DELTAMAP_RETURN_IF_ERROR(reader.ForEach([&](uint64_t, const index::Matrix& c) -> Status {
+    DELTAMAP_RETURN_IF_ERROR(Proceed(cancel));
     const index::MatrixView projected =
         stream.Project(c.view(), index::MapSpace::Stream::Projection::kBatched, &scratch);
     for (size_t r = 0; r < projected.rows(); ++r) {
@@ -111,7 +120,8 @@ Status ProjectStaged(const ChunkReader& reader, const index::MapSpace& space, ui
 // publish). They skip the WAL and are flushed to SST files before it, so the
 // record can never be durable without its vectors.
 Status WriteNewVectors(KvStore& kv, const MapStoreOptions& opts, uint32_t map_id, uint32_t trav_id,
-                       index::MatrixView vectors, uint64_t old_rows, const ProgressFn& progress) {
+                       index::MatrixView vectors, uint64_t old_rows, const std::atomic<bool>* cancel,
+                       const ProgressFn& progress) {
   progress("commit", 0.0);
   const uint64_t out_rows = vectors.rows() - old_rows;
   const size_t k = vectors.dim();
@@ -121,6 +131,7 @@ Status WriteNewVectors(KvStore& kv, const MapStoreOptions& opts, uint32_t map_id
     batch.PutMoved(Cf::kVectors, keys::Vector(map_id, trav_id, r),
                    std::string(reinterpret_cast<const char*>(v), k * 4));
     if (batch.Count() >= opts.write_batch_rows) {
+      DELTAMAP_RETURN_IF_ERROR(Proceed(cancel));
       DELTAMAP_RETURN_IF_ERROR(kv.WriteNoWal(batch));
       batch.Clear();
       progress("commit", static_cast<double>(r) / static_cast<double>(out_rows));
@@ -163,6 +174,7 @@ MapRecord NextRecord(const MapRecord& old, TraverseInfo ti, uint32_t k, index::I
 
 Result<BuildOutput> BuildTraverse(KvStore& kv, const MapStoreOptions& opts, const BuildInput& in,
                                   const ProgressFn& progress) {
+  DELTAMAP_RETURN_IF_ERROR(Proceed(in.cancel));
   const MapConfig& cfg = in.record.config;
   const uint64_t n = Contiguous(in.manifest);
   index::DescriptorOptions dopt;
@@ -176,6 +188,7 @@ Result<BuildOutput> BuildTraverse(KvStore& kv, const MapStoreOptions& opts, cons
   if (in.record.traverses.empty()) {
     DELTAMAP_ASSIGN_OR_RETURN(pca, FitMapPca(reader, opts, in, out_rows, progress));
     if (pca) pca_blob = pca->Serialize();
+    DELTAMAP_RETURN_IF_ERROR(Proceed(in.cancel));
   }
   const index::MapSpace space(cfg.descriptor, cfg.delta_length, cfg.dim, pca);
   const uint32_t k = static_cast<uint32_t>(space.dim());
@@ -184,12 +197,13 @@ Result<BuildOutput> BuildTraverse(KvStore& kv, const MapStoreOptions& opts, cons
   const uint64_t old_rows = in.old && in.old->index ? in.old->index->size() : 0;
   index::Matrix all(old_rows + out_rows, k);
   if (old_rows) std::memcpy(all.data(), in.old->index->vectors().data(), old_rows * k * sizeof(float));
-  DELTAMAP_RETURN_IF_ERROR(ProjectStaged(reader, space, n, old_rows, out_rows, &all, progress));
+  DELTAMAP_RETURN_IF_ERROR(ProjectStaged(reader, space, n, old_rows, out_rows, &all, in.cancel, progress));
   // 3. The index over every traverse of the new generation.
   progress("index", 0.0);
   const index::IndexOptions iopt = ResolveIndex(cfg, all.rows(), opts.exact_max_rows);
   DELTAMAP_ASSIGN_OR_RETURN(std::shared_ptr<const index::NnIndex> idx, index::BuildIndex(std::move(all), iopt));
   DELTAMAP_ASSIGN_OR_RETURN(std::string index_blob, idx->SerializeStructure());
+  DELTAMAP_RETURN_IF_ERROR(Proceed(in.cancel));
   // 4-5. Vectors, then the publishing batch.
   TraverseInfo ti;
   ti.id = in.record.next_traverse;
@@ -197,7 +211,9 @@ Result<BuildOutput> BuildTraverse(KvStore& kv, const MapStoreOptions& opts, cons
   ti.frames = n;
   ti.first_centre = index::FirstCentre(dopt);
   ti.rows = out_rows;
-  DELTAMAP_RETURN_IF_ERROR(WriteNewVectors(kv, opts, in.record.id, ti.id, idx->vectors(), old_rows, progress));
+  DELTAMAP_RETURN_IF_ERROR(
+      WriteNewVectors(kv, opts, in.record.id, ti.id, idx->vectors(), old_rows, in.cancel, progress));
+  DELTAMAP_RETURN_IF_ERROR(Proceed(in.cancel));
   BuildOutput out;
   out.record = NextRecord(in.record, ti, k, iopt.type);
   progress("commit", 0.0);

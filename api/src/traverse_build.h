@@ -8,6 +8,7 @@
 // protocol".
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -34,9 +35,10 @@ size_t ThinSample(index::Matrix* sample, size_t filled, size_t keep);
 // What a commit starts from, read under the map's write lock.
 struct BuildInput {
   std::string map, traverse;
-  MapRecord record;                        // the committed record
-  std::shared_ptr<const MapSnapshot> old;  // its served generation
-  Manifest manifest;                       // the traverse's staged chunks, gap-free from 0
+  MapRecord record;                           // the committed record
+  std::shared_ptr<const MapSnapshot> old;     // its served generation
+  Manifest manifest;                          // the traverse's staged chunks, gap-free from 0
+  const std::atomic<bool>* cancel = nullptr;  // when set and true: stop at the next step (kUnavailable)
 };
 
 // The new generation, published (durable) but not yet served.
@@ -47,7 +49,8 @@ struct BuildOutput {
 
 // Runs every step; `progress` gets (phase, fraction) with phases "pca",
 // "project", "index", "commit". Leaves the previous generation intact on
-// any error.
+// any error, and on cancellation (checked between steps, per staged chunk
+// and per vector batch; never after the publish has started).
 Result<BuildOutput> BuildTraverse(storage::KvStore& kv, const MapStoreOptions& opts, const BuildInput& in,
                                   const ProgressFn& progress);
 

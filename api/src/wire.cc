@@ -155,7 +155,8 @@ OJson MapStatusJson(const MapStatus& s) {
           {"stored_dim", s.stored_dim},
           {"explained_variance", static_cast<float>(s.explained_variance)},
           {"index", s.index_description},
-          {"builds_queued", s.builds_queued}};
+          {"builds_queued", s.builds_queued},
+          {"storage_error", s.storage_error}};
 }
 
 Result<MapState> ParseMapState(const std::string& s) {
@@ -206,6 +207,7 @@ Result<MapStatus> MapStatusFromJson(const Json& j) {
   DELTAMAP_RETURN_IF_ERROR(ReadDouble(j, "explained_variance", &s.explained_variance));
   DELTAMAP_RETURN_IF_ERROR(ReadString(j, "index", &s.index_description));
   DELTAMAP_RETURN_IF_ERROR(ReadUint(j, "builds_queued", &s.builds_queued));
+  DELTAMAP_RETURN_IF_ERROR(ReadString(j, "storage_error", &s.storage_error));
   if (j.contains("config")) DELTAMAP_RETURN_IF_ERROR(MapConfigFromJson(j["config"], &s.config));
   if (j.contains("traverses")) {
     if (!j["traverses"].is_array()) return Status::InvalidArgument("'traverses' must be an array");
@@ -275,7 +277,9 @@ Status FrameFromJson(const Json& j, FrameAnswer* f) {
   return Status::Ok();
 }
 
-std::string Dump(const OJson& j) { return j.dump(); }
+// Strings from clients (names, messages that quote them) need not be valid
+// UTF-8: invalid bytes become U+FFFD instead of an exception.
+std::string Dump(const OJson& j) { return j.dump(-1, ' ', false, OJson::error_handler_t::replace); }
 
 }  // namespace
 

@@ -22,7 +22,7 @@ namespace dm = deltamap;
 namespace di = deltamap::index;
 namespace dc = deltamap::clients;
 
-#if defined(__SANITIZE_ADDRESS__)
+#if defined(DELTAMAP_ASAN)
 // fontconfig (under cairo's text) keeps its caches for the process lifetime;
 // LeakSanitizer should not report them as this program's leaks.
 extern "C" const char* __lsan_default_suppressions() { return "leak:libfontconfig\n"; }

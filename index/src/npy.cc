@@ -198,7 +198,7 @@ void ConvertNpyRows(const NpyHeader& h, const char* data, size_t rows, Matrix* o
   out->Resize(rows, cols);
   const size_t n = rows * cols;
   if (h.descr == "<f4") {
-    std::memcpy(out->data(), data, n * 4);  // aligned copy, never a cast of the body pointer
+    if (n) std::memcpy(out->data(), data, n * 4);  // aligned copy, never a cast of the body pointer
   } else if (h.descr == "|u1") {
     for (size_t i = 0; i < n; ++i) out->data()[i] = static_cast<unsigned char>(data[i]);
   } else {

@@ -5,6 +5,7 @@
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstdio>
@@ -71,6 +72,13 @@ std::string NewRequestId() {
   std::snprintf(buf, sizeof(buf), "%016llx%016llx", static_cast<unsigned long long>(rng()),
                 static_cast<unsigned long long>(rng()));
   return buf;
+}
+
+// A client's X-Request-Id is echoed in logs and error bodies only when it is
+// 1-128 printable ASCII characters (no spaces, quotes or bytes >= 0x80).
+bool IsPrintableId(const std::string& id) {
+  return !id.empty() && id.size() <= 128 &&
+         std::all_of(id.begin(), id.end(), [](char ch) { return ch > ' ' && ch < 0x7f && ch != '"'; });
 }
 
 double NowS() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
@@ -154,7 +162,8 @@ class Conn : public std::enable_shared_from_this<Conn> {
     }
     if (PeerLeft(ec)) return Close();
     if (ec) {  // malformed framing: say so before closing
-      srv_.Log(nlohmann::json{{"level", "warn"}, {"msg", "bad request header"}, {"detail", ec.message()}}.dump());
+      srv_.Log(nlohmann::json{{"level", "warn"}, {"msg", "bad request header"}, {"detail", ec.message()}}.dump(
+          -1, ' ', false, nlohmann::json::error_handler_t::replace));
       keep_alive_ = false;
       start_ = NowS();
       request_id_ = NewRequestId();
@@ -165,7 +174,7 @@ class Conn : public std::enable_shared_from_this<Conn> {
     method_ = std::string(h.method_string());
     target_ = std::string(h.target());
     request_id_ = std::string(h["X-Request-Id"]);
-    if (request_id_.empty() || request_id_.size() > 128) request_id_ = NewRequestId();
+    if (!IsPrintableId(request_id_)) request_id_ = NewRequestId();
     keep_alive_ = h.keep_alive();
     path_.clear();
     query_.clear();
@@ -216,7 +225,8 @@ class Conn : public std::enable_shared_from_this<Conn> {
       return Reply(Error(413, Status::ResourceExhausted("body exceeds the limit for " + method_ + " " + target_)));
     }
     if (ec) {
-      srv_.Log(nlohmann::json{{"level", "warn"}, {"msg", "bad request body"}, {"detail", ec.message()}}.dump());
+      srv_.Log(nlohmann::json{{"level", "warn"}, {"msg", "bad request body"}, {"detail", ec.message()}}.dump(
+          -1, ' ', false, nlohmann::json::error_handler_t::replace));
       if (PeerLeft(ec)) return Close();
       keep_alive_ = false;
       return Reply(Error(400, Status::InvalidArgument("malformed HTTP request body: " + ec.message())));
@@ -292,7 +302,7 @@ class Conn : public std::enable_shared_from_this<Conn> {
         {"dur_ms", dur * 1000.0},
         {"bytes_in", bytes_in_},
         {"bytes_out", out}};
-    srv_.Log(line.dump());
+    srv_.Log(line.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace));
     route_.clear();
     bytes_in_ = 0;
     --srv_.in_flight;
@@ -324,7 +334,8 @@ void ServerCore::Accept() {
     if (ec == net::error::no_descriptors || ec == net::error::no_buffer_space || ec == net::error::no_memory) {
       // Out of file descriptors: the pending connection stays queued, so an
       // immediate retry would fail again at once and burn a core. Back off.
-      Log(nlohmann::json{{"level", "warn"}, {"msg", "accept failed, backing off"}, {"detail", ec.message()}}.dump());
+      Log(nlohmann::json{{"level", "warn"}, {"msg", "accept failed, backing off"}, {"detail", ec.message()}}.dump(
+          -1, ' ', false, nlohmann::json::error_handler_t::replace));
       if (!accept_backoff) accept_backoff.emplace(acceptor.get_executor());
       accept_backoff->expires_after(std::chrono::milliseconds(100));
       accept_backoff->async_wait([this](beast::error_code) {

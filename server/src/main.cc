@@ -65,7 +65,7 @@ void Log(const std::string& level, const std::string& msg, nlohmann::json extra 
   extra["ts"] = std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
   extra["level"] = level;
   extra["msg"] = msg;
-  std::fprintf(stdout, "%s\n", extra.dump().c_str());
+  std::fprintf(stdout, "%s\n", extra.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace).c_str());
   std::fflush(stdout);
 }
 
@@ -229,7 +229,8 @@ int main(int argc, char** argv) {
   server.Shutdown(Num(cfg, "shutdown-grace"));
   stop = true;
   housekeeping.join();
-  if (api.builds_running()) Log("info", "waiting for builds", {{"builds", api.builds_running()}});
+  store->CancelBuilds();  // each stops at its next step; its map serves its last generation
+  if (api.builds_running()) Log("info", "cancelling builds", {{"builds", api.builds_running()}});
   api.WaitForBuilds();  // a build must never run under a closed store
   if (auto s = store->Close(); !s.ok()) Log("error", "closing the store failed", {{"detail", s.ToString()}});
   Log("info", "stopped");

@@ -1,13 +1,16 @@
 // The only translation unit that includes RocksDB.
 #include "deltamap/storage/kv_store.h"
 
+#include <rocksdb/cache.h>
 #include <rocksdb/db.h>
 #include <rocksdb/options.h>
 #include <rocksdb/slice_transform.h>
 #include <rocksdb/table.h>
 #include <rocksdb/utilities/checkpoint.h>
 #include <rocksdb/write_batch.h>
+#include <rocksdb/write_buffer_manager.h>
 
+#include <atomic>
 #include <mutex>
 #include <tuple>
 #include <vector>
@@ -27,11 +30,30 @@ Status FromRocks(const rocksdb::Status& s, const std::string& what) {
     return Status::Unavailable(msg + " (is another deltamapd using this data directory?)");
   }
   if (s.IsBusy() || s.IsTimedOut() || s.IsTryAgain()) return Status::Unavailable(msg);
-  if (s.IsNoSpace()) return Status::ResourceExhausted(msg);
+  if (s.IsNoSpace() || s.ToString().find("No space left") != std::string::npos) {
+    return Status::InsufficientStorage("disk full: " + msg);
+  }
   return Status::Internal(msg);
 }
 
 }  // namespace
+
+struct Engine::Impl {
+  std::shared_ptr<rocksdb::Cache> cache;
+  std::shared_ptr<rocksdb::WriteBufferManager> write_buffers;
+  rocksdb::Env* env = nullptr;
+};
+
+Engine::Engine() : impl_(std::make_unique<Impl>()) {}
+Engine::~Engine() = default;
+
+std::shared_ptr<Engine> Engine::Create(const Options& opts) {
+  auto e = std::shared_ptr<Engine>(new Engine());
+  e->impl_->cache = rocksdb::NewLRUCache(opts.block_cache_bytes);
+  e->impl_->write_buffers = std::make_shared<rocksdb::WriteBufferManager>(opts.write_buffer_bytes);
+  e->impl_->env = opts.env;
+  return e;
+}
 
 // Operations are recorded with a column family index and bound to handles at
 // Write(), so a Batch can be built without a store.
@@ -69,7 +91,37 @@ void KvStore::Batch::Clear() {
 }
 
 struct KvStore::Impl {
+  std::shared_ptr<Engine> engine;
   std::mutex close_mu;
+  // Set after an I/O error (a full disk): the next write resumes RocksDB first.
+  std::atomic<bool> degraded{false};
+  mutable std::mutex error_mu;
+  std::string error;
+  // Records an engine error that stops writes (kept until a resume works).
+  Status Failed(const rocksdb::Status& s, const std::string& what) {
+    Status st = FromRocks(s, what);
+    if (s.IsIOError() || s.IsNoSpace()) {
+      std::lock_guard<std::mutex> l(error_mu);
+      error = st.message();
+      degraded = true;
+    }
+    return st;
+  }
+  // Ok when writes work (resuming RocksDB after an earlier error if needed).
+  Status Resume() {
+    if (!degraded) return Status::Ok();
+    const rocksdb::Status s = db->Resume();
+    // Busy: RocksDB's own recovery (it polls for free space) is under way.
+    if (s.IsBusy()) {
+      std::lock_guard<std::mutex> l(error_mu);
+      return Status::InsufficientStorage(error + " (writes resume when space returns)");
+    }
+    if (!s.ok()) return Failed(s, "writes stopped after a storage error and cannot resume yet");
+    std::lock_guard<std::mutex> l(error_mu);
+    error.clear();
+    degraded = false;
+    return Status::Ok();
+  }
   rocksdb::DB* db = nullptr;
   std::vector<rocksdb::ColumnFamilyHandle*> handles;  // [default, meta, vectors, blobs, staging]
   rocksdb::ColumnFamilyHandle* cf(Cf c) const { return handles[static_cast<size_t>(c) + 1]; }
@@ -91,8 +143,14 @@ Result<std::unique_ptr<KvStore>> KvStore::Open(const StoreOptions& opts) {
   dbo.max_total_wal_size = uint64_t{256} << 20;
   // WriteNoWal batches span CFs (chunk + manifest): flush all CFs together.
   dbo.atomic_flush = true;
+  const std::shared_ptr<Engine> engine = opts.engine ? opts.engine : Engine::Create();
+  dbo.write_buffer_manager = engine->impl().write_buffers;
+  if (engine->impl().env) dbo.env = engine->impl().env;
+  rocksdb::BlockBasedTableOptions table;
+  table.block_cache = engine->impl().cache;
   rocksdb::ColumnFamilyOptions base;
   base.write_buffer_size = opts.write_buffer_size;
+  base.table_factory.reset(rocksdb::NewBlockBasedTableFactory(table));
   std::vector<rocksdb::ColumnFamilyDescriptor> cfs;
   cfs.emplace_back(rocksdb::kDefaultColumnFamilyName, base);
   for (int i = 0; i < kNumCf; ++i) {
@@ -117,6 +175,7 @@ Result<std::unique_ptr<KvStore>> KvStore::Open(const StoreOptions& opts) {
   }
   auto store = std::unique_ptr<KvStore>(new KvStore());
   store->path_ = opts.path;
+  store->impl_->engine = engine;
   rocksdb::Status s = rocksdb::DB::Open(dbo, opts.path, cfs, &store->impl_->handles, &store->impl_->db);
   if (!s.ok()) {
     store->impl_->db = nullptr;
@@ -131,6 +190,7 @@ Status KvStore::Write(Batch& batch, bool sync) { return WriteImpl(batch, sync, f
 
 Status KvStore::WriteImpl(Batch& batch, bool sync, bool no_wal) {
   if (!impl_->db) return Status::Unavailable("store is closed");
+  DELTAMAP_RETURN_IF_ERROR(impl_->Resume());
   rocksdb::WriteBatch wb;
   for (auto& [op, cf, a, b] : batch.impl_->ops) {
     auto* h = impl_->cf(static_cast<Cf>(cf));
@@ -146,7 +206,8 @@ Status KvStore::WriteImpl(Batch& batch, bool sync, bool no_wal) {
   rocksdb::WriteOptions wo;
   wo.sync = sync;
   wo.disableWAL = no_wal;
-  return FromRocks(impl_->db->Write(wo, &wb), "write");
+  const rocksdb::Status s = impl_->db->Write(wo, &wb);
+  return s.ok() ? Status::Ok() : impl_->Failed(s, "write");
 }
 
 Result<std::optional<std::string>> KvStore::Get(Cf cf, std::string_view key) const {
@@ -199,10 +260,17 @@ Status KvStore::Checkpoint(const std::string& dir) {
 
 Status KvStore::Flush() {
   if (!impl_->db) return Status::Unavailable("store is closed");
+  DELTAMAP_RETURN_IF_ERROR(impl_->Resume());
   rocksdb::FlushOptions fo;
   std::vector<rocksdb::ColumnFamilyHandle*> hs(impl_->handles.begin(), impl_->handles.end());
-  DELTAMAP_RETURN_IF_ERROR(FromRocks(impl_->db->Flush(fo, hs), "flush"));
-  return FromRocks(impl_->db->FlushWAL(true), "flush WAL");
+  if (rocksdb::Status s = impl_->db->Flush(fo, hs); !s.ok()) return impl_->Failed(s, "flush");
+  if (rocksdb::Status s = impl_->db->FlushWAL(true); !s.ok()) return impl_->Failed(s, "flush WAL");
+  return Status::Ok();
+}
+
+std::string KvStore::storage_error() const {
+  std::lock_guard<std::mutex> l(impl_->error_mu);
+  return impl_->error;
 }
 
 Status KvStore::Close() {

@@ -101,9 +101,28 @@ TEST(DaemonTest, ABadKeyFileStopsStartWithAClearMessage) {
 // Finding 5: SIGTERM during a build closed the store under the build thread.
 // Now shutdown lets queued and running builds finish, exits 0, and every
 // accepted commit is served after a restart.
-TEST(DaemonTest, SigtermWhileBuildsRunExitsCleanlyAndKeepsEveryAcceptedCommit) {
+// Polls GET /v1/maps/{map} until its body contains `needle` (30 s at most).
+std::string WaitForStatus(dc::HttpClient& c, const std::string& map, const std::string& needle) {
+  std::string body;
+  for (int i = 0; i < 3000; ++i) {
+    auto r = c.Request("GET", "/v1/maps/" + map);
+    if (r.ok()) body = r->body;
+    if (body.find(needle) != std::string::npos) return body;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ADD_FAILURE() << "map " << map << " never showed " << needle << ": " << body;
+  return body;
+}
+
+// Finding 5: SIGTERM during a build used to close the store under it
+// (segfault). Now the build is cancelled at its next step, the process exits
+// 0, and the map serves its last published generation with the cancelled
+// traverse still staged, so committing it again after the restart works.
+TEST(DaemonTest, SigtermCancelsABuildAndTheMapKeepsItsLastGeneration) {
   TempDir d("deltamap_daemon");
   const auto frames = deltamap::testing::Gaussian(12000, 256, 3);
+  const std::string body = deltamap::index::EncodeNpy(frames.view());
+  std::string before;
   {
     ServerProcess s(DELTAMAP_SERVER_BIN, d.root().string());
     ASSERT_GT(s.port(), 0) << Slurp(s.log_path());
@@ -111,25 +130,30 @@ TEST(DaemonTest, SigtermWhileBuildsRunExitsCleanlyAndKeepsEveryAcceptedCommit) {
     // FLANN k-means with many iterations: each build takes a noticeable time.
     const std::string cfg = R"({"dim": 256, "pca_components": 64, "index": "flann", "flann": {"iterations": 40}})";
     ASSERT_EQ(c->Request("PUT", "/v1/maps/m", cfg, "application/json")->status, 201);
-    const std::string body = deltamap::index::EncodeNpy(frames.view());
-    for (int t = 0; t < 4; ++t) {
-      auto r = c->Request("PUT", "/v1/maps/m/traverses/t" + std::to_string(t), body, "application/x-npy");
-      ASSERT_TRUE(r.ok());
-      ASSERT_EQ(r->status, 202) << r->body;
-    }
-    const int st = s.Stop(SIGTERM);  // builds are queued or running now
+    ASSERT_EQ(c->Request("PUT", "/v1/maps/m/traverses/t0", body, "application/x-npy")->status, 202);
+    before = WaitForStatus(*c, "m", "\"state\":\"ready\"");
+    ASSERT_EQ(c->Request("PUT", "/v1/maps/m/traverses/t1", body, "application/x-npy")->status, 202);
+    WaitForStatus(*c, "m", "\"state\":\"building\"");
+    // A second upload meanwhile is refused at once, not queued behind the build.
+    auto refused = c->Request("PUT", "/v1/maps/m/traverses/t2", body, "application/x-npy");
+    ASSERT_TRUE(refused.ok());
+    EXPECT_EQ(refused->status, 409) << refused->body;
+    const int st = s.Stop(SIGTERM);
     ASSERT_TRUE(WIFEXITED(st)) << "deltamapd died of signal " << WTERMSIG(st) << "\n" << Slurp(s.log_path());
     EXPECT_EQ(WEXITSTATUS(st), 0) << Slurp(s.log_path());
-    EXPECT_NE(Slurp(s.log_path()).find("waiting for builds"), std::string::npos) << "SIGTERM came after the builds";
+    EXPECT_NE(Slurp(s.log_path()).find("cancelling builds"), std::string::npos) << "SIGTERM came after the build";
   }
   ServerProcess again(DELTAMAP_SERVER_BIN, d.root().string());
   ASSERT_GT(again.port(), 0) << Slurp(again.log_path());
-  auto st = Client(again)->Request("GET", "/v1/maps/m");
-  ASSERT_TRUE(st.ok());
-  EXPECT_NE(st->body.find("\"state\":\"ready\""), std::string::npos) << st->body;
-  for (int t = 0; t < 4; ++t) {
-    EXPECT_NE(st->body.find("\"name\":\"t" + std::to_string(t) + "\""), std::string::npos) << st->body;
-  }
+  auto c = Client(again);
+  const std::string after = WaitForStatus(*c, "m", "\"state\"");
+  auto generation = [](const std::string& b) { return b.substr(b.find("\"generation\""), 16); };
+  EXPECT_EQ(generation(after), generation(before)) << after;
+  EXPECT_EQ(after.find("\"name\":\"t1\""), std::string::npos) << "t1 was published: " << after;
+  EXPECT_NE(after.find("\"t1\""), std::string::npos) << "t1 is no longer staged: " << after;
+  ASSERT_EQ(c->Request("POST", "/v1/maps/m/traverses/t1/commit", "", "application/json")->status, 202);
+  const std::string done = WaitForStatus(*c, "m", "\"name\":\"t1\"");
+  EXPECT_NE(done.find("\"name\":\"t0\""), std::string::npos) << done;
 }
 
 // CPU seconds (user + system) the process has used.

@@ -405,6 +405,21 @@ TEST(ServerHardeningTest, MalformedFramingGetsA400BeforeTheClose) {
   s.Stop();
 }
 
+// Found through fuzz_rest: a request id that is not UTF-8 made the access
+// log's JSON encoder throw (the server died). Such an id is replaced.
+TEST(ServerHardeningTest, ARequestIdThatIsNotUtf8IsReplacedNotFatal) {
+  Server s;
+  s.Start(s.dir.path());
+  RawConn c(s.port());
+  ASSERT_TRUE(c.connected());
+  c.Send("GET /v1/maps/none HTTP/1.1\r\nHost: x\r\nX-Request-Id: \xff\xfe\"x\r\nConnection: close\r\n\r\n");
+  const std::string r = c.ReadAll();
+  EXPECT_EQ(r.rfind("HTTP/1.1 404", 0), 0u) << r;
+  EXPECT_EQ(r.find("\xff"), std::string::npos) << r;
+  EXPECT_EQ(Send(s.port(), "GET", "/livez").status, 200);
+  s.Stop();
+}
+
 // Finding 10: there was no connection cap.
 TEST(ServerHardeningTest, ConnectionsBeyondTheCapGetA503) {
   Server s;

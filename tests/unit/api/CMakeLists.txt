@@ -1,10 +1,11 @@
-add_executable(deltamap_api_tests build_pool_test.cc crash_test.cc hardening_test.cc map_store_test.cc rest_test.cc session_test.cc
+add_executable(deltamap_api_tests build_claim_test.cc build_pool_test.cc crash_test.cc disk_full_test.cc hardening_test.cc map_store_test.cc rest_test.cc session_test.cc
                spec_test.cc traverse_build_test.cc wire_test.cc)
 # The internal headers of api/src, for the tests of its pure pieces.
 target_include_directories(deltamap_api_tests PRIVATE ${PROJECT_SOURCE_DIR}/api/src)
 find_package(nlohmann_json 3.11 CONFIG REQUIRED)
+find_package(RocksDB CONFIG REQUIRED)  # disk_full_test wraps RocksDB's file system
 find_package(yaml-cpp 0.7 CONFIG REQUIRED)  # spec_test reads docs/openapi.yaml
-target_link_libraries(deltamap_api_tests PRIVATE deltamap_api deltamap_storage nlohmann_json::nlohmann_json yaml-cpp
+target_link_libraries(deltamap_api_tests PRIVATE deltamap_api deltamap_storage nlohmann_json::nlohmann_json yaml-cpp RocksDB::rocksdb-shared
                       GTest::gtest_main)
 target_compile_definitions(deltamap_api_tests PRIVATE DELTAMAP_OPENAPI="${PROJECT_SOURCE_DIR}/docs/openapi.yaml")
 gtest_discover_tests(deltamap_api_tests DISCOVERY_TIMEOUT 60 TEST_FILTER "-CrashChild.*" PROPERTIES TIMEOUT 600)

@@ -6,6 +6,7 @@
 #include <chrono>
 #include <condition_variable>
 #include <mutex>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -69,7 +70,7 @@ TEST(BuildPoolTest, BoundedThreadsAndAThrowingJobDoesNotStopThePool) {
   {
     BuildPool pool(2);
     for (int i = 0; i < 20; ++i) {
-      pool.Submit("m", [&, i] {
+      pool.Submit("m" + std::to_string(i % 4), [&, i] {
         const int now = ++at_once;
         int m = most.load();
         while (now > m && !most.compare_exchange_weak(m, now)) {
@@ -91,6 +92,28 @@ TEST(BuildPoolTest, BoundedThreadsAndAThrowingJobDoesNotStopThePool) {
 
 namespace deltamap::api {
 namespace {
+
+TEST(BuildPoolTest, TwoJobsOfOneMapNeverRunAtOnceButOtherMapsOvertake) {
+  Gate gate;
+  std::atomic<int> a_running{0}, a_most{0};
+  std::atomic<bool> b_ran{false};
+  {
+    BuildPool pool(2);
+    auto a_job = [&] {
+      a_most = std::max(a_most.load(), ++a_running);
+      gate.Wait();
+      --a_running;
+    };
+    pool.Submit("a", a_job);
+    pool.Submit("a", a_job);
+    pool.Submit("b", [&] { b_ran = true; });
+    WaitFor([&] { return b_ran.load(); });  // the second worker skipped a's queued job
+    EXPECT_EQ(pool.queued("a"), 1u);
+    EXPECT_EQ(a_running.load(), 1);
+    gate.Open();
+  }
+  EXPECT_EQ(a_most.load(), 1);
+}
 
 TEST(BuildPoolTest, WaitIdleReturnsOnceEveryJobHasRun) {
   BuildPool pool(1);

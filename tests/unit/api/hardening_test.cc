@@ -25,6 +25,19 @@ std::map<std::string, std::string> Raw(const std::string& shape, const std::stri
   return h;
 }
 
+// Found by fuzz_rest: an error message quoting a name that is not UTF-8
+// (PUT /v1/maps/%FF%FE) made the JSON encoder throw outside every handler:
+// std::terminate. Invalid bytes are now replaced, and the answer is a 400.
+TEST(HardeningTest, NamesThatAreNotUtf8GetA400NotACrash) {
+  Fixture f;
+  for (const std::string path : {"/v1/maps/\xff\xfe", "/v1/maps/a\xc3", "/v1/maps/m/traverses/\x80"}) {
+    auto r = f.Call(Req("PUT", path, R"({"dim": 8})", {}, {{"content-type", "application/json"}}));
+    EXPECT_GE(r.status, 400) << r.body;
+    EXPECT_LT(r.status, 500) << r.body;
+    EXPECT_FALSE(Body(r).is_discarded()) << r.body;
+  }
+}
+
 // Finding 1: a 64-256 byte request whose X-Shape claims 2^60 rows killed the
 // server (N*D*itemsize wrapped). Now every shape must account for the body.
 TEST(HardeningTest, XShapeThatDoesNotAccountForTheBodyIsRefused) {
@@ -82,7 +95,7 @@ TEST(HardeningTest, BatchMatchCandidatesAreBoundedByTheRequestBudget) {
 // allocated (a 24 MiB uint8 body is 96 MiB of floats) gets a 503 JSON error
 // and the API goes on answering.
 TEST(HardeningTest, AllocationFailureInAHandlerIsA503NotACrash) {
-#if defined(__SANITIZE_ADDRESS__)
+#if defined(DELTAMAP_ASAN)
   GTEST_SKIP() << "AddressSanitizer reserves terabytes of address space; RLIMIT_AS cannot model memory here";
 #endif
   Fixture f;

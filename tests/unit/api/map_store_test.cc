@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <filesystem>
 
 #include "deltamap/storage/keys.h"
 #include "deltamap/storage/kv_store.h"
@@ -273,7 +274,7 @@ TEST(MapStoreTest, DamagedIndexBlobIsRebuiltNotFatal) {
       ASSERT_OK(Upload(*s, "m", "ref", p.reference, 4096));
       id = s->Snapshot("m")->id;
     }
-    TamperBlob(d.path(), id, damage[i]);  // > 64 KiB blobs: FLANN itself would abort on these
+    TamperBlob(testing::MapDbPath(d.path(), id), id, damage[i]);  // > 64 KiB blobs: FLANN itself would abort on these
     std::vector<std::string> events;
     auto s = OpenStore(d.path(), &events);
     auto snap = s->Snapshot("m");
@@ -303,7 +304,7 @@ TEST(MapStoreTest, CorruptVectorRecordFailsOnlyThatMap) {
   }
   {
     storage::StoreOptions so;
-    so.path = d.path();
+    so.path = testing::MapDbPath(d.path(), bad_id);
     auto kv = storage::KvStore::Open(so);
     ASSERT_OK(kv.status());
     storage::KvStore::Batch b;
@@ -327,6 +328,85 @@ TEST(MapStoreTest, CorruptVectorRecordFailsOnlyThatMap) {
   // The failed map can be deleted and recreated.
   ASSERT_OK(s->DeleteMap("bad"));
   ASSERT_OK(s->CreateMap("bad", SmallConfig(16), nullptr));
+}
+
+// Finding 7: one truncated or missing data file stopped start-up for every
+// map (one database held them all). Each map now has its own database: the
+// damaged one is failed with the reason, the others serve, and it can be
+// deleted and created again.
+TEST(MapStoreTest, AMissingOrTruncatedFileFailsOnlyThatMap) {
+  namespace fs = std::filesystem;
+  const auto p = Pair(400, 16, 12);
+  const std::vector<std::pair<std::string, std::function<void(const fs::path&)>>> damage = {
+      {"missing table file",
+       [](const fs::path& dir) {
+         for (const auto& f : fs::directory_iterator(dir))
+           if (f.path().extension() == ".sst") fs::remove(f.path());
+       }},
+      {"truncated MANIFEST",
+       [](const fs::path& dir) {
+         for (const auto& f : fs::directory_iterator(dir))
+           if (f.path().filename().string().rfind("MANIFEST-", 0) == 0) fs::resize_file(f.path(), 20);
+       }},
+      {"missing directory", [](const fs::path& dir) { fs::remove_all(dir); }},
+  };
+  for (const auto& [what, harm] : damage) {
+    TempDir d;
+    uint32_t bad_id = 0;
+    {
+      auto s = OpenStore(d.path());
+      ASSERT_OK(s->CreateMap("bad", SmallConfig(16), nullptr));
+      ASSERT_OK(s->CreateMap("good", SmallConfig(16), nullptr));
+      ASSERT_OK(Upload(*s, "bad", "ref", p.reference, 100));
+      ASSERT_OK(Upload(*s, "good", "ref", p.reference, 100));
+      bad_id = s->Snapshot("bad")->id;
+    }
+    harm(testing::MapDbPath(d.path(), bad_id));
+    std::vector<std::string> events;
+    auto s = OpenStore(d.path(), &events);
+    ASSERT_TRUE(s) << what;
+    auto bad = s->GetStatus("bad");
+    ASSERT_OK(bad.status());
+    EXPECT_EQ(bad->state, MapState::kFailed) << what;
+    EXPECT_FALSE(bad->message.empty()) << what;
+    ASSERT_FALSE(events.empty()) << what;
+    EXPECT_EQ(events[0].rfind("map_failed bad", 0), 0u) << what << ": " << events[0];
+    auto good = s->Snapshot("good");
+    ASSERT_TRUE(good) << what;
+    EXPECT_EQ(s->GetStatus("good")->state, MapState::kReady) << what;
+    ASSERT_OK(s->DeleteMap("bad"));
+    ASSERT_OK(s->CreateMap("bad", SmallConfig(16), nullptr));
+    ASSERT_OK(Upload(*s, "bad", "ref", p.reference, 100));
+    EXPECT_TRUE(s->Snapshot("bad")) << what;
+  }
+}
+
+// An interrupted create (database written, catalog entry not) and an
+// interrupted delete (directory renamed, entry still there) are finished at
+// the next open.
+TEST(MapStoreTest, InterruptedCreatesAndDeletesAreCleanedUpAtOpen) {
+  namespace fs = std::filesystem;
+  TempDir d;
+  uint32_t gone_id = 0;
+  {
+    auto s = OpenStore(d.path());
+    ASSERT_OK(s->CreateMap("keep", SmallConfig(16), nullptr));
+    ASSERT_OK(s->CreateMap("going", SmallConfig(16), nullptr));
+    gone_id = s->Snapshot("going") ? s->Snapshot("going")->id : *s->MapId("going");
+  }
+  const std::string going = testing::MapDbPath(d.path(), gone_id);
+  fs::rename(going, going + ".gone");
+  fs::create_directories(testing::MapDbPath(d.path(), 77));  // a create that never reached the catalog
+  std::vector<std::string> events;
+  auto s = OpenStore(d.path(), &events);
+  EXPECT_EQ(s->GetStatus("going").status().code(), StatusCode::kNotFound);
+  EXPECT_OK(s->GetStatus("keep").status());
+  EXPECT_FALSE(fs::exists(going + ".gone"));
+  EXPECT_FALSE(fs::exists(testing::MapDbPath(d.path(), 77)));
+  EXPECT_EQ(events.size(), 2u);
+  bool created = false;
+  ASSERT_OK(s->CreateMap("new", SmallConfig(16), &created));
+  EXPECT_GT(*s->MapId("new"), 77u);  // an id that had a directory is never reused
 }
 
 TEST(MapStoreTest, SecondProcessGetsALockErrorNotAHang) {

@@ -29,6 +29,9 @@ inline Status Upload(MapStore& s, const std::string& map, const std::string& tra
   return s.Commit(map, trav).status();
 }
 
+// The directory of map `id`'s own database under a store's root.
+inline std::string MapDbPath(const std::string& root, uint32_t id) { return root + "/maps/" + std::to_string(id); }
+
 inline MapConfig SmallConfig(uint32_t dim, IndexChoice idx = IndexChoice::kExact) {
   MapConfig c;
   c.dim = dim;

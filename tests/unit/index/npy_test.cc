@@ -109,6 +109,18 @@ TEST(NpyTest, MalformedInputsGiveClearErrors) {
   }
 }
 
+// Found by fuzz_npy: a (0, 64) float32 array copied zero bytes from a null
+// buffer (undefined behaviour; UBSan stops here without the fix).
+TEST(NpyTest, AnEmptyArrayParsesWithoutTouchingMemory) {
+  for (const char* descr : {"<f4", "|u1", "<f8"}) {
+    auto r =
+        ParseNpyMatrix(Npy(std::string("{'descr': '") + descr + "', 'fortran_order': False, 'shape': (0, 64), }", ""));
+    ASSERT_TRUE(r.ok()) << descr << ": " << r.status().ToString();
+    EXPECT_EQ(r->rows(), 0u);
+    EXPECT_EQ(r->dim(), 64u);
+  }
+}
+
 TEST(NpyTest, DimensionExpectationIsEnforced) {
   NpyLimits lim;
   lim.expect_dim = 3;

@@ -1,5 +1,6 @@
 // BuildPool: a fixed number of threads that run index builds (commits and
-// traverse deletions) one after another from a FIFO queue, so a burst of
+// traverse deletions) one after another from a FIFO queue, never two of the
+// same map at once (a later map's job may overtake them), so a burst of
 // uploads costs a queue, never a thread each, and builds never occupy the
 // request workers. Jobs are tagged with their map so a map's status can say
 // how many of its builds wait. The destructor waits for every queued and
@@ -42,6 +43,8 @@ class BuildPool {
     std::function<void()> fn;
   };
   void Work();
+  // REQUIRES: mu_ held. The first queued job whose map has none running.
+  std::deque<Job>::iterator NextRunnable();
 
   mutable std::mutex mu_;
   std::condition_variable cv_;       // work arrived, or stopping

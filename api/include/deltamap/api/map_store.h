@@ -12,6 +12,10 @@
 // search lock-free; a commit or rebuild builds a new snapshot and swaps it
 // in, so searches in flight keep the old one.
 //
+// Layout: a catalog plus one RocksDB database per map under `path`, sharing
+// one storage::Engine (catalog.h), so a damaged file fails one map, and a
+// map deletion frees its space without writing to it (a full disk too).
+//
 // Thread safety: all methods are safe to call concurrently. Writes to one map
 // are serialised; different maps proceed in parallel.
 #pragma once
@@ -25,11 +29,14 @@
 #include "deltamap/api/map_types.h"
 #include "deltamap/base/status.h"
 #include "deltamap/index/matrix.h"
+#include "deltamap/storage/kv_store.h"
 
 namespace deltamap::api {
 
 struct MapStoreOptions {
   std::string path;
+  // Shared by the catalog and every map's database; null = a default Engine.
+  std::shared_ptr<storage::Engine> engine;
   bool sync = true;  // fsync commit batches
   // Events ("index_rebuilt", "orphans_removed", "map_failed", ...) with a detail line.
   std::function<void(const std::string& event, const std::string& map, const std::string& detail)> log;
@@ -68,7 +75,10 @@ class MapStore {
   // the PCA (fitted on the map's first traverse), projection, normalisation,
   // vectors, index; then one atomic batch publishes the new generation and
   // clears staging. Blocks until done; progress is reported through `progress`
-  // and MapStatus.
+  // and MapStatus. While it runs the map is kBuilding and every write to it
+  // (chunks, commits, deletions, attributes) is kFailedPrecondition at once.
+  // After CancelBuilds() it stops at its next step with kUnavailable, the
+  // previous generation served and the frames still staged.
   Result<MapStatus> Commit(const std::string& map, const std::string& traverse, const ProgressFn& progress = {});
   // Whether Commit(map, traverse) can start now, without running it: Ok, or
   // kNotFound (no map, nothing staged), kAlreadyExists (committed),
@@ -94,10 +104,17 @@ class MapStore {
   Result<uint32_t> MapId(const std::string& map) const;
   std::vector<MapStatus> List() const;
 
+  // Makes every running and later build stop at its next step (shutdown).
+  // Cannot be undone; the store still reads and takes short writes.
+  void CancelBuilds();
+
   // Consistent copy of the whole store into `dir`; MapStore::Open(dir) restores it.
   Status Backup(const std::string& dir);
   Status Close();
   uint64_t staged_bytes() const;  // float32 payload of every staged chunk
+  // Databases (maps and the catalog) whose writes are stopped by a storage
+  // error (a full disk); 0 when all work. Writes resume by themselves.
+  size_t storage_errors() const;
 
  private:
   struct Impl;

@@ -91,6 +91,8 @@ struct MapStatus {
   // Traverses being uploaded: name and contiguous frames staged from offset 0.
   std::vector<std::pair<std::string, uint64_t>> staging;
   uint64_t builds_queued = 0;  // builds of this map waiting for the build pool
+  // Empty while its database takes writes; else why not (e.g. "disk full: ...").
+  std::string storage_error;
 };
 
 struct ChunkResult {

@@ -1,6 +1,13 @@
-// KvStore: the RocksDB engine behind the map store, with the column families
-// of docs/storage_format.md. It stores keys and bytes; the key layout is
-// keys.h, and what a map is, the map store (api/).
+// KvStore: one RocksDB database with the column families of
+// docs/storage_format.md. It stores keys and bytes; the key layout is keys.h,
+// and what a map is, the map store (api/), which opens one KvStore per map
+// plus a catalog, all sharing one Engine (block cache, write-buffer budget,
+// Env and its background threads).
+//
+// A full disk (ENOSPC) is kInsufficientStorage. RocksDB then stops taking
+// writes (a background error); the next write or flush first tries
+// DB::Resume(), so writes come back by themselves once space is freed, with
+// no restart. storage_error() says what is wrong meanwhile.
 //
 // Every Write() of a Batch is atomic across column families (one WAL).
 // Readers see either all of a batch or none of it. Open() takes RocksDB's
@@ -20,7 +27,32 @@
 
 #include "deltamap/base/status.h"
 
+namespace rocksdb {
+class Env;
+}
+
 namespace deltamap::storage {
+
+// What every KvStore of a process shares. Thread-safe; outlives its stores
+// (each holds a reference).
+class Engine {
+ public:
+  struct Options {
+    size_t block_cache_bytes = size_t{64} << 20;
+    // Memtables of every store together; beyond it they flush early.
+    size_t write_buffer_bytes = size_t{256} << 20;
+    rocksdb::Env* env = nullptr;  // not owned; null = the default Env (tests inject faults here)
+  };
+  static std::shared_ptr<Engine> Create(const Options& opts);
+  static std::shared_ptr<Engine> Create() { return Create(Options{}); }
+  ~Engine();
+  struct Impl;
+  Impl& impl() { return *impl_; }
+
+ private:
+  Engine();
+  std::unique_ptr<Impl> impl_;
+};
 
 enum class Cf : int {
   kMeta = 0,     // map records and counters (small, JSON values)
@@ -36,6 +68,8 @@ struct StoreOptions {
   bool sync_commits = true;
   // Memtable budget per column family, bytes. Default: 64 MiB.
   size_t write_buffer_size = size_t{64} << 20;
+  // Shared cache, write-buffer budget and Env; null = a private Engine.
+  std::shared_ptr<Engine> engine;
 };
 
 class KvStore {
@@ -88,6 +122,8 @@ class KvStore {
   Status Flush();
   Status Close();
   const std::string& path() const { return path_; }
+  // Empty while writes work; else why they do not (e.g. the disk is full).
+  std::string storage_error() const;
 
  private:
   KvStore();
