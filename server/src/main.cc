@@ -187,11 +187,16 @@ deltamap::api::RestOptions RestOptionsOf(const Config& cfg, deltamap::api::ApiOb
 // Expires idle sessions and refreshes the gauges once a second until *stop.
 void Housekeeping(const std::atomic<bool>& stop, deltamap::api::SessionManager& sessions,
                   const deltamap::api::MapStore& store, deltamap::server::Metrics& metrics) {
+  bool metrics_reported_errors = false;  // log a storage error once, when it starts
   while (!stop) {
     sessions.Expire();
     metrics.SetSessions(static_cast<double>(sessions.size()));
     metrics.SetEvictions(static_cast<double>(sessions.evictions()));
     for (const auto& m : store.List()) metrics.SetMapPoints(m.name, static_cast<double>(m.frames));
+    const size_t errors = store.storage_errors();
+    if (errors && !metrics_reported_errors) Log("error", "storage error: writes stopped", {{"databases", errors}});
+    metrics_reported_errors = errors > 0;
+    metrics.SetStorageErrors(static_cast<double>(errors));
     for (int i = 0; i < 10 && !stop; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
 }

@@ -34,6 +34,12 @@ struct Metrics::Impl {
                                      .Help("Sessions expired since start")
                                      .Register(*reg)
                                      .Add({});
+  prometheus::Gauge& storage_errors =
+      prometheus::BuildGauge()
+          .Name("deltamap_storage_errors")
+          .Help("Databases (maps, catalog) whose writes a storage error stopped (disk full)")
+          .Register(*reg)
+          .Add({});
   prometheus::Family<prometheus::Gauge>& points =
       prometheus::BuildGauge().Name("deltamap_index_points").Help("Vectors in each map's index").Register(*reg);
   prometheus::Histogram& search = prometheus::BuildHistogram()
@@ -74,6 +80,7 @@ void Metrics::ObserveRequest(const std::string& route, int status, double second
 void Metrics::AddFramesMatched(double n) { impl_->frames.Increment(n); }
 void Metrics::SetSessions(double n) { impl_->sessions.Set(n); }
 void Metrics::SetEvictions(double total) { impl_->evictions.Set(total); }
+void Metrics::SetStorageErrors(double n) { impl_->storage_errors.Set(n); }
 void Metrics::SetMapPoints(const std::string& map, double n) {
   std::lock_guard<std::mutex> l(impl_->mu);
   impl_->points.Add({{"map", map}}).Set(n);

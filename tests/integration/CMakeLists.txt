@@ -11,3 +11,10 @@ target_link_libraries(deltamap_daemon_tests PRIVATE deltamap_clients_online delt
 target_compile_definitions(deltamap_daemon_tests PRIVATE DELTAMAP_SERVER_BIN="$<TARGET_FILE:deltamapd>")
 add_dependencies(deltamap_daemon_tests deltamapd)
 gtest_discover_tests(deltamap_daemon_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+
+# 50 SIGKILLs of the real deltamapd across uploads, builds and sessions.
+add_executable(deltamap_kill_tests kill_test.cc)
+target_link_libraries(deltamap_kill_tests PRIVATE deltamap_clients_online deltamap_api_wire deltamap_index GTest::gtest_main)
+target_compile_definitions(deltamap_kill_tests PRIVATE DELTAMAP_SERVER_BIN="$<TARGET_FILE:deltamapd>")
+add_dependencies(deltamap_kill_tests deltamapd)
+gtest_discover_tests(deltamap_kill_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)

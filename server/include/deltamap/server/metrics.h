@@ -18,6 +18,7 @@ class Metrics : public api::ApiObserver {
   void AddFramesMatched(double n);
   void SetSessions(double n);
   void SetEvictions(double total);
+  void SetStorageErrors(double n);  // databases whose writes are stopped (disk full)
   void SetMapPoints(const std::string& map, double n);
   void ObserveSearch(double seconds);  // one session batch or match request
   void ObserveBuild(double seconds);   // one commit
