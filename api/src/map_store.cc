@@ -24,7 +24,6 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
-#include <filesystem>
 #include <map>
 #include <mutex>
 
@@ -53,6 +52,8 @@ struct MapStore::Impl {
     std::mutex write_mu;
     bool deleted = false;
     std::shared_ptr<KvStore> kv;  // the map's database; null when it could not be opened
+    std::string dir;              // its directory (the database and staging/)
+    std::string staging_error;    // why the last staging file write failed, if it did
   };
 
   MapStoreOptions opts;
@@ -121,6 +122,7 @@ struct MapStore::Impl {
     }
     for (const auto& [t, m] : e.staging) s.staging.emplace_back(t, Contiguous(m));
     if (e.kv) s.storage_error = e.kv->storage_error();
+    if (s.storage_error.empty()) s.storage_error = e.staging_error;
     return s;
   }
 
@@ -175,18 +177,7 @@ Status MapStore::Impl::CheckCommittable(const std::string& map, const Entry& e, 
     *manifest = it->second;
     cfg = e.record.config;
   }
-  const uint64_t n = Contiguous(*manifest);
-  if (n != StagedRows(*manifest)) {
-    return Status::FailedPrecondition("staged frames of '" + traverse + "' have a gap at frame " + std::to_string(n));
-  }
-  index::DescriptorOptions dopt;
-  dopt.op = cfg.descriptor;
-  dopt.length = cfg.delta_length;
-  if (index::OutputCount(static_cast<int64_t>(n), dopt) <= 0) {
-    return Status::Unprocessable("traverse '" + traverse + "' has " + std::to_string(n) +
-                                 " frames, fewer than L=" + std::to_string(cfg.delta_length));
-  }
-  return Status::Ok();
+  return CheckStagedFrames(cfg, traverse, *manifest);
 }
 
 // An entry for every map of the catalog, each loaded from its own database;
@@ -199,6 +190,7 @@ Status MapStore::Impl::LoadAll() {
 std::shared_ptr<MapStore::Impl::Entry> MapStore::Impl::LoadMap(const std::string& name, uint32_t id) {
   auto e = std::make_shared<Entry>();
   e->record.id = id;
+  e->dir = catalog->MapDir(id);
   const auto fail = [&](const Status& st) {
     e->state = MapState::kFailed;
     e->message = st.message();
@@ -214,6 +206,8 @@ std::shared_ptr<MapStore::Impl::Entry> MapStore::Impl::LoadMap(const std::string
   e->record = std::move(stored->record).value();
   e->staging = std::move(stored->staging);
   for (const auto& [t, m] : e->staging) staged_bytes += PayloadBytes(m, e->record.config.dim);
+  if (size_t n = RemoveOrphanStagingFiles(e->dir, e->staging))
+    Log("orphans_removed", name, std::to_string(n) + " staging file(s) of finished uploads removed");
   auto orphans = RemoveOrphanVectors(*e->kv, e->record, opts.sync);
   if (!orphans.ok()) return fail(orphans.status());
   if (*orphans) Log("orphans_removed", name, std::to_string(*orphans) + " uncommitted traverse(s) removed");
@@ -261,6 +255,7 @@ Status MapStore::CreateMap(const std::string& name, const MapConfig& config, boo
   auto e = std::make_shared<Impl::Entry>();
   e->record.id = I.catalog->next_id();
   e->record.config = config;
+  e->dir = I.catalog->MapDir(e->record.id);
   // Its database first, the catalog entry last: a crash between leaves a
   // directory no entry names, removed at the next open.
   DELTAMAP_ASSIGN_OR_RETURN(e->kv, I.catalog->OpenMap(e->record.id, /*create=*/true));
@@ -326,8 +321,7 @@ Result<ChunkResult> MapStore::PutChunk(const std::string& map, const std::string
   if (FindTraverse(e->record, traverse) >= 0) {
     return Status::AlreadyExists("traverse '" + traverse + "' is already committed; delete it first");
   }
-  uint64_t hash = 0;
-  std::string value = EncodeChunk(frames, &hash);
+  const uint64_t hash = ChunkHash(frames);
   Manifest current;
   {
     std::lock_guard<std::mutex> l(I.mu);
@@ -342,7 +336,7 @@ Result<ChunkResult> MapStore::PutChunk(const std::string& map, const std::string
     res.contiguous = Contiguous(current);
     return res;
   }
-  const ChunkMeta meta{frames.rows(), hash};
+  ChunkMeta meta{frames.rows(), hash, 0};
   const uint64_t bytes = frames.rows() * frames.dim() * sizeof(float);
   const uint64_t staged = I.staged_bytes.fetch_add(bytes) + bytes;  // reserved; given back on refusal or failure
   if (I.opts.max_staging_bytes && staged > I.opts.max_staging_bytes) {
@@ -351,13 +345,24 @@ Result<ChunkResult> MapStore::PutChunk(const std::string& map, const std::string
                                        std::to_string(I.opts.max_staging_bytes) +
                                        " bytes of uploads in progress; commit or delete staged traverses first");
   }
+  // The payload once, into the traverse's staging file; then its manifest
+  // entry through the WAL. Neither is fsynced: an acknowledged chunk
+  // survives a crash of the server process (the kernel holds both), so an
+  // interrupted upload resumes where its acknowledgements ended; a power loss
+  // may lose the last chunks (their hash then fails), and the status says
+  // what to re-send. Commits are fsynced.
+  auto pos = AppendChunk(StagingPath(e->dir, traverse), frames);
+  {
+    std::lock_guard<std::mutex> l(I.mu);
+    e->staging_error = pos.ok() ? "" : pos.status().message();
+  }
+  if (!pos.ok()) {
+    I.staged_bytes -= bytes;
+    return pos.status();
+  }
+  meta.pos = *pos;
   KvStore::Batch b;
-  b.PutMoved(Cf::kStaging, keys::Staging(e->record.id, traverse, offset), std::move(value));
   b.Put(Cf::kMeta, keys::Manifest(e->record.id, traverse, offset), EncodeManifestValue(meta));
-  // Through the WAL, not fsynced: an acknowledged chunk survives a crash of
-  // the server process (the kernel holds the WAL), so an interrupted upload
-  // resumes where its acknowledgements ended; a power loss may lose the last
-  // chunks, and the status then says what to re-send. Commits are fsynced.
   if (Status st = e->kv->Write(b, /*sync=*/false); !st.ok()) {
     I.staged_bytes -= bytes;
     return st;
@@ -387,6 +392,7 @@ Result<MapStatus> MapStore::Commit(const std::string& map, const std::string& tr
     in.traverse = traverse;
     in.record = e->record;
     in.cancel = &I.cancel_builds;
+    in.staging_path = StagingPath(e->dir, traverse);
     std::lock_guard<std::mutex> l(I.mu);
     in.old = e->snapshot;
     I.Claim(*e, "starting");
@@ -402,6 +408,7 @@ Result<MapStatus> MapStore::Commit(const std::string& map, const std::string& tr
     if (built.ok()) {
       I.Serve(*e, std::move(built).value());
       I.DropStaging(*e, traverse);
+      RemoveStagingFile(in.staging_path);  // its manifest went with the publish
     }
     I.FinishBuild(*e, built.status());
   }
@@ -436,10 +443,10 @@ Status MapStore::DeleteTraverse(const std::string& map, const std::string& trave
   }
   if (pos < 0) {  // a traverse only staged: drop its chunks
     KvStore::Batch b;
-    const std::string sp = keys::StagingOfTraverse(id, traverse), mp = keys::ManifestOfTraverse(id, traverse);
-    b.DeleteRange(Cf::kStaging, sp, keys::PrefixEnd(sp));
+    const std::string mp = keys::ManifestOfTraverse(id, traverse);
     b.DeleteRange(Cf::kMeta, mp, keys::PrefixEnd(mp));
     DELTAMAP_RETURN_IF_ERROR(e->kv->Write(b, I.opts.sync));
+    RemoveStagingFile(StagingPath(e->dir, traverse));
     std::lock_guard<std::mutex> l(I.mu);
     I.DropStaging(*e, traverse);
     return Status::Ok();
@@ -536,38 +543,30 @@ uint64_t MapStore::staged_bytes() const { return impl_->staged_bytes; }
 void MapStore::CancelBuilds() { impl_->cancel_builds = true; }
 
 size_t MapStore::storage_errors() const {
-  std::vector<std::shared_ptr<KvStore>> dbs;
-  {
-    std::lock_guard<std::mutex> l(impl_->mu);
-    for (const auto& [name, e] : impl_->maps) dbs.push_back(e->kv);
-  }
   size_t n = 0;
-  for (const auto& kv : dbs) n += kv && !kv->storage_error().empty();
+  for (const MapStatus& m : List()) n += !m.storage_error.empty();
   std::lock_guard<std::mutex> c(impl_->catalog_mu);
   return n + (impl_->catalog && !impl_->catalog->kv().storage_error().empty());
 }
 
 // The catalog, then each map's database as of its last write (a map is
-// never written during its checkpoint).
+// never written during its checkpoint: its write lock is held).
 Status MapStore::Backup(const std::string& dir) {
   Impl& I = *impl_;
   std::lock_guard<std::mutex> c(I.catalog_mu);
   if (!I.catalog) return Status::Unavailable("store is closed");
-  std::error_code ec;
-  std::filesystem::create_directories(std::filesystem::path(dir) / "maps", ec);
-  if (ec) return Status::Internal("creating '" + dir + "/maps': " + ec.message());
-  DELTAMAP_RETURN_IF_ERROR(I.catalog->kv().Checkpoint(dir + "/catalog"));
   std::vector<std::shared_ptr<Impl::Entry>> entries;
   {
     std::lock_guard<std::mutex> l(I.mu);
     for (const auto& [name, e] : I.maps) entries.push_back(e);
   }
-  for (const auto& e : entries) {
-    std::lock_guard<std::mutex> w(e->write_mu);
-    if (!e->kv || e->deleted) continue;
-    DELTAMAP_RETURN_IF_ERROR(e->kv->Checkpoint(dir + "/maps/" + std::to_string(e->record.id)));
-  }
-  return Status::Ok();
+  return I.catalog->Backup(dir, [&](const std::function<Status(uint32_t, KvStore&)>& copy) -> Status {
+    for (const auto& e : entries) {
+      std::lock_guard<std::mutex> w(e->write_mu);
+      if (e->kv && !e->deleted) DELTAMAP_RETURN_IF_ERROR(copy(e->record.id, *e->kv));
+    }
+    return Status::Ok();
+  });
 }
 
 Status MapStore::Close() {

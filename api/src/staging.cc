@@ -1,16 +1,18 @@
 #include "staging.h"
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
 #include <cstring>
+#include <filesystem>
 
 #include "deltamap/base/bytes.h"
+#include "deltamap/index/descriptors.h"
 #include "deltamap/storage/keys.h"
 
 namespace deltamap::api {
-
-namespace {
-constexpr size_t kChunkHead = 16;
-}  // namespace
 
 uint64_t Contiguous(const Manifest& m) {
   uint64_t next = 0;
@@ -27,43 +29,88 @@ uint64_t StagedRows(const Manifest& m) {
   return n;
 }
 
-std::string EncodeChunk(index::MatrixView m, uint64_t* hash_out) {
-  std::string v;
-  storage::AppendBe32(&v, static_cast<uint32_t>(m.rows()));
-  storage::AppendBe32(&v, static_cast<uint32_t>(m.dim()));
-  storage::AppendBe64(&v, 0);
-  v.resize(kChunkHead + m.rows() * m.dim() * sizeof(float));
-  for (size_t r = 0; r < m.rows(); ++r) std::memcpy(&v[kChunkHead + r * m.dim() * 4], m.row(r), m.dim() * 4);
-  const uint64_t h = Hash64(v.data() + kChunkHead, v.size() - kChunkHead);
-  for (int i = 0; i < 8; ++i) v[8 + i] = static_cast<char>((h >> (8 * (7 - i))) & 0xFF);
-  *hash_out = h;
-  return v;
+Status CheckStagedFrames(const MapConfig& cfg, const std::string& traverse, const Manifest& manifest) {
+  const uint64_t n = Contiguous(manifest);
+  if (n != StagedRows(manifest)) {
+    return Status::FailedPrecondition("staged frames of '" + traverse + "' have a gap at frame " + std::to_string(n));
+  }
+  index::DescriptorOptions dopt;
+  dopt.op = cfg.descriptor;
+  dopt.length = cfg.delta_length;
+  if (index::OutputCount(static_cast<int64_t>(n), dopt) <= 0) {
+    return Status::Unprocessable("traverse '" + traverse + "' has " + std::to_string(n) +
+                                 " frames, fewer than L=" + std::to_string(cfg.delta_length));
+  }
+  return Status::Ok();
 }
 
-Status DecodeChunk(std::string_view v, uint32_t dim, index::Matrix* out) {
-  if (v.size() < kChunkHead) return Status::Corruption("staged chunk too short");
-  const uint32_t rows = storage::ReadBe32(v.data()), d = storage::ReadBe32(v.data() + 4);
-  const uint64_t h = storage::ReadBe64(v.data() + 8);
-  if (d != dim || v.size() != kChunkHead + static_cast<size_t>(rows) * d * 4) {
-    return Status::Corruption("staged chunk has a bad shape");
+uint64_t ChunkHash(index::MatrixView m) {
+  return Hash64(reinterpret_cast<const char*>(m.data()), m.rows() * m.dim() * sizeof(float));
+}
+
+std::string StagingPath(const std::string& map_dir, const std::string& traverse) {
+  return map_dir + "/staging/" + traverse + ".f32";
+}
+
+Result<uint64_t> AppendChunk(const std::string& path, index::MatrixView m) {
+  std::error_code ec;
+  std::filesystem::create_directories(std::filesystem::path(path).parent_path(), ec);
+  if (ec) return Status::Internal("creating the staging directory of '" + path + "': " + ec.message());
+  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_CLOEXEC, 0644);
+  if (fd < 0) return Status::Internal("opening '" + path + "': " + std::strerror(errno));
+  // Appended at the end as it is now: a write that failed half-way (a full
+  // disk) left bytes no manifest entry points to, and they stay unused.
+  const off_t pos = ::lseek(fd, 0, SEEK_END);
+  const char* p = reinterpret_cast<const char*>(m.data());
+  size_t left = m.rows() * m.dim() * sizeof(float);
+  int err = pos < 0 ? errno : 0;
+  for (off_t at = pos; !err && left > 0;) {
+    const ssize_t n = ::pwrite(fd, p, left, at);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      err = n < 0 ? errno : ENOSPC;
+      break;
+    }
+    p += n;
+    at += n;
+    left -= static_cast<size_t>(n);
   }
-  if (Hash64(v.data() + kChunkHead, v.size() - kChunkHead) != h)
-    return Status::Corruption("staged chunk checksum mismatch");
-  out->Resize(rows, d);
-  std::memcpy(out->data(), v.data() + kChunkHead, v.size() - kChunkHead);
-  return Status::Ok();
+  ::close(fd);
+  if (err == ENOSPC || err == EDQUOT)
+    return Status::InsufficientStorage("disk full: staging a chunk in '" + path + "'");
+  if (err) return Status::Internal("writing '" + path + "': " + std::strerror(err));
+  return static_cast<uint64_t>(pos);
+}
+
+void RemoveStagingFile(const std::string& path) {
+  std::error_code ec;
+  std::filesystem::remove(path, ec);
+}
+
+size_t RemoveOrphanStagingFiles(const std::string& map_dir, const std::map<std::string, Manifest>& staging) {
+  size_t n = 0;
+  std::error_code ec;
+  for (const auto& f : std::filesystem::directory_iterator(map_dir + "/staging", ec)) {
+    const std::string name = f.path().filename().string();
+    if (name.size() < 5 || name.compare(name.size() - 4, 4, ".f32") != 0) continue;
+    if (staging.count(name.substr(0, name.size() - 4))) continue;
+    std::filesystem::remove(f.path(), ec);
+    ++n;
+  }
+  return n;
 }
 
 std::string EncodeManifestValue(const ChunkMeta& c) {
   std::string v;
   storage::AppendBe32(&v, static_cast<uint32_t>(c.rows));
   storage::AppendBe64(&v, c.hash);
+  storage::AppendBe64(&v, c.pos);
   return v;
 }
 
 std::optional<ChunkMeta> DecodeManifestValue(std::string_view v) {
-  if (v.size() != 12) return std::nullopt;
-  return ChunkMeta{storage::ReadBe32(v.data()), storage::ReadBe64(v.data() + 4)};
+  if (v.size() != 20) return std::nullopt;
+  return ChunkMeta{storage::ReadBe32(v.data()), storage::ReadBe64(v.data() + 4), storage::ReadBe64(v.data() + 12)};
 }
 
 Status CheckChunkFits(const Manifest& m, uint64_t offset, uint64_t rows, uint64_t hash, bool* duplicate) {
@@ -93,17 +140,33 @@ Status CheckChunkFits(const Manifest& m, uint64_t offset, uint64_t rows, uint64_
 }
 
 Status ChunkReader::ForEach(const Visit& fn, const std::vector<uint64_t>* only) const {
+  const int fd = ::open(path_.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return Status::Corruption("staging file '" + path_ + "': " + std::strerror(errno));
   index::Matrix chunk;
-  std::string value;
+  Status st;
   for (const auto& [off, c] : manifest_) {
     if (only && !std::binary_search(only->begin(), only->end(), off)) continue;
-    DELTAMAP_ASSIGN_OR_RETURN(
-        bool found, kv_.GetInto(storage::Cf::kStaging, storage::keys::Staging(map_id_, traverse_, off), &value));
-    if (!found) return Status::Corruption("staged chunk at offset " + std::to_string(off) + " is missing");
-    DELTAMAP_RETURN_IF_ERROR(DecodeChunk(value, dim_, &chunk));
-    DELTAMAP_RETURN_IF_ERROR(fn(off, chunk));
+    chunk.Resize(c.rows, dim_);
+    const size_t bytes = c.rows * dim_ * sizeof(float);
+    size_t got = 0;
+    while (got < bytes) {
+      const ssize_t n =
+          ::pread(fd, reinterpret_cast<char*>(chunk.data()) + got, bytes - got, static_cast<off_t>(c.pos + got));
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) break;
+      got += static_cast<size_t>(n);
+    }
+    if (got != bytes) {
+      st = Status::Corruption("staged chunk at offset " + std::to_string(off) + " is missing from '" + path_ + "'");
+    } else if (ChunkHash(chunk.view()) != c.hash) {
+      st = Status::Corruption("staged chunk at offset " + std::to_string(off) + " is damaged (hash mismatch)");
+    } else {
+      st = fn(off, chunk);
+    }
+    if (!st.ok()) break;
   }
-  return Status::Ok();
+  ::close(fd);
+  return st;
 }
 
 }  // namespace deltamap::api

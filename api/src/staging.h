@@ -1,8 +1,10 @@
-// Staging of traverses being uploaded: the chunk value codec, the manifest
-// (offset -> rows and hash of every staged chunk), the pure checks a new
-// chunk must pass, and a reader that visits staged chunks in offset order.
-// Layout in docs/storage_format.md: staging chunks in the staging column
-// family, manifest entries in meta.
+// Staging of traverses being uploaded: the manifest (offset -> rows, hash
+// and file position of every staged chunk), the pure checks a new chunk must
+// pass, the staging file a traverse's chunks are appended to, and a reader
+// that visits staged chunks in offset order. Layout in
+// docs/storage_format.md: the float32 payloads in
+// <map dir>/staging/<traverse>.f32, written once (no WAL copy, no blob-file
+// copy), manifest entries in the map database's meta family through its WAL.
 #pragma once
 
 #include <cstdint>
@@ -13,15 +15,16 @@
 #include <string_view>
 #include <vector>
 
+#include "deltamap/api/map_types.h"
 #include "deltamap/base/status.h"
 #include "deltamap/index/matrix.h"
-#include "deltamap/storage/kv_store.h"
 
 namespace deltamap::api {
 
 struct ChunkMeta {
   uint64_t rows = 0;
   uint64_t hash = 0;  // Hash64 of the float32 payload
+  uint64_t pos = 0;   // byte position of the payload in the traverse's staging file
 };
 using Manifest = std::map<uint64_t, ChunkMeta>;  // offset -> chunk
 
@@ -29,12 +32,25 @@ using Manifest = std::map<uint64_t, ChunkMeta>;  // offset -> chunk
 uint64_t Contiguous(const Manifest& m);
 uint64_t StagedRows(const Manifest& m);
 
-// Chunk value: be32 rows, be32 dim, be64 Hash64(payload), float32 payload.
-std::string EncodeChunk(index::MatrixView m, uint64_t* hash);
-// kCorruption on a short value, a wrong shape or a hash mismatch.
-Status DecodeChunk(std::string_view value, uint32_t dim, index::Matrix* out);
+// Hash64 of a chunk's float32 payload (rows in order).
+uint64_t ChunkHash(index::MatrixView m);
 
-// Manifest value: be32 rows, be64 hash.
+// The staging file of `traverse` in the map directory `map_dir`.
+std::string StagingPath(const std::string& map_dir, const std::string& traverse);
+// Appends the chunk's payload to the staging file (created with its
+// directory if missing) and returns the byte position it starts at. Not
+// fsynced: like the WAL entry that records it, it survives a crash of the
+// process. A full disk is kInsufficientStorage.
+Result<uint64_t> AppendChunk(const std::string& path, index::MatrixView m);
+
+// Deletes a staging file (a missing one is fine).
+void RemoveStagingFile(const std::string& path);
+// Deletes the staging files under `map_dir` of traverses with no entry in
+// `staging` (a crash between a publish or a deletion and the unlink);
+// returns how many.
+size_t RemoveOrphanStagingFiles(const std::string& map_dir, const std::map<std::string, Manifest>& staging);
+
+// Manifest value: be32 rows, be64 hash, be64 file position.
 std::string EncodeManifestValue(const ChunkMeta& c);
 std::optional<ChunkMeta> DecodeManifestValue(std::string_view v);
 
@@ -44,21 +60,24 @@ std::optional<ChunkMeta> DecodeManifestValue(std::string_view v);
 // chunk overlaps a staged one.
 Status CheckChunkFits(const Manifest& m, uint64_t offset, uint64_t rows, uint64_t hash, bool* duplicate);
 
-// Reads a traverse's staged chunks, in offset order, through one reusable
-// buffer. The manifest and the store must outlive the reader.
+// Ok when the staged frames of `traverse` can be committed under `cfg`:
+// kFailedPrecondition for a gap (naming the first missing frame),
+// kUnprocessable for fewer frames than the filter length.
+Status CheckStagedFrames(const MapConfig& cfg, const std::string& traverse, const Manifest& manifest);
+
+// Reads a traverse's staged chunks from its staging file, in offset order,
+// through one reusable buffer. The manifest must outlive the reader.
 class ChunkReader {
  public:
-  ChunkReader(const storage::KvStore& kv, uint32_t map_id, std::string traverse, uint32_t dim, const Manifest& manifest)
-      : kv_(kv), map_id_(map_id), traverse_(std::move(traverse)), dim_(dim), manifest_(manifest) {}
+  ChunkReader(std::string path, uint32_t dim, const Manifest& manifest)
+      : path_(std::move(path)), dim_(dim), manifest_(manifest) {}
   using Visit = std::function<Status(uint64_t offset, const index::Matrix& chunk)>;
   // Every chunk, or only those at the offsets in *only (sorted), if given.
-  // kCorruption when a manifest entry has no chunk or the chunk is damaged.
+  // kCorruption when the file is missing or short, or a chunk's hash differs.
   Status ForEach(const Visit& fn, const std::vector<uint64_t>* only = nullptr) const;
 
  private:
-  const storage::KvStore& kv_;
-  uint32_t map_id_;
-  std::string traverse_;
+  std::string path_;
   uint32_t dim_;
   const Manifest& manifest_;
 };

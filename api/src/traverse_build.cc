@@ -142,15 +142,14 @@ Status WriteNewVectors(KvStore& kv, const MapStoreOptions& opts, uint32_t map_id
 }
 
 // Step 5: one atomic, fsynced batch: record, PCA (first commit), index blob,
-// and the end of the traverse's staging.
+// and the end of the traverse's staging manifest (the caller then deletes
+// its staging file).
 Status Publish(KvStore& kv, const MapStoreOptions& opts, const std::string& map, const std::string& traverse,
                const MapRecord& rec, const std::string& pca_blob, const std::string& index_blob) {
   KvStore::Batch pub;
   pub.Put(Cf::kMeta, keys::MapRecord(map), EncodeMapRecord(rec));
   if (!pca_blob.empty()) pub.Put(Cf::kBlobs, keys::Blob(rec.id, BlobKind::kPca), pca_blob);
   pub.Put(Cf::kBlobs, keys::Blob(rec.id, BlobKind::kIndex), index_blob);
-  const std::string sp = keys::StagingOfTraverse(rec.id, traverse);
-  pub.DeleteRange(Cf::kStaging, sp, keys::PrefixEnd(sp));
   const std::string mp = keys::ManifestOfTraverse(rec.id, traverse);
   pub.DeleteRange(Cf::kMeta, mp, keys::PrefixEnd(mp));
   DELTAMAP_RETURN_IF_ERROR(kv.Write(pub, opts.sync));
@@ -181,7 +180,7 @@ Result<BuildOutput> BuildTraverse(KvStore& kv, const MapStoreOptions& opts, cons
   dopt.op = cfg.descriptor;
   dopt.length = cfg.delta_length;
   const uint64_t out_rows = static_cast<uint64_t>(index::OutputCount(static_cast<int64_t>(n), dopt));
-  const ChunkReader reader(kv, in.record.id, in.traverse, cfg.dim, in.manifest);
+  const ChunkReader reader(in.staging_path, cfg.dim, in.manifest);
   // 1. The PCA: fitted once, on the map's first traverse.
   std::shared_ptr<const index::Pca> pca = in.old ? in.old->pca : nullptr;
   std::string pca_blob;

@@ -38,6 +38,7 @@ struct BuildInput {
   MapRecord record;                           // the committed record
   std::shared_ptr<const MapSnapshot> old;     // its served generation
   Manifest manifest;                          // the traverse's staged chunks, gap-free from 0
+  std::string staging_path;                   // the traverse's staging file (staging.h)
   const std::atomic<bool>* cancel = nullptr;  // when set and true: stop at the next step (kUnavailable)
 };
 

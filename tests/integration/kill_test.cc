@@ -85,9 +85,10 @@ void Drive(const std::string& url, int round, Ledger* ledger) {
     if (!info.ok()) return;
     for (int b = 0; b < 5; ++b) {
       auto f =
-          (*c)->Request("POST", "/v1/sessions/" + info->id + "/frames",
+          (*c)->Request("POST", "/v1/sessions/" + info->id + "/frames?seq=" + std::to_string(4 * b),
                         deltamap::index::EncodeNpy(q.view().Slice(static_cast<size_t>(b) * 4, 4)), "application/x-npy");
       if (!f.ok()) return;
+      ASSERT_EQ(f->status, 200) << f->body;  // a live server answers every batch
     }
     (void)(*c)->Request("DELETE", "/v1/sessions/" + info->id);
   }

@@ -1,7 +1,11 @@
 // The pure pieces of a commit and of staging, tested alone.
 #include <gtest/gtest.h>
 
+#include <filesystem>
+#include <fstream>
+
 #include "../../testing/status_macros.h"
+#include "../../testing/temp_dir.h"
 #include "staging.h"
 #include "traverse_build.h"
 
@@ -64,25 +68,61 @@ TEST(StagingTest, ChunksFitUnlessTheyOverlapOrDiffer) {
   EXPECT_EQ(StagedRows(m), 200u);
 }
 
-TEST(StagingTest, ChunkCodecDetectsDamage) {
-  index::Matrix f(3, 4);
-  for (size_t i = 0; i < 12; ++i) f.data()[i] = static_cast<float>(i) * 0.5f;
-  uint64_t hash = 0;
-  const std::string v = EncodeChunk(f.view(), &hash);
-  index::Matrix back;
-  ASSERT_OK(DecodeChunk(v, 4, &back));
-  EXPECT_EQ(back.rows(), 3u);
-  EXPECT_EQ(back.at(2, 3), 5.5f);
-  std::string flipped = v;
-  flipped.back() ^= 1;
-  EXPECT_EQ(DecodeChunk(flipped, 4, &back).code(), StatusCode::kCorruption);
-  EXPECT_EQ(DecodeChunk(v, 5, &back).code(), StatusCode::kCorruption);
-  EXPECT_EQ(DecodeChunk(v.substr(0, 10), 4, &back).code(), StatusCode::kCorruption);
-  const auto meta = DecodeManifestValue(EncodeManifestValue({3, hash}));
+TEST(StagingTest, StagingFilesReadBackAndDetectDamage) {
+  ::deltamap::testing::TempDir d;
+  const std::string path = StagingPath(d.path(), "t");
+  index::Matrix a(3, 4), b(2, 4);
+  for (size_t i = 0; i < 12; ++i) a.data()[i] = static_cast<float>(i) * 0.5f;
+  for (size_t i = 0; i < 8; ++i) b.data()[i] = -static_cast<float>(i);
+  auto pa = AppendChunk(path, a.view());
+  auto pb = AppendChunk(path, b.view());
+  ASSERT_OK(pa.status());
+  ASSERT_OK(pb.status());
+  EXPECT_EQ(*pa, 0u);
+  EXPECT_EQ(*pb, 48u);
+  // Staged out of order: b holds frames [0, 2), a frames [2, 5).
+  Manifest m{{0, {2, ChunkHash(b.view()), *pb}}, {2, {3, ChunkHash(a.view()), *pa}}};
+  std::vector<float> seen;
+  const ChunkReader reader(path, 4, m);
+  ASSERT_OK(reader.ForEach([&](uint64_t, const index::Matrix& c) {
+    seen.insert(seen.end(), c.data(), c.data() + c.rows() * 4);
+    return Status::Ok();
+  }));
+  ASSERT_EQ(seen.size(), 20u);
+  EXPECT_EQ(seen[1], -1.0f);
+  EXPECT_EQ(seen[19], 5.5f);
+  // A flipped byte, a truncated file, a missing file: kCorruption, never a crash.
+  {
+    std::fstream f(path, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(50);
+    f.put('\x7f');
+  }
+  EXPECT_EQ(reader.ForEach([](uint64_t, const index::Matrix&) { return Status::Ok(); }).code(),
+            StatusCode::kCorruption);
+  std::filesystem::resize_file(path, 30);
+  EXPECT_EQ(reader.ForEach([](uint64_t, const index::Matrix&) { return Status::Ok(); }).code(),
+            StatusCode::kCorruption);
+  RemoveStagingFile(path);
+  EXPECT_EQ(reader.ForEach([](uint64_t, const index::Matrix&) { return Status::Ok(); }).code(),
+            StatusCode::kCorruption);
+  // Manifest values round-trip.
+  const auto meta = DecodeManifestValue(EncodeManifestValue({3, 42, 1u << 31}));
   ASSERT_TRUE(meta);
   EXPECT_EQ(meta->rows, 3u);
-  EXPECT_EQ(meta->hash, hash);
+  EXPECT_EQ(meta->hash, 42u);
+  EXPECT_EQ(meta->pos, 1u << 31);
   EXPECT_FALSE(DecodeManifestValue("short"));
+}
+
+TEST(StagingTest, OrphanStagingFilesAreRemoved) {
+  ::deltamap::testing::TempDir d;
+  index::Matrix a(2, 4);
+  ASSERT_OK(AppendChunk(StagingPath(d.path(), "live"), a.view()).status());
+  ASSERT_OK(AppendChunk(StagingPath(d.path(), "done"), a.view()).status());
+  std::map<std::string, Manifest> staging{{"live", {{0, {2, ChunkHash(a.view()), 0}}}}};
+  EXPECT_EQ(RemoveOrphanStagingFiles(d.path(), staging), 1u);
+  EXPECT_TRUE(std::filesystem::exists(StagingPath(d.path(), "live")));
+  EXPECT_FALSE(std::filesystem::exists(StagingPath(d.path(), "done")));
 }
 
 }  // namespace
