@@ -79,7 +79,7 @@ TEST(StagingTest, StagingFilesReadBackAndDetectDamage) {
   ASSERT_OK(pa.status());
   ASSERT_OK(pb.status());
   EXPECT_EQ(*pa, 0u);
-  EXPECT_EQ(*pb, 48u);
+  EXPECT_GE(*pb, 48u);  // after a's 48 bytes (a whole block later with O_DIRECT)
   // Staged out of order: b holds frames [0, 2), a frames [2, 5).
   Manifest m{{0, {2, ChunkHash(b.view()), *pb}}, {2, {3, ChunkHash(a.view()), *pa}}};
   std::vector<float> seen;
@@ -94,12 +94,12 @@ TEST(StagingTest, StagingFilesReadBackAndDetectDamage) {
   // A flipped byte, a truncated file, a missing file: kCorruption, never a crash.
   {
     std::fstream f(path, std::ios::in | std::ios::out | std::ios::binary);
-    f.seekp(50);
+    f.seekp(static_cast<std::streamoff>(*pb) + 2);
     f.put('\x7f');
   }
   EXPECT_EQ(reader.ForEach([](uint64_t, const index::Matrix&) { return Status::Ok(); }).code(),
             StatusCode::kCorruption);
-  std::filesystem::resize_file(path, 30);
+  std::filesystem::resize_file(path, *pb + 30);
   EXPECT_EQ(reader.ForEach([](uint64_t, const index::Matrix&) { return Status::Ok(); }).code(),
             StatusCode::kCorruption);
   RemoveStagingFile(path);
