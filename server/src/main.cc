@@ -1,5 +1,7 @@
 // deltamapd: the deltamap service. Flags override environment variables
 // (DELTAMAP_<FLAG>, e.g. DELTAMAP_DATA_DIR), which override defaults.
+#include <malloc.h>
+
 #include <atomic>
 #include <chrono>
 #include <csignal>
@@ -188,7 +190,11 @@ deltamap::api::RestOptions RestOptionsOf(const Config& cfg, deltamap::api::ApiOb
 void Housekeeping(const std::atomic<bool>& stop, deltamap::api::SessionManager& sessions,
                   const deltamap::api::MapStore& store, deltamap::server::Metrics& metrics) {
   bool metrics_reported_errors = false;  // log a storage error once, when it starts
-  while (!stop) {
+  for (int tick = 0; !stop; ++tick) {
+    // Freed memory back to the kernel once a minute: sessions, uploads and
+    // builds churn through glibc's per-thread arenas, which otherwise keep
+    // their high-water mark (the soak benchmark measures this).
+    if (tick % 60 == 59) malloc_trim(0);
     sessions.Expire();
     metrics.SetSessions(static_cast<double>(sessions.size()));
     metrics.SetEvictions(static_cast<double>(sessions.evictions()));
