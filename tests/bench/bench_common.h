@@ -85,14 +85,18 @@ inline double Median(std::vector<double> v) {
 }
 
 // Peak resident set size of this process, in MB (VmHWM).
-inline double PeakRssMb() {
-  std::ifstream f("/proc/self/status");
+// A numeric field of /proc/<pid>/status ("VmRSS:", "Threads:", ...); -1 when
+// the process or the field is not there.
+inline double ProcStatusField(const std::string& pid, const char* field) {
+  std::ifstream f("/proc/" + pid + "/status");
   std::string line;
   while (std::getline(f, line)) {
-    if (line.rfind("VmHWM:", 0) == 0) return std::atof(line.c_str() + 6) / 1024.0;
+    if (line.rfind(field, 0) == 0) return std::atof(line.c_str() + std::strlen(field));
   }
-  return 0.0;
+  return -1.0;
 }
+
+inline double PeakRssMb() { return std::max(0.0, ProcStatusField("self", "VmHWM:")) / 1024.0; }
 
 // --name=value or --name value; returns fallback if absent.
 inline std::string Flag(int argc, char** argv, const char* name, const std::string& fallback) {

@@ -57,14 +57,7 @@ std::string Post(clients::HttpClient& c, const std::string& target, const std::s
   return std::move(r->body);
 }
 
-double RssMbOf(const std::string& pid) {
-  std::ifstream f("/proc/" + pid + "/status");
-  std::string line;
-  while (std::getline(f, line)) {
-    if (line.rfind("VmRSS:", 0) == 0) return std::atof(line.c_str() + 6) / 1024.0;
-  }
-  return 0;
-}
+double RssMbOf(const std::string& pid) { return std::max(0.0, bench::ProcStatusField(pid, "VmRSS:")) / 1024.0; }
 
 // utime + stime of a process, in seconds.
 double CpuSecondsOf(const std::string& pid) {

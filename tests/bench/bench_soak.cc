@@ -41,12 +41,7 @@ struct Tally {
 };
 
 long StatusField(const std::string& pid, const char* field) {
-  std::ifstream f("/proc/" + pid + "/status");
-  std::string line;
-  while (std::getline(f, line)) {
-    if (line.rfind(field, 0) == 0) return std::atol(line.c_str() + std::strlen(field));
-  }
-  return -1;
+  return static_cast<long>(bench::ProcStatusField(pid, field));
 }
 
 // One request; false (and a tally entry) unless the status is `want`.
