@@ -87,6 +87,7 @@ Result<std::shared_ptr<const index::Pca>> FitMapPca(const ChunkReader& reader, c
   progress("pca", 0.5);  // sample gathered; fitting
   index::PcaOptions po;
   po.components = static_cast<int>(std::min<size_t>(static_cast<size_t>(cfg.pca_components), filled));
+  po.centre = index::CentresPca(cfg.descriptor);
   DELTAMAP_ASSIGN_OR_RETURN(index::Pca fitted, index::Pca::Fit(sample.view().Slice(0, filled), po));
   return std::make_shared<const index::Pca>(std::move(fitted));
 }

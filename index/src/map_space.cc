@@ -5,6 +5,8 @@
 
 namespace deltamap::index {
 
+bool CentresPca(DescriptorOp op) { return op != DescriptorOp::kDelta; }
+
 MapSpace::MapSpace(DescriptorOp op, int length, size_t input_dim, std::shared_ptr<const Pca> pca)
     : op_(op), length_(length), input_dim_(input_dim), pca_(std::move(pca)) {}
 

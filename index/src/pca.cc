@@ -15,7 +15,9 @@ using MatD = Eigen::MatrixXd;
 using MatF = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 constexpr size_t kBlockRows = 4096;
 constexpr char kMagic[8] = {'D', 'M', 'P', 'C', 'A', 0, 0, 1};
-constexpr uint32_t kFormatVersion = 1;
+// Version 1: no centring flag (every projection centred). Version 2 adds a
+// byte after the total variance: 1 = centre projections, 0 = do not.
+constexpr uint32_t kFormatVersion = 2;
 
 // Copies rows [begin, begin+count) of x minus mean into a row-major block.
 void CentredBlock(MatrixView x, const std::vector<float>& mean, size_t begin, size_t count, MatF* out) {
@@ -61,6 +63,7 @@ MatF Orthonormalize(const MatF& y) {
 
 void Pca::FinishInit() {
   projected_mean_.assign(k_, 0.0f);
+  if (!centre_) return;
   for (size_t i = 0; i < k_; ++i) {
     double s = 0.0;
     const float* w = basis_.row(i);
@@ -202,6 +205,7 @@ Result<Pca> Pca::Fit(MatrixView x, const PcaOptions& opts) {
   pca.dim_ = d;
   pca.k_ = k;
   pca.fitted_rows_ = n;
+  pca.centre_ = opts.centre;
   std::vector<double> mean;
   pca.total_variance_ = MeanAndTotalVariance(x, &mean);
   pca.mean_.assign(mean.begin(), mean.end());
@@ -244,6 +248,7 @@ Status Pca::ProjectNoCentreRowStable(MatrixView x, Matrix* out) const {
 
 Status Pca::Project(MatrixView x, Matrix* out) const {
   DELTAMAP_RETURN_IF_ERROR(ProjectNoCentre(x, out));
+  if (!centre_) return Status::Ok();
   for (size_t r = 0; r < out->rows(); ++r) {
     float* o = out->row(r);
     for (size_t i = 0; i < k_; ++i) o[i] -= projected_mean_[i];
@@ -259,6 +264,7 @@ std::string Pca::Serialize() const {
   w.Put<uint64_t>(k_);
   w.Put<uint64_t>(fitted_rows_);
   w.Put<double>(total_variance_);
+  w.Put<uint8_t>(centre_ ? 1 : 0);
   for (double v : explained_variance_) w.Put<double>(v);
   w.Raw(mean_.data(), mean_.size() * sizeof(float));
   w.Raw(basis_.data(), basis_.storage().size() * sizeof(float));
@@ -279,10 +285,15 @@ Result<Pca> Pca::Deserialize(std::string_view bytes) {
   uint64_t d, k, rows;
   Pca p;
   if (!r.Raw(magic, 8) || std::memcmp(magic, kMagic, 8) != 0) return Status::Corruption("PCA blob: bad magic");
-  if (!r.Get(&version) || version != kFormatVersion) return Status::Corruption("PCA blob: unsupported version");
+  if (!r.Get(&version) || version < 1 || version > kFormatVersion) {
+    return Status::Corruption("PCA blob: unsupported version");
+  }
   if (!r.Get(&d) || !r.Get(&k) || !r.Get(&rows) || !r.Get(&p.total_variance_)) {
     return Status::Corruption("PCA blob: truncated header");
   }
+  uint8_t centre = 1;  // version 1 always centred
+  if (version >= 2 && (!r.Get(&centre) || centre > 1)) return Status::Corruption("PCA blob: bad centring flag");
+  p.centre_ = centre == 1;
   if (d == 0 || k == 0 || k > d || d > (1u << 20)) return Status::Corruption("PCA blob: bad shape");
   const size_t need = k * sizeof(double) + d * sizeof(float) + k * d * sizeof(float);
   if (r.remaining() != need) return Status::Corruption("PCA blob: wrong payload size");

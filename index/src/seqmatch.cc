@@ -15,6 +15,11 @@ struct Geometry {
   int64_t n_q = 0;
   int klo = 0, khi = 0;
   int min_pairs = 1;
+  // Frames of a diagonal that may fall before its segment's start or after
+  // its end: the truncation a centred diagonal can have, whatever the
+  // alignment. A causal diagonal is a centred one scored at its end, so it
+  // may not be cut shorter at the reference's start than a centred one can.
+  int max_cut_lo = 0, max_cut_hi = 0;
   std::vector<double> velocities;
   std::vector<int64_t> starts;  // sorted segment starts, starts[0] == 0
 
@@ -55,6 +60,8 @@ Geometry MakeGeometry(int64_t n_ref, int64_t n_q, const SeqMatchOptions& o, Segm
     g.khi = 0;
   }
   g.min_pairs = std::max(1, o.min_pairs);
+  g.max_cut_lo = o.length / 2;
+  g.max_cut_hi = o.length - o.length / 2 - 1;
   g.velocities = Velocities(o);
   g.starts.push_back(0);
   for (int64_t s : segs) {
@@ -72,16 +79,19 @@ template <typename DistFn, typename HasQuery>
 float ScoreDiagonal(const Geometry& g, int64_t i, int64_t j, double v, DistFn&& d, HasQuery&& has_query) {
   const auto [sb, se] = g.Segment(i);
   double sum = 0.0;
-  int count = 0;
+  int count = 0, cut_lo = 0, cut_hi = 0;
   for (int k = g.klo; k <= g.khi; ++k) {
+    const int64_t ii = i + Offset(k, v);
+    if (ii < sb || ii >= se) {
+      ++(ii < sb ? cut_lo : cut_hi);
+      continue;
+    }
     const int64_t jj = j + k;
     if (!has_query(jj)) continue;
-    const int64_t ii = i + Offset(k, v);
-    if (ii < sb || ii >= se) continue;
     sum += d(ii, jj);
     ++count;
   }
-  if (count < g.min_pairs) return kInf;
+  if (count < g.min_pairs || cut_lo > g.max_cut_lo || cut_hi > g.max_cut_hi) return kInf;
   return static_cast<float>(sum / count);
 }
 

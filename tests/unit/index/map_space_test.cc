@@ -20,10 +20,10 @@ float MaxAbsDiff(MatrixView a, MatrixView b) {
   return m;
 }
 
-class MapSpaceTest : public ::testing::TestWithParam<std::tuple<DescriptorOp, bool>> {};
+class MapSpaceTest : public ::testing::TestWithParam<std::tuple<DescriptorOp, bool, bool>> {};
 
 TEST_P(MapSpaceTest, StreamEqualsBatch) {
-  const auto [op, with_pca] = GetParam();
+  const auto [op, with_pca, centre] = GetParam();
   // A random walk plus an offset: route-like, far from zero mean.
   Matrix frames = deltamap::testing::Gaussian(300, 24, 5);
   for (size_t r = 1; r < frames.rows(); ++r) {
@@ -34,6 +34,7 @@ TEST_P(MapSpaceTest, StreamEqualsBatch) {
   if (with_pca) {
     PcaOptions po;
     po.components = 8;
+    po.centre = centre;
     pca = std::make_shared<const Pca>(std::move(Pca::Fit(frames.view(), po)).value());
   }
   const MapSpace space(op, 6, frames.dim(), pca);
@@ -67,7 +68,54 @@ TEST_P(MapSpaceTest, StreamEqualsBatch) {
 
 INSTANTIATE_TEST_SUITE_P(OpsAndPca, MapSpaceTest,
                          ::testing::Combine(::testing::Values(DescriptorOp::kDelta, DescriptorOp::kSmooth),
-                                            ::testing::Bool()));
+                                            ::testing::Bool(), ::testing::Bool()));
+
+// A route with a stop on each side: the frames of a standing vehicle repeat
+// (plus sensor noise), so its deltas are near zero and carry no place. In a
+// delta map's space they must stay as unrelated as noise is; with a PCA that
+// centred by the reference's mean delta they all became -mean W^T and matched
+// each other at distance ~0 (the Nordland causal loss).
+TEST(MapSpaceCentringTest, StillFramesOfTwoTraversesDoNotMatchEachOther) {
+  EXPECT_FALSE(CentresPca(DescriptorOp::kDelta));
+  EXPECT_TRUE(CentresPca(DescriptorOp::kSmooth));
+  EXPECT_TRUE(CentresPca(DescriptorOp::kRaw));
+  auto route = [](uint64_t seed, size_t stop_at) {
+    Matrix f = deltamap::testing::Gaussian(400, 32, seed);
+    const Matrix noise = deltamap::testing::Gaussian(400, 32, seed + 100);
+    for (size_t r = 1; r < f.rows(); ++r) {
+      const bool still = r >= stop_at && r < stop_at + 40;
+      for (size_t c = 0; c < f.dim(); ++c)
+        f.at(r, c) = still ? f.at(r - 1, c) + 1e-3f * noise.at(r, c) : f.at(r - 1, c) + 0.3f * f.at(r, c);
+    }
+    for (float& x : f.storage()) x += 2.0f;
+    return f;
+  };
+  const Matrix ref = route(21, 100), qry = route(22, 250);
+  DescriptorOptions d;
+  d.length = 4;
+  auto deltas = ComputeDescriptors(ref.view(), d);
+  ASSERT_OK(deltas.status());
+  PcaOptions po;
+  po.components = 16;
+  po.centre = CentresPca(DescriptorOp::kDelta);
+  const auto pca = std::make_shared<const Pca>(std::move(Pca::Fit(deltas->vectors.view(), po)).value());
+  const MapSpace space(DescriptorOp::kDelta, 4, 32, pca);
+  auto a = space.Encode(ref.view()), b = space.Encode(qry.view());
+  ASSERT_OK(a.status());
+  ASSERT_OK(b.status());
+  // Centres well inside each stop (rows are centres minus first_centre).
+  double worst = 2.0;
+  for (int64_t i = 110; i < 130; ++i) {
+    for (int64_t j = 260; j < 280; ++j) {
+      const float* x = a->vectors.row(static_cast<size_t>(i - a->first_centre));
+      const float* y = b->vectors.row(static_cast<size_t>(j - b->first_centre));
+      double dot = 0;
+      for (size_t c = 0; c < space.dim(); ++c) dot += x[c] * y[c];
+      worst = std::min(worst, 1.0 - dot);
+    }
+  }
+  EXPECT_GT(worst, 0.2) << "a stopped frame of one traverse matches one of the other";
+}
 
 TEST(MapSpaceErrorsTest, WrongWidthAndShortTraversesAreUnprocessable) {
   const MapSpace space(DescriptorOp::kDelta, 4, 8, nullptr);

@@ -3,9 +3,11 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 #include <random>
 
 #include "../../testing/test_util.h"
+#include "deltamap/base/bytes.h"
 
 namespace deltamap::index {
 namespace {
@@ -130,6 +132,61 @@ TEST(PcaTest, DeterministicSignsAndSerializationRoundTrip) {
   EXPECT_EQ(b->mean(), a->mean());
   EXPECT_DOUBLE_EQ(b->explained_variance_ratio(), a->explained_variance_ratio());
   EXPECT_EQ(b->projected_mean(), a->projected_mean());
+}
+
+TEST(PcaTest, AnUncentredPcaProjectsWithoutTheMeanAndKeepsThatThroughSerialization) {
+  const Planted p = MakePlanted(400, 32, 4, 11);
+  PcaOptions o;
+  o.components = 4;
+  auto centred = Pca::Fit(p.data, o);
+  o.centre = false;
+  auto plain = Pca::Fit(p.data, o);
+  ASSERT_OK(centred.status());
+  ASSERT_OK(plain.status());
+  EXPECT_TRUE(centred->centres());
+  EXPECT_FALSE(plain->centres());
+  EXPECT_EQ(plain->basis().storage(), centred->basis().storage());  // same axes, fitted about the mean
+  EXPECT_EQ(plain->mean(), centred->mean());
+  EXPECT_EQ(plain->projected_mean(), std::vector<float>(4, 0.0f));
+  const Matrix q = deltamap::testing::Gaussian(6, 32, 2);
+  Matrix a, b;
+  ASSERT_OK(plain->Project(q, &a));
+  ASSERT_OK(plain->ProjectNoCentre(q, &b));
+  EXPECT_EQ(a.storage(), b.storage());
+  auto back = Pca::Deserialize(plain->Serialize());
+  ASSERT_OK(back.status());
+  EXPECT_FALSE(back->centres());
+  ASSERT_OK(back->Project(q, &b));
+  EXPECT_EQ(a.storage(), b.storage());
+}
+
+// Maps stored before the centring flag hold version-1 blobs: they load, and
+// keep centring, so their stored vectors and new queries stay in one space.
+TEST(PcaTest, AVersionOneBlobLoadsAsCentred) {
+  const Planted p = MakePlanted(300, 16, 3, 5);
+  PcaOptions o;
+  o.components = 3;
+  auto a = Pca::Fit(p.data, o);
+  ASSERT_OK(a.status());
+  std::string v2 = a->Serialize();
+  // Version 1 = version 2 without the flag byte after the header
+  // (magic 8, version 4, dim 8, k 8, rows 8, total variance 8).
+  constexpr size_t kFlagAt = 8 + 4 + 8 + 8 + 8 + 8;
+  ASSERT_EQ(v2[kFlagAt], 1);
+  std::string v1 = v2.substr(0, kFlagAt) + v2.substr(kFlagAt + 1, v2.size() - kFlagAt - 1 - 4);
+  const uint32_t one = 1;
+  std::memcpy(&v1[8], &one, 4);
+  const uint32_t crc = Crc32(v1.data(), v1.size());
+  v1.append(reinterpret_cast<const char*>(&crc), 4);
+  auto b = Pca::Deserialize(v1);
+  ASSERT_OK(b.status());
+  EXPECT_TRUE(b->centres());
+  EXPECT_EQ(b->projected_mean(), a->projected_mean());
+  EXPECT_EQ(b->basis().storage(), a->basis().storage());
+  v2[kFlagAt] = 2;  // neither 0 nor 1
+  const uint32_t crc2 = Crc32(v2.data(), v2.size() - 4);
+  std::memcpy(&v2[v2.size() - 4], &crc2, 4);
+  EXPECT_EQ(Pca::Deserialize(v2).status().code(), StatusCode::kCorruption);
 }
 
 TEST(PcaTest, DamagedBytesAreCorruptionNotCrash) {

@@ -77,6 +77,39 @@ TEST(SeqMatchFullTest, ScoresAreMeansOverTruncatedDiagonals) {
   }
 }
 
+// A causal diagonal is a centred one scored at its end, so both alignments
+// must score the same diagonals. The trap: the first three reference frames
+// look like every still query frame (distance 0), as a map's start and a
+// stopped vehicle do. A causal diagonal ending at reference 2 covers only
+// those three frames; before causal diagonals were held to the centred
+// truncation, it scored 0 and beat the true diagonal (0.3) for every query
+// frame of the stop.
+TEST(SeqMatchFullTest, CausalScoresTheCentredDiagonalsAtTheirEnd) {
+  const int64_t n_ref = 40, n_q = 30;
+  Matrix d(n_ref, n_q, 0.9f);
+  for (int64_t j = 0; j < n_q; ++j) d.at(static_cast<size_t>(j + 5), static_cast<size_t>(j)) = 0.3f;
+  for (int64_t i = 0; i < 3; ++i)
+    for (int64_t j = 12; j < 26; ++j) d.at(static_cast<size_t>(i), static_cast<size_t>(j)) = 0.0f;
+  SeqMatchOptions o;
+  o.length = 10;
+  auto centred = SeqMatchFull(d, o);
+  o.alignment = SeqAlignment::kCausal;
+  auto causal = SeqMatchFull(d, o);
+  ASSERT_OK(centred.status());
+  ASSERT_OK(causal.status());
+  const int64_t shift = o.length - o.length / 2 - 1;  // centre -> end
+  int compared = 0;
+  for (int64_t j = o.length - 1; j < n_q; ++j) {
+    const SeqMatch& c = centred->matches[static_cast<size_t>(j - shift)];
+    if (c.ref + shift >= n_ref) continue;  // its end lies past the map: no causal twin
+    EXPECT_EQ(causal->matches[static_cast<size_t>(j)].ref, c.ref + shift) << "query " << j;
+    EXPECT_FLOAT_EQ(causal->matches[static_cast<size_t>(j)].score, c.score) << "query " << j;
+    ++compared;
+  }
+  EXPECT_EQ(compared, n_q - o.length + 1);
+  for (int64_t j = 12; j < 26; ++j) EXPECT_EQ(causal->matches[static_cast<size_t>(j)].ref, j + 5) << "query " << j;
+}
+
 TEST(SeqMatchFullTest, DiagonalsNeverCrossSegments) {
   // Two reference traverses, rows [0,4) and [4,8). One diagonal runs through
   // rows 2,3 (distance .5) into rows 4,5 (distance 0) for queries 0..3.

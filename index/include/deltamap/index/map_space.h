@@ -2,7 +2,9 @@
 // and searches. A map's space is its descriptor (raw, smooth or delta with
 // filter length L) and, optionally, its PCA; a vector in it is
 //   normalise(P(descriptor(frames)))   with P(x) = (x - mean) W^T,
-// or normalise(descriptor(frames)) without a PCA.
+// or normalise(descriptor(frames)) without a PCA. A delta map's PCA does not
+// centre (P(x) = x W^T; see CentresPca); maps stored before that keep the
+// centring their PCA blob records.
 //
 // Two forms, algebraically equal (the descriptor kernels are linear and
 // their weights sum to 1 for smooth, 0 for delta, so projecting first and
@@ -26,6 +28,15 @@
 #include "deltamap/index/pca.h"
 
 namespace deltamap::index {
+
+// Whether the PCA of a map with this descriptor centres its projections
+// (PcaOptions::centre): true for raw and smooth, false for delta. A delta's
+// kernel sums to zero, so its expected value is zero and the reference's
+// mean delta is noise; centring by it turns near-zero deltas (a stopped
+// vehicle) into copies of -mean W^T that match each other at distance ~0.
+// On Nordland (L = 4, PCA 128, SeqMatch 10) that cost 0.05-0.07 top-1 on the
+// causal path and put wrong answers at the top of the confidence order.
+bool CentresPca(DescriptorOp op);
 
 class MapSpace {
  public:

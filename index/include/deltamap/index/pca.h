@@ -3,10 +3,14 @@
 //
 // Project(x) = (x - mean) * W^T with W the k x dim component matrix (rows
 // orthonormal, deterministic sign: each row's largest-magnitude entry is
-// positive). Because the delta kernel is linear and zero-sum, the delta of
-// projected frames equals the projected delta up to the constant
-// mean * W^T, which ProjectedMean() returns: a session can project each raw
-// frame with ProjectNoCentre, take deltas in k dimensions and subtract it.
+// positive), or x * W^T for a Pca fitted with centre = false: the basis is
+// still the principal axes about the mean, but projections keep the origin.
+// That is right for zero-sum descriptors (deltas), whose expected value is
+// zero: their sample mean is estimation noise, and subtracting it maps every
+// small delta (a vehicle standing still) onto one shared direction, -mean W^T,
+// that all such frames on both sides then match at distance ~0. Because the delta kernel is linear and zero-sum, the
+// delta of projected frames equals the projected delta up to the constant mean * W^T, which ProjectedMean() returns: a
+// session can project each raw frame with ProjectNoCentre, take deltas in k dimensions and subtract it.
 //
 // Fit picks an exact covariance eigen-decomposition for small dim and a
 // randomised subspace iteration (Halko et al.) for large dim; both stream the
@@ -30,6 +34,7 @@ struct PcaOptions {
   int oversample = 10;       // randomised only: extra subspace columns. Default: 10.
   int power_iterations = 2;  // randomised only: more = more accurate, each costs 2 passes. Default: 2.
   uint64_t seed = 301;       // randomised only: the test matrix seed (fits are deterministic).
+  bool centre = true;        // Project subtracts the mean (false: see above). Default: true.
 };
 
 class Pca {
@@ -43,7 +48,9 @@ class Pca {
   const std::vector<float>& mean() const { return mean_; }
   // k x dim, row-major.
   const Matrix& basis() const { return basis_; }
-  // mean * W^T, k floats.
+  // Whether Project subtracts the mean.
+  bool centres() const { return centre_; }
+  // mean * W^T, k floats (zeros when !centres()): what Project subtracts.
   const std::vector<float>& projected_mean() const { return projected_mean_; }
   // Variance captured by each component (descending) and its sum over the total.
   const std::vector<double>& explained_variance() const { return explained_variance_; }
@@ -51,7 +58,8 @@ class Pca {
   double total_variance() const { return total_variance_; }
   uint64_t fitted_rows() const { return fitted_rows_; }
 
-  // out = (x - mean) W^T, x.rows() x k. REQUIRES x.dim() == input_dim().
+  // out = (x - mean) W^T (x W^T when !centres()), x.rows() x k.
+  // REQUIRES x.dim() == input_dim().
   Status Project(MatrixView x, Matrix* out) const;
   // out = x W^T (no centring), for streams whose deltas cancel the mean.
   Status ProjectNoCentre(MatrixView x, Matrix* out) const;
@@ -69,6 +77,7 @@ class Pca {
   size_t k_ = 0;
   uint64_t fitted_rows_ = 0;
   double total_variance_ = 0.0;
+  bool centre_ = true;
   std::vector<float> mean_;
   Matrix basis_;
   std::vector<float> projected_mean_;

@@ -9,6 +9,12 @@
 // Diagonals are truncated at traverse ends and never cross a reference
 // segment (traverse) boundary; a diagonal needs at least min_pairs valid
 // pairs. Ties go to the smaller reference index. Lower scores are better.
+// Both alignments score the same set of diagonals: at most floor(Ls/2) of a
+// diagonal's frames may lie before its segment's start and at most
+// Ls - floor(Ls/2) - 1 after its end (what a centred diagonal allows), so a
+// causal diagonal ending near a traverse's start is never a 1..4-frame
+// stub that wins on a few lucky frames. Only the query side (a stream's
+// first frames) may be shorter.
 //
 // Three forms: SeqMatchFull (from a full distance matrix), SeqMatchCandidates
 // (top-K of each frame voted onto diagonals, each scored exactly from the
