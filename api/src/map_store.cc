@@ -57,6 +57,7 @@ struct MapStore::Impl {
   };
 
   MapStoreOptions opts;
+  std::shared_ptr<storage::Engine> engine;  // shared by the catalog and every map's store
   std::mutex catalog_mu;
   std::unique_ptr<Catalog> catalog;
   mutable std::mutex mu;
@@ -228,6 +229,7 @@ Result<std::unique_ptr<MapStore>> MapStore::Open(const MapStoreOptions& opts) {
   storage::StoreOptions so;
   so.sync_commits = opts.sync;
   so.engine = opts.engine ? opts.engine : storage::Engine::Create();
+  I.engine = so.engine;
   DELTAMAP_ASSIGN_OR_RETURN(I.catalog,
                             Catalog::Open(opts.path, so, [&I](const std::string& d) { I.Log("cleaned", "", d); }));
   DELTAMAP_RETURN_IF_ERROR(I.LoadAll());
@@ -296,6 +298,7 @@ Status MapStore::DeleteMap(const std::string& name) {
   e->deleted = true;
   e->kv.reset();
   I.maps.erase(name);
+  I.engine->ReleaseUnusedCache();  // the closed database's blocks
   return Status::Ok();
 }
 

@@ -55,6 +55,9 @@ std::shared_ptr<Engine> Engine::Create(const Options& opts) {
   return e;
 }
 
+size_t Engine::cache_usage() const { return impl_->cache->GetUsage(); }
+void Engine::ReleaseUnusedCache() { impl_->cache->EraseUnRefEntries(); }
+
 // Operations are recorded with a column family index and bound to handles at
 // Write(), so a Batch can be built without a store.
 struct KvStore::Batch::Impl {
@@ -143,6 +146,13 @@ Result<std::unique_ptr<KvStore>> KvStore::Open(const StoreOptions& opts) {
   dbo.max_total_wal_size = uint64_t{256} << 20;
   // WriteNoWal batches span CFs (chunk + manifest): flush all CFs together.
   dbo.atomic_flush = true;
+  // No periodic stats dumps into LOG or a stats column family: /metrics is
+  // the place for figures, and every open registers these tasks in
+  // RocksDB's process-wide timer, where a closed database's cancelled
+  // entries stay until their next due time (600 s): a map churn of a few
+  // per second kept ~1 MB of them alive.
+  dbo.stats_dump_period_sec = 0;
+  dbo.stats_persist_period_sec = 0;
   const std::shared_ptr<Engine> engine = opts.engine ? opts.engine : Engine::Create();
   dbo.write_buffer_manager = engine->impl().write_buffers;
   if (engine->impl().env) dbo.env = engine->impl().env;

@@ -490,5 +490,26 @@ TEST(MapStoreTest, StagingQuotaRefusesChunksBeyondItAndFreesOnCommitAndDelete) {
   }
 }
 
+// A deleted map's database leaves nothing in the shared block cache: before,
+// each create/commit/delete left its tables' blocks resident (the soak's RSS
+// grew a few hundred bytes per cycle until the 64 MiB cache would be full).
+TEST(MapStoreTest, DeletedMapsLeaveNothingInTheSharedCache) {
+  TempDir d;
+  MapStoreOptions o;
+  o.path = d.path();
+  o.engine = storage::Engine::Create();
+  auto s = std::move(MapStore::Open(o)).value();
+  const auto p = testing::Pair(300, 16, 5);
+  size_t after_first = 0;
+  for (int cycle = 0; cycle < 25; ++cycle) {
+    ASSERT_OK(s->CreateMap("churn", testing::SmallConfig(16), nullptr));
+    ASSERT_OK(Upload(*s, "churn", "t", p.reference, 100));
+    ASSERT_OK(s->GetStatus("churn").status());
+    ASSERT_OK(s->DeleteMap("churn"));
+    if (cycle == 0) after_first = o.engine->cache_usage();
+  }
+  EXPECT_LE(o.engine->cache_usage(), after_first);
+}
+
 }  // namespace
 }  // namespace deltamap::api

@@ -46,6 +46,15 @@ class Engine {
   static std::shared_ptr<Engine> Create(const Options& opts);
   static std::shared_ptr<Engine> Create() { return Create(Options{}); }
   ~Engine();
+  // Bytes the shared block cache holds.
+  size_t cache_usage() const;
+  // Drops every cache entry no reader holds. A closed store's blocks stay in
+  // the shared cache until evicted (nothing tells its keys apart), so a
+  // caller that closes a store for good (a deleted map) calls this, or
+  // every deletion leaves its tables' blocks resident (a few hundred bytes
+  // per flushed table) until the cache is full. Other stores lose only their
+  // unpinned blocks, which they read again on demand.
+  void ReleaseUnusedCache();
   struct Impl;
   Impl& impl() { return *impl_; }
 
