@@ -12,6 +12,7 @@ target_sources(deltamap_index PRIVATE
   src/matrix.cc
   src/npy.cc
   src/pca.cc
+  src/seq_filter.cc
   src/seqmatch.cc
   src/synthetic.cc)
 target_include_directories(deltamap_index PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include

@@ -210,7 +210,7 @@ int Describe(int argc, char** argv) {
 int Match(int argc, char** argv) {
   Args a = Parse(argc, argv, 2,
                  {"--op", "-L", "--pca", "--seqmatch", "--min-pairs", "--index", "--checks", "--candidates",
-                  "--seqmatch-mode", "--out"},
+                  "--seqmatch-mode", "--sequence", "--out"},
                  {"--reference-compat", "--causal", "--velocity", "--verbose"});
   if (a.positional.size() != 2) Fail("match needs REF.npy and QUERY.npy");
   dc::MatchOptions o;
@@ -241,6 +241,13 @@ int Match(int argc, char** argv) {
       o.seq_mode = dc::MatchOptions::SeqMode::kCandidates;
     else
       Fail("--seqmatch-mode must be auto, full or candidates");
+  }
+  if (a.values.count("--sequence")) {
+    const std::string m = a.values.at("--sequence");
+    if (m == "filter")
+      o.sequence = dc::MatchOptions::Sequence::kFilter;
+    else if (m != "seqmatch")
+      Fail("--sequence must be seqmatch or filter");
   }
   o.verbose = a.flags.count("--verbose") > 0;
   auto ref = dc::ReadNpyFile(a.positional[0]);

@@ -34,8 +34,15 @@ namespace {
 // Both sides' descriptors, then the map space (PCA fitted on the reference)
 // they are matched in: the query normalised, the reference left to the
 // index build (which normalises its own copy).
+// Also the query deltas' norms before normalisation and the reference's
+// median norm (the filter's gate), in the map space.
+struct Norms {
+  std::vector<double> query;
+  double reference_median = 0.0;
+};
+
 Status EncodeBoth(index::Matrix ref_frames, index::Matrix qry_frames, const MatchOptions& opts, index::Sequence* ref,
-                  index::Sequence* qry, MatchReport* report) {
+                  index::Sequence* qry, MatchReport* report, Norms* norms) {
   auto t0 = Clock::now();
   auto ref_r = index::ComputeDescriptors(ref_frames.view(), opts.descriptor);
   if (!ref_r.ok()) return Status(ref_r.status().code(), "reference: " + ref_r.status().message());
@@ -59,7 +66,16 @@ Status EncodeBoth(index::Matrix ref_frames, index::Matrix qry_frames, const Matc
   }
   const index::MapSpace space(opts.descriptor.op, opts.descriptor.length, dim, pca);
   DELTAMAP_RETURN_IF_ERROR(space.ToMapSpace(ref, /*normalise=*/false));
-  DELTAMAP_RETURN_IF_ERROR(space.ToMapSpace(qry));
+  DELTAMAP_RETURN_IF_ERROR(space.ToMapSpace(qry, /*normalise=*/false));
+  norms->reference_median = index::MedianRowNorm(ref->vectors.view());
+  norms->query.resize(qry->vectors.rows());
+  for (size_t r = 0; r < qry->vectors.rows(); ++r) {
+    double s = 0.0;
+    for (size_t c = 0; c < qry->vectors.dim(); ++c)
+      s += static_cast<double>(qry->vectors.at(r, c)) * qry->vectors.at(r, c);
+    norms->query[r] = std::sqrt(s);
+  }
+  index::NormalizeRows(&qry->vectors);
   if (pca) report->seconds_pca = Since(t0);
   return Status::Ok();
 }
@@ -108,6 +124,35 @@ Result<index::SeqMatchResult> MatchVectors(const index::NnIndex& idx, index::Mat
   return sr;
 }
 
+// The filter over the full distance matrix, as a SeqMatchResult: score and
+// ratio are 1 - confidence, velocity the posterior mean.
+Result<index::SeqMatchResult> FilterVectors(const index::NnIndex& idx, index::MatrixView qry, const Norms& norms,
+                                            const MatchOptions& opts, MatchReport* report) {
+  auto t0 = Clock::now();
+  index::Matrix dist;
+  DELTAMAP_RETURN_IF_ERROR(index::CosineDistanceMatrix(idx.vectors(), qry, &dist));
+  report->seconds_search = Since(t0);
+  t0 = Clock::now();
+  DELTAMAP_RETURN_IF_ERROR(index::ValidateFilterOptions(opts.filter));
+  const auto est = index::FilterAll(dist, norms.query, opts.filter, {}, norms.reference_median);
+  report->seconds_seqmatch = Since(t0);
+  index::SeqMatchResult sr;
+  sr.top_k = 1;
+  sr.matches.resize(est.size());
+  sr.ranked.assign(est.size(), -1);
+  for (size_t j = 0; j < est.size(); ++j) {
+    index::SeqMatch& m = sr.matches[j];
+    m.ref = est[j].ref;
+    m.score = m.ratio = static_cast<float>(1.0 - est[j].confidence);
+    m.velocity = static_cast<float>(est[j].velocity);
+    float single = std::numeric_limits<float>::infinity();
+    for (size_t i = 0; i < dist.rows(); ++i) single = std::min(single, dist.at(i, j));
+    m.single_frame_score = single;
+    sr.ranked[j] = m.ref;
+  }
+  return sr;
+}
+
 // One row per query frame; frames without a vector (boundaries) get no match.
 std::vector<MatchRow> RowsOf(const index::SeqMatchResult& sr, const index::Sequence& ref, const index::Sequence& qry,
                              int64_t n_qry_frames) {
@@ -149,11 +194,15 @@ Result<MatchReport> MatchTraverses(index::Matrix ref_frames, index::Matrix qry_f
   MatchReport report;
   const int64_t n_qry_frames = static_cast<int64_t>(qry_frames.rows());
   index::Sequence ref, qry;
-  DELTAMAP_RETURN_IF_ERROR(EncodeBoth(std::move(ref_frames), std::move(qry_frames), opts, &ref, &qry, &report));
+  Norms norms;
+  DELTAMAP_RETURN_IF_ERROR(EncodeBoth(std::move(ref_frames), std::move(qry_frames), opts, &ref, &qry, &report, &norms));
   const auto t0 = Clock::now();
   DELTAMAP_ASSIGN_OR_RETURN(auto idx, index::BuildIndex(std::move(ref.vectors), opts.index));
   report.index_description = idx->Describe();
-  DELTAMAP_ASSIGN_OR_RETURN(index::SeqMatchResult sr, MatchVectors(*idx, qry.vectors.view(), opts, &report));
+  DELTAMAP_ASSIGN_OR_RETURN(index::SeqMatchResult sr,
+                            opts.sequence == MatchOptions::Sequence::kFilter
+                                ? FilterVectors(*idx, qry.vectors.view(), norms, opts, &report)
+                                : MatchVectors(*idx, qry.vectors.view(), opts, &report));
   report.seconds_search = Since(t0) - report.seconds_seqmatch;  // index build + search
   report.rows = RowsOf(sr, ref, qry, n_qry_frames);
   return report;

@@ -16,6 +16,7 @@
 #include "deltamap/index/matrix.h"
 #include "deltamap/index/nn_index.h"
 #include "deltamap/index/npy.h"
+#include "deltamap/index/seq_filter.h"
 #include "deltamap/index/seqmatch.h"
 
 namespace deltamap::clients {
@@ -60,6 +61,11 @@ struct MatchOptions {
   index::IndexOptions index;
   int candidates = 10;  // top-K per frame for candidate SeqMatch / recall@K
   enum class SeqMode { kAuto, kFull, kCandidates } seq_mode = SeqMode::kAuto;
+  // kFilter: the velocity-state filter (index/seq_filter.h) on the full
+  // distance matrix instead of SeqMatch; a row's distance is then
+  // 1 - confidence, so thresholds and PR curves order by confidence.
+  enum class Sequence { kSeqMatch, kFilter } sequence = Sequence::kSeqMatch;
+  index::FilterOptions filter;
   bool verbose = false;
 };
 
