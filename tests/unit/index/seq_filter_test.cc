@@ -111,7 +111,9 @@ TEST(SequenceFilterTest, MassStaysOneAndPositiveOverALongNoisyRun) {
     ASSERT_GE(s.now.confidence, 0.0);
     ASSERT_LE(s.now.confidence, 1.0);
     ASSERT_EQ(s.now.informative, t % 7 != 0) << t;
-    if (s.revised) ASSERT_EQ(s.revised->step, static_cast<int64_t>(t) - o.lag);
+    if (s.revised) {
+      ASSERT_EQ(s.revised->step, static_cast<int64_t>(t) - o.lag);
+    }
   }
 }
 
