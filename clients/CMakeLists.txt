@@ -1,6 +1,6 @@
 # Client libraries and the `deltamap` CLI. Offline analysis commands link
 # index/; `deltamap store` (offline store administration) links api/.
-add_library(deltamap_clients STATIC src/files.cc src/offline.cc)
+add_library(deltamap_clients STATIC src/files.cc src/offline.cc src/stress_files.cc)
 target_include_directories(deltamap_clients PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(deltamap_clients PUBLIC deltamap_index)
 

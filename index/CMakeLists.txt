@@ -14,6 +14,7 @@ target_sources(deltamap_index PRIVATE
   src/pca.cc
   src/seq_filter.cc
   src/seqmatch.cc
+  src/stress.cc
   src/synthetic.cc)
 target_include_directories(deltamap_index PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                                           PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)

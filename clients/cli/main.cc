@@ -15,6 +15,7 @@
 #include "deltamap/clients/online.h"
 #include "deltamap/clients/report.h"
 #include "deltamap/clients/store_commands.h"
+#include "deltamap/clients/stress_files.h"
 #include "deltamap/index/npy.h"
 #include "deltamap/index/synthetic.h"
 
@@ -87,6 +88,11 @@ offline commands (local files, no server):
         [--offset 3] [--noise 2] [--correlation 0.9]
       write a synthetic reference/query pair with positions (ref.npy, query.npy,
       ref_positions.npy, query_positions.npy)
+  synth resample QUERY.npy --kind constant|piecewise|kidnap|stops --out-dir DIR
+        [--seed 1] [--ratio 1.25] [--ratio-range 0.75,1.33] [--stops-per-1000 4]
+      replay a frame-aligned query as a fleet drives: query.npy, its ground truth
+      (query_positions.npy, ref_positions.npy: score with eval --ref-positions
+      --query-positions --radius 1) and stress.json (jumps, stopped frames)
 )";
 
 [[noreturn]] void Fail(const std::string& msg) {
@@ -464,7 +470,33 @@ int Report(int argc, char** argv) {
   return 0;
 }
 
+int Resample(int argc, char** argv) {
+  Args a = Parse(argc, argv, 3, {"--kind", "--out-dir", "--seed", "--ratio", "--ratio-range", "--stops-per-1000"}, {});
+  if (a.positional.size() != 1 || !a.values.count("--out-dir")) Fail("synth resample needs IN.npy and --out-dir DIR");
+  di::StressOptions o;
+  if (a.values.count("--kind")) {
+    auto k = di::ParseStressKind(a.values.at("--kind"));
+    FailIf(k.status());
+    o.kind = *k;
+  }
+  if (a.values.count("--seed")) o.seed = static_cast<uint64_t>(ToInt("--seed", a.values.at("--seed")));
+  if (a.values.count("--ratio")) o.ratio = ToDoubles("--ratio", a.values.at("--ratio")).at(0);
+  if (a.values.count("--ratio-range")) {
+    auto v = ToDoubles("--ratio-range", a.values.at("--ratio-range"));
+    if (v.size() != 2) Fail("--ratio-range takes MIN,MAX");
+    o.ratio_min = v[0];
+    o.ratio_max = v[1];
+  }
+  if (a.values.count("--stops-per-1000"))
+    o.stops_per_1000 = ToDoubles("--stops-per-1000", a.values.at("--stops-per-1000")).at(0);
+  std::string summary;
+  FailIf(dc::WriteStressStream(a.positional[0], o, a.values.at("--out-dir"), &summary));
+  std::fprintf(stderr, "%s\n", summary.c_str());
+  return 0;
+}
+
 int Synth(int argc, char** argv) {
+  if (argc > 2 && std::string(argv[2]) == "resample") return Resample(argc, argv);
   Args a = Parse(argc, argv, 2,
                  {"--out-dir", "--frames", "--dim", "--seed", "--speed", "--offset", "--noise", "--correlation"}, {});
   if (!a.values.count("--out-dir")) Fail("synth needs --out-dir DIR");
