@@ -114,18 +114,6 @@ std::string Blob(uint32_t map, BlobKind kind, uint32_t traverse) {
   return k;
 }
 
-std::string StagingOfMap(uint32_t map) { return Be32(map); }
-std::string StagingOfTraverse(uint32_t map, std::string_view traverse) {
-  std::string k = StagingOfMap(map);
-  AppendShortString(&k, traverse);
-  return k;
-}
-std::string Staging(uint32_t map, std::string_view traverse, uint64_t offset) {
-  std::string k = StagingOfTraverse(map, traverse);
-  AppendBe64(&k, offset);
-  return k;
-}
-
 std::string PrefixEnd(std::string p) {
   while (!p.empty()) {
     const unsigned char c = static_cast<unsigned char>(p.back());

@@ -50,7 +50,6 @@ std::string Build(const std::string& call) {
   if (name == "Manifest") return keys::Manifest(u32(0), args.at(1), u64(2));
   if (name == "Vector") return keys::Vector(u32(0), u32(1), u64(2));
   if (name == "Blob") return keys::Blob(u32(0), KindOf(args.at(1)), u32(2));
-  if (name == "Staging") return keys::Staging(u32(0), args.at(1), u64(2));
   ADD_FAILURE() << "unknown key builder in the doc: " << name;
   return "";
 }
@@ -70,7 +69,7 @@ TEST(KeysTest, TheDocumentedExamplesAreWhatTheCodecBuilds) {
     EXPECT_EQ(Hex(Build(line.substr(0, split))), hex) << line;
     ++checked;
   }
-  EXPECT_GE(checked, 9);
+  EXPECT_GE(checked, 8);  // 8 since format 2 dropped the staging chunk key
 }
 
 TEST(KeysTest, KeysParseBack) {

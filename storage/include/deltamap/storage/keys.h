@@ -72,10 +72,9 @@ std::optional<VectorKey> ParseVector(std::string_view key);
 std::string Blob(uint32_t map, BlobKind kind, uint32_t traverse = 0);
 std::string BlobsOfMap(uint32_t map);  // prefix
 
-// staging: be32(map) u8(len) traverse be64(offset) -> raw chunk.
-std::string Staging(uint32_t map, std::string_view traverse, uint64_t offset);
-std::string StagingOfTraverse(uint32_t map, std::string_view traverse);  // prefix
-std::string StagingOfMap(uint32_t map);                                  // prefix
+// staging: no keys since format 2 (chunk payloads live in staging files,
+// api/src/staging.h); the column family stays, empty, so every database has
+// the same set.
 
 // The smallest key greater than every key with this prefix ("" = no bound).
 std::string PrefixEnd(std::string prefix);
