@@ -24,6 +24,7 @@ add_library(deltamap_api STATIC
   src/routes_sessions.cc
   src/routes_traverses.cc
   src/session.cc
+  src/session_filter.cc
   src/snapshot_loader.cc
   src/staging.cc
   src/traverse_build.cc)

@@ -54,6 +54,7 @@ components:
         pca_components: {type: integer}
         seqmatch_length: {type: integer}
         index: {type: string, enum: [auto, exact, flann]}
+        sequence: {type: string, enum: [seqmatch, filter], description: "sessions' default sequence method (default seqmatch)"}
         flann: {$ref: "#/components/schemas/FlannParams"}
     Traverse:
       type: object
@@ -153,6 +154,9 @@ components:
         global_checks: {type: integer}
         search_checks: {type: integer}
         track_max_ratio: {type: number}
+        sequence: {type: string, enum: [seqmatch, filter], nullable: true, description: "null = the map's"}
+        min_confidence: {type: number, description: "accepted when confidence >= this; -1 = the method's default (filter 0.9, seqmatch 0.5)"}
+        lag: {type: integer, description: "the filter's fixed lag in frames, 0-20; -1 = 3"}
     SessionOpened:
       type: object
       additionalProperties: false
@@ -200,12 +204,17 @@ components:
       required: [seq, status, centre, match, current_frame_estimate]
       properties:
         seq: {type: integer}
-        status: {type: string, enum: [warming_up, matched, no_match]}
+        status: {type: string, enum: [warming_up, matched, no_match, stationary]}
         centre: {type: integer}
         match:
           nullable: true
           allOf: [{$ref: "#/components/schemas/Match"}]
         current_frame_estimate: {type: integer, nullable: true}
+        method: {type: string, enum: [seqmatch, filter], description: "sessions: the sequence method that answered"}
+        confidence: {type: number, description: "0-1; filter: posterior mass near the match; seqmatch: 1 - ratio"}
+        accepted: {type: boolean, description: "confidence >= the session's min_confidence (never when stationary)"}
+        velocity: {type: number, description: "reference frames per query frame"}
+        revised: {type: boolean, description: "a fixed-lag revision of an earlier centre; the latest answer for a centre stands"}
         ranked: {type: array, items: {type: integer}, description: "with ?ranked=1 on a batch match"}
     Frames:
       type: object

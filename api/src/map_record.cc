@@ -18,7 +18,8 @@ std::string EncodeMapRecord(const MapRecord& r) {
                  {"first_centre", ti.first_centre},
                  {"rows", ti.rows},
                  {"has_positions", ti.has_positions},
-                 {"has_frame_ids", ti.has_frame_ids}});
+                 {"has_frame_ids", ti.has_frame_ids},
+                 {"delta_norm", ti.delta_norm}});
   }
   const OJson j = {{"format", kMapRecordFormat},
                    {"id", r.id},
@@ -42,6 +43,7 @@ TraverseInfo DecodeTraverse(const Json& t) {  // throws on a missing or mistyped
   ti.rows = t.at("rows").get<uint64_t>();
   ti.has_positions = t.at("has_positions").get<bool>();
   ti.has_frame_ids = t.value("has_frame_ids", false);
+  ti.delta_norm = t.value("delta_norm", 0.0);
   return ti;
 }
 
@@ -54,6 +56,9 @@ Result<MapRecord> DecodeMapRecord(std::string_view bytes) {
   try {
     if (j.at("format").get<int>() != kMapRecordFormat) return Status::Corruption("map record format is not 1");
     r.id = j.at("id").get<uint32_t>();
+    // Records written before maps had a sequence method keep SeqMatch, the
+    // one their sessions used.
+    r.config.sequence = SequenceMethod::kSeqMatch;
     if (Status s = wire::MapConfigFromJson(j.at("config"), &r.config); !s.ok()) {
       return Status::Corruption("map config: " + s.message());
     }

@@ -36,7 +36,7 @@ bool MapConfig::operator==(const MapConfig& o) const {
   return dim == o.dim && descriptor == o.descriptor && delta_length == o.delta_length &&
          pca_components == o.pca_components && seqmatch_length == o.seqmatch_length && index == o.index &&
          flann.branching == o.flann.branching && flann.iterations == o.flann.iterations &&
-         flann.trees == o.flann.trees && flann.checks == o.flann.checks;
+         flann.trees == o.flann.trees && flann.checks == o.flann.checks && sequence == o.sequence;
 }
 
 Status ValidateMapConfig(const MapConfig& c) {
@@ -85,6 +85,11 @@ std::shared_ptr<const MapSnapshot> MakeSnapshot(MapSnapshot s) {
   for (const auto& t : s.traverses) s.segment_starts.push_back(static_cast<int64_t>(t.row_offset));
   s.positions.resize(s.traverses.size());
   s.frame_ids.resize(s.traverses.size());
+  std::vector<double> norms;
+  for (const auto& t : s.traverses)
+    if (t.delta_norm > 0) norms.push_back(t.delta_norm);
+  std::sort(norms.begin(), norms.end());
+  s.delta_norm = norms.empty() ? 0.0 : norms[norms.size() / 2];
   return std::make_shared<const MapSnapshot>(std::move(s));
 }
 

@@ -15,14 +15,23 @@ FrameStream::FrameStream(std::shared_ptr<const MapSnapshot> map, const SessionOp
             : map_->index->type() == index::IndexType::kExact ? SearchMode::kGlobal
                                                               : SearchMode::kTracking),
       space_(map_->space()),
-      stream_(space_) {
-  const size_t k = map_->stored_dim;
+      stream_(space_),
+      method_(ResolveMethod(*map_, opts).ok() ? *ResolveMethod(*map_, opts) : SequenceMethod::kSeqMatch),
+      min_confidence_(opts.min_confidence >= 0             ? opts.min_confidence
+                      : method_ == SequenceMethod::kFilter ? 0.9f
+                                                           : 0.5f) {
+  out_.resize(map_->stored_dim);
+  if (method_ == SequenceMethod::kFilter) {
+    index::FilterOptions fo;
+    if (opts_.lag >= 0) fo.lag = opts_.lag;
+    filter_ = std::make_unique<index::SequenceFilter>(map_->rows(), fo, map_->segment_starts, map_->delta_norm);
+    return;
+  }
   index::SeqMatchOptions so;
   so.length = opts_.seqmatch_length > 0 ? opts_.seqmatch_length : map_->config.seqmatch_length;
   so.alignment = index::SeqAlignment::kCausal;
   so.top_k = 1;
   matcher_ = std::make_unique<index::CausalSeqMatcher>(map_->index->vectors(), so, map_->segment_starts);
-  out_.resize(k);
 }
 
 FrameResult FrameStream::Push(const float* frame, uint64_t seq) {
@@ -36,14 +45,48 @@ void FrameStream::PushBatch(index::MatrixView frames, uint64_t seq, std::vector<
   // vehicle batched it.
   const index::MatrixView projected =
       stream_.Project(frames, index::MapSpace::Stream::Projection::kRowStable, &projected_);
-  for (size_t r = 0; r < projected.rows(); ++r) out->push_back(PushProjected(projected.row(r), seq + r));
+  for (size_t r = 0; r < projected.rows(); ++r) PushProjected(projected.row(r), seq + r, out);
 }
 
-FrameResult FrameStream::PushProjected(const float* projected, uint64_t seq) {
+void FrameStream::PushProjected(const float* projected, uint64_t seq, std::vector<FrameResult>* out) {
   FrameResult r;
   r.seq = seq;
-  if (!stream_.Next(projected, out_.data())) return r;  // warming up
+  r.method = method_;
+  float norm = 0.0f;
+  if (!stream_.Next(projected, out_.data(), &norm)) {  // warming up
+    out->push_back(r);
+    return;
+  }
   r.centre = static_cast<int64_t>(seq) - stream_.lag();
+  if (method_ == SequenceMethod::kFilter) {
+    FilterFrame(r, norm, out);
+    return;
+  }
+  out->push_back(SeqMatchFrame(std::move(r)));
+}
+
+// Where reference row `row` is (traverse, frame, position) and where the
+// vehicle is now (the centre's match advanced by the frames from r->centre
+// to r->seq at `velocity`). REQUIRES r->centre set.
+void FrameStream::Place(int64_t row, float velocity, FrameResult* r) const {
+  auto [t, fr] = map_->Locate(static_cast<uint64_t>(row));
+  const TraverseInfo& ti = map_->traverses[t];
+  r->has_match = true;
+  r->traverse = static_cast<int64_t>(t);
+  r->traverse_name = ti.name;
+  r->frame = fr;
+  r->velocity = velocity;
+  if (t < map_->positions.size() && !map_->positions[t].empty()) {
+    r->has_position = true;
+    r->x = map_->positions[t][2 * static_cast<size_t>(fr)];
+    r->y = map_->positions[t][2 * static_cast<size_t>(fr) + 1];
+  }
+  const int64_t behind = static_cast<int64_t>(r->seq) - r->centre;  // frames from the centre to the newest
+  const int64_t ahead = static_cast<int64_t>(std::lround(static_cast<double>(behind) * velocity));
+  r->current_frame_estimate = std::min<int64_t>(fr + ahead, static_cast<int64_t>(ti.frames) - 1);
+}
+
+FrameResult FrameStream::SeqMatchFrame(FrameResult r) {
   if (!FindCandidates().ok()) {
     UpdateTrack(index::SeqMatch{});
     r.status = FrameStatus::kNoMatch;
@@ -55,23 +98,13 @@ FrameResult FrameStream::PushProjected(const float* projected, uint64_t seq) {
     r.status = FrameStatus::kNoMatch;
     return r;
   }
-  auto [t, fr] = map_->Locate(static_cast<uint64_t>(m.ref));
-  const TraverseInfo& ti = map_->traverses[t];
-  r.has_match = true;
-  r.traverse = static_cast<int64_t>(t);
-  r.traverse_name = ti.name;
-  r.frame = fr;
+  Place(m.ref, m.velocity, &r);
   r.score = m.score;
   r.single_frame_score = m.single_frame_score;
   r.ratio = m.ratio;
   r.status = m.ratio <= opts_.max_ratio ? FrameStatus::kMatched : FrameStatus::kNoMatch;
-  if (t < map_->positions.size() && !map_->positions[t].empty()) {
-    r.has_position = true;
-    r.x = map_->positions[t][2 * static_cast<size_t>(fr)];
-    r.y = map_->positions[t][2 * static_cast<size_t>(fr) + 1];
-  }
-  const int64_t ahead = static_cast<int64_t>(std::lround(stream_.lag() * static_cast<double>(m.velocity)));
-  r.current_frame_estimate = std::min<int64_t>(fr + ahead, static_cast<int64_t>(ti.frames) - 1);
+  r.confidence = std::clamp(1.0f - m.ratio, 0.0f, 1.0f);
+  r.accepted = r.status == FrameStatus::kMatched && r.confidence >= min_confidence_;
   return r;
 }
 
@@ -195,6 +228,12 @@ Result<SessionInfo> SessionManager::Open(const std::string& map, const SessionOp
   if (!snap) {
     return Status::FailedPrecondition("map '" + map + "' is " + MapStateName(st.state) + "; sessions need a ready map");
   }
+  if (opts.min_confidence > 1.0f || (opts.min_confidence < 0.0f && opts.min_confidence != -1.0f) ||
+      !(opts.min_confidence == opts.min_confidence)) {
+    return Status::InvalidArgument("min_confidence must be in [0, 1] (or -1 for the method's default)");
+  }
+  if (opts.lag < -1 || opts.lag > 20) return Status::InvalidArgument("lag must be in [0, 20] (or -1 for 3)");
+  DELTAMAP_RETURN_IF_ERROR(FrameStream::ResolveMethod(*snap, opts).status());
   Expire();
   std::lock_guard<std::mutex> l(mu_);
   if (sessions_.size() >= limits_.max_sessions) {

@@ -7,6 +7,7 @@ const char* FrameStatusName(FrameStatus s) {
     case FrameStatus::kWarmingUp: return "warming_up";
     case FrameStatus::kMatched: return "matched";
     case FrameStatus::kNoMatch: return "no_match";
+    case FrameStatus::kStationary: return "stationary";
   }
   return "?";
 }
@@ -25,6 +26,20 @@ Result<SearchMode> ParseSearchMode(const std::string& s) {
   if (s == "global") return SearchMode::kGlobal;
   if (s == "tracking") return SearchMode::kTracking;
   return Status::InvalidArgument("search must be \"auto\", \"global\" or \"tracking\", got \"" + s + "\"");
+}
+
+const char* SequenceMethodName(SequenceMethod m) {
+  switch (m) {
+    case SequenceMethod::kFilter: return "filter";
+    case SequenceMethod::kSeqMatch: return "seqmatch";
+  }
+  return "?";
+}
+
+Result<SequenceMethod> ParseSequenceMethod(const std::string& s) {
+  if (s == "filter") return SequenceMethod::kFilter;
+  if (s == "seqmatch") return SequenceMethod::kSeqMatch;
+  return Status::InvalidArgument("sequence must be \"filter\" or \"seqmatch\", got \"" + s + "\"");
 }
 
 }  // namespace deltamap::api

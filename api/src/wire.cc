@@ -235,6 +235,13 @@ OJson FrameJson(const FrameAnswer& f) {
     j["match"] = nullptr;
     j["current_frame_estimate"] = nullptr;
   }
+  if (!f.method.empty()) {
+    j["method"] = f.method;
+    j["confidence"] = static_cast<float>(f.confidence);
+    j["accepted"] = f.accepted;
+    j["velocity"] = static_cast<float>(f.velocity);
+    if (f.revised) j["revised"] = true;
+  }
   if (f.ranked) j["ranked"] = *f.ranked;
   return j;
 }
@@ -266,6 +273,17 @@ Status FrameFromJson(const Json& j, FrameAnswer* f) {
   if (j.contains("current_frame_estimate") && !j["current_frame_estimate"].is_null()) {
     DELTAMAP_RETURN_IF_ERROR(ReadInt(j, "current_frame_estimate", -1, kMax, &f->current_frame_estimate));
   }
+  DELTAMAP_RETURN_IF_ERROR(ReadString(j, "method", &f->method));
+  DELTAMAP_RETURN_IF_ERROR(ReadDouble(j, "confidence", &f->confidence));
+  if (j.contains("accepted")) {
+    if (!j["accepted"].is_boolean()) return Status::InvalidArgument("'accepted' must be a boolean");
+    f->accepted = j["accepted"].get<bool>();
+  }
+  DELTAMAP_RETURN_IF_ERROR(ReadDouble(j, "velocity", &f->velocity));
+  if (j.contains("revised")) {
+    if (!j["revised"].is_boolean()) return Status::InvalidArgument("'revised' must be a boolean");
+    f->revised = j["revised"].get<bool>();
+  }
   if (j.contains("ranked")) {
     if (!j["ranked"].is_array()) return Status::InvalidArgument("'ranked' must be an array");
     f->ranked.emplace();
@@ -292,6 +310,7 @@ OJson MapConfigJson(const MapConfig& c) {
           {"pca_components", c.pca_components},
           {"seqmatch_length", c.seqmatch_length},
           {"index", IndexChoiceName(c.index)},
+          {"sequence", SequenceMethodName(c.sequence)},
           {"flann",
            {{"branching", c.flann.branching},
             {"iterations", c.flann.iterations},
@@ -311,6 +330,9 @@ Status MapConfigFromJson(const Json& j, MapConfig* c) {
   DELTAMAP_RETURN_IF_ERROR(ReadIntAs(j, "seqmatch_length", kIntMin, kIntMax, &c->seqmatch_length));
   DELTAMAP_RETURN_IF_ERROR(ReadString(j, "index", &idx));
   DELTAMAP_ASSIGN_OR_RETURN(c->index, ParseIndexChoice(idx));
+  std::string seq = SequenceMethodName(c->sequence);
+  DELTAMAP_RETURN_IF_ERROR(ReadString(j, "sequence", &seq));
+  DELTAMAP_ASSIGN_OR_RETURN(c->sequence, ParseSequenceMethod(seq));
   const auto f = j.find("flann");
   if (f == j.end()) return Status::Ok();
   if (!f->is_object()) return Status::InvalidArgument("'flann' must be an object");
@@ -408,7 +430,10 @@ std::string EncodeSessionOptions(const SessionOptions& o) {
                     {"global_every", o.global_every},
                     {"global_checks", o.global_checks},
                     {"search_checks", o.search_checks},
-                    {"track_max_ratio", o.track_max_ratio}});
+                    {"track_max_ratio", o.track_max_ratio},
+                    {"sequence", o.sequence ? OJson(SequenceMethodName(*o.sequence)) : OJson()},
+                    {"min_confidence", o.min_confidence},
+                    {"lag", o.lag}});
 }
 
 Result<SessionOptions> DecodeSessionOptions(std::string_view body) {
@@ -426,6 +451,13 @@ Result<SessionOptions> DecodeSessionOptions(std::string_view body) {
   DELTAMAP_RETURN_IF_ERROR(ReadIntAs(j, "global_checks", kIntMin, kIntMax, &o.global_checks));
   DELTAMAP_RETURN_IF_ERROR(ReadIntAs(j, "search_checks", kIntMin, kIntMax, &o.search_checks));
   DELTAMAP_RETURN_IF_ERROR(ReadFloat(j, "track_max_ratio", &o.track_max_ratio));
+  if (j.contains("sequence") && !j["sequence"].is_null()) {
+    std::string seq;
+    DELTAMAP_RETURN_IF_ERROR(ReadString(j, "sequence", &seq));
+    DELTAMAP_ASSIGN_OR_RETURN(o.sequence, ParseSequenceMethod(seq));
+  }
+  DELTAMAP_RETURN_IF_ERROR(ReadFloat(j, "min_confidence", &o.min_confidence));
+  DELTAMAP_RETURN_IF_ERROR(ReadIntAs(j, "lag", kIntMin, kIntMax, &o.lag));
   return o;
 }
 
@@ -482,6 +514,13 @@ FrameAnswer FromFrameResult(const FrameResult& f) {
   a.x = f.x;
   a.y = f.y;
   a.current_frame_estimate = f.current_frame_estimate;
+  if (f.status != FrameStatus::kWarmingUp) {
+    a.method = SequenceMethodName(f.method);
+    a.confidence = f.confidence;
+    a.accepted = f.accepted;
+    a.velocity = f.velocity;
+    a.revised = f.revised;
+  }
   return a;
 }
 

@@ -68,6 +68,9 @@ offline commands (local files, no server):
       --checks N              FLANN checks (default: auto, clamp(N_ref/1000, 128, 4096))
       --candidates K          top-K per frame for candidate SeqMatch and recall@K (default 10)
       --seqmatch-mode auto|full|candidates
+      --sequence seqmatch|filter  sequence method (default seqmatch; filter: the
+                              velocity-state filter on the full distance matrix)
+      --lag N                 the filter's fixed lag (default 3; 0 = filtered only)
       --reference-compat      the published code's zero padding and zero-sum fallback
       --verbose               timings on stderr
   eval matches.csv|answers.json [--radius 1,5,10,20] [--recall-k 1,5,10]
@@ -216,7 +219,7 @@ int Describe(int argc, char** argv) {
 int Match(int argc, char** argv) {
   Args a = Parse(argc, argv, 2,
                  {"--op", "-L", "--pca", "--seqmatch", "--min-pairs", "--index", "--checks", "--candidates",
-                  "--seqmatch-mode", "--sequence", "--out"},
+                  "--seqmatch-mode", "--sequence", "--lag", "--out"},
                  {"--reference-compat", "--causal", "--velocity", "--verbose"});
   if (a.positional.size() != 2) Fail("match needs REF.npy and QUERY.npy");
   dc::MatchOptions o;
@@ -255,6 +258,7 @@ int Match(int argc, char** argv) {
     else if (m != "seqmatch")
       Fail("--sequence must be seqmatch or filter");
   }
+  if (a.values.count("--lag")) o.filter.lag = static_cast<int>(ToInt("--lag", a.values.at("--lag")));
   o.verbose = a.flags.count("--verbose") > 0;
   auto ref = dc::ReadNpyFile(a.positional[0]);
   FailIf(ref.status());

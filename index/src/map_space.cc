@@ -1,5 +1,6 @@
 #include "deltamap/index/map_space.h"
 
+#include <cmath>
 #include <string>
 #include <utility>
 
@@ -51,12 +52,17 @@ MatrixView MapSpace::Stream::Project(MatrixView frames, Projection p, Matrix* sc
   return scratch->view();
 }
 
-bool MapSpace::Stream::Next(const float* projected, float* out) {
+bool MapSpace::Stream::Next(const float* projected, float* out, float* norm) {
   if (!stream_.Push(projected, out)) return false;
   const size_t k = space_.dim();
-  if (const Pca* pca = space_.pca_.get()) {
+  if (const Pca* pca = space_.pca_.get(); pca && pca->centres()) {
     const float* mean = pca->projected_mean().data();
     for (size_t i = 0; i < k; ++i) out[i] -= mean[i];
+  }
+  if (norm) {
+    double s = 0.0;
+    for (size_t i = 0; i < k; ++i) s += static_cast<double>(out[i]) * out[i];
+    *norm = static_cast<float>(std::sqrt(s));
   }
   NormalizeRow(out, k);
   return true;

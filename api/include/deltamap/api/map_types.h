@@ -16,6 +16,7 @@
 #include <utility>
 #include <vector>
 
+#include "deltamap/api/session_types.h"
 #include "deltamap/base/status.h"
 #include "deltamap/index/descriptors.h"
 #include "deltamap/index/map_space.h"
@@ -38,6 +39,10 @@ struct MapConfig {
   int seqmatch_length = 10;                // default Ls for sessions and batch match
   IndexChoice index = IndexChoice::kAuto;  // auto: exact up to exact_max_rows, else FLANN k-means
   index::IndexOptions flann;               // FLANN parameters (type is set from `index`)
+  // Sessions' default sequence method. Default: seqmatch, until the filter
+  // runs on a sparse support: a default must serve every map size, and the
+  // dense filter serves maps of up to kMaxDenseFilterRows rows.
+  SequenceMethod sequence = SequenceMethod::kSeqMatch;
   bool operator==(const MapConfig& o) const;
 };
 Status ValidateMapConfig(const MapConfig& c);
@@ -51,6 +56,9 @@ struct TraverseInfo {
   uint64_t row_offset = 0;   // first row of this traverse in the map's index
   bool has_positions = false;
   bool has_frame_ids = false;
+  // Median norm of this traverse's map-space vectors before normalisation
+  // (the filter's still-vehicle gate); 0 for traverses committed before it was kept.
+  double delta_norm = 0.0;
 };
 
 // One immutable generation of a map, ready to search.
@@ -67,6 +75,7 @@ struct MapSnapshot {
   std::vector<std::vector<double>> positions;   // per traverse: frames x 2, or empty
   std::vector<std::vector<double>> frame_ids;   // per traverse: one external id / timestamp per frame, or empty
   index::IndexOptions index_options;            // resolved type and parameters
+  double delta_norm = 0.0;                      // median of the traverses' delta_norm > 0 (0: no gate)
 
   // Traverse index and frame number of an index row. REQUIRES row < total rows.
   std::pair<size_t, int64_t> Locate(uint64_t row) const;

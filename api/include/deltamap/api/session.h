@@ -3,10 +3,16 @@
 // A session pins the map snapshot it was opened on (a later commit does not
 // change a running session). Each posted frame is projected with the map's
 // PCA (no centring: the delta kernel cancels the mean), pushed through a
-// streaming delta in the reduced space (L x k floats of state), L2-normalised,
-// searched (top-K) and fed to a causal SeqMatch whose window ends at the
-// newest delta. Memory per session: L x k floats plus Ls query vectors and Ls
-// top-K lists.
+// streaming delta in the reduced space (L x k floats of state) and
+// L2-normalised. Then, by the session's sequence method:
+//  - filter: its distances to every stored row feed the velocity-state
+//    filter (index/seq_filter.h), which answers at once and revises the
+//    centre `lag` frames back (a second frame object, "revised": true).
+//    Memory: about (lag + 3) x 9 x N doubles for N stored rows, so maps of up
+//    to kMaxDenseFilterRows rows;
+//  - seqmatch: searched (top-K) and fed to a causal SeqMatch whose window
+//    ends at the newest delta. Memory: L x k floats plus Ls query vectors
+//    and Ls top-K lists.
 //
 // Batches carry the sequence number of their first frame. A batch equal to
 // the last one applied (same seq and length) gets the same answer again
@@ -29,6 +35,7 @@
 #include "deltamap/api/map_store.h"
 #include "deltamap/api/session_types.h"
 #include "deltamap/index/descriptors.h"
+#include "deltamap/index/seq_filter.h"
 #include "deltamap/index/seqmatch.h"
 
 namespace deltamap::api {
@@ -37,6 +44,12 @@ namespace deltamap::api {
 // reference" and the session share it, so they agree frame for frame).
 class FrameStream {
  public:
+  // The method a session with these options uses on this map: its own
+  // choice, else the map's, except that a map too large for the dense
+  // filter falls back to seqmatch; kUnprocessable when the session asked for
+  // the filter on such a map.
+  static Result<SequenceMethod> ResolveMethod(const MapSnapshot& map, const SessionOptions& opts);
+  // REQUIRES ResolveMethod(*map, opts).ok().
   FrameStream(std::shared_ptr<const MapSnapshot> map, const SessionOptions& opts);
   FrameStream(const FrameStream&) = delete;  // stream_ refers to space_
   FrameStream& operator=(const FrameStream&) = delete;
@@ -54,13 +67,17 @@ class FrameStream {
   const index::Neighbors& last_candidates() const { return nn_; }
   bool tracking() const { return track_run_ >= kTrackAfter; }
   SearchMode search_mode() const { return mode_; }
+  SequenceMethod method() const { return method_; }
   uint64_t global_searches() const { return global_searches_; }
   uint64_t local_searches() const { return local_searches_; }
 
   static constexpr int kTrackAfter = 3;
 
  private:
-  FrameResult PushProjected(const float* projected, uint64_t seq);
+  void PushProjected(const float* projected, uint64_t seq, std::vector<FrameResult>* out);
+  FrameResult SeqMatchFrame(FrameResult r);
+  void FilterFrame(const FrameResult& r, float norm, std::vector<FrameResult>* out);
+  void Place(int64_t row, float velocity, FrameResult* r) const;
   Status FindCandidates();
   void SearchWindow(int64_t centre, size_t k, index::Neighbors* out) const;
   void UpdateTrack(const index::SeqMatch& m);
@@ -70,7 +87,12 @@ class FrameStream {
   SearchMode mode_;
   index::MapSpace space_;
   index::MapSpace::Stream stream_;  // after space_, which it refers to
-  std::unique_ptr<index::CausalSeqMatcher> matcher_;
+  SequenceMethod method_;
+  float min_confidence_;
+  std::unique_ptr<index::CausalSeqMatcher> matcher_;  // seqmatch
+  std::unique_ptr<index::SequenceFilter> filter_;     // filter
+  int64_t filter_first_centre_ = -1;                  // centre of the filter's step 0
+  std::vector<float> column_;                         // filter: this frame's distances
   std::vector<float> out_;
   index::Matrix projected_;
   index::Neighbors nn_, local_;

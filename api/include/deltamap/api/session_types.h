@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <optional>
 #include <string>
 
 #include "deltamap/base/status.h"
@@ -22,6 +23,15 @@ namespace deltamap::api {
 //  kAuto:     kTracking when the map's index is approximate (FLANN), kGlobal
 //             for an exact index (so small maps match the batch path exactly).
 enum class SearchMode { kAuto, kGlobal, kTracking };
+
+// The sequence method of a map (default for its sessions) or a session:
+//  kFilter:   the velocity-state filter (index/seq_filter.h): every frame's
+//             distances to the whole map (dense), a posterior over position
+//             and velocity, fixed-lag revisions;
+//  kSeqMatch: causal SeqMatch over each frame's top-K (index/seqmatch.h).
+enum class SequenceMethod { kFilter, kSeqMatch };
+const char* SequenceMethodName(SequenceMethod m);
+Result<SequenceMethod> ParseSequenceMethod(const std::string& s);
 const char* SearchModeName(SearchMode m);
 Result<SearchMode> ParseSearchMode(const std::string& s);
 
@@ -35,9 +45,21 @@ struct SessionOptions {
   int global_checks = 128;       // FLANN leaves checked by that search (0 = the index's budget)
   int search_checks = 0;         // FLANN leaves checked by a search while not tracking (0 = the index's budget)
   float track_max_ratio = 0.9f;  // a match must be at least this distinctive to keep the track
+  std::optional<SequenceMethod> sequence;  // unset = the map's
+  // A frame is "accepted" when its confidence reaches this; < 0 = the
+  // method's default (filter 0.9, seqmatch 0.5).
+  float min_confidence = -1.0f;
+  int lag = -1;  // the filter's fixed lag, frames (0-20); < 0 = default 3
 };
 
-enum class FrameStatus { kWarmingUp, kMatched, kNoMatch };
+// The dense filter holds K x N doubles per session and step of lag: it
+// serves maps up to this many stored rows (sessions on larger maps use
+// seqmatch unless they ask for the filter, which is then refused).
+inline constexpr uint64_t kMaxDenseFilterRows = 20000;
+
+// kStationary: the frame's delta is too small to carry a place (the vehicle
+// stands still); the filter answers from its motion model and never accepts it.
+enum class FrameStatus { kWarmingUp, kMatched, kNoMatch, kStationary };
 const char* FrameStatusName(FrameStatus s);
 
 struct FrameResult {
@@ -54,6 +76,13 @@ struct FrameResult {
   // Where the vehicle is now: the matched frame advanced by the lag between
   // the centre and the newest frame, scaled by the winning slope.
   int64_t current_frame_estimate = -1;
+  SequenceMethod method = SequenceMethod::kSeqMatch;
+  float confidence = 0;   // 0-1: the filter's posterior mass near the match; seqmatch: 1 - ratio
+  bool accepted = false;  // confidence >= the session's min_confidence (never for kStationary)
+  float velocity = 1;     // reference frames per query frame
+  // A fixed-lag revision of an earlier centre (the filter): sent after the
+  // frame that caused it; the latest answer for a centre stands.
+  bool revised = false;
 };
 
 struct SessionInfo {

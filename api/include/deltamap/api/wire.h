@@ -90,6 +90,12 @@ struct FrameAnswer {
   bool has_position = false;
   double x = 0, y = 0;
   int64_t current_frame_estimate = -1;
+  // Sessions (and batch matches with a sequence method): method, 0-1
+  // confidence, accepted, velocity, and revised (a fixed-lag revision of
+  // an earlier centre). Empty method = not sent (warming-up frames).
+  std::string method;
+  double confidence = 0, velocity = 1;
+  bool accepted = false, revised = false;
   std::optional<std::vector<int64_t>> ranked;
 };
 FrameAnswer FromFrameResult(const FrameResult& f);

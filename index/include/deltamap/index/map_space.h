@@ -71,8 +71,10 @@ class MapSpace {
     MatrixView Project(MatrixView frames, Projection p, Matrix* scratch) const;
     // Pushes one projected frame (dim() floats). When a descriptor is ready
     // writes its map-space vector (dim() floats, normalised) into `out` and
-    // returns true; it stands for the frame pushed lag() frames ago.
-    bool Next(const float* projected, float* out);
+    // returns true; it stands for the frame pushed lag() frames ago. *norm,
+    // if given, gets the vector's norm before normalisation (a still
+    // vehicle's delta is ~0: the sequence filter's gate).
+    bool Next(const float* projected, float* out, float* norm = nullptr);
     int lag() const { return stream_.lag(); }
 
    private:
