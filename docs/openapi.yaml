@@ -378,6 +378,8 @@ paths:
       - {name: candidates, in: query, schema: {type: integer}}
       - {name: causal, in: query, schema: {type: boolean}}
       - {name: ranked, in: query, schema: {type: boolean}, description: "add each frame's top-K candidate frames, best first"}
+      - {name: sequence, in: query, schema: {type: string, enum: [seqmatch, filter]}, description: "filter: a session's pipeline, its final answer per frame (default seqmatch)"}
+      - {name: lag, in: query, schema: {type: integer}, description: "the filter's fixed lag, 0-20 (default 3)"}
     post:
       operationId: matchTraverse
       summary: match a whole query traverse (JSON, or N x 6 float64 .npy with Accept application/x-npy)

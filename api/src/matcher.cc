@@ -1,5 +1,7 @@
 #include "deltamap/api/matcher.h"
 
+#include "deltamap/api/session.h"
+
 #include <algorithm>
 #include <limits>
 
@@ -41,8 +43,50 @@ Result<index::Matrix> DistanceMatrix(const MapSnapshot& map, index::MatrixView f
   return out;
 }
 
+// The filter: the frames through one session pipeline; the latest answer
+// for each centre stands (revisions overwrite the first answer).
+Result<std::vector<FrameMatch>> FilterQuery(const MapSnapshot& map, index::MatrixView frames,
+                                            const MatchParams& params) {
+  if (!map.index) return Status::FailedPrecondition("map '" + map.name + "' has no committed traverse");
+  if (frames.dim() != map.config.dim) {
+    return Status::Unprocessable("dimension mismatch: map '" + map.name + "' takes " + std::to_string(map.config.dim) +
+                                 "-D descriptors, query has " + std::to_string(frames.dim()));
+  }
+  if (params.lag < -1 || params.lag > 20) return Status::InvalidArgument("lag must be in [0, 20]");
+  SessionOptions so;
+  so.sequence = SequenceMethod::kFilter;
+  so.lag = params.lag;
+  DELTAMAP_RETURN_IF_ERROR(FrameStream::ResolveMethod(map, so).status());
+  // FrameStream holds a shared_ptr; this one does not own `map`, which
+  // outlives the call.
+  FrameStream stream(std::shared_ptr<const MapSnapshot>(std::shared_ptr<const MapSnapshot>(), &map), so);
+  std::vector<FrameResult> results;
+  results.reserve(2 * frames.rows());
+  stream.PushBatch(frames, 0, &results);
+  std::vector<FrameMatch> out(frames.rows());
+  for (size_t f = 0; f < out.size(); ++f) out[f].query_frame = static_cast<int64_t>(f);
+  for (const FrameResult& r : results) {
+    if (r.centre < 0 || r.centre >= static_cast<int64_t>(out.size()) || !r.has_match) continue;
+    FrameMatch& m = out[static_cast<size_t>(r.centre)];
+    const TraverseInfo& ti = map.traverses[static_cast<size_t>(r.traverse)];
+    m.row = static_cast<int64_t>(ti.row_offset) + (r.frame - ti.first_centre);
+    m.traverse = r.traverse;
+    m.frame = r.frame;
+    m.score = r.score;
+    if (!r.revised) m.single_frame_score = r.single_frame_score;
+    m.ratio = r.ratio;
+    m.filtered = true;
+    m.stationary = r.status == FrameStatus::kStationary;
+    m.accepted = r.accepted;
+    m.confidence = r.confidence;
+    m.velocity = r.velocity;
+  }
+  return out;
+}
+
 Result<std::vector<FrameMatch>> MatchQuery(const MapSnapshot& map, index::MatrixView frames,
                                            const MatchParams& params) {
+  if (params.sequence == SequenceMethod::kFilter) return FilterQuery(map, frames, params);
   if (params.candidates < 1 || params.candidates > 1000)
     return Status::InvalidArgument("candidates must be in [1, 1000]");
   DELTAMAP_ASSIGN_OR_RETURN(const index::Sequence seq, QueryVectors(map, frames));

@@ -20,6 +20,12 @@ Result<MatchParams> ParamsOf(const HttpRequest& req) {
   mp.seqmatch_length = static_cast<int>(ls);
   mp.candidates = static_cast<int>(k);
   mp.causal = QueryFlag(req, "causal");
+  if (req.query.count("sequence")) {
+    DELTAMAP_ASSIGN_OR_RETURN(mp.sequence, ParseSequenceMethod(req.query.at("sequence")));
+  }
+  DELTAMAP_ASSIGN_OR_RETURN(uint64_t lag, QueryInt(req, "lag", false, 3));
+  if (lag > 20) return Status::InvalidArgument("lag must be in [0, 20]");
+  mp.lag = static_cast<int>(lag);
   return mp;
 }
 
@@ -45,7 +51,15 @@ wire::FrameAnswer AnswerOf(const MapSnapshot& snap, const FrameMatch& f, bool wi
   a.seq = static_cast<uint64_t>(f.query_frame);
   a.has_match = f.row >= 0;
   a.centre = a.has_match ? f.query_frame : -1;
-  a.status = FrameStatusName(a.has_match ? FrameStatus::kMatched : FrameStatus::kNoMatch);
+  a.status = FrameStatusName(!a.has_match   ? FrameStatus::kNoMatch
+                             : f.stationary ? FrameStatus::kStationary
+                                            : FrameStatus::kMatched);
+  if (f.filtered) {
+    a.method = SequenceMethodName(SequenceMethod::kFilter);
+    a.confidence = f.confidence;
+    a.accepted = f.accepted;
+    a.velocity = f.velocity;
+  }
   if (a.has_match) {
     const size_t t = static_cast<size_t>(f.traverse);
     a.traverse = snap.traverses[t].name;

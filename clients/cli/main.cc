@@ -38,9 +38,10 @@ default http://127.0.0.1:8080; --key KEY or DELTAMAP_API_KEY for a bearer key):
   maps [list] [--json]                  one line per map: name, state, frames, traverses, index
   maps status MAP                       the map's status as JSON
   maps create MAP --dim D [--op delta] [-L 4] [--pca 128] [--seqmatch 10] [--index auto|exact|flann]
+                  [--sequence seqmatch|filter]  (sessions' default sequence method)
   maps delete MAP
   upload MAP TRAVERSE frames.npy [--chunk-frames 1000] [--positions P.npy] [--no-wait]
-         [--create [--op delta] [-L 4] [--pca 128] [--seqmatch 10] [--index auto]]
+         [--create [--op delta] [-L 4] [--pca 128] [--seqmatch 10] [--index auto] [--sequence seqmatch]]
       chunked upload with a progress bar (frames/s, ETA), then the build with its
       progress; an interrupted upload resumes where the server's staged frames end
   stream MAP query.npy [--batch 10] [--fps F] [--session-json '{...}'] [--answers out.jsonl] [--quiet]
@@ -77,6 +78,7 @@ offline commands (local files, no server):
       (answers: saved server answers, JSON lines from stream --answers or clients/curl)
                    [--ref-positions R.npy --query-positions Q.npy]  (N x 2, radius in metres)
                    [--by-ratio] [--pr-csv pr.csv] [--pr-svg pr.svg] [--json]
+                   [--stress stress.json]  (synth resample: recovery after jumps, stopped frames)
   store <command> --data-dir DIR ...   offline administration of a map store
       (the embedded RocksDB a deltamapd serves; not while a server holds it)
     create MAP --dim D [--op delta] [-L 4] [--pca 128] [--seqmatch 10] [--index auto|exact|flann]
@@ -283,9 +285,9 @@ int Match(int argc, char** argv) {
 }
 
 int Eval(int argc, char** argv) {
-  Args a =
-      Parse(argc, argv, 2, {"--radius", "--recall-k", "--ref-positions", "--query-positions", "--pr-csv", "--pr-svg"},
-            {"--by-ratio", "--json"});
+  Args a = Parse(argc, argv, 2,
+                 {"--radius", "--recall-k", "--ref-positions", "--query-positions", "--pr-csv", "--pr-svg", "--stress"},
+                 {"--by-ratio", "--json"});
   if (a.positional.size() != 1) Fail("eval needs one matches.csv or answers file");
   dc::EvalOptions o;
   if (a.values.count("--radius")) o.radii = ToDoubles("--radius", a.values.at("--radius"));
@@ -296,6 +298,8 @@ int Eval(int argc, char** argv) {
   if (a.values.count("--pr-svg")) o.pr_svg = a.values.at("--pr-svg");
   o.threshold_by_ratio = a.flags.count("--by-ratio") > 0;
   o.json = a.flags.count("--json") > 0;
+  if (a.values.count("--stress")) o.stress = a.values.at("--stress");
+  if (o.json && !o.stress.empty()) Fail("--stress prints text; drop --json");
   auto text = dc::ReadFile(a.positional[0]);
   FailIf(text.status());
   if (dc::LooksLikeAnswers(*text)) {
@@ -348,6 +352,11 @@ deltamap::api::MapConfig MapConfigFromFlags(const Args& a, long dim) {
     FailIf(c.status());
     cfg.index = *c;
   }
+  if (a.values.count("--sequence")) {
+    auto m = deltamap::api::ParseSequenceMethod(a.values.at("--sequence"));
+    FailIf(m.status());
+    cfg.sequence = *m;
+  }
   return cfg;
 }
 
@@ -365,7 +374,8 @@ std::vector<std::string> With(std::vector<std::string> v) {
 }
 
 int Maps(int argc, char** argv) {
-  Args a = Parse(argc, argv, 2, With({"--dim", "--op", "-L", "--pca", "--seqmatch", "--index"}), {"--json"});
+  Args a =
+      Parse(argc, argv, 2, With({"--dim", "--op", "-L", "--pca", "--seqmatch", "--index", "--sequence"}), {"--json"});
   auto c = Connect(a);
   const std::string sub = a.positional.empty() ? "list" : a.positional[0];
   if (sub == "list") {
@@ -384,7 +394,8 @@ int Maps(int argc, char** argv) {
 }
 
 int Upload(int argc, char** argv) {
-  Args a = Parse(argc, argv, 2, With({"--chunk-frames", "--positions", "--op", "-L", "--pca", "--seqmatch", "--index"}),
+  Args a = Parse(argc, argv, 2,
+                 With({"--chunk-frames", "--positions", "--op", "-L", "--pca", "--seqmatch", "--index", "--sequence"}),
                  {"--no-wait", "--create"});
   if (a.positional.size() != 3) Fail("usage: deltamap upload MAP TRAVERSE frames.npy [options]");
   auto c = Connect(a);

@@ -314,6 +314,51 @@ Result<index::GroundTruth> LoadGroundTruth(const std::string& ref_positions, con
   return index::GroundTruth::Positions(std::move(xy[0]), std::move(xy[1]));
 }
 
+namespace {
+
+// The integers of the array `"key": [...]` in a stress.json.
+Result<std::vector<int64_t>> JsonInts(const std::string& text, const std::string& key) {
+  const size_t at = text.find("\"" + key + "\"");
+  if (at == std::string::npos) return Status::InvalidArgument("stress file has no '" + key + "'");
+  const size_t open = text.find('[', at), close = text.find(']', at);
+  if (open == std::string::npos || close == std::string::npos || close < open) {
+    return Status::InvalidArgument("stress file: '" + key + "' is not an array");
+  }
+  std::vector<int64_t> v;
+  std::istringstream in(text.substr(open + 1, close - open - 1));
+  for (std::string tok; std::getline(in, tok, ',');) {
+    if (tok.find_first_not_of(" \n\t") == std::string::npos) continue;
+    try {
+      v.push_back(std::stoll(tok));
+    } catch (const std::exception&) {
+      return Status::InvalidArgument("stress file: '" + key + "' holds a non-integer");
+    }
+  }
+  return v;
+}
+
+Status StressLines(const std::vector<index::MatchRecord>& recs, const index::GroundTruth& gt, const EvalOptions& opts,
+                   std::ostream& out) {
+  DELTAMAP_ASSIGN_OR_RETURN(const std::string text, ReadFile(opts.stress));
+  DELTAMAP_ASSIGN_OR_RETURN(const std::vector<int64_t> jumps, JsonInts(text, "jumps"));
+  DELTAMAP_ASSIGN_OR_RETURN(const std::vector<int64_t> stopped, JsonInts(text, "stopped"));
+  const double r = opts.radii[0];
+  if (!jumps.empty()) {
+    std::vector<int64_t> rec = index::RecoveryAfterJumps(recs, gt, r, jumps);
+    std::sort(rec.begin(), rec.end());
+    out << "recovery after " << rec.size() << " jumps (frames until 5 correct in a row, radius " << FormatDouble(r)
+        << "): median " << rec[rec.size() / 2] << ", p90 " << rec[std::min(rec.size() - 1, rec.size() * 9 / 10)]
+        << ", max " << rec.back() << "\n";
+  }
+  if (!stopped.empty()) {
+    out << "stopped frames answered within radius " << FormatDouble(r) << " or not accepted: " << std::fixed
+        << std::setprecision(4) << index::StoppedFramesSafe(recs, gt, r, stopped) << " of " << stopped.size() << "\n";
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
 Status RunEvalRecords(const std::vector<index::MatchRecord>& recs, const EvalOptions& opts, std::ostream& out) {
   DELTAMAP_ASSIGN_OR_RETURN(const index::GroundTruth gt, LoadGroundTruth(opts.ref_positions, opts.query_positions));
   const std::string unit = gt.uses_positions() ? "m" : "frames";
@@ -353,6 +398,7 @@ Status RunEvalRecords(const std::vector<index::MatchRecord>& recs, const EvalOpt
     }
   }
   if (opts.json) out << "]}\n";
+  if (!opts.stress.empty()) DELTAMAP_RETURN_IF_ERROR(StressLines(recs, gt, opts, out));
   if (!opts.pr_csv.empty()) {
     std::string csv = "threshold,precision,recall,f1\n";
     for (const auto& p : first_curve) {

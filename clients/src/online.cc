@@ -284,7 +284,7 @@ Result<StreamResult> Stream(HttpClient& c, const std::string& map, const std::st
     if (answers.is_open()) answers << r->body << "\n";
     if (opts.answers) opts.answers->append(r->body).push_back('\n');
     for (const auto& f : *frames) {
-      res.matched += f.status == "matched";
+      res.matched += f.status == "matched" && !f.revised;  // a revision re-answers an earlier frame
       if (opts.print) PrintFrame(f, out);
     }
     if (opts.print) out.flush();
@@ -326,6 +326,7 @@ Status TakeAnswer(std::string_view body, size_t line, bool by_ratio, std::map<in
       r.distance = by_ratio ? f.ratio : f.score;
     }
     if (f.ranked) r.ranked = *f.ranked;
+    if (!f.method.empty()) r.accepted = f.accepted;
     (*by_query)[f.centre] = std::move(r);
   }
   return Status::Ok();

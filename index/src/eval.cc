@@ -119,4 +119,57 @@ double PrArea(const std::vector<PrPoint>& curve) {
   return area;
 }
 
+namespace {
+
+// Correctness of each query frame 0..n-1 (no record = wrong), and the record's acceptance.
+std::vector<int8_t> CorrectByQuery(const std::vector<MatchRecord>& recs, const GroundTruth& gt, double radius,
+                                   int64_t n) {
+  std::vector<int8_t> ok(static_cast<size_t>(std::max<int64_t>(n, 0)), 0);
+  for (const auto& r : recs) {
+    if (r.query >= 0 && r.query < n) ok[static_cast<size_t>(r.query)] = gt.Error(r.query, r.ref) <= radius;
+  }
+  return ok;
+}
+
+}  // namespace
+
+std::vector<int64_t> RecoveryAfterJumps(const std::vector<MatchRecord>& recs, const GroundTruth& gt, double radius,
+                                        const std::vector<int64_t>& jumps, int run) {
+  int64_t n = 0;
+  for (const auto& r : recs) n = std::max(n, r.query + 1);
+  const std::vector<int8_t> ok = CorrectByQuery(recs, gt, radius, n);
+  std::vector<int64_t> out;
+  for (size_t j = 0; j < jumps.size(); ++j) {
+    const int64_t from = jumps[j], to = j + 1 < jumps.size() ? jumps[j + 1] : n;
+    int64_t rec = to - from, streak = 0;
+    for (int64_t t = from; t < to; ++t) {
+      streak = ok[static_cast<size_t>(t)] ? streak + 1 : 0;
+      if (streak == run) {
+        rec = t - run + 1 - from;
+        break;
+      }
+    }
+    out.push_back(rec);
+  }
+  return out;
+}
+
+double StoppedFramesSafe(const std::vector<MatchRecord>& recs, const GroundTruth& gt, double radius,
+                         const std::vector<int64_t>& stopped) {
+  if (stopped.empty()) return 1.0;
+  std::vector<const MatchRecord*> by_query;
+  for (const auto& r : recs) {
+    if (r.query < 0) continue;
+    if (static_cast<size_t>(r.query) >= by_query.size()) by_query.resize(static_cast<size_t>(r.query) + 1, nullptr);
+    by_query[static_cast<size_t>(r.query)] = &r;
+  }
+  size_t safe = 0;
+  for (int64_t q : stopped) {
+    const MatchRecord* r =
+        q >= 0 && static_cast<size_t>(q) < by_query.size() ? by_query[static_cast<size_t>(q)] : nullptr;
+    safe += !r || !r->accepted || gt.Error(r->query, r->ref) <= radius;
+  }
+  return static_cast<double>(safe) / static_cast<double>(stopped.size());
+}
+
 }  // namespace deltamap::index

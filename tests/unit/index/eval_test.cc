@@ -91,5 +91,36 @@ TEST(EvalTest, PositionsGiveMetricRadius) {
   EXPECT_FALSE(GroundTruth::Positions({1, 2, 3}, {1, 2}).ok());
 }
 
+// Query frames 0..19; jumps at 5 and 14. Correct: 0-4, 8-14: recovered 3
+// frames after the first jump (8-13 in its block), and only frame 14 after
+// the second (never 5 in a row: counts as the 6 frames to the end).
+MatchRecord Rec(int64_t query, int64_t ref) {
+  MatchRecord r;
+  r.query = query;
+  r.ref = ref;
+  r.distance = 0.1;
+  return r;
+}
+
+TEST(EvalTest, RecoveryCountsFramesUntilFiveCorrectInARow) {
+  std::vector<MatchRecord> recs;
+  for (int64_t q = 0; q < 20; ++q) {
+    const bool ok = q < 5 || (q >= 8 && q < 15);
+    recs.push_back(Rec(q, ok ? q : q + 50));
+  }
+  const auto rec = RecoveryAfterJumps(recs, GroundTruth::Identity(), 1, {5, 14});
+  ASSERT_EQ(rec.size(), 2u);
+  EXPECT_EQ(rec[0], 3);
+  EXPECT_EQ(rec[1], 6);
+}
+
+TEST(EvalTest, StoppedFramesAreSafeWhenCorrectOrNotAccepted) {
+  std::vector<MatchRecord> recs = {Rec(0, 0), Rec(1, 9), Rec(2, 9), Rec(3, 3)};
+  recs[2].accepted = false;  // wrong but not accepted: safe
+  EXPECT_DOUBLE_EQ(StoppedFramesSafe(recs, GroundTruth::Identity(), 1, {0, 1, 2, 3}), 0.75);  // frame 1 is not
+  EXPECT_DOUBLE_EQ(StoppedFramesSafe(recs, GroundTruth::Identity(), 1, {7}), 1.0);  // no answer = not accepted
+  EXPECT_DOUBLE_EQ(StoppedFramesSafe(recs, GroundTruth::Identity(), 1, {}), 1.0);
+}
+
 }  // namespace
 }  // namespace deltamap::index

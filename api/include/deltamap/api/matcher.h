@@ -7,6 +7,7 @@
 
 #include <cstdint>
 #include <limits>
+#include <optional>
 #include <vector>
 
 #include "deltamap/api/map_store.h"
@@ -18,6 +19,12 @@ struct MatchParams {
   int seqmatch_length = 0;  // 0 = the map's default; 1 = single frame
   int candidates = 10;      // top-K per frame voted onto diagonals
   bool causal = false;      // SeqMatch window ends at the query frame (as a session)
+  // kFilter: the frames go through a session's pipeline (FrameStream) with
+  // the filter, so a batch match equals a session's final answers frame for
+  // frame (the latest answer per centre); seqmatch_length, candidates and
+  // causal do not apply. Unset or kSeqMatch: SeqMatch as above.
+  std::optional<SequenceMethod> sequence;
+  int lag = -1;  // the filter's fixed lag (-1 = 3)
 };
 
 struct FrameMatch {
@@ -29,6 +36,9 @@ struct FrameMatch {
   float single_frame_score = std::numeric_limits<float>::infinity();
   float ratio = 1.0f;
   std::vector<int64_t> ranked_rows;  // top-K index rows, best first
+  // With MatchParams::sequence = kFilter: the session fields of the answer.
+  bool filtered = false, stationary = false, accepted = false;
+  float confidence = 0.0f, velocity = 1.0f;
 };
 
 // One FrameMatch per query frame, in order. Errors: dimension mismatch,

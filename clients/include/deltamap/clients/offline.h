@@ -100,6 +100,10 @@ struct EvalOptions {
   bool threshold_by_ratio = false;
   std::string pr_csv, pr_svg;  // outputs (empty = skip)
   bool json = false;
+  // stress.json of `deltamap synth resample`: adds, at the first radius, the
+  // recovery after each jump (kidnap) and the stopped frames answered at
+  // the true place or not accepted (stops). Text output only.
+  std::string stress;
 };
 Status RunEval(const std::string& matches_csv, const EvalOptions& opts, std::ostream& out);
 // Frame identity when both paths are empty, else positions from two N x 2

@@ -19,6 +19,7 @@ struct MatchRecord {
   int64_t ref = -1;                                           // matched reference frame index, -1 = none
   double distance = std::numeric_limits<double>::infinity();  // lower = more confident
   std::vector<int64_t> ranked;                                // optional top-K reference frames, best first
+  bool accepted = true;  // a session answer's "accepted" (answers without one count as accepted)
 };
 
 // Computes the localisation error of (query, ref) pairs.
@@ -55,5 +56,17 @@ struct PrPoint {
 std::vector<PrPoint> PrCurve(const std::vector<MatchRecord>& recs, const GroundTruth& gt, double radius);
 // Area under the PR curve: step-wise average precision (sum of precision x recall increments).
 double PrArea(const std::vector<PrPoint>& curve);
+
+// Relocalisation after jumps (kidnap streams): for each jump frame, the
+// frames from it until `run` consecutive query frames are correct (within
+// radius); a jump never recovered before the next one (or the end) counts
+// as the frames to it. Query frames without a record count as wrong.
+std::vector<int64_t> RecoveryAfterJumps(const std::vector<MatchRecord>& recs, const GroundTruth& gt, double radius,
+                                        const std::vector<int64_t>& jumps, int run = 5);
+// Stops: the fraction of the stopped query frames whose answer is correct
+// (within radius) or not accepted (a frame without a record counts as not
+// accepted). 1 when there are none.
+double StoppedFramesSafe(const std::vector<MatchRecord>& recs, const GroundTruth& gt, double radius,
+                         const std::vector<int64_t>& stopped);
 
 }  // namespace deltamap::index
