@@ -157,6 +157,7 @@ components:
         sequence: {type: string, enum: [seqmatch, filter], nullable: true, description: "null = the map's"}
         min_confidence: {type: number, description: "accepted when confidence >= this; -1 = the method's default (filter 0.9, seqmatch 0.5)"}
         lag: {type: integer, description: "the filter's fixed lag in frames, 0-20; -1 = 3"}
+        velocities: {type: array, items: {type: number}, description: "SeqMatch slopes, at most 16, each in (0, 4]; empty = the straight diagonal"}
     SessionOpened:
       type: object
       additionalProperties: false
@@ -380,6 +381,7 @@ paths:
       - {name: ranked, in: query, schema: {type: boolean}, description: "add each frame's top-K candidate frames, best first"}
       - {name: sequence, in: query, schema: {type: string, enum: [seqmatch, filter]}, description: "filter: a session's pipeline, its final answer per frame (default seqmatch)"}
       - {name: lag, in: query, schema: {type: integer}, description: "the filter's fixed lag, 0-20 (default 3)"}
+      - {name: velocities, in: query, schema: {type: string}, description: "SeqMatch slopes, comma-separated (e.g. 0.8,0.9,1,1.1,1.25)"}
     post:
       operationId: matchTraverse
       summary: match a whole query traverse (JSON, or N x 6 float64 .npy with Accept application/x-npy)

@@ -98,6 +98,8 @@ Result<std::vector<FrameMatch>> MatchQuery(const MapSnapshot& map, index::Matrix
   so.length = params.seqmatch_length > 0 ? params.seqmatch_length : map.config.seqmatch_length;
   so.alignment = params.causal ? index::SeqAlignment::kCausal : index::SeqAlignment::kCentred;
   so.top_k = params.candidates;
+  DELTAMAP_RETURN_IF_ERROR(CheckVelocities(params.velocities));
+  so.velocities = params.velocities;
   std::vector<index::SeqMatch> matches;
   std::vector<int64_t> ranked;
   if (so.length > 1) {

@@ -1,6 +1,9 @@
 // Batch matching of a whole query traverse, and its distance matrix.
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
+#include <sstream>
+#include <string>
 
 #include "deltamap/api/matcher.h"
 #include "deltamap/api/wire.h"
@@ -26,6 +29,18 @@ Result<MatchParams> ParamsOf(const HttpRequest& req) {
   DELTAMAP_ASSIGN_OR_RETURN(uint64_t lag, QueryInt(req, "lag", false, 3));
   if (lag > 20) return Status::InvalidArgument("lag must be in [0, 20]");
   mp.lag = static_cast<int>(lag);
+  if (req.query.count("velocities")) {
+    std::stringstream in(req.query.at("velocities"));
+    for (std::string tok; std::getline(in, tok, ',');) {
+      char* end = nullptr;
+      const double v = std::strtod(tok.c_str(), &end);
+      if (tok.empty() || end != tok.c_str() + tok.size()) {
+        return Status::InvalidArgument("velocities must be a comma-separated list of numbers");
+      }
+      mp.velocities.push_back(v);
+    }
+    DELTAMAP_RETURN_IF_ERROR(CheckVelocities(mp.velocities));
+  }
   return mp;
 }
 

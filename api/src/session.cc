@@ -31,6 +31,7 @@ FrameStream::FrameStream(std::shared_ptr<const MapSnapshot> map, const SessionOp
   so.length = opts_.seqmatch_length > 0 ? opts_.seqmatch_length : map_->config.seqmatch_length;
   so.alignment = index::SeqAlignment::kCausal;
   so.top_k = 1;
+  so.velocities = opts_.velocities;
   matcher_ = std::make_unique<index::CausalSeqMatcher>(map_->index->vectors(), so, map_->segment_starts);
 }
 
@@ -233,6 +234,7 @@ Result<SessionInfo> SessionManager::Open(const std::string& map, const SessionOp
     return Status::InvalidArgument("min_confidence must be in [0, 1] (or -1 for the method's default)");
   }
   if (opts.lag < -1 || opts.lag > 20) return Status::InvalidArgument("lag must be in [0, 20] (or -1 for 3)");
+  DELTAMAP_RETURN_IF_ERROR(CheckVelocities(opts.velocities));
   DELTAMAP_RETURN_IF_ERROR(FrameStream::ResolveMethod(*snap, opts).status());
   Expire();
   std::lock_guard<std::mutex> l(mu_);

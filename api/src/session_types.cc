@@ -1,5 +1,7 @@
 #include "deltamap/api/session_types.h"
 
+#include <string>
+
 namespace deltamap::api {
 
 const char* FrameStatusName(FrameStatus s) {
@@ -40,6 +42,16 @@ Result<SequenceMethod> ParseSequenceMethod(const std::string& s) {
   if (s == "filter") return SequenceMethod::kFilter;
   if (s == "seqmatch") return SequenceMethod::kSeqMatch;
   return Status::InvalidArgument("sequence must be \"filter\" or \"seqmatch\", got \"" + s + "\"");
+}
+
+Status CheckVelocities(const std::vector<double>& v) {
+  if (v.size() > kMaxSessionVelocities) {
+    return Status::InvalidArgument("at most " + std::to_string(kMaxSessionVelocities) + " velocities");
+  }
+  for (double x : v) {
+    if (!(x > 0.0 && x <= 4.0)) return Status::InvalidArgument("velocities must be in (0, 4]");
+  }
+  return Status::Ok();
 }
 
 }  // namespace deltamap::api

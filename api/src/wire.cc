@@ -433,7 +433,8 @@ std::string EncodeSessionOptions(const SessionOptions& o) {
                     {"track_max_ratio", o.track_max_ratio},
                     {"sequence", o.sequence ? OJson(SequenceMethodName(*o.sequence)) : OJson()},
                     {"min_confidence", o.min_confidence},
-                    {"lag", o.lag}});
+                    {"lag", o.lag},
+                    {"velocities", o.velocities}});
 }
 
 Result<SessionOptions> DecodeSessionOptions(std::string_view body) {
@@ -458,6 +459,17 @@ Result<SessionOptions> DecodeSessionOptions(std::string_view body) {
   }
   DELTAMAP_RETURN_IF_ERROR(ReadFloat(j, "min_confidence", &o.min_confidence));
   DELTAMAP_RETURN_IF_ERROR(ReadIntAs(j, "lag", kIntMin, kIntMax, &o.lag));
+  if (j.contains("velocities")) {
+    const Json& v = j["velocities"];
+    if (!v.is_array() || v.size() > kMaxSessionVelocities) {
+      return Status::InvalidArgument("'velocities' must be an array of at most " +
+                                     std::to_string(kMaxSessionVelocities) + " numbers");
+    }
+    for (const Json& x : v) {
+      if (!x.is_number()) return Status::InvalidArgument("'velocities' must hold numbers");
+      o.velocities.push_back(x.get<double>());
+    }
+  }
   return o;
 }
 

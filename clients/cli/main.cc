@@ -64,6 +64,7 @@ offline commands (local files, no server):
       --seqmatch LS           sequence length (default 1 = single frame)
       --causal                SeqMatch window ends at the query frame (streaming semantics)
       --velocity              search slopes 0.8..1.2 as well as 1
+      --velocities V,V,...    search these slopes (e.g. 0.8,0.9,1,1.1,1.25)
       --min-pairs N           shortest truncated diagonal scored (default 1)
       --index exact|flann|kdtree|linear   search backend (default exact)
       --checks N              FLANN checks (default: auto, clamp(N_ref/1000, 128, 4096))
@@ -221,7 +222,7 @@ int Describe(int argc, char** argv) {
 int Match(int argc, char** argv) {
   Args a = Parse(argc, argv, 2,
                  {"--op", "-L", "--pca", "--seqmatch", "--min-pairs", "--index", "--checks", "--candidates",
-                  "--seqmatch-mode", "--sequence", "--lag", "--out"},
+                  "--seqmatch-mode", "--sequence", "--lag", "--velocities", "--out"},
                  {"--reference-compat", "--causal", "--velocity", "--verbose"});
   if (a.positional.size() != 2) Fail("match needs REF.npy and QUERY.npy");
   dc::MatchOptions o;
@@ -233,6 +234,7 @@ int Match(int argc, char** argv) {
     o.seqmatch.min_pairs = static_cast<int>(ToInt("--min-pairs", a.values.at("--min-pairs")));
   if (a.flags.count("--causal")) o.seqmatch.alignment = di::SeqAlignment::kCausal;
   if (a.flags.count("--velocity")) o.seqmatch.velocity_search = true;
+  if (a.values.count("--velocities")) o.seqmatch.velocities = ToDoubles("--velocities", a.values.at("--velocities"));
   if (a.values.count("--index")) {
     auto t = di::ParseIndexType(a.values.at("--index"));
     FailIf(t.status());

@@ -35,6 +35,12 @@ struct Geometry {
 };
 
 std::vector<double> Velocities(const SeqMatchOptions& o) {
+  if (!o.velocities.empty()) {
+    std::vector<double> v = o.velocities;
+    std::sort(v.begin(), v.end());
+    v.erase(std::unique(v.begin(), v.end()), v.end());
+    return v;
+  }
   if (!o.velocity_search) return {1.0};
   std::vector<double> v;
   const int n = static_cast<int>(std::lround((o.v_max - o.v_min) / o.v_step)) + 1;
@@ -144,7 +150,11 @@ Status ValidateSeqMatchOptions(const SeqMatchOptions& o) {
   }
   if (o.top_k < 1) return Status::InvalidArgument("top_k must be >= 1");
   if (o.ratio_window < 0) return Status::InvalidArgument("ratio_window must be >= 0");
-  if (o.velocity_search &&
+  if (o.velocities.size() > 101) return Status::InvalidArgument("at most 101 velocities");
+  for (double v : o.velocities) {
+    if (!(v > 0.0 && v <= 4.0)) return Status::InvalidArgument("velocities must be in (0, 4]");
+  }
+  if (o.velocities.empty() && o.velocity_search &&
       !(o.v_min > 0 && o.v_min <= 1.0 && o.v_max >= 1.0 && o.v_step > 0 && (o.v_max - o.v_min) / o.v_step <= 100)) {
     return Status::InvalidArgument("velocity range must satisfy 0 < v_min <= 1 <= v_max, step > 0, <= 101 slopes");
   }

@@ -140,8 +140,8 @@ TEST(SessionFilterTest, AStopIsStationaryAndNeverAccepted) {
     if (r.status == FrameStatus::kWarmingUp) continue;
     // Stream frames stop_at .. stop_at + stop_len show one frame; an L = 8
     // delta (frames c-4 .. c+3) is exactly zero for these centres:
-    const bool inside = r.centre >= static_cast<int64_t>(stop_at + 4) &&
-                        r.centre <= static_cast<int64_t>(stop_at + stop_len - 3);
+    const bool inside =
+        r.centre >= static_cast<int64_t>(stop_at + 4) && r.centre <= static_cast<int64_t>(stop_at + stop_len - 3);
     if (inside) {
       EXPECT_EQ(r.status, FrameStatus::kStationary) << "centre " << r.centre;
       EXPECT_FALSE(r.accepted) << "centre " << r.centre;
@@ -169,6 +169,38 @@ TEST(SessionFilterTest, TheDenseFilterIsRefusedOnlyWhenAskedForOnAMapTooLargeFor
   snap.config.sequence = SequenceMethod::kSeqMatch;
   o.sequence.reset();
   EXPECT_EQ(*FrameStream::ResolveMethod(snap, o), SequenceMethod::kSeqMatch);
+}
+
+// Session SeqMatch with velocity search: the same answers as the batch
+// route with the same slopes (causal), and bad slopes refused at open.
+TEST(SessionFilterTest, SeqMatchVelocitiesStreamAsTheBatchRouteMatches) {
+  Fixture f;
+  SessionManager sm(*f.store, SessionLimits{});
+  SessionOptions o;
+  o.sequence = SequenceMethod::kSeqMatch;
+  o.seqmatch_length = 20;
+  o.velocities = {0.8, 0.9, 1.0, 1.1, 1.25};
+  auto s = sm.Open("m", o);
+  ASSERT_OK(s.status());
+  const Streamed st = Stream(sm, s->id, f.pair.query, 10);
+  MatchParams p;
+  p.causal = true;
+  p.seqmatch_length = 20;
+  p.velocities = o.velocities;
+  auto batch = MatchQuery(*f.store->Snapshot("m"), f.pair.query.view(), p);
+  ASSERT_OK(batch.status());
+  size_t same = 0, n = 0, sped = 0;
+  for (const auto& [c, x] : st.final) {
+    ++n;
+    same += (*batch)[static_cast<size_t>(c)].frame == x.frame;
+    sped += x.velocity != 1.0f;
+  }
+  EXPECT_GE(same, n * 99 / 100) << same << " of " << n;  // streamed vs batch deltas differ in the last bits
+  EXPECT_GT(sped, n / 10) << "the synthetic route varies its speed in [0.8, 1.2]";
+  o.velocities = {1.0, -1.0};
+  EXPECT_EQ(sm.Open("m", o).status().code(), StatusCode::kInvalidArgument);
+  o.velocities.assign(17, 1.0);
+  EXPECT_EQ(sm.Open("m", o).status().code(), StatusCode::kInvalidArgument);
 }
 
 TEST(SessionFilterTest, BadFilterOptionsAreRefusedAtOpen) {

@@ -250,6 +250,40 @@ TEST(SeqMatchTest, VelocitySearchHelpsAtConstantSpeedMismatch) {
   EXPECT_GT(fast, b->matches.size() / 2);  // most winning slopes are the true, faster ones
 }
 
+// An explicit slope list searches exactly those slopes: the range
+// 0.8..1.2 step 0.1 written out gives the same answers, and V5's 1.25 is
+// found when the query drives 1.25x faster.
+TEST(SeqMatchTest, ExplicitVelocitiesAreTheSlopesSearched) {
+  const Encoded e = MakeEncoded(1.25, 1.25, 13);
+  Matrix dist;
+  ASSERT_OK(CosineDistanceMatrix(e.ref, e.qry, &dist));
+  SeqMatchOptions range;
+  range.length = 20;
+  range.alignment = SeqAlignment::kCausal;
+  range.velocity_search = true;
+  SeqMatchOptions listed = range;
+  listed.velocity_search = false;
+  listed.velocities = {1.2, 0.8, 1.0, 0.9, 1.1};  // unordered: sorted internally
+  auto a = SeqMatchFull(dist, range);
+  auto b = SeqMatchFull(dist, listed);
+  ASSERT_OK(a.status());
+  ASSERT_OK(b.status());
+  for (size_t j = 0; j < a->matches.size(); ++j) {
+    ASSERT_EQ(a->matches[j].ref, b->matches[j].ref) << j;
+    ASSERT_EQ(a->matches[j].velocity, b->matches[j].velocity) << j;
+  }
+  SeqMatchOptions v5 = listed;
+  v5.velocities = {0.8, 0.9, 1.0, 1.1, 1.25};
+  auto c = SeqMatchFull(dist, v5);
+  ASSERT_OK(c.status());
+  size_t at_125 = 0;
+  for (const auto& m : c->matches) at_125 += m.velocity == 1.25f;
+  EXPECT_GT(at_125, c->matches.size() / 2);
+  EXPECT_GE(Accuracy(*c, e.gt, 2), Accuracy(*b, e.gt, 2));
+  v5.velocities = {0.0};
+  EXPECT_FALSE(SeqMatchFull(dist, v5).ok());
+}
+
 TEST(SeqMatchTest, InvalidOptionsAreRejected) {
   SeqMatchOptions o;
   o.length = 0;

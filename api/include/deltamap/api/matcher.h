@@ -24,7 +24,8 @@ struct MatchParams {
   // frame (the latest answer per centre); seqmatch_length, candidates and
   // causal do not apply. Unset or kSeqMatch: SeqMatch as above.
   std::optional<SequenceMethod> sequence;
-  int lag = -1;  // the filter's fixed lag (-1 = 3)
+  int lag = -1;                    // the filter's fixed lag (-1 = 3)
+  std::vector<double> velocities;  // SeqMatch slopes; empty = the straight diagonal
 };
 
 struct FrameMatch {

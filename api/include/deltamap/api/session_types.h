@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "deltamap/base/status.h"
 
@@ -50,7 +51,14 @@ struct SessionOptions {
   // method's default (filter 0.9, seqmatch 0.5).
   float min_confidence = -1.0f;
   int lag = -1;  // the filter's fixed lag, frames (0-20); < 0 = default 3
+  // SeqMatch slopes (reference frames per query frame), e.g. V5 = {0.8, 0.9,
+  // 1, 1.1, 1.25}; empty = the straight diagonal (the paper's SeqMatch).
+  std::vector<double> velocities;
 };
+// At most this many SeqMatch velocities per session (each costs a diagonal per candidate).
+inline constexpr size_t kMaxSessionVelocities = 16;
+// Validates SessionOptions::velocities: at most kMaxSessionVelocities, each in (0, 4].
+Status CheckVelocities(const std::vector<double>& v);
 
 // The dense filter holds K x N doubles per session and step of lag: it
 // serves maps up to this many stored rows (sessions on larger maps use

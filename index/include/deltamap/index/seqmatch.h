@@ -42,6 +42,9 @@ struct SeqMatchOptions {
   int min_pairs = 1;             // truncated diagonals shorter than this are not scored. Default: 1.
   bool velocity_search = false;  // search slopes v in [v_min, v_max] step v_step
   double v_min = 0.8, v_max = 1.2, v_step = 0.1;
+  // Explicit slopes (e.g. V5 = {0.8, 0.9, 1, 1.1, 1.25}); when non-empty
+  // they are searched instead of the range above, velocity_search or not.
+  std::vector<double> velocities;
   // Distinctiveness: best score over the best score of references further
   // than ratio_window/2 frames from the match. Default: 10 (OpenSeqSLAM's Rwindow).
   int ratio_window = 10;
