@@ -80,6 +80,9 @@ offline commands (local files, no server):
                    [--ref-positions R.npy --query-positions Q.npy]  (N x 2, radius in metres)
                    [--by-ratio] [--pr-csv pr.csv] [--pr-svg pr.svg] [--json]
                    [--stress stress.json]  (synth resample: recovery after jumps, stopped frames)
+  calibrate answers.jsonl [--precision 0.99] [--radius 1] [--ref-positions R.npy --query-positions Q.npy]
+      the smallest session min_confidence that reaches that precision on a
+      labelled run, and the share of correct answers it keeps (JSON on stdout)
   store <command> --data-dir DIR ...   offline administration of a map store
       (the embedded RocksDB a deltamapd serves; not while a server holds it)
     create MAP --dim D [--op delta] [-L 4] [--pca 128] [--seqmatch 10] [--index auto|exact|flann]
@@ -311,6 +314,37 @@ int Eval(int argc, char** argv) {
   } else {
     FailIf(dc::RunEval(a.positional[0], o, std::cout));
   }
+  return 0;
+}
+
+int Calibrate(int argc, char** argv) {
+  Args a = Parse(argc, argv, 2, {"--radius", "--ref-positions", "--query-positions", "--precision"}, {});
+  if (a.positional.size() != 1) Fail("calibrate needs one answers file (stream --answers)");
+  const double radius = a.values.count("--radius") ? ToDoubles("--radius", a.values.at("--radius")).at(0) : 1.0;
+  const double precision =
+      a.values.count("--precision") ? ToDoubles("--precision", a.values.at("--precision")).at(0) : 0.99;
+  if (!(precision > 0 && precision <= 1)) Fail("--precision must be in (0, 1]");
+  auto gt = dc::LoadGroundTruth(a.values.count("--ref-positions") ? a.values.at("--ref-positions") : "",
+                                a.values.count("--query-positions") ? a.values.at("--query-positions") : "");
+  FailIf(gt.status());
+  auto text = dc::ReadFile(a.positional[0]);
+  FailIf(text.status());
+  auto recs = dc::ParseAnswersByConfidence(*text);
+  if (!recs.ok()) Fail(a.positional[0] + ": " + recs.status().message());
+  const di::Calibration c = di::Calibrate(*recs, *gt, radius, precision);
+  if (!c.reached) {
+    std::printf("{\"precision\": %.4f, \"reached\": false, \"answers\": %zu}\n", precision, c.total);
+    std::fprintf(stderr, "deltamap: no confidence threshold reaches precision %.4f on this run\n", precision);
+    return 1;
+  }
+  std::printf(
+      "{\"precision\": %.4f, \"reached\": true, \"min_confidence\": %.6f, \"precision_at_threshold\": %.4f, "
+      "\"recall\": %.4f, \"accepted\": %zu, \"answers\": %zu}\n",
+      precision, 1.0 - c.threshold, c.precision, c.recall, c.accepted, c.total);
+  std::fprintf(stderr,
+               "deltamap: min_confidence %.6f accepts %zu of %zu answers at precision %.4f, keeping %.4f of the "
+               "correct ones (radius %g)\n",
+               1.0 - c.threshold, c.accepted, c.total, c.precision, c.recall, radius);
   return 0;
 }
 
@@ -608,6 +642,7 @@ int main(int argc, char** argv) {
   const std::string cmd = argv[1];
   if (cmd == "describe") return Describe(argc, argv);
   if (cmd == "match") return Match(argc, argv);
+  if (cmd == "calibrate") return Calibrate(argc, argv);
   if (cmd == "eval") {
     for (int i = 2; i < argc; ++i) {
       if (std::string(argv[i]) == "--report" || std::string(argv[i]).rfind("--report=", 0) == 0)

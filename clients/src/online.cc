@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <ostream>
 #include <sstream>
@@ -314,7 +315,9 @@ namespace {
 
 // Adds one answer's frames to by_query (warming-up frames skipped; a later
 // answer for the same centre replaces an earlier one).
-Status TakeAnswer(std::string_view body, size_t line, bool by_ratio, std::map<int64_t, index::MatchRecord>* by_query) {
+enum class Score { kSeqMatch, kRatio, kConfidence };
+
+Status TakeAnswer(std::string_view body, size_t line, Score score, std::map<int64_t, index::MatchRecord>* by_query) {
   auto frames = wire::DecodeFrames(body);
   if (!frames.ok()) return Status::InvalidArgument("answer " + std::to_string(line) + ": " + frames.status().message());
   for (const auto& f : *frames) {
@@ -323,7 +326,15 @@ Status TakeAnswer(std::string_view body, size_t line, bool by_ratio, std::map<in
     r.query = f.centre;
     if (f.has_match) {
       r.ref = f.frame;
-      r.distance = by_ratio ? f.ratio : f.score;
+      r.distance = score == Score::kRatio ? f.ratio : f.score;
+      if (score == Score::kConfidence) {
+        if (f.method.empty()) {
+          return Status::InvalidArgument("answer " + std::to_string(line) +
+                                         ": frames carry no confidence (answers of a server before 0.3?)");
+        }
+        // A stationary frame is never accepted, whatever its confidence.
+        r.distance = f.status == "stationary" ? std::numeric_limits<double>::infinity() : 1.0 - f.confidence;
+      }
     }
     if (f.ranked) r.ranked = *f.ranked;
     if (!f.method.empty()) r.accepted = f.accepted;
@@ -334,10 +345,12 @@ Status TakeAnswer(std::string_view body, size_t line, bool by_ratio, std::map<in
 
 }  // namespace
 
-Result<std::vector<index::MatchRecord>> ParseAnswers(const std::string& text, bool by_ratio) {
+namespace {
+
+Result<std::vector<index::MatchRecord>> ParseAnswersAs(const std::string& text, Score score) {
   std::map<int64_t, index::MatchRecord> by_query;  // a retried batch appears twice: the last wins
   if (wire::DecodeFrames(text).ok()) {
-    DELTAMAP_RETURN_IF_ERROR(TakeAnswer(text, 1, by_ratio, &by_query));
+    DELTAMAP_RETURN_IF_ERROR(TakeAnswer(text, 1, score, &by_query));
   } else {
     std::istringstream in(text);
     std::string line;
@@ -345,7 +358,7 @@ Result<std::vector<index::MatchRecord>> ParseAnswers(const std::string& text, bo
     while (std::getline(in, line)) {
       ++n;
       if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
-      DELTAMAP_RETURN_IF_ERROR(TakeAnswer(line, n, by_ratio, &by_query));
+      DELTAMAP_RETURN_IF_ERROR(TakeAnswer(line, n, score, &by_query));
     }
   }
   if (by_query.empty()) return Status::InvalidArgument("no matched frames in the answers");
@@ -353,6 +366,16 @@ Result<std::vector<index::MatchRecord>> ParseAnswers(const std::string& text, bo
   out.reserve(by_query.size());
   for (auto& [q, r] : by_query) out.push_back(std::move(r));
   return out;
+}
+
+}  // namespace
+
+Result<std::vector<index::MatchRecord>> ParseAnswers(const std::string& text, bool by_ratio) {
+  return ParseAnswersAs(text, by_ratio ? Score::kRatio : Score::kSeqMatch);
+}
+
+Result<std::vector<index::MatchRecord>> ParseAnswersByConfidence(const std::string& text) {
+  return ParseAnswersAs(text, Score::kConfidence);
 }
 
 }  // namespace deltamap::clients

@@ -110,6 +110,28 @@ std::vector<PrPoint> PrCurve(const std::vector<MatchRecord>& recs, const GroundT
   return curve;
 }
 
+Calibration Calibrate(const std::vector<MatchRecord>& recs, const GroundTruth& gt, double radius, double precision) {
+  Calibration c;
+  c.total = recs.size();
+  size_t finite_correct = 0, total_correct = 0;  // recall over every correct answer, acceptable or not
+  for (const auto& r : recs) total_correct += r.ref >= 0 && gt.Error(r.query, r.ref) <= radius;
+  const std::vector<Scored> s = SortedMatches(recs, gt, radius, &finite_correct);
+  size_t tp = 0, fp = 0;
+  for (size_t i = 0; i < s.size(); ++i) {
+    (s[i].correct ? tp : fp)++;
+    if (i + 1 < s.size() && s[i + 1].distance == s[i].distance) continue;  // equal distances go together
+    const double p = static_cast<double>(tp) / static_cast<double>(tp + fp);
+    if (p >= precision && tp > 0) {
+      c.reached = true;
+      c.threshold = s[i].distance;
+      c.precision = p;
+      c.recall = total_correct ? static_cast<double>(tp) / static_cast<double>(total_correct) : 0.0;
+      c.accepted = tp + fp;
+    }
+  }
+  return c;
+}
+
 double PrArea(const std::vector<PrPoint>& curve) {
   double area = 0.0, prev_recall = 0.0;
   for (const auto& p : curve) {

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <limits>
+
 #include <cmath>
 
 namespace deltamap::index {
@@ -120,6 +122,32 @@ TEST(EvalTest, StoppedFramesAreSafeWhenCorrectOrNotAccepted) {
   EXPECT_DOUBLE_EQ(StoppedFramesSafe(recs, GroundTruth::Identity(), 1, {0, 1, 2, 3}), 0.75);  // frame 1 is not
   EXPECT_DOUBLE_EQ(StoppedFramesSafe(recs, GroundTruth::Identity(), 1, {7}), 1.0);  // no answer = not accepted
   EXPECT_DOUBLE_EQ(StoppedFramesSafe(recs, GroundTruth::Identity(), 1, {}), 1.0);
+}
+
+// Six answers by confidence (distance = 1 - confidence): the two most
+// confident are right, the third wrong, the next two right, the last (never
+// acceptable: infinite distance) right. Precision 1 keeps only the first
+// two; precision 0.8 reaches down to the fifth.
+TEST(EvalTest, CalibrateFindsTheLargestSetAtThePrecision) {
+  std::vector<MatchRecord> recs;
+  const double dist[] = {0.01, 0.02, 0.03, 0.04, 0.05, std::numeric_limits<double>::infinity()};
+  const bool ok[] = {true, true, false, true, true, true};
+  for (int64_t q = 0; q < 6; ++q) {
+    MatchRecord r = Rec(q, ok[q] ? q : q + 40);
+    r.distance = dist[q];
+    recs.push_back(r);
+  }
+  const Calibration all = Calibrate(recs, GroundTruth::Identity(), 1, 1.0);
+  ASSERT_TRUE(all.reached);
+  EXPECT_DOUBLE_EQ(all.threshold, 0.02);
+  EXPECT_EQ(all.accepted, 2u);
+  EXPECT_DOUBLE_EQ(all.recall, 2.0 / 5.0);  // of 5 correct answers, the stationary one included
+  const Calibration most = Calibrate(recs, GroundTruth::Identity(), 1, 0.8);
+  EXPECT_DOUBLE_EQ(most.threshold, 0.05);
+  EXPECT_EQ(most.accepted, 5u);
+  EXPECT_DOUBLE_EQ(most.precision, 0.8);
+  recs[0].ref = 99;  // the most confident answer wrong: precision 1 is out of reach
+  EXPECT_FALSE(Calibrate(recs, GroundTruth::Identity(), 1, 1.0).reached);
 }
 
 }  // namespace

@@ -79,6 +79,10 @@ Result<StreamResult> Stream(HttpClient& c, const std::string& map, const std::st
 // warming-up frames are skipped; a retried batch counts once. distance is
 // the SeqMatch score (or the ratio, by_ratio); ranked from "ranked" if present.
 Result<std::vector<index::MatchRecord>> ParseAnswers(const std::string& text, bool by_ratio);
+// The same with distance = 1 - confidence (+inf for stationary frames,
+// which are never accepted): for `deltamap calibrate`. kInvalidArgument
+// when the answers carry no confidence.
+Result<std::vector<index::MatchRecord>> ParseAnswersByConfidence(const std::string& text);
 bool LooksLikeAnswers(const std::string& text);
 
 }  // namespace deltamap::clients

@@ -57,6 +57,18 @@ std::vector<PrPoint> PrCurve(const std::vector<MatchRecord>& recs, const GroundT
 // Area under the PR curve: step-wise average precision (sum of precision x recall increments).
 double PrArea(const std::vector<PrPoint>& curve);
 
+// The acceptance threshold that reaches a precision on a labelled run:
+// records accepted when distance <= threshold (for session answers,
+// distance = 1 - confidence), the largest accepted set whose precision is
+// >= `precision`. reached = false when even the most confident answers miss it.
+struct Calibration {
+  bool reached = false;
+  double threshold = 0.0;                // distance; the confidence threshold is 1 - threshold
+  double precision = 0.0, recall = 0.0;  // of the accepted set; recall over all correct answers (any distance)
+  size_t accepted = 0, total = 0;
+};
+Calibration Calibrate(const std::vector<MatchRecord>& recs, const GroundTruth& gt, double radius, double precision);
+
 // Relocalisation after jumps (kidnap streams): for each jump frame, the
 // frames from it until `run` consecutive query frames are correct (within
 // radius); a jump never recovered before the next one (or the end) counts
