@@ -48,4 +48,9 @@ inline constexpr size_t kMaxJsonDepth = 64;
 inline constexpr size_t kMaxJsonValues = size_t{1} << 22;
 Result<Json> ParseObject(std::string_view body);
 
+// Compact text of `j`. Strings from clients (names, messages that quote
+// them) need not be valid UTF-8: invalid bytes become U+FFFD instead of an
+// exception.
+std::string Dump(const OJson& j);
+
 }  // namespace deltamap::api::wire

@@ -1,0 +1,105 @@
+// The session part of the wire codec: session options, the open answer
+// and the session state (wire.h declares them).
+#include <limits>
+#include <string>
+
+#include "deltamap/api/wire.h"
+#include "wire_json.h"
+
+namespace deltamap::api::wire {
+namespace {
+
+constexpr int64_t kIntMax = std::numeric_limits<int32_t>::max();
+constexpr int64_t kIntMin = std::numeric_limits<int32_t>::min();
+
+}  // namespace
+
+std::string EncodeSessionOptions(const SessionOptions& o) {
+  return Dump(OJson{{"seqmatch_length", o.seqmatch_length},
+                    {"candidates", o.candidates},
+                    {"max_ratio", o.max_ratio},
+                    {"search", SearchModeName(o.search)},
+                    {"track_window", o.track_window},
+                    {"global_every", o.global_every},
+                    {"global_checks", o.global_checks},
+                    {"search_checks", o.search_checks},
+                    {"track_max_ratio", o.track_max_ratio},
+                    {"sequence", o.sequence ? OJson(SequenceMethodName(*o.sequence)) : OJson()},
+                    {"min_confidence", o.min_confidence},
+                    {"lag", o.lag},
+                    {"velocities", o.velocities}});
+}
+
+Result<SessionOptions> DecodeSessionOptions(std::string_view body) {
+  SessionOptions o;
+  if (body.empty()) return o;
+  DELTAMAP_ASSIGN_OR_RETURN(Json j, ParseObject(body));
+  std::string search = SearchModeName(o.search);
+  DELTAMAP_RETURN_IF_ERROR(ReadIntAs(j, "seqmatch_length", kIntMin, kIntMax, &o.seqmatch_length));
+  DELTAMAP_RETURN_IF_ERROR(ReadIntAs(j, "candidates", kIntMin, kIntMax, &o.candidates));
+  DELTAMAP_RETURN_IF_ERROR(ReadFloat(j, "max_ratio", &o.max_ratio));
+  DELTAMAP_RETURN_IF_ERROR(ReadString(j, "search", &search));
+  DELTAMAP_ASSIGN_OR_RETURN(o.search, ParseSearchMode(search));
+  DELTAMAP_RETURN_IF_ERROR(ReadIntAs(j, "track_window", kIntMin, kIntMax, &o.track_window));
+  DELTAMAP_RETURN_IF_ERROR(ReadIntAs(j, "global_every", kIntMin, kIntMax, &o.global_every));
+  DELTAMAP_RETURN_IF_ERROR(ReadIntAs(j, "global_checks", kIntMin, kIntMax, &o.global_checks));
+  DELTAMAP_RETURN_IF_ERROR(ReadIntAs(j, "search_checks", kIntMin, kIntMax, &o.search_checks));
+  DELTAMAP_RETURN_IF_ERROR(ReadFloat(j, "track_max_ratio", &o.track_max_ratio));
+  if (j.contains("sequence") && !j["sequence"].is_null()) {
+    std::string seq;
+    DELTAMAP_RETURN_IF_ERROR(ReadString(j, "sequence", &seq));
+    DELTAMAP_ASSIGN_OR_RETURN(o.sequence, ParseSequenceMethod(seq));
+  }
+  DELTAMAP_RETURN_IF_ERROR(ReadFloat(j, "min_confidence", &o.min_confidence));
+  DELTAMAP_RETURN_IF_ERROR(ReadIntAs(j, "lag", kIntMin, kIntMax, &o.lag));
+  if (j.contains("velocities")) {
+    const Json& v = j["velocities"];
+    if (!v.is_array() || v.size() > kMaxSessionVelocities) {
+      return Status::InvalidArgument("'velocities' must be an array of at most " +
+                                     std::to_string(kMaxSessionVelocities) + " numbers");
+    }
+    for (const Json& x : v) {
+      if (!x.is_number()) return Status::InvalidArgument("'velocities' must hold numbers");
+      o.velocities.push_back(x.get<double>());
+    }
+  }
+  return o;
+}
+
+std::string EncodeSessionOpened(const SessionInfo& s) {
+  return Dump(OJson{{"session_id", s.id},
+                    {"expires_in_s", static_cast<float>(s.expires_in_s)},
+                    {"map", s.map},
+                    {"generation", s.generation},
+                    {"search", SearchModeName(s.search)}});
+}
+
+Result<SessionInfo> DecodeSessionOpened(std::string_view body) {
+  DELTAMAP_ASSIGN_OR_RETURN(Json j, ParseObject(body));
+  SessionInfo s;
+  float expires = 0;
+  std::string search = SearchModeName(s.search);
+  DELTAMAP_RETURN_IF_ERROR(ReadString(j, "session_id", &s.id));
+  if (s.id.empty()) return Status::InvalidArgument("no 'session_id'");
+  DELTAMAP_RETURN_IF_ERROR(ReadFloat(j, "expires_in_s", &expires));
+  DELTAMAP_RETURN_IF_ERROR(ReadString(j, "map", &s.map));
+  DELTAMAP_RETURN_IF_ERROR(ReadUint(j, "generation", &s.generation));
+  DELTAMAP_RETURN_IF_ERROR(ReadString(j, "search", &search));
+  DELTAMAP_ASSIGN_OR_RETURN(s.search, ParseSearchMode(search));
+  s.expires_in_s = expires;
+  return s;
+}
+
+std::string EncodeSessionState(const SessionInfo& s) {
+  return Dump(OJson{{"session_id", s.id},
+                    {"map", s.map},
+                    {"generation", s.generation},
+                    {"next_seq", s.next_seq},
+                    {"expires_in_s", static_cast<float>(s.expires_in_s)},
+                    {"search", SearchModeName(s.search)},
+                    {"tracking", s.tracking},
+                    {"global_searches", s.global_searches},
+                    {"local_searches", s.local_searches}});
+}
+
+}  // namespace deltamap::api::wire
