@@ -36,7 +36,11 @@ void Text(cairo_t* cr, double x, double y, const std::string& s, double size, do
 
 std::string Num(double v) {
   char b[32];
-  std::snprintf(b, sizeof(b), "%.3g", std::fabs(v) < 1e-12 ? 0.0 : v);
+  if (std::fabs(v) >= 1000) {
+    std::snprintf(b, sizeof(b), "%.0f", v);  // frame numbers, not 3.58e+03
+  } else {
+    std::snprintf(b, sizeof(b), "%.3g", std::fabs(v) < 1e-12 ? 0.0 : v);
+  }
   return b;
 }
 
@@ -80,7 +84,8 @@ void DrawChart(cairo_t* cr, const Chart& c) {
   // series, clipped to the plot area
   for (size_t s = 0; s < c.series.size(); ++s) {
     const ChartSeries& se = c.series[s];
-    const Rgb col = kPalette[s % (sizeof(kPalette) / sizeof(kPalette[0]))];
+    constexpr size_t kColours = sizeof(kPalette) / sizeof(kPalette[0]);
+    const Rgb col = kPalette[(se.colour >= 0 ? static_cast<size_t>(se.colour) : s) % kColours];
     cairo_save(cr);
     cairo_rectangle(cr, kLeft, kTop, pw, ph);
     cairo_clip(cr);
@@ -88,14 +93,19 @@ void DrawChart(cairo_t* cr, const Chart& c) {
     cairo_set_line_width(cr, 2);
     const double dash[] = {6, 4};
     cairo_set_dash(cr, dash, se.dashed ? 2 : 0, 0);
-    for (size_t i = 0; i < se.xy.size(); ++i) {
+    for (size_t i = 0; i < se.xy.size() && !se.points_only; ++i) {
       if (i == 0)
         cairo_move_to(cr, X(se.xy[i].first), Y(se.xy[i].second));
       else
         cairo_line_to(cr, X(se.xy[i].first), Y(se.xy[i].second));
     }
     cairo_stroke(cr);
-    if (se.markers) {
+    if (se.points_only) {
+      for (const auto& p : se.xy) {
+        cairo_arc(cr, X(p.first), Y(p.second), 1.6, 0, 2 * M_PI);
+        cairo_fill(cr);
+      }
+    } else if (se.markers) {
       for (const auto& p : se.xy) {
         cairo_arc(cr, X(p.first), Y(p.second), 3.5, 0, 2 * M_PI);
         cairo_fill(cr);

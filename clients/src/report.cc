@@ -122,6 +122,7 @@ struct MatchOutputs {
   std::vector<ChartSeries> pr_series;
   std::vector<std::pair<int64_t, int64_t>> delta_seq_matches;
   std::string delta_map;
+  std::vector<index::MatchRecord> filter;  // the filter's stream, distance = 1 - confidence
 };
 
 // One table row and one PR curve (dashed: single-frame) per way of matching.
@@ -133,16 +134,35 @@ void AddRow(const Ctx& x, Report* rep, MatchOutputs* mo, const std::string& op, 
   for (const auto& p : curve) mo->pr_series.back().xy.emplace_back(p.recall, p.precision);
 }
 
-// The streaming path of Delta + SeqMatch: a vehicle session, causal SeqMatch.
-Result<std::vector<index::MatchRecord>> StreamQuery(const Ctx& x, const std::string& map) {
+// The streaming path: a vehicle session with these options (JSON), its
+// answers scored by the SeqMatch score, or by confidence (1 - confidence,
+// stationary frames never accepted) when by_confidence.
+Result<std::vector<index::MatchRecord>> StreamQuery(const Ctx& x, const std::string& map,
+                                                    const std::string& session_json = "", bool by_confidence = false) {
   StreamOptions so;
   so.batch = x.o.stream_batch;
   so.print = false;
+  so.session_json = session_json;
   std::string answers;
   so.answers = &answers;
   std::ostringstream sink;
   DELTAMAP_RETURN_IF_ERROR(Stream(x.c, map, x.o.query, so, sink, x.term).status());
-  return ParseAnswers(answers, false);
+  return by_confidence ? ParseAnswersByConfidence(answers) : ParseAnswers(answers, false);
+}
+
+// The sequence methods beyond the paper, streamed on the Delta map: the
+// velocity-state filter, and SeqMatch Ls 20 searching the V5 slopes.
+Status BeyondRows(const Ctx& x, const std::string& map, const std::string& base, Report* rep, MatchOutputs* mo) {
+  const std::string batches = " (stream, batches of " + std::to_string(x.o.stream_batch) + ")";
+  DELTAMAP_ASSIGN_OR_RETURN(mo->filter, StreamQuery(x, map, R"({"sequence": "filter"})", true));
+  AddRow(x, rep, mo, "delta", base + " + filter" + batches, base + " + filter (stream)", true, true, mo->filter);
+  DELTAMAP_ASSIGN_OR_RETURN(
+      auto v5,
+      StreamQuery(x, map,
+                  R"({"sequence": "seqmatch", "seqmatch_length": 20, "velocities": [0.8, 0.9, 1, 1.1, 1.25]})"));
+  AddRow(x, rep, mo, "delta", base + " + SeqMatch 20, velocities V5" + batches, base + " + SeqMatch 20 V5 (stream)",
+         true, true, v5);
+  return Status::Ok();
 }
 
 // Raw, Smoothed and Delta, each single-frame and with SeqMatch by the batch
@@ -164,6 +184,7 @@ Status MatchRows(const Ctx& x, MadeMaps* made, Report* rep, MatchOutputs* mo) {
     DELTAMAP_ASSIGN_OR_RETURN(auto streamed, StreamQuery(x, name));
     AddRow(x, rep, mo, op, with_seq + " (stream, batches of " + std::to_string(x.o.stream_batch) + ")",
            with_seq + " (stream)", true, true, streamed);
+    DELTAMAP_RETURN_IF_ERROR(BeyondRows(x, name, base, rep, mo));
   }
   return Status::Ok();
 }
@@ -208,6 +229,29 @@ Status WriteDistanceFigure(const Ctx& x, const MatchOutputs& mo) {
   ov.truth = TruthLine(x);
   ov.matches = mo.delta_seq_matches;
   return WriteDistanceImage(d, ov, x.Path("distance_matrix.png"));
+}
+
+// The filter's answers over time: query frame against matched reference
+// frame, by confidence (accepted at the default 0.9 / below / stationary),
+// with the ground truth.
+Status WriteTraceFigure(const Ctx& x, const MatchOutputs& mo) {
+  Chart c;
+  c.title = "Filter (stream): matched reference frame of each query frame";
+  c.x_label = "query frame";
+  c.y_label = "reference frame";
+  c.x_max = static_cast<double>(std::max<uint64_t>(x.n_qry, 1));
+  c.y_max = static_cast<double>(std::max<uint64_t>(x.n_ref, 1));
+  ChartSeries truth{"ground truth", {}, false, false, false, 7};
+  for (const auto& [q, r] : TruthLine(x)) truth.xy.emplace_back(static_cast<double>(q), static_cast<double>(r));
+  ChartSeries hi{"confidence >= 0.9", {}, false, false, true, 2}, lo{"confidence < 0.9", {}, false, false, true, 3},
+      still{"stationary (never accepted)", {}, false, false, true, 4};
+  for (const auto& r : mo.filter) {
+    if (r.ref < 0) continue;
+    const std::pair<double, double> p(static_cast<double>(r.query), static_cast<double>(r.ref));
+    (!std::isfinite(r.distance) ? still : 1.0 - r.distance >= 0.9 ? hi : lo).xy.push_back(p);
+  }
+  c.series = {truth, hi, lo, still};
+  return WriteChart(c, x.Path("match_trace.svg"), x.Path("match_trace.png"));
 }
 
 // Single-frame top-1 for Raw and Delta against the PCA dimension k.
@@ -353,6 +397,11 @@ void MarkdownMain(const Ctx& x, const Report& rep, std::ostringstream& md) {
      << (std::max(x.n_qry, x.n_ref) > 900 ? ", each pixel the minimum of a block" : "")
      << "). Green: the ground truth; red: the Delta + SeqMatch " << x.Ls
      << " matches. Red points on the green line are correct matches; points off it are wrong.*\n\n";
+  md << "![match trace](match_trace.png)\n\n"
+     << "*The velocity-state filter's final answers through a session (`{\"sequence\": \"filter\"}`): each query "
+        "frame against the reference frame it was matched to, by confidence; stationary frames (the vehicle stands "
+        "still, the delta carries no place) are never accepted. The filter's row above orders its PR curve by "
+        "confidence. Vector version: [match_trace.svg](match_trace.svg).*\n\n";
 }
 
 const PcaPoint* FindPca(const Report& rep, int k, const std::string& op) {
@@ -420,6 +469,7 @@ Result<Report> RunReport(HttpClient& c, const ReportOptions& o, const Terminal& 
   DELTAMAP_RETURN_IF_ERROR(MatchRows(x, &made, &rep, &mo));
   DELTAMAP_RETURN_IF_ERROR(WritePrChart(x, std::move(mo.pr_series)));
   DELTAMAP_RETURN_IF_ERROR(WriteDistanceFigure(x, mo));
+  DELTAMAP_RETURN_IF_ERROR(WriteTraceFigure(x, mo));
   DELTAMAP_RETURN_IF_ERROR(PcaSweep(x, &made, &rep));
   if (!rep.pca.empty()) DELTAMAP_RETURN_IF_ERROR(WritePcaChart(x, rep));
   DELTAMAP_RETURN_IF_ERROR(WriteResultsJson(x, rep));

@@ -227,6 +227,14 @@ TEST_F(OnlineCliTest, ReportTableEqualsMetricsComputedIndependently) {
   ASSERT_EQ(stream.size(), 6u) << md;
   EXPECT_NEAR(stream[1], delta_seq, 0.03);
   EXPECT_GT(delta_seq, delta_single + 0.2);  // the paper's ordering on this data
+  // The rows beyond the paper exist; on this speed-varying route the filter
+  // localises at least as well as the straight SeqMatch stream.
+  const auto filter = TableRow(md, "Delta L=8 + filter (stream, batches of 10)");
+  ASSERT_EQ(filter.size(), 6u) << md;
+  EXPECT_GE(filter[1], stream[1] - 0.01);
+  EXPECT_EQ(TableRow(md, "Delta L=8 + SeqMatch 20, velocities V5 (stream, batches of 10)").size(), 6u) << md;
+  EXPECT_TRUE(fs::exists(dir_ / "rep" / "match_trace.png"));
+  EXPECT_TRUE(fs::exists(dir_ / "rep" / "match_trace.svg"));
   // The PCA sweep's "full" row is the table's single-frame result.
   // Columns: raw top-1, kept, explained variance, delta top-1, kept, explained variance.
   const auto full = TableRow(md, "full (32)");

@@ -17,6 +17,8 @@ struct ChartSeries {
   std::vector<std::pair<double, double>> xy;
   bool dashed = false;
   bool markers = false;
+  bool points_only = false;  // a scatter: small dots, no line
+  int colour = -1;           // palette index (0 blue, 1 red, 2 green, 3 orange, 4 purple, 7 grey); -1 = by position
 };
 
 struct Chart {
