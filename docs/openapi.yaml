@@ -55,6 +55,7 @@ components:
         seqmatch_length: {type: integer}
         index: {type: string, enum: [auto, exact, flann]}
         sequence: {type: string, enum: [seqmatch, filter], description: "sessions' default sequence method (default seqmatch)"}
+        whiten: {type: boolean, description: "shrinkage-whiten the PCA components (a = 3); needs pca_components > 0 (default false)"}
         flann: {$ref: "#/components/schemas/FlannParams"}
     Traverse:
       type: object

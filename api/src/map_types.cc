@@ -36,7 +36,7 @@ bool MapConfig::operator==(const MapConfig& o) const {
   return dim == o.dim && descriptor == o.descriptor && delta_length == o.delta_length &&
          pca_components == o.pca_components && seqmatch_length == o.seqmatch_length && index == o.index &&
          flann.branching == o.flann.branching && flann.iterations == o.flann.iterations &&
-         flann.trees == o.flann.trees && flann.checks == o.flann.checks && sequence == o.sequence;
+         flann.trees == o.flann.trees && flann.checks == o.flann.checks && sequence == o.sequence && whiten == o.whiten;
 }
 
 Status ValidateMapConfig(const MapConfig& c) {
@@ -47,6 +47,9 @@ Status ValidateMapConfig(const MapConfig& c) {
     return Status::InvalidArgument("pca_components must be in [0, 4096]");
   if (c.seqmatch_length < 1 || c.seqmatch_length > 1000)
     return Status::InvalidArgument("seqmatch_length must be in [1, 1000]");
+  if (c.whiten && c.pca_components == 0) {
+    return Status::InvalidArgument("whiten needs a PCA (pca_components > 0): it scales the PCA's components");
+  }
   if (c.flann.branching < 2 || c.flann.iterations < 1 || c.flann.trees < 1 || c.flann.checks < 0) {
     return Status::InvalidArgument("bad FLANN parameters");
   }

@@ -88,6 +88,7 @@ Result<std::shared_ptr<const index::Pca>> FitMapPca(const ChunkReader& reader, c
   index::PcaOptions po;
   po.components = static_cast<int>(std::min<size_t>(static_cast<size_t>(cfg.pca_components), filled));
   po.centre = index::CentresPca(cfg.descriptor);
+  po.whiten = cfg.whiten ? 3.0 : 0.0;
   DELTAMAP_ASSIGN_OR_RETURN(index::Pca fitted, index::Pca::Fit(sample.view().Slice(0, filled), po));
   return std::make_shared<const index::Pca>(std::move(fitted));
 }

@@ -309,6 +309,7 @@ OJson MapConfigJson(const MapConfig& c) {
           {"seqmatch_length", c.seqmatch_length},
           {"index", IndexChoiceName(c.index)},
           {"sequence", SequenceMethodName(c.sequence)},
+          {"whiten", c.whiten},
           {"flann",
            {{"branching", c.flann.branching},
             {"iterations", c.flann.iterations},
@@ -331,6 +332,7 @@ Status MapConfigFromJson(const Json& j, MapConfig* c) {
   std::string seq = SequenceMethodName(c->sequence);
   DELTAMAP_RETURN_IF_ERROR(ReadString(j, "sequence", &seq));
   DELTAMAP_ASSIGN_OR_RETURN(c->sequence, ParseSequenceMethod(seq));
+  DELTAMAP_RETURN_IF_ERROR(ReadBool(j, "whiten", &c->whiten));
   const auto f = j.find("flann");
   if (f == j.end()) return Status::Ok();
   if (!f->is_object()) return Status::InvalidArgument("'flann' must be an object");

@@ -38,7 +38,7 @@ default http://127.0.0.1:8080; --key KEY or DELTAMAP_API_KEY for a bearer key):
   maps [list] [--json]                  one line per map: name, state, frames, traverses, index
   maps status MAP                       the map's status as JSON
   maps create MAP --dim D [--op delta] [-L 4] [--pca 128] [--seqmatch 10] [--index auto|exact|flann]
-                  [--sequence seqmatch|filter]  (sessions' default sequence method)
+                  [--sequence seqmatch|filter] [--whiten]  (sessions' default method; PCA whitening)
   maps delete MAP
   upload MAP TRAVERSE frames.npy [--chunk-frames 1000] [--positions P.npy] [--no-wait]
          [--create [--op delta] [-L 4] [--pca 128] [--seqmatch 10] [--index auto] [--sequence seqmatch]]
@@ -73,6 +73,7 @@ offline commands (local files, no server):
       --sequence seqmatch|filter  sequence method (default seqmatch; filter: the
                               velocity-state filter on the full distance matrix)
       --lag N                 the filter's fixed lag (default 3; 0 = filtered only)
+      --whiten                shrinkage-whiten the PCA components (a = 3; needs --pca)
       --reference-compat      the published code's zero padding and zero-sum fallback
       --verbose               timings on stderr
   eval matches.csv|answers.json [--radius 1,5,10,20] [--recall-k 1,5,10]
@@ -226,7 +227,7 @@ int Match(int argc, char** argv) {
   Args a = Parse(argc, argv, 2,
                  {"--op", "-L", "--pca", "--seqmatch", "--min-pairs", "--index", "--checks", "--candidates",
                   "--seqmatch-mode", "--sequence", "--lag", "--velocities", "--out"},
-                 {"--reference-compat", "--causal", "--velocity", "--verbose"});
+                 {"--reference-compat", "--causal", "--velocity", "--verbose", "--whiten"});
   if (a.positional.size() != 2) Fail("match needs REF.npy and QUERY.npy");
   dc::MatchOptions o;
   o.descriptor = DescriptorFrom(a);
@@ -266,6 +267,10 @@ int Match(int argc, char** argv) {
       Fail("--sequence must be seqmatch or filter");
   }
   if (a.values.count("--lag")) o.filter.lag = static_cast<int>(ToInt("--lag", a.values.at("--lag")));
+  if (a.flags.count("--whiten")) {
+    if (o.pca_components <= 0) Fail("--whiten needs --pca K");
+    o.whiten = 3.0;
+  }
   o.verbose = a.flags.count("--verbose") > 0;
   auto ref = dc::ReadNpyFile(a.positional[0]);
   FailIf(ref.status());
@@ -393,6 +398,7 @@ deltamap::api::MapConfig MapConfigFromFlags(const Args& a, long dim) {
     FailIf(m.status());
     cfg.sequence = *m;
   }
+  cfg.whiten = a.flags.count("--whiten") > 0;
   return cfg;
 }
 
@@ -410,8 +416,8 @@ std::vector<std::string> With(std::vector<std::string> v) {
 }
 
 int Maps(int argc, char** argv) {
-  Args a =
-      Parse(argc, argv, 2, With({"--dim", "--op", "-L", "--pca", "--seqmatch", "--index", "--sequence"}), {"--json"});
+  Args a = Parse(argc, argv, 2, With({"--dim", "--op", "-L", "--pca", "--seqmatch", "--index", "--sequence"}),
+                 {"--json", "--whiten"});
   auto c = Connect(a);
   const std::string sub = a.positional.empty() ? "list" : a.positional[0];
   if (sub == "list") {
@@ -432,7 +438,7 @@ int Maps(int argc, char** argv) {
 int Upload(int argc, char** argv) {
   Args a = Parse(argc, argv, 2,
                  With({"--chunk-frames", "--positions", "--op", "-L", "--pca", "--seqmatch", "--index", "--sequence"}),
-                 {"--no-wait", "--create"});
+                 {"--no-wait", "--create", "--whiten"});
   if (a.positional.size() != 3) Fail("usage: deltamap upload MAP TRAVERSE frames.npy [options]");
   auto c = Connect(a);
   dc::UploadOptions o;

@@ -60,6 +60,7 @@ Status EncodeBoth(index::Matrix ref_frames, index::Matrix qry_frames, const Matc
     index::PcaOptions po;
     po.components = opts.pca_components;
     po.centre = index::CentresPca(opts.descriptor.op);
+    po.whiten = opts.whiten;
     DELTAMAP_ASSIGN_OR_RETURN(index::Pca fitted, index::Pca::Fit(ref->vectors.view(), po));
     report->explained_variance = fitted.explained_variance_ratio();
     pca = std::make_shared<const index::Pca>(std::move(fitted));

@@ -17,7 +17,8 @@ constexpr size_t kBlockRows = 4096;
 constexpr char kMagic[8] = {'D', 'M', 'P', 'C', 'A', 0, 0, 1};
 // Version 1: no centring flag (every projection centred). Version 2 adds a
 // byte after the total variance: 1 = centre projections, 0 = do not.
-constexpr uint32_t kFormatVersion = 2;
+// Version 3 adds the whitening shrinkage (a double, 0 = none) after it.
+constexpr uint32_t kFormatVersion = 3;
 
 // Copies rows [begin, begin+count) of x minus mean into a row-major block.
 void CentredBlock(MatrixView x, const std::vector<float>& mean, size_t begin, size_t count, MatF* out) {
@@ -62,11 +63,22 @@ MatF Orthonormalize(const MatF& y) {
 }  // namespace
 
 void Pca::FinishInit() {
+  if (whiten_ > 0) {
+    whitened_ = Matrix::FromView(basis_.view());
+    const double floor = whiten_ * total_variance_ / static_cast<double>(std::max<size_t>(dim_, 1));
+    for (size_t i = 0; i < k_; ++i) {
+      const float f = static_cast<float>(1.0 / std::sqrt(std::max(explained_variance_[i], 0.0) + floor + 1e-30));
+      float* w = whitened_.row(i);
+      for (size_t c = 0; c < dim_; ++c) w[c] *= f;
+    }
+  } else {
+    whitened_ = Matrix();
+  }
   projected_mean_.assign(k_, 0.0f);
   if (!centre_) return;
   for (size_t i = 0; i < k_; ++i) {
     double s = 0.0;
-    const float* w = basis_.row(i);
+    const float* w = projection().row(i);
     for (size_t c = 0; c < dim_; ++c) s += static_cast<double>(w[c]) * mean_[c];
     projected_mean_[i] = static_cast<float>(s);
   }
@@ -200,12 +212,15 @@ Result<Pca> Pca::Fit(MatrixView x, const PcaOptions& opts) {
                                    std::to_string(std::min(n, d)) + "], got " + std::to_string(opts.components));
   }
   if (FirstNonFiniteRow(x) >= 0) return Status::Unprocessable("PCA input contains NaN or Inf");
+  if (!(opts.whiten >= 0.0 && opts.whiten <= 1e6))
+    return Status::InvalidArgument("whitening shrinkage must be in [0, 1e6]");
   const size_t k = static_cast<size_t>(opts.components);
   Pca pca;
   pca.dim_ = d;
   pca.k_ = k;
   pca.fitted_rows_ = n;
   pca.centre_ = opts.centre;
+  pca.whiten_ = opts.whiten;
   std::vector<double> mean;
   pca.total_variance_ = MeanAndTotalVariance(x, &mean);
   pca.mean_.assign(mean.begin(), mean.end());
@@ -239,11 +254,11 @@ static Status ProjectBy(ProductFn product, MatrixView basis, size_t dim, size_t 
 }
 
 Status Pca::ProjectNoCentre(MatrixView x, Matrix* out) const {
-  return ProjectBy(&SgemmNT, basis_.view(), dim_, k_, x, out);
+  return ProjectBy(&SgemmNT, projection().view(), dim_, k_, x, out);
 }
 
 Status Pca::ProjectNoCentreRowStable(MatrixView x, Matrix* out) const {
-  return ProjectBy(&SgemmNTRowStable, basis_.view(), dim_, k_, x, out);
+  return ProjectBy(&SgemmNTRowStable, projection().view(), dim_, k_, x, out);
 }
 
 Status Pca::Project(MatrixView x, Matrix* out) const {
@@ -265,6 +280,7 @@ std::string Pca::Serialize() const {
   w.Put<uint64_t>(fitted_rows_);
   w.Put<double>(total_variance_);
   w.Put<uint8_t>(centre_ ? 1 : 0);
+  w.Put<double>(whiten_);
   for (double v : explained_variance_) w.Put<double>(v);
   w.Raw(mean_.data(), mean_.size() * sizeof(float));
   w.Raw(basis_.data(), basis_.storage().size() * sizeof(float));
@@ -294,6 +310,9 @@ Result<Pca> Pca::Deserialize(std::string_view bytes) {
   uint8_t centre = 1;  // version 1 always centred
   if (version >= 2 && (!r.Get(&centre) || centre > 1)) return Status::Corruption("PCA blob: bad centring flag");
   p.centre_ = centre == 1;
+  if (version >= 3 && (!r.Get(&p.whiten_) || !(p.whiten_ >= 0.0 && p.whiten_ <= 1e6))) {
+    return Status::Corruption("PCA blob: bad whitening shrinkage");
+  }
   if (d == 0 || k == 0 || k > d || d > (1u << 20)) return Status::Corruption("PCA blob: bad shape");
   const size_t need = k * sizeof(double) + d * sizeof(float) + k * d * sizeof(float);
   if (r.remaining() != need) return Status::Corruption("PCA blob: wrong payload size");

@@ -21,9 +21,17 @@ TEST(WireTest, MapConfigRoundTripsIncludingFlann) {
   c.flann.iterations = 5;
   c.flann.trees = 2;
   c.flann.checks = 512;
+  c.sequence = SequenceMethod::kFilter;
+  c.whiten = true;
   auto back = DecodeMapConfig(EncodeMapConfig(c));
   ASSERT_OK(back.status());
   EXPECT_TRUE(*back == c);
+  EXPECT_TRUE(back->whiten);
+  EXPECT_EQ(back->sequence, SequenceMethod::kFilter);
+  // Whitening scales a PCA's components: without a PCA it is refused.
+  c.pca_components = 0;
+  EXPECT_EQ(ValidateMapConfig(c).code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(ValidateMapConfig(c).message().find("whiten"), std::string::npos);
 }
 
 TEST(WireTest, MapConfigDefaultsAndStrictFields) {
@@ -44,6 +52,7 @@ TEST(WireTest, MapConfigDefaultsAndStrictFields) {
         Case{R"({"dim": 16, "delta_length": "4"})", "delta_length"},
         Case{R"({"dim": 16, "descriptor": 3})", "descriptor"}, Case{R"({"dim": 16, "descriptor": "fancy"})", "fancy"},
         Case{R"({"dim": 16, "flann": {"checks": 1e3}})", "checks"}, Case{R"({"dim": 16, "flann": []})", "flann"},
+        Case{R"({"dim": 16, "whiten": 1})", "whiten"}, Case{R"({"dim": 16, "sequence": "best"})", "sequence"},
         Case{R"([1, 2])", "object"}, Case{R"({"dim": 16)", "malformed"}}) {
     auto r = DecodeMapConfig(c.body);
     ASSERT_FALSE(r.ok()) << c.body;

@@ -35,6 +35,7 @@ TEST_P(MapSpaceTest, StreamEqualsBatch) {
     PcaOptions po;
     po.components = 8;
     po.centre = centre;
+    po.whiten = centre ? 0.0 : 3.0;  // the uncentred cases also whiten
     pca = std::make_shared<const Pca>(std::move(Pca::Fit(frames.view(), po)).value());
   }
   const MapSpace space(op, 6, frames.dim(), pca);

@@ -169,11 +169,11 @@ TEST(PcaTest, AVersionOneBlobLoadsAsCentred) {
   auto a = Pca::Fit(p.data, o);
   ASSERT_OK(a.status());
   std::string v2 = a->Serialize();
-  // Version 1 = version 2 without the flag byte after the header
-  // (magic 8, version 4, dim 8, k 8, rows 8, total variance 8).
+  // Version 1 = version 3 without the flag byte and the whitening double
+  // after the header (magic 8, version 4, dim 8, k 8, rows 8, total variance 8).
   constexpr size_t kFlagAt = 8 + 4 + 8 + 8 + 8 + 8;
   ASSERT_EQ(v2[kFlagAt], 1);
-  std::string v1 = v2.substr(0, kFlagAt) + v2.substr(kFlagAt + 1, v2.size() - kFlagAt - 1 - 4);
+  std::string v1 = v2.substr(0, kFlagAt) + v2.substr(kFlagAt + 9, v2.size() - kFlagAt - 9 - 4);
   const uint32_t one = 1;
   std::memcpy(&v1[8], &one, 4);
   const uint32_t crc = Crc32(v1.data(), v1.size());
@@ -187,6 +187,49 @@ TEST(PcaTest, AVersionOneBlobLoadsAsCentred) {
   const uint32_t crc2 = Crc32(v2.data(), v2.size() - 4);
   std::memcpy(&v2[v2.size() - 4], &crc2, 4);
   EXPECT_EQ(Pca::Deserialize(v2).status().code(), StatusCode::kCorruption);
+}
+
+// Shrinkage whitening: on the fitted data, component j's variance becomes
+// ev_j / (ev_j + a mean(ev)); the factor survives serialization; a version-2
+// blob (before whitening existed) loads unwhitened.
+TEST(PcaTest, WhiteningScalesEachComponentAndSurvivesSerialization) {
+  const Planted p = MakePlanted(600, 24, 4, 17);
+  PcaOptions o;
+  o.components = 4;
+  o.whiten = 3.0;
+  auto w = Pca::Fit(p.data, o);
+  ASSERT_OK(w.status());
+  EXPECT_DOUBLE_EQ(w->whitening(), 3.0);
+  Matrix out;
+  ASSERT_OK(w->Project(p.data, &out));
+  const double floor = 3.0 * w->total_variance() / 24.0;
+  for (size_t j = 0; j < 4; ++j) {
+    double s = 0, s2 = 0;
+    for (size_t r = 0; r < out.rows(); ++r) s += out.at(r, j), s2 += static_cast<double>(out.at(r, j)) * out.at(r, j);
+    const double var = s2 / out.rows() - (s / out.rows()) * (s / out.rows());
+    const double ev = w->explained_variance()[j];
+    EXPECT_NEAR(var, ev / (ev + floor), 0.02 * ev / (ev + floor)) << "component " << j;
+  }
+  const std::string v3 = w->Serialize();
+  auto back = Pca::Deserialize(v3);
+  ASSERT_OK(back.status());
+  EXPECT_DOUBLE_EQ(back->whitening(), 3.0);
+  Matrix again;
+  ASSERT_OK(back->Project(p.data, &again));
+  EXPECT_EQ(again.storage(), out.storage());
+  // Version 2: no whitening double.
+  constexpr size_t kAfterFlag = 8 + 4 + 8 + 8 + 8 + 8 + 1;
+  std::string v2 = v3.substr(0, kAfterFlag) + v3.substr(kAfterFlag + 8, v3.size() - kAfterFlag - 8 - 4);
+  const uint32_t two = 2;
+  std::memcpy(&v2[8], &two, 4);
+  const uint32_t crc = Crc32(v2.data(), v2.size());
+  v2.append(reinterpret_cast<const char*>(&crc), 4);
+  auto old = Pca::Deserialize(v2);
+  ASSERT_OK(old.status());
+  EXPECT_DOUBLE_EQ(old->whitening(), 0.0);
+  EXPECT_EQ(old->basis().storage(), w->basis().storage());
+  o.whiten = -1;
+  EXPECT_EQ(Pca::Fit(p.data, o).status().code(), StatusCode::kInvalidArgument);
 }
 
 TEST(PcaTest, DamagedBytesAreCorruptionNotCrash) {

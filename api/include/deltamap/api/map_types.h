@@ -43,6 +43,9 @@ struct MapConfig {
   // runs on a sparse support: a default must serve every map size, and the
   // dense filter serves maps of up to kMaxDenseFilterRows rows.
   SequenceMethod sequence = SequenceMethod::kSeqMatch;
+  // Shrinkage whitening of the PCA components (a = 3), fitted with the PCA
+  // on the first traverse. Needs a PCA. Default: false.
+  bool whiten = false;
   bool operator==(const MapConfig& o) const;
 };
 Status ValidateMapConfig(const MapConfig& c);

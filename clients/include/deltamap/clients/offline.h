@@ -57,6 +57,7 @@ inline index::SeqMatchOptions SingleFrame() {
 struct MatchOptions {
   index::DescriptorOptions descriptor;              // op, L, mode
   int pca_components = 0;                           // 0 = no PCA
+  double whiten = 0;                                // PCA shrinkage whitening a (0 = off; the server's "whiten" is 3)
   index::SeqMatchOptions seqmatch = SingleFrame();  // length 1 = no SeqMatch
   index::IndexOptions index;
   int candidates = 10;  // top-K per frame for candidate SeqMatch / recall@K

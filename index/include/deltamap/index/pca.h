@@ -35,6 +35,11 @@ struct PcaOptions {
   int power_iterations = 2;  // randomised only: more = more accurate, each costs 2 passes. Default: 2.
   uint64_t seed = 301;       // randomised only: the test matrix seed (fits are deterministic).
   bool centre = true;        // Project subtracts the mean (false: see above). Default: true.
+  // Shrinkage whitening: component j is scaled by 1 / sqrt(ev_j + a * mean(ev))
+  // (ev_j its variance, mean(ev) the mean variance over all input
+  // dimensions), so the dominant directions no longer swamp cosine
+  // distances; a = whiten > 0. Default: 0 (off).
+  double whiten = 0.0;
 };
 
 class Pca {
@@ -50,7 +55,9 @@ class Pca {
   const Matrix& basis() const { return basis_; }
   // Whether Project subtracts the mean.
   bool centres() const { return centre_; }
-  // mean * W^T, k floats (zeros when !centres()): what Project subtracts.
+  // The whitening shrinkage a (0 = none); projections are then scaled per component.
+  double whitening() const { return whiten_; }
+  // mean * W^T (whitened), k floats (zeros when !centres()): what Project subtracts.
   const std::vector<float>& projected_mean() const { return projected_mean_; }
   // Variance captured by each component (descending) and its sum over the total.
   const std::vector<double>& explained_variance() const { return explained_variance_; }
@@ -78,8 +85,11 @@ class Pca {
   uint64_t fitted_rows_ = 0;
   double total_variance_ = 0.0;
   bool centre_ = true;
+  double whiten_ = 0.0;
   std::vector<float> mean_;
   Matrix basis_;
+  Matrix whitened_;  // basis_ with row j scaled by the whitening factor (empty without whitening)
+  const Matrix& projection() const { return whiten_ > 0 ? whitened_ : basis_; }
   std::vector<float> projected_mean_;
   std::vector<double> explained_variance_;
   void FinishInit();
