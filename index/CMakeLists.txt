@@ -13,6 +13,7 @@ target_sources(deltamap_index PRIVATE
   src/npy.cc
   src/pca.cc
   src/seq_filter.cc
+  src/sparse_filter.cc
   src/seqmatch.cc
   src/stress.cc
   src/synthetic.cc)

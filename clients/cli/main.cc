@@ -73,6 +73,7 @@ offline commands (local files, no server):
       --sequence seqmatch|filter  sequence method (default seqmatch; filter: the
                               velocity-state filter on the full distance matrix)
       --lag N                 the filter's fixed lag (default 3; 0 = filtered only)
+      --sparse                the filter on a sparse support, seeded by each frame's top --candidates (lag 0)
       --whiten                shrinkage-whiten the PCA components (a = 3; needs --pca)
       --reference-compat      the published code's zero padding and zero-sum fallback
       --verbose               timings on stderr
@@ -227,7 +228,7 @@ int Match(int argc, char** argv) {
   Args a = Parse(argc, argv, 2,
                  {"--op", "-L", "--pca", "--seqmatch", "--min-pairs", "--index", "--checks", "--candidates",
                   "--seqmatch-mode", "--sequence", "--lag", "--velocities", "--out"},
-                 {"--reference-compat", "--causal", "--velocity", "--verbose", "--whiten"});
+                 {"--reference-compat", "--causal", "--velocity", "--verbose", "--whiten", "--sparse"});
   if (a.positional.size() != 2) Fail("match needs REF.npy and QUERY.npy");
   dc::MatchOptions o;
   o.descriptor = DescriptorFrom(a);
@@ -267,6 +268,8 @@ int Match(int argc, char** argv) {
       Fail("--sequence must be seqmatch or filter");
   }
   if (a.values.count("--lag")) o.filter.lag = static_cast<int>(ToInt("--lag", a.values.at("--lag")));
+  o.sparse = a.flags.count("--sparse") > 0;
+  if (o.sparse && o.sequence != dc::MatchOptions::Sequence::kFilter) Fail("--sparse goes with --sequence filter");
   if (a.flags.count("--whiten")) {
     if (o.pca_components <= 0) Fail("--whiten needs --pca K");
     o.whiten = 3.0;

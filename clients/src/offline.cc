@@ -12,6 +12,7 @@
 #include "deltamap/index/map_space.h"
 #include "deltamap/index/npy.h"
 #include "deltamap/index/pca.h"
+#include "deltamap/index/sparse_filter.h"
 
 namespace deltamap::clients {
 namespace {
@@ -135,7 +136,20 @@ Result<index::SeqMatchResult> FilterVectors(const index::NnIndex& idx, index::Ma
   report->seconds_search = Since(t0);
   t0 = Clock::now();
   DELTAMAP_RETURN_IF_ERROR(index::ValidateFilterOptions(opts.filter));
-  const auto est = index::FilterAll(dist, norms.query, opts.filter, {}, norms.reference_median);
+  std::vector<index::FilterEstimate> est;
+  if (opts.sparse) {
+    index::Neighbors nn;
+    const size_t k = static_cast<size_t>(std::max(1, opts.candidates));
+    DELTAMAP_RETURN_IF_ERROR(idx.Search(qry, k, &nn));
+    index::SparseFilterOptions so;
+    so.filter = opts.filter;
+    index::SparseSequenceFilter f(idx.vectors(), so, {}, norms.reference_median);
+    for (size_t j = 0; j < qry.rows(); ++j) {
+      est.push_back(f.Push(qry.row(j), norms.query[j], std::span<const int64_t>(&nn.ids[j * k], k)));
+    }
+  } else {
+    est = index::FilterAll(dist, norms.query, opts.filter, {}, norms.reference_median);
+  }
   report->seconds_seqmatch = Since(t0);
   index::SeqMatchResult sr;
   sr.top_k = 1;

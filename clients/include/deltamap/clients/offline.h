@@ -67,6 +67,9 @@ struct MatchOptions {
   // 1 - confidence, so thresholds and PR curves order by confidence.
   enum class Sequence { kSeqMatch, kFilter } sequence = Sequence::kSeqMatch;
   index::FilterOptions filter;
+  // The filter on a sparse support (index/sparse_filter.h), seeded every
+  // frame by the query's top `candidates` from the index; lag 0.
+  bool sparse = false;
   bool verbose = false;
 };
 

@@ -1,0 +1,89 @@
+// SparseSequenceFilter: the velocity-state filter (seq_filter.h) on a
+// sparse support, for maps too large to hold K x N state per session.
+//
+// The posterior lives on bands: row intervals (each inside one traverse)
+// around the strongest hypotheses. Per query delta:
+//  - predict inside each band, as the dense filter does (a band first grows
+//    by ceil(max V) + 1 rows at its far end, so mass can move forward);
+//  - seeds (the top candidates of a search of the whole map, given by the
+//    caller) open bands of +-band_half_width rows where there are none; the
+//    relocalisation mass eps is spread uniformly over the seeds' rows
+//    instead of the dense filter's velocity-SeqMatch proposal over every row;
+//  - distances are computed exactly on the support only; the column's mean
+//    and std for the z-score come from a fixed, evenly spaced sample of the
+//    reference (sample_rows rows, the same every step);
+//  - after the update, band edges carrying less than edge_floor x the
+//    largest row mass are trimmed (never within +-band_half_width of a
+//    band's peak), bands with less than band_floor of the mass are dropped,
+//    at most max_bands are kept (by mass), and the posterior renormalised.
+// No fixed-lag smoothing: every answer is final at once (lag 0).
+// Cost per step: about (bands x (2 W + 1) + sample_rows) dot products plus
+// the dense filter's work on the support. Not thread-safe.
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "deltamap/index/matrix.h"
+#include "deltamap/index/seq_filter.h"
+
+namespace deltamap::index {
+
+struct SparseFilterOptions {
+  FilterOptions filter;       // lambda, rho, tau, epsilon, velocities, confidence_window (lag and proposal unused)
+  int band_half_width = 64;   // rows either side of a seed or a peak. Default: 64.
+  int max_bands = 8;          // strongest hypotheses kept. Default: 8.
+  double band_floor = 1e-4;   // a band with less posterior mass is dropped. Default: 1e-4.
+  double edge_floor = 1e-6;   // band edges below this x the largest row mass are trimmed. Default: 1e-6.
+  size_t sample_rows = 1024;  // reference rows for the z-score's mean and std. Default: 1024.
+};
+
+Status ValidateSparseFilterOptions(const SparseFilterOptions& o);
+
+class SparseSequenceFilter {
+ public:
+  // ref: the map's stored vectors (unit rows), outliving the filter;
+  // segment_starts and reference_norm as for SequenceFilter.
+  // REQUIRES ValidateSparseFilterOptions(opts).ok(), ref.rows() > 0.
+  SparseSequenceFilter(MatrixView ref, SparseFilterOptions opts, std::vector<int64_t> segment_starts,
+                       double reference_norm);
+
+  // q: the query delta (ref.dim() floats, unit); query_norm its norm before
+  // normalisation; seeds: candidate rows from a search of the whole map
+  // (may be empty between searches; -1 entries are ignored).
+  FilterEstimate Push(const float* q, double query_norm, std::span<const int64_t> seeds);
+
+  // Rows currently in the support, and the number of bands.
+  size_t support_rows() const;
+  size_t bands() const { return bands_.size(); }
+  // Mass of the strongest band (1 when the posterior sits in one place).
+  double top_band_mass() const;
+
+ private:
+  struct Band {
+    int64_t lo = 0, hi = 0;  // rows [lo, hi), inside one segment
+    std::vector<double> a;   // K x (hi - lo), row-major by velocity
+    size_t width() const { return static_cast<size_t>(hi - lo); }
+  };
+  std::pair<int64_t, int64_t> SegmentOf(int64_t row) const;
+  void Predict();
+  void Seed(std::span<const int64_t> seeds, std::vector<int64_t>* seed_rows);
+  void Relocalise(const std::vector<int64_t>& seed_rows);
+  bool Update(const float* q, double query_norm);
+  void Prune();
+  void Normalise();
+  FilterEstimate Estimate(int64_t step, bool informative) const;
+  void Merge();
+
+  MatrixView ref_;
+  SparseFilterOptions opts_;
+  size_t k_ = 0;
+  std::vector<std::pair<int64_t, int64_t>> segments_;
+  std::vector<size_t> sample_;  // rows for the z-score statistics
+  double gate_ = 0.0;
+  std::vector<Band> bands_;
+  int64_t step_ = 0;
+};
+
+}  // namespace deltamap::index

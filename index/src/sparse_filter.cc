@@ -1,0 +1,290 @@
+#include "deltamap/index/sparse_filter.h"
+
+#include <algorithm>
+#include <cassert>
+#include <cmath>
+#include <numeric>
+
+namespace deltamap::index {
+namespace {
+
+double Dot(const float* a, const float* b, size_t dim) {
+  double s = 0.0;
+  for (size_t i = 0; i < dim; ++i) s += static_cast<double>(a[i]) * b[i];
+  return s;
+}
+
+}  // namespace
+
+Status ValidateSparseFilterOptions(const SparseFilterOptions& o) {
+  DELTAMAP_RETURN_IF_ERROR(ValidateFilterOptions(o.filter));
+  if (o.band_half_width < 1 || o.band_half_width > 100000) {
+    return Status::InvalidArgument("band half width must be in [1, 100000]");
+  }
+  if (o.max_bands < 1 || o.max_bands > 1024) return Status::InvalidArgument("max bands must be in [1, 1024]");
+  if (!(o.band_floor >= 0.0 && o.band_floor < 1.0)) return Status::InvalidArgument("band floor must be in [0, 1)");
+  if (!(o.edge_floor >= 0.0 && o.edge_floor < 1.0)) return Status::InvalidArgument("edge floor must be in [0, 1)");
+  if (o.sample_rows < 2 || o.sample_rows > (size_t{1} << 20)) {
+    return Status::InvalidArgument("sample rows must be in [2, 2^20]");
+  }
+  return Status::Ok();
+}
+
+SparseSequenceFilter::SparseSequenceFilter(MatrixView ref, SparseFilterOptions opts,
+                                           std::vector<int64_t> segment_starts, double reference_norm)
+    : ref_(ref), opts_(std::move(opts)), k_(opts_.filter.velocities.size()), gate_(opts_.filter.tau * reference_norm) {
+  assert(ValidateSparseFilterOptions(opts_).ok() && ref_.rows() > 0);
+  const int64_t n = static_cast<int64_t>(ref_.rows());
+  std::vector<int64_t> starts{0};
+  for (int64_t s : segment_starts) {
+    const int64_t c = std::clamp<int64_t>(s, 0, n);
+    if (c > starts.back()) starts.push_back(c);
+  }
+  for (size_t s = 0; s < starts.size(); ++s)
+    segments_.emplace_back(starts[s], s + 1 < starts.size() ? starts[s + 1] : n);
+  const size_t m = std::min(opts_.sample_rows, ref_.rows());
+  for (size_t i = 0; i < m; ++i) sample_.push_back(i * ref_.rows() / m);
+}
+
+std::pair<int64_t, int64_t> SparseSequenceFilter::SegmentOf(int64_t row) const {
+  auto it = std::upper_bound(segments_.begin(), segments_.end(), row,
+                             [](int64_t r, const std::pair<int64_t, int64_t>& s) { return r < s.first; });
+  return *(it - 1);
+}
+
+// The dense predict, band by band: shift by each velocity (the band grows
+// forward first), then the symmetric velocity mix.
+void SparseSequenceFilter::Predict() {
+  const auto& v = opts_.filter.velocities;
+  const int64_t grow = static_cast<int64_t>(std::ceil(v.back())) + 1;
+  const double rho = opts_.filter.rho;
+  for (Band& b : bands_) {
+    const int64_t se = SegmentOf(b.lo).second, hi = std::min(se, b.hi + grow);
+    const size_t w_old = b.width(), w = static_cast<size_t>(hi - b.lo);
+    std::vector<double> shifted(k_ * w, 0.0), mixed(k_ * w, 0.0);
+    for (size_t k = 0; k < k_; ++k) {
+      const int64_t n = static_cast<int64_t>(std::floor(v[k]));
+      const double f = v[k] - static_cast<double>(n);
+      for (size_t i = 0; i < w; ++i) {
+        const int64_t src = static_cast<int64_t>(i) - n;
+        double x = 0.0;
+        if (src >= 0 && src < static_cast<int64_t>(w_old)) x += (1.0 - f) * b.a[k * w_old + static_cast<size_t>(src)];
+        if (src - 1 >= 0 && src - 1 < static_cast<int64_t>(w_old))
+          x += f * b.a[k * w_old + static_cast<size_t>(src - 1)];
+        shifted[k * w + i] = x;
+      }
+    }
+    for (size_t k = 0; k < k_; ++k) {
+      const double keep = 1.0 - 2.0 * rho + (k == 0 ? rho : 0.0) + (k + 1 == k_ ? rho : 0.0);
+      for (size_t i = 0; i < w; ++i) {
+        const double x = shifted[k * w + i];
+        mixed[k * w + i] += keep * x;
+        if (k > 0) mixed[(k - 1) * w + i] += rho * x;
+        if (k + 1 < k_) mixed[(k + 1) * w + i] += rho * x;
+      }
+    }
+    b.hi = hi;
+    b.a = std::move(mixed);
+  }
+}
+
+// Bands around the seeds that fall outside the support; *seed_rows gets
+// every row within +-W of a seed (for the relocalisation mass).
+void SparseSequenceFilter::Seed(std::span<const int64_t> seeds, std::vector<int64_t>* seed_rows) {
+  const int64_t W = opts_.band_half_width, n = static_cast<int64_t>(ref_.rows());
+  for (int64_t r : seeds) {
+    if (r < 0 || r >= n) continue;
+    const auto [sb, se] = SegmentOf(r);
+    const int64_t lo = std::max(sb, r - W), hi = std::min(se, r + W + 1);
+    for (int64_t i = lo; i < hi; ++i) seed_rows->push_back(i);
+    const bool covered =
+        std::any_of(bands_.begin(), bands_.end(), [&](const Band& b) { return r >= b.lo && r < b.hi; });
+    if (covered) continue;
+    Band b;
+    b.lo = lo;
+    b.hi = hi;
+    b.a.assign(k_ * b.width(), 0.0);
+    bands_.push_back(std::move(b));
+  }
+  std::sort(seed_rows->begin(), seed_rows->end());
+  seed_rows->erase(std::unique(seed_rows->begin(), seed_rows->end()), seed_rows->end());
+  Merge();
+}
+
+// Overlapping or touching bands of one segment become one (masses add).
+void SparseSequenceFilter::Merge() {
+  std::sort(bands_.begin(), bands_.end(), [](const Band& a, const Band& b) { return a.lo < b.lo; });
+  std::vector<Band> out;
+  for (Band& b : bands_) {
+    if (out.empty() || b.lo > out.back().hi || SegmentOf(b.lo) != SegmentOf(out.back().lo)) {
+      out.push_back(std::move(b));
+      continue;
+    }
+    Band& m = out.back();
+    const int64_t lo = m.lo, hi = std::max(m.hi, b.hi);
+    const size_t w = static_cast<size_t>(hi - lo);
+    std::vector<double> a(k_ * w, 0.0);
+    for (const Band* src : {&m, &b}) {
+      for (size_t k = 0; k < k_; ++k) {
+        for (size_t i = 0; i < src->width(); ++i) {
+          a[k * w + static_cast<size_t>(src->lo - lo) + i] += src->a[k * src->width() + i];
+        }
+      }
+    }
+    m.hi = hi;
+    m.a = std::move(a);
+  }
+  bands_ = std::move(out);
+}
+
+void SparseSequenceFilter::Normalise() {
+  double s = 0.0;
+  for (const Band& b : bands_) s = std::accumulate(b.a.begin(), b.a.end(), s);
+  if (!(s > 0.0) || !std::isfinite(s)) {  // nothing left: spread evenly over the support
+    const double u = 1.0 / static_cast<double>(std::max<size_t>(k_ * support_rows(), 1));
+    for (Band& b : bands_) std::fill(b.a.begin(), b.a.end(), u);
+    return;
+  }
+  for (Band& b : bands_)
+    for (double& x : b.a) x /= s;
+}
+
+// alpha = (1 - eps) alpha + eps / (K |R|) on the rows R near the seeds (the
+// whole support when this step had none).
+void SparseSequenceFilter::Relocalise(const std::vector<int64_t>& seed_rows) {
+  const double eps = opts_.filter.epsilon;
+  const size_t rows = seed_rows.empty() ? support_rows() : seed_rows.size();
+  if (rows == 0) return;
+  const double add = eps / static_cast<double>(k_ * rows);
+  for (Band& b : bands_) {
+    for (double& x : b.a) x *= 1.0 - eps;
+    for (size_t i = 0; i < b.width(); ++i) {
+      const int64_t row = b.lo + static_cast<int64_t>(i);
+      if (!seed_rows.empty() && !std::binary_search(seed_rows.begin(), seed_rows.end(), row)) continue;
+      for (size_t k = 0; k < k_; ++k) b.a[k * b.width() + i] += add;
+    }
+  }
+}
+
+// The emission on the support, z-scored with the sample's statistics;
+// false when gated (no emission).
+bool SparseSequenceFilter::Update(const float* q, double query_norm) {
+  if (query_norm < gate_) return false;
+  double s = 0.0, s2 = 0.0;
+  for (size_t r : sample_) {
+    const double d = 1.0 - Dot(ref_.row(r), q, ref_.dim());
+    s += d;
+    s2 += d * d;
+  }
+  const double mean = s / static_cast<double>(sample_.size());
+  const double sd = std::sqrt(std::max(0.0, s2 / static_cast<double>(sample_.size()) - mean * mean));
+  if (!(sd > 0.0)) return false;
+  const double lambda = opts_.filter.lambda;
+  for (Band& b : bands_) {
+    for (size_t i = 0; i < b.width(); ++i) {
+      const double d = 1.0 - Dot(ref_.row(static_cast<size_t>(b.lo) + i), q, ref_.dim());
+      const double e = std::exp(-lambda * (d - mean) / sd);
+      for (size_t k = 0; k < k_; ++k) b.a[k * b.width() + i] *= e;
+    }
+  }
+  Normalise();
+  return true;
+}
+
+void SparseSequenceFilter::Prune() {
+  double pmax = 0.0;
+  std::vector<std::vector<double>> p(bands_.size());
+  for (size_t j = 0; j < bands_.size(); ++j) {
+    const Band& b = bands_[j];
+    p[j].assign(b.width(), 0.0);
+    for (size_t k = 0; k < k_; ++k)
+      for (size_t i = 0; i < b.width(); ++i) p[j][i] += b.a[k * b.width() + i];
+    pmax = std::max(pmax, *std::max_element(p[j].begin(), p[j].end()));
+  }
+  const double edge = opts_.edge_floor * pmax;
+  const int64_t W = opts_.band_half_width;
+  std::vector<std::pair<double, Band>> kept;
+  for (size_t j = 0; j < bands_.size(); ++j) {
+    Band& b = bands_[j];
+    const int64_t peak = static_cast<int64_t>(std::max_element(p[j].begin(), p[j].end()) - p[j].begin());
+    int64_t lo = 0, hi = static_cast<int64_t>(b.width());
+    while (lo < peak - W && p[j][static_cast<size_t>(lo)] < edge) ++lo;
+    while (hi - 1 > peak + W && p[j][static_cast<size_t>(hi - 1)] < edge) --hi;
+    const double mass = std::accumulate(p[j].begin() + lo, p[j].begin() + hi, 0.0);
+    if (mass < opts_.band_floor) continue;
+    Band t;
+    t.lo = b.lo + lo;
+    t.hi = b.lo + hi;
+    t.a.resize(k_ * t.width());
+    for (size_t k = 0; k < k_; ++k) {
+      std::copy(b.a.begin() + static_cast<long>(k * b.width()) + lo,
+                b.a.begin() + static_cast<long>(k * b.width()) + hi, t.a.begin() + static_cast<long>(k * t.width()));
+    }
+    kept.emplace_back(mass, std::move(t));
+  }
+  std::sort(kept.begin(), kept.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+  if (kept.size() > static_cast<size_t>(opts_.max_bands)) kept.resize(static_cast<size_t>(opts_.max_bands));
+  bands_.clear();
+  for (auto& [m, b] : kept) bands_.push_back(std::move(b));
+  std::sort(bands_.begin(), bands_.end(), [](const Band& a, const Band& b) { return a.lo < b.lo; });
+  Normalise();
+}
+
+FilterEstimate SparseSequenceFilter::Estimate(int64_t step, bool informative) const {
+  FilterEstimate e;
+  e.step = step;
+  e.informative = informative;
+  double best = -1.0, vel = 0.0;
+  for (const Band& b : bands_) {
+    for (size_t k = 0; k < k_; ++k) {
+      for (size_t i = 0; i < b.width(); ++i) vel += opts_.filter.velocities[k] * b.a[k * b.width() + i];
+    }
+    for (size_t i = 0; i < b.width(); ++i) {
+      double p = 0.0;
+      for (size_t k = 0; k < k_; ++k) p += b.a[k * b.width() + i];
+      if (p > best) best = p, e.ref = b.lo + static_cast<int64_t>(i);
+    }
+  }
+  if (e.ref < 0) return e;
+  e.velocity = vel;
+  const auto [sb, se] = SegmentOf(e.ref);
+  const int64_t lo = std::max(sb, e.ref - opts_.filter.confidence_window);
+  const int64_t hi = std::min(se - 1, e.ref + opts_.filter.confidence_window);
+  double near = 0.0;
+  for (const Band& b : bands_) {
+    for (int64_t r = std::max(lo, b.lo); r <= std::min(hi, b.hi - 1); ++r) {
+      for (size_t k = 0; k < k_; ++k) near += b.a[k * b.width() + static_cast<size_t>(r - b.lo)];
+    }
+  }
+  e.confidence = std::clamp(near, 0.0, 1.0);
+  return e;
+}
+
+FilterEstimate SparseSequenceFilter::Push(const float* q, double query_norm, std::span<const int64_t> seeds) {
+  const bool first = bands_.empty();
+  if (!first) Predict();
+  std::vector<int64_t> seed_rows;
+  Seed(seeds, &seed_rows);
+  if (first) {
+    for (Band& b : bands_) std::fill(b.a.begin(), b.a.end(), 1.0);  // uniform over the seeds' rows
+  }
+  Normalise();
+  if (!first) Relocalise(seed_rows);
+  const bool informative = !bands_.empty() && Update(q, query_norm);
+  Prune();
+  return Estimate(step_++, informative);
+}
+
+size_t SparseSequenceFilter::support_rows() const {
+  size_t n = 0;
+  for (const Band& b : bands_) n += b.width();
+  return n;
+}
+
+double SparseSequenceFilter::top_band_mass() const {
+  double best = 0.0;
+  for (const Band& b : bands_) best = std::max(best, std::accumulate(b.a.begin(), b.a.end(), 0.0));
+  return best;
+}
+
+}  // namespace deltamap::index
