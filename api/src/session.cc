@@ -16,7 +16,7 @@ FrameStream::FrameStream(std::shared_ptr<const MapSnapshot> map, const SessionOp
                                                               : SearchMode::kTracking),
       space_(map_->space()),
       stream_(space_),
-      method_(ResolveMethod(*map_, opts).ok() ? *ResolveMethod(*map_, opts) : SequenceMethod::kSeqMatch),
+      method_(ResolveMethod(*map_, opts).value()),
       min_confidence_(opts.min_confidence >= 0             ? opts.min_confidence
                       : method_ == SequenceMethod::kFilter ? 0.9f
                                                            : 0.5f) {
@@ -24,6 +24,13 @@ FrameStream::FrameStream(std::shared_ptr<const MapSnapshot> map, const SessionOp
   if (method_ == SequenceMethod::kFilter) {
     index::FilterOptions fo;
     if (opts_.lag >= 0) fo.lag = opts_.lag;
+    if (map_->rows() > opts_.dense_filter_max_rows) {
+      index::SparseFilterOptions so;
+      so.filter = fo;
+      sparse_ = std::make_unique<index::SparseSequenceFilter>(map_->index->vectors(), so, map_->segment_starts,
+                                                              map_->delta_norm);
+      return;
+    }
     filter_ = std::make_unique<index::SequenceFilter>(map_->rows(), fo, map_->segment_starts, map_->delta_norm);
     return;
   }
@@ -60,7 +67,10 @@ void FrameStream::PushProjected(const float* projected, uint64_t seq, std::vecto
   }
   r.centre = static_cast<int64_t>(seq) - stream_.lag();
   if (method_ == SequenceMethod::kFilter) {
-    FilterFrame(r, norm, out);
+    if (sparse_)
+      SparseFrame(r, norm, out);
+    else
+      FilterFrame(r, norm, out);
     return;
   }
   out->push_back(SeqMatchFrame(std::move(r)));

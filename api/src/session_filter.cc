@@ -8,12 +8,35 @@
 namespace deltamap::api {
 
 Result<SequenceMethod> FrameStream::ResolveMethod(const MapSnapshot& map, const SessionOptions& opts) {
-  const SequenceMethod want = opts.sequence.value_or(map.config.sequence);
-  if (want != SequenceMethod::kFilter || map.rows() <= kMaxDenseFilterRows) return want;
-  if (!opts.sequence) return SequenceMethod::kSeqMatch;
-  return Status::Unprocessable("the filter runs on maps of up to " + std::to_string(kMaxDenseFilterRows) +
-                               " stored rows; map '" + map.name + "' has " + std::to_string(map.rows()) +
-                               ": open the session with \"sequence\": \"seqmatch\"");
+  return opts.sequence.value_or(map.config.sequence);
+}
+
+FrameResult FrameStream::FilterAnswer(const index::FilterEstimate& e, FrameResult f) const {
+  f.centre = filter_first_centre_ + e.step;  // before Place, which measures from it
+  f.status = e.informative ? FrameStatus::kMatched : FrameStatus::kStationary;
+  f.confidence = static_cast<float>(e.confidence);
+  f.score = f.ratio = 1.0f - f.confidence;
+  f.accepted = e.informative && f.confidence >= min_confidence_;
+  if (e.ref >= 0) Place(e.ref, static_cast<float>(e.velocity), &f);
+  return f;
+}
+
+// The sparse filter: seeds from a search of the whole map every
+// global_every frames, and every frame while no band holds half the mass.
+void FrameStream::SparseFrame(const FrameResult& r, float norm, std::vector<FrameResult>* out) {
+  if (filter_first_centre_ < 0) filter_first_centre_ = r.centre;
+  const bool search = sparse_->bands() == 0 || sparse_->top_band_mass() < 0.5 || ++since_global_ >= opts_.global_every;
+  std::span<const int64_t> seeds;
+  if (search) {
+    since_global_ = 0;
+    ++global_searches_;
+    const index::MatrixView q(out_.data(), 1, map_->stored_dim);
+    if (map_->index->Search(q, static_cast<size_t>(opts_.candidates), &nn_, opts_.search_checks).ok()) seeds = nn_.ids;
+  }
+  const index::FilterEstimate e = sparse_->Push(out_.data(), norm, seeds);
+  FrameResult now = FilterAnswer(e, r);
+  if (search && !nn_.distances.empty()) now.single_frame_score = nn_.distances[0];
+  out->push_back(now);
 }
 
 void FrameStream::FilterFrame(const FrameResult& r, float norm, std::vector<FrameResult>* out) {
@@ -24,20 +47,11 @@ void FrameStream::FilterFrame(const FrameResult& r, float norm, std::vector<Fram
   column_.assign(d.data(), d.data() + ref.rows());
   const index::FilterStep step = filter_->Push(column_, norm);
   const float single = column_.empty() ? 0.0f : *std::min_element(column_.begin(), column_.end());
-  auto answer = [&](const index::FilterEstimate& e, FrameResult f) {
-    f.centre = filter_first_centre_ + e.step;  // before Place, which measures from it
-    f.status = e.informative ? FrameStatus::kMatched : FrameStatus::kStationary;
-    f.confidence = static_cast<float>(e.confidence);
-    f.score = f.ratio = 1.0f - f.confidence;
-    f.accepted = e.informative && f.confidence >= min_confidence_;
-    if (e.ref >= 0) Place(e.ref, static_cast<float>(e.velocity), &f);
-    return f;
-  };
-  FrameResult now = answer(step.now, r);
+  FrameResult now = FilterAnswer(step.now, r);
   now.single_frame_score = single;
   out->push_back(now);
   if (step.revised) {
-    FrameResult rev = answer(*step.revised, r);
+    FrameResult rev = FilterAnswer(*step.revised, r);
     rev.revised = true;
     out->push_back(rev);
   }

@@ -24,6 +24,9 @@ Status ValidateSparseFilterOptions(const SparseFilterOptions& o) {
   if (o.max_bands < 1 || o.max_bands > 1024) return Status::InvalidArgument("max bands must be in [1, 1024]");
   if (!(o.band_floor >= 0.0 && o.band_floor < 1.0)) return Status::InvalidArgument("band floor must be in [0, 1)");
   if (!(o.edge_floor >= 0.0 && o.edge_floor < 1.0)) return Status::InvalidArgument("edge floor must be in [0, 1)");
+  if (o.max_band_rows < 2 * o.band_half_width + 1 || o.max_band_rows > 1000000) {
+    return Status::InvalidArgument("max band rows must be in [2 x half width + 1, 1e6]");
+  }
   if (o.sample_rows < 2 || o.sample_rows > (size_t{1} << 20)) {
     return Status::InvalidArgument("sample rows must be in [2, 2^20]");
   }
@@ -210,6 +213,11 @@ void SparseSequenceFilter::Prune() {
     int64_t lo = 0, hi = static_cast<int64_t>(b.width());
     while (lo < peak - W && p[j][static_cast<size_t>(lo)] < edge) ++lo;
     while (hi - 1 > peak + W && p[j][static_cast<size_t>(hi - 1)] < edge) --hi;
+    const int64_t cap = opts_.max_band_rows;
+    if (hi - lo > cap) {  // the rows around the peak, as far as the band allows
+      lo = std::clamp<int64_t>(peak - cap / 2, lo, hi - cap);
+      hi = lo + cap;
+    }
     const double mass = std::accumulate(p[j].begin() + lo, p[j].begin() + hi, 0.0);
     if (mass < opts_.band_floor) continue;
     Band t;

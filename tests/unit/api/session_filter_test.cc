@@ -153,22 +153,38 @@ TEST(SessionFilterTest, AStopIsStationaryAndNeverAccepted) {
   EXPECT_EQ(stationary, stop_len - 6);
 }
 
-TEST(SessionFilterTest, TheDenseFilterIsRefusedOnlyWhenAskedForOnAMapTooLargeForIt) {
-  MapSnapshot snap;
-  snap.name = "big";
-  snap.config.sequence = SequenceMethod::kFilter;
-  snap.index = std::move(index::BuildIndex(deltamap::testing::Gaussian(kMaxDenseFilterRows + 1, 4, 1), {})).value();
-  SessionOptions o;
-  auto implicit = FrameStream::ResolveMethod(snap, o);
-  ASSERT_OK(implicit.status());
-  EXPECT_EQ(*implicit, SequenceMethod::kSeqMatch);
-  o.sequence = SequenceMethod::kFilter;
-  auto explicit_filter = FrameStream::ResolveMethod(snap, o);
-  EXPECT_EQ(explicit_filter.status().code(), StatusCode::kUnprocessable);
-  EXPECT_NE(explicit_filter.status().message().find("seqmatch"), std::string::npos);
-  snap.config.sequence = SequenceMethod::kSeqMatch;
-  o.sequence.reset();
-  EXPECT_EQ(*FrameStream::ResolveMethod(snap, o), SequenceMethod::kSeqMatch);
+// A map with more rows than dense_filter_max_rows runs the sparse filter:
+// no revisions, and it agrees with the dense filter (lag 0) on this route.
+TEST(SessionFilterTest, LargeMapsRunTheSparseFilterAndAgreeWithTheDenseOne) {
+  Fixture f;
+  SessionManager sm(*f.store, SessionLimits{});
+  SessionOptions dense;
+  dense.lag = 0;
+  SessionOptions sparse = dense;
+  sparse.dense_filter_max_rows = 100;  // the 1,493-row map counts as large
+  EXPECT_TRUE(FrameStream(f.store->Snapshot("m"), sparse).sparse_filter());
+  EXPECT_FALSE(FrameStream(f.store->Snapshot("m"), dense).sparse_filter());
+  auto a = sm.Open("m", dense), b = sm.Open("m", sparse);
+  ASSERT_OK(a.status());
+  ASSERT_OK(b.status());
+  const Streamed d = Stream(sm, a->id, f.pair.query, 10), s = Stream(sm, b->id, f.pair.query, 10);
+  size_t agree = 0, ok = 0, n = 0;
+  for (const auto& [c, x] : s.final) {
+    EXPECT_FALSE(x.revised);
+    EXPECT_EQ(x.method, SequenceMethod::kFilter);
+    ++n;
+    agree += std::llabs(x.frame - d.final.at(c).frame) <= 1;
+    ok += x.has_match && std::llabs(x.frame - f.pair.ground_truth[static_cast<size_t>(c)]) <= 2;
+  }
+  EXPECT_GE(agree, n * 95 / 100) << agree << " of " << n;
+  EXPECT_GT(static_cast<double>(ok) / n, 0.8);
+  // Both answer through the batch route the same way.
+  MatchParams p;
+  p.sequence = SequenceMethod::kFilter;
+  p.lag = 0;
+  auto batch = MatchQuery(*f.store->Snapshot("m"), f.pair.query.view(), p);
+  ASSERT_OK(batch.status());
+  for (const auto& [c, x] : d.final) ASSERT_EQ((*batch)[static_cast<size_t>(c)].frame, x.frame) << c;
 }
 
 // Session SeqMatch with velocity search: the same answers as the batch

@@ -6,6 +6,7 @@ add_executable(deltamap_index_tests
   pca_test.cc
   search_test.cc
   seq_filter_test.cc
+  sparse_filter_test.cc
   seqmatch_test.cc
   stress_test.cc)
 target_link_libraries(deltamap_index_tests PRIVATE deltamap_index GTest::gtest_main)

@@ -5,11 +5,14 @@
 // PCA (no centring: the delta kernel cancels the mean), pushed through a
 // streaming delta in the reduced space (L x k floats of state) and
 // L2-normalised. Then, by the session's sequence method:
-//  - filter: its distances to every stored row feed the velocity-state
-//    filter (index/seq_filter.h), which answers at once and revises the
-//    centre `lag` frames back (a second frame object, "revised": true).
-//    Memory: about (lag + 3) x 9 x N doubles for N stored rows, so maps of up
-//    to kMaxDenseFilterRows rows;
+//  - filter: on maps of up to dense_filter_max_rows stored rows, its
+//    distances to every stored row feed the velocity-state filter
+//    (index/seq_filter.h), which answers at once and revises the centre
+//    `lag` frames back (a second frame object, "revised": true); memory about
+//    (lag + 3) x 9 x N doubles. On larger maps the filter runs on a sparse
+//    support (index/sparse_filter.h), seeded by a search of the whole map
+//    every global_every frames and every frame while no band holds half the
+//    mass; no revisions;
 //  - seqmatch: searched (top-K) and fed to a causal SeqMatch whose window
 //    ends at the newest delta. Memory: L x k floats plus Ls query vectors
 //    and Ls top-K lists.
@@ -37,6 +40,7 @@
 #include "deltamap/index/descriptors.h"
 #include "deltamap/index/seq_filter.h"
 #include "deltamap/index/seqmatch.h"
+#include "deltamap/index/sparse_filter.h"
 
 namespace deltamap::api {
 
@@ -45,9 +49,7 @@ namespace deltamap::api {
 class FrameStream {
  public:
   // The method a session with these options uses on this map: its own
-  // choice, else the map's, except that a map too large for the dense
-  // filter falls back to seqmatch; kUnprocessable when the session asked for
-  // the filter on such a map.
+  // choice, else the map's.
   static Result<SequenceMethod> ResolveMethod(const MapSnapshot& map, const SessionOptions& opts);
   // REQUIRES ResolveMethod(*map, opts).ok().
   FrameStream(std::shared_ptr<const MapSnapshot> map, const SessionOptions& opts);
@@ -68,6 +70,7 @@ class FrameStream {
   bool tracking() const { return track_run_ >= kTrackAfter; }
   SearchMode search_mode() const { return mode_; }
   SequenceMethod method() const { return method_; }
+  bool sparse_filter() const { return sparse_ != nullptr; }
   uint64_t global_searches() const { return global_searches_; }
   uint64_t local_searches() const { return local_searches_; }
 
@@ -77,6 +80,8 @@ class FrameStream {
   void PushProjected(const float* projected, uint64_t seq, std::vector<FrameResult>* out);
   FrameResult SeqMatchFrame(FrameResult r);
   void FilterFrame(const FrameResult& r, float norm, std::vector<FrameResult>* out);
+  void SparseFrame(const FrameResult& r, float norm, std::vector<FrameResult>* out);
+  FrameResult FilterAnswer(const index::FilterEstimate& e, FrameResult f) const;
   void Place(int64_t row, float velocity, FrameResult* r) const;
   Status FindCandidates();
   void SearchWindow(int64_t centre, size_t k, index::Neighbors* out) const;
@@ -89,10 +94,11 @@ class FrameStream {
   index::MapSpace::Stream stream_;  // after space_, which it refers to
   SequenceMethod method_;
   float min_confidence_;
-  std::unique_ptr<index::CausalSeqMatcher> matcher_;  // seqmatch
-  std::unique_ptr<index::SequenceFilter> filter_;     // filter
-  int64_t filter_first_centre_ = -1;                  // centre of the filter's step 0
-  std::vector<float> column_;                         // filter: this frame's distances
+  std::unique_ptr<index::CausalSeqMatcher> matcher_;     // seqmatch
+  std::unique_ptr<index::SequenceFilter> filter_;        // filter, dense
+  std::unique_ptr<index::SparseSequenceFilter> sparse_;  // filter, sparse (large maps)
+  int64_t filter_first_centre_ = -1;                     // centre of the filter's step 0
+  std::vector<float> column_;                            // filter: this frame's distances
   std::vector<float> out_;
   index::Matrix projected_;
   index::Neighbors nn_, local_;

@@ -54,16 +54,14 @@ struct SessionOptions {
   // SeqMatch slopes (reference frames per query frame), e.g. V5 = {0.8, 0.9,
   // 1, 1.1, 1.25}; empty = the straight diagonal (the paper's SeqMatch).
   std::vector<double> velocities;
+  // Maps with more stored rows run the filter on a sparse support (no
+  // revisions). Not on the wire: tests and benchmarks set it.
+  uint64_t dense_filter_max_rows = 20000;
 };
 // At most this many SeqMatch velocities per session (each costs a diagonal per candidate).
 inline constexpr size_t kMaxSessionVelocities = 16;
 // Validates SessionOptions::velocities: at most kMaxSessionVelocities, each in (0, 4].
 Status CheckVelocities(const std::vector<double>& v);
-
-// The dense filter holds K x N doubles per session and step of lag: it
-// serves maps up to this many stored rows (sessions on larger maps use
-// seqmatch unless they ask for the filter, which is then refused).
-inline constexpr uint64_t kMaxDenseFilterRows = 20000;
 
 // kStationary: the frame's delta is too small to carry a place (the vehicle
 // stands still); the filter answers from its motion model and never accepts it.

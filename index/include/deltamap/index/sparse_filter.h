@@ -14,7 +14,8 @@
 //    reference (sample_rows rows, the same every step);
 //  - after the update, band edges carrying less than edge_floor x the
 //    largest row mass are trimmed (never within +-band_half_width of a
-//    band's peak), bands with less than band_floor of the mass are dropped,
+//    band's peak), a band is cut to max_band_rows around its peak, bands
+//    with less than band_floor of the mass are dropped,
 //    at most max_bands are kept (by mass), and the posterior renormalised.
 // No fixed-lag smoothing: every answer is final at once (lag 0).
 // Cost per step: about (bands x (2 W + 1) + sample_rows) dot products plus
@@ -36,6 +37,7 @@ struct SparseFilterOptions {
   int max_bands = 8;          // strongest hypotheses kept. Default: 8.
   double band_floor = 1e-4;   // a band with less posterior mass is dropped. Default: 1e-4.
   double edge_floor = 1e-6;   // band edges below this x the largest row mass are trimmed. Default: 1e-6.
+  int max_band_rows = 2048;   // a band is cut to this many rows around its peak. Default: 2048.
   size_t sample_rows = 1024;  // reference rows for the z-score's mean and std. Default: 1024.
 };
 
