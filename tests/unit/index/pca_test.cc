@@ -134,6 +134,16 @@ TEST(PcaTest, DeterministicSignsAndSerializationRoundTrip) {
   EXPECT_EQ(b->projected_mean(), a->projected_mean());
 }
 
+// A blob of an older format version made from a current one: `len` bytes
+// at `at` removed, the version field set, the CRC-32 recomputed.
+std::string OlderBlob(const std::string& blob, uint32_t version, size_t at, size_t len) {
+  std::string old = blob.substr(0, at) + blob.substr(at + len, blob.size() - at - len - 4);
+  std::memcpy(&old[8], &version, 4);
+  const uint32_t crc = Crc32(old.data(), old.size());
+  old.append(reinterpret_cast<const char*>(&crc), 4);
+  return old;
+}
+
 TEST(PcaTest, AnUncentredPcaProjectsWithoutTheMeanAndKeepsThatThroughSerialization) {
   const Planted p = MakePlanted(400, 32, 4, 11);
   PcaOptions o;
@@ -173,12 +183,7 @@ TEST(PcaTest, AVersionOneBlobLoadsAsCentred) {
   // after the header (magic 8, version 4, dim 8, k 8, rows 8, total variance 8).
   constexpr size_t kFlagAt = 8 + 4 + 8 + 8 + 8 + 8;
   ASSERT_EQ(v2[kFlagAt], 1);
-  std::string v1 = v2.substr(0, kFlagAt) + v2.substr(kFlagAt + 9, v2.size() - kFlagAt - 9 - 4);
-  const uint32_t one = 1;
-  std::memcpy(&v1[8], &one, 4);
-  const uint32_t crc = Crc32(v1.data(), v1.size());
-  v1.append(reinterpret_cast<const char*>(&crc), 4);
-  auto b = Pca::Deserialize(v1);
+  auto b = Pca::Deserialize(OlderBlob(v2, 1, kFlagAt, 9));
   ASSERT_OK(b.status());
   EXPECT_TRUE(b->centres());
   EXPECT_EQ(b->projected_mean(), a->projected_mean());
@@ -219,12 +224,7 @@ TEST(PcaTest, WhiteningScalesEachComponentAndSurvivesSerialization) {
   EXPECT_EQ(again.storage(), out.storage());
   // Version 2: no whitening double.
   constexpr size_t kAfterFlag = 8 + 4 + 8 + 8 + 8 + 8 + 1;
-  std::string v2 = v3.substr(0, kAfterFlag) + v3.substr(kAfterFlag + 8, v3.size() - kAfterFlag - 8 - 4);
-  const uint32_t two = 2;
-  std::memcpy(&v2[8], &two, 4);
-  const uint32_t crc = Crc32(v2.data(), v2.size());
-  v2.append(reinterpret_cast<const char*>(&crc), 4);
-  auto old = Pca::Deserialize(v2);
+  auto old = Pca::Deserialize(OlderBlob(v3, 2, kAfterFlag, 8));
   ASSERT_OK(old.status());
   EXPECT_DOUBLE_EQ(old->whitening(), 0.0);
   EXPECT_EQ(old->basis().storage(), w->basis().storage());
