@@ -21,19 +21,24 @@ FrameResult FrameStream::FilterAnswer(const index::FilterEstimate& e, FrameResul
   return f;
 }
 
-// The sparse filter: seeds from a search of the whole map every
-// global_every frames, and every frame while no band holds half the mass.
+// The sparse filter: seeds from a search of the whole map every frame
+// while the last answer's confidence is below one half (not localised, with
+// the index's full search budget), else every global_every frames (with
+// global_checks, as a tracking SeqMatch session).
 void FrameStream::SparseFrame(const FrameResult& r, float norm, std::vector<FrameResult>* out) {
   if (filter_first_centre_ < 0) filter_first_centre_ = r.centre;
-  const bool search = sparse_->bands() == 0 || sparse_->top_band_mass() < 0.5 || ++since_global_ >= opts_.global_every;
+  const bool localised = sparse_->bands() > 0 && sparse_confidence_ >= 0.5;
+  const bool search = !localised || ++since_global_ >= opts_.global_every;
   std::span<const int64_t> seeds;
   if (search) {
     since_global_ = 0;
     ++global_searches_;
     const index::MatrixView q(out_.data(), 1, map_->stored_dim);
-    if (map_->index->Search(q, static_cast<size_t>(opts_.candidates), &nn_, opts_.search_checks).ok()) seeds = nn_.ids;
+    const int checks = localised ? opts_.global_checks : opts_.search_checks;
+    if (map_->index->Search(q, static_cast<size_t>(opts_.candidates), &nn_, checks).ok()) seeds = nn_.ids;
   }
   const index::FilterEstimate e = sparse_->Push(out_.data(), norm, seeds);
+  sparse_confidence_ = e.confidence;
   FrameResult now = FilterAnswer(e, r);
   if (search && !nn_.distances.empty()) now.single_frame_score = nn_.distances[0];
   out->push_back(now);

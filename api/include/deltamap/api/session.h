@@ -11,8 +11,8 @@
 //    `lag` frames back (a second frame object, "revised": true); memory about
 //    (lag + 3) x 9 x N doubles. On larger maps the filter runs on a sparse
 //    support (index/sparse_filter.h), seeded by a search of the whole map
-//    every global_every frames and every frame while no band holds half the
-//    mass; no revisions;
+//    every global_every frames and every frame while its confidence is
+//    below one half; no revisions;
 //  - seqmatch: searched (top-K) and fed to a causal SeqMatch whose window
 //    ends at the newest delta. Memory: L x k floats plus Ls query vectors
 //    and Ls top-K lists.
@@ -98,6 +98,7 @@ class FrameStream {
   std::unique_ptr<index::SequenceFilter> filter_;        // filter, dense
   std::unique_ptr<index::SparseSequenceFilter> sparse_;  // filter, sparse (large maps)
   int64_t filter_first_centre_ = -1;                     // centre of the filter's step 0
+  double sparse_confidence_ = 0.0;                       // the sparse filter's last confidence
   std::vector<float> column_;                            // filter: this frame's distances
   std::vector<float> out_;
   index::Matrix projected_;
