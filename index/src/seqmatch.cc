@@ -248,16 +248,7 @@ void ScoreCandidates(const Geometry& g, int64_t j, DistFn&& d, HasQuery&& has_q,
 // Cosine distance of unit vectors: 16 interleaved float partial sums reduced
 // pairwise (vectorisable, and a fixed order, so the batch and streaming paths
 // give the same bits).
-double CosDist(const float* a, const float* b, size_t dim) {
-  constexpr size_t kLanes = 16;
-  float acc[kLanes] = {};
-  const size_t full = dim / kLanes * kLanes;
-  for (size_t t = 0; t < full; t += kLanes) {
-    for (size_t l = 0; l < kLanes; ++l) acc[l] += a[t + l] * b[t + l];
-  }
-  for (size_t t = full; t < dim; ++t) acc[t - full] += a[t] * b[t];
-  return 1.0 - static_cast<double>(ReduceLanes(acc, kLanes));
-}
+double CosDist(const float* a, const float* b, size_t dim) { return 1.0 - static_cast<double>(DotLanes(a, b, dim)); }
 
 }  // namespace
 

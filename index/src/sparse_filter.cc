@@ -10,18 +10,7 @@
 namespace deltamap::index {
 namespace {
 
-// 16 interleaved float partial sums, reduced pairwise: vectorisable, and a
-// fixed order, so an answer never depends on how the compiler unrolled it.
-double Dot(const float* a, const float* b, size_t dim) {
-  constexpr size_t kLanes = 16;
-  float acc[kLanes] = {};
-  const size_t full = dim / kLanes * kLanes;
-  for (size_t t = 0; t < full; t += kLanes) {
-    for (size_t l = 0; l < kLanes; ++l) acc[l] += a[t + l] * b[t + l];
-  }
-  for (size_t t = full; t < dim; ++t) acc[t - full] += a[t] * b[t];
-  return static_cast<double>(ReduceLanes(acc, kLanes));
-}
+double Dot(const float* a, const float* b, size_t dim) { return static_cast<double>(DotLanes(a, b, dim)); }
 
 }  // namespace
 

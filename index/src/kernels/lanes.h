@@ -14,4 +14,18 @@ inline float ReduceLanes(float* acc, long lanes) {
   return acc[0];
 }
 
+// Dot product with 16 interleaved float partial sums reduced pairwise:
+// vectorisable, and a fixed order, so every caller gets the same bits
+// whatever the compiler unrolls (SeqMatch's exact scoring, the sparse filter).
+inline float DotLanes(const float* a, const float* b, unsigned long dim) {
+  constexpr unsigned long kLanes = 16;
+  float acc[kLanes] = {};
+  const unsigned long full = dim / kLanes * kLanes;
+  for (unsigned long t = 0; t < full; t += kLanes) {
+    for (unsigned long l = 0; l < kLanes; ++l) acc[l] += a[t + l] * b[t + l];
+  }
+  for (unsigned long t = full; t < dim; ++t) acc[t - full] += a[t] * b[t];
+  return ReduceLanes(acc, static_cast<long>(kLanes));
+}
+
 }  // namespace
