@@ -56,7 +56,6 @@ Result<std::vector<FrameMatch>> FilterQuery(const MapSnapshot& map, index::Matri
   SessionOptions so;
   so.sequence = SequenceMethod::kFilter;
   so.lag = params.lag;
-  DELTAMAP_RETURN_IF_ERROR(FrameStream::ResolveMethod(map, so).status());
   // FrameStream holds a shared_ptr; this one does not own `map`, which
   // outlives the call.
   FrameStream stream(std::shared_ptr<const MapSnapshot>(std::shared_ptr<const MapSnapshot>(), &map), so);

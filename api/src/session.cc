@@ -16,7 +16,7 @@ FrameStream::FrameStream(std::shared_ptr<const MapSnapshot> map, const SessionOp
                                                               : SearchMode::kTracking),
       space_(map_->space()),
       stream_(space_),
-      method_(ResolveMethod(*map_, opts).value()),
+      method_(ResolveMethod(*map_, opts)),
       min_confidence_(opts.min_confidence >= 0             ? opts.min_confidence
                       : method_ == SequenceMethod::kFilter ? 0.9f
                                                            : 0.5f) {
@@ -245,7 +245,6 @@ Result<SessionInfo> SessionManager::Open(const std::string& map, const SessionOp
   }
   if (opts.lag < -1 || opts.lag > 20) return Status::InvalidArgument("lag must be in [0, 20] (or -1 for 3)");
   DELTAMAP_RETURN_IF_ERROR(CheckVelocities(opts.velocities));
-  DELTAMAP_RETURN_IF_ERROR(FrameStream::ResolveMethod(*snap, opts).status());
   Expire();
   std::lock_guard<std::mutex> l(mu_);
   if (sessions_.size() >= limits_.max_sessions) {

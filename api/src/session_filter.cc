@@ -7,7 +7,7 @@
 
 namespace deltamap::api {
 
-Result<SequenceMethod> FrameStream::ResolveMethod(const MapSnapshot& map, const SessionOptions& opts) {
+SequenceMethod FrameStream::ResolveMethod(const MapSnapshot& map, const SessionOptions& opts) {
   return opts.sequence.value_or(map.config.sequence);
 }
 

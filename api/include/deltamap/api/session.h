@@ -50,8 +50,7 @@ class FrameStream {
  public:
   // The method a session with these options uses on this map: its own
   // choice, else the map's.
-  static Result<SequenceMethod> ResolveMethod(const MapSnapshot& map, const SessionOptions& opts);
-  // REQUIRES ResolveMethod(*map, opts).ok().
+  static SequenceMethod ResolveMethod(const MapSnapshot& map, const SessionOptions& opts);
   FrameStream(std::shared_ptr<const MapSnapshot> map, const SessionOptions& opts);
   FrameStream(const FrameStream&) = delete;  // stream_ refers to space_
   FrameStream& operator=(const FrameStream&) = delete;
