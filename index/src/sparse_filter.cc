@@ -28,6 +28,7 @@ Status ValidateSparseFilterOptions(const SparseFilterOptions& o) {
   if (o.sample_rows < 2 || o.sample_rows > (size_t{1} << 20)) {
     return Status::InvalidArgument("sample rows must be in [2, 2^20]");
   }
+  if (o.replay < 0 || o.replay > 100) return Status::InvalidArgument("replay must be in [0, 100]");
   return Status::Ok();
 }
 
@@ -56,60 +57,107 @@ std::pair<int64_t, int64_t> SparseSequenceFilter::SegmentOf(int64_t row) const {
 // The dense predict, band by band: shift by each velocity (the band grows
 // forward first), then the symmetric velocity mix.
 void SparseSequenceFilter::Predict() {
+  for (Band& b : bands_) PredictBand(&b);
+}
+
+void SparseSequenceFilter::PredictBand(Band* b) const {
   const auto& v = opts_.filter.velocities;
   const int64_t grow = static_cast<int64_t>(std::ceil(v.back())) + 1;
   const double rho = opts_.filter.rho;
-  for (Band& b : bands_) {
-    const int64_t se = SegmentOf(b.lo).second, hi = std::min(se, b.hi + grow);
-    const size_t w_old = b.width(), w = static_cast<size_t>(hi - b.lo);
-    std::vector<double> shifted(k_ * w, 0.0), mixed(k_ * w, 0.0);
-    for (size_t k = 0; k < k_; ++k) {
-      const int64_t n = static_cast<int64_t>(std::floor(v[k]));
-      const double f = v[k] - static_cast<double>(n);
-      for (size_t i = 0; i < w; ++i) {
-        const int64_t src = static_cast<int64_t>(i) - n;
-        double x = 0.0;
-        if (src >= 0 && src < static_cast<int64_t>(w_old)) x += (1.0 - f) * b.a[k * w_old + static_cast<size_t>(src)];
-        if (src - 1 >= 0 && src - 1 < static_cast<int64_t>(w_old))
-          x += f * b.a[k * w_old + static_cast<size_t>(src - 1)];
-        shifted[k * w + i] = x;
-      }
+  const int64_t se = SegmentOf(b->lo).second, hi = std::min(se, b->hi + grow);
+  const size_t w_old = b->width(), w = static_cast<size_t>(hi - b->lo);
+  std::vector<double> shifted(k_ * w, 0.0), mixed(k_ * w, 0.0);
+  for (size_t k = 0; k < k_; ++k) {
+    const int64_t n = static_cast<int64_t>(std::floor(v[k]));
+    const double f = v[k] - static_cast<double>(n);
+    for (size_t i = 0; i < w; ++i) {
+      const int64_t src = static_cast<int64_t>(i) - n;
+      double x = 0.0;
+      if (src >= 0 && src < static_cast<int64_t>(w_old)) x += (1.0 - f) * b->a[k * w_old + static_cast<size_t>(src)];
+      if (src - 1 >= 0 && src - 1 < static_cast<int64_t>(w_old))
+        x += f * b->a[k * w_old + static_cast<size_t>(src - 1)];
+      shifted[k * w + i] = x;
     }
-    for (size_t k = 0; k < k_; ++k) {
-      const double keep = 1.0 - 2.0 * rho + (k == 0 ? rho : 0.0) + (k + 1 == k_ ? rho : 0.0);
-      for (size_t i = 0; i < w; ++i) {
-        const double x = shifted[k * w + i];
-        mixed[k * w + i] += keep * x;
-        if (k > 0) mixed[(k - 1) * w + i] += rho * x;
-        if (k + 1 < k_) mixed[(k + 1) * w + i] += rho * x;
-      }
-    }
-    b.hi = hi;
-    b.a = std::move(mixed);
   }
+  for (size_t k = 0; k < k_; ++k) {
+    const double keep = 1.0 - 2.0 * rho + (k == 0 ? rho : 0.0) + (k + 1 == k_ ? rho : 0.0);
+    for (size_t i = 0; i < w; ++i) {
+      const double x = shifted[k * w + i];
+      mixed[k * w + i] += keep * x;
+      if (k > 0) mixed[(k - 1) * w + i] += rho * x;
+      if (k + 1 < k_) mixed[(k + 1) * w + i] += rho * x;
+    }
+  }
+  b->hi = hi;
+  b->a = std::move(mixed);
+}
+
+// A band that ends as [lo, hi) now, as it would be had it entered the
+// support `past_.size()` steps ago with eps over its rows: it starts
+// further back (the vehicle drove up to max V rows per step since), and
+// every stored step's predict, relocalisation share, emission and
+// normaliser is applied to it.
+SparseSequenceFilter::Band SparseSequenceFilter::Replayed(int64_t seed, int64_t lo, int64_t hi) const {
+  Band b;
+  b.lo = lo;
+  b.hi = hi;
+  const int64_t m = static_cast<int64_t>(past_.size());
+  if (m > 0) {
+    const auto& v = opts_.filter.velocities;
+    const int64_t grow = static_cast<int64_t>(std::ceil(v.back())) + 1;
+    const int64_t sb = SegmentOf(seed).first;
+    b.lo = std::max(sb, lo - static_cast<int64_t>(std::ceil(static_cast<double>(m) * v.back())));
+    b.hi = std::max(b.lo + 1, hi - m * grow);
+  }
+  b.a.assign(k_ * b.width(), opts_.filter.epsilon / static_cast<double>(k_ * b.width()));
+  for (size_t j = 0; j < past_.size(); ++j) {
+    if (j > 0) PredictBand(&b);
+    const Past& p = past_[j];
+    for (double& x : b.a) x *= p.kept / p.normaliser;
+    if (p.informative) EmitBand(p.q.data(), p.mean, p.sd, &b);
+  }
+  if (m > 0) PredictBand(&b);
+  return b;
 }
 
 // Bands around the seeds that fall outside the support; *seed_rows gets
 // every row within +-W of a seed (for the relocalisation mass).
 void SparseSequenceFilter::Seed(std::span<const int64_t> seeds, std::vector<int64_t>* seed_rows) {
   const int64_t W = opts_.band_half_width, n = static_cast<int64_t>(ref_.rows());
+  std::vector<int64_t> replayed;  // seeds replayed this step
   for (int64_t r : seeds) {
     if (r < 0 || r >= n) continue;
     const auto [sb, se] = SegmentOf(r);
     const int64_t lo = std::max(sb, r - W), hi = std::min(se, r + W + 1);
     for (int64_t i = lo; i < hi; ++i) seed_rows->push_back(i);
-    const bool covered =
-        std::any_of(bands_.begin(), bands_.end(), [&](const Band& b) { return r >= b.lo && r < b.hi; });
-    if (covered) continue;
-    Band b;
-    b.lo = lo;
-    b.hi = hi;
-    b.a.assign(k_ * b.width(), 0.0);
-    bands_.push_back(std::move(b));
+    const bool near = std::any_of(replayed.begin(), replayed.end(),
+                                  [&](int64_t s) { return std::llabs(s - r) <= W / 2 && SegmentOf(s).first == sb; });
+    if (near) continue;  // that replay covers this seed's neighbourhood
+    replayed.push_back(r);
+    Band rep = Replayed(r, lo, hi);
+    auto cover = std::find_if(bands_.begin(), bands_.end(), [&](const Band& b) { return r >= b.lo && r < b.hi; });
+    if (cover == bands_.end()) {
+      bands_.push_back(std::move(rep));
+    } else {
+      MaxInto(rep, &*cover);
+    }
   }
   std::sort(seed_rows->begin(), seed_rows->end());
   seed_rows->erase(std::unique(seed_rows->begin(), seed_rows->end()), seed_rows->end());
   Merge();
+}
+
+// A replay and the band that already holds its seed estimate the same
+// states (the dense filter injects eps at every step; the band may have
+// entered them before the evidence started): each state keeps the larger.
+void SparseSequenceFilter::MaxInto(const Band& rep, Band* b) const {
+  const int64_t lo = std::max(rep.lo, b->lo), hi = std::min(rep.hi, b->hi);
+  for (size_t k = 0; k < k_; ++k) {
+    for (int64_t r = lo; r < hi; ++r) {
+      double& x = b->a[k * b->width() + static_cast<size_t>(r - b->lo)];
+      x = std::max(x, rep.a[k * rep.width() + static_cast<size_t>(r - rep.lo)]);
+    }
+  }
 }
 
 // Overlapping or touching bands of one segment become one (masses add).
@@ -150,46 +198,64 @@ void SparseSequenceFilter::Normalise() {
     for (double& x : b.a) x /= s;
 }
 
-// alpha = (1 - eps) alpha + eps / (K |R|) on the rows R near the seeds (the
-// whole support when this step had none).
-void SparseSequenceFilter::Relocalise(const std::vector<int64_t>& seed_rows) {
+// alpha = (1 - eps) alpha + eps / (K |R|) on the rows R near the seeds;
+// nothing on a step without seeds (spreading eps over the support would keep
+// every stale band alive). Returns the factor the old mass was kept with.
+double SparseSequenceFilter::Relocalise(const std::vector<int64_t>& seed_rows) {
   const double eps = opts_.filter.epsilon;
-  const size_t rows = seed_rows.empty() ? support_rows() : seed_rows.size();
-  if (rows == 0) return;
-  const double add = eps / static_cast<double>(k_ * rows);
+  if (seed_rows.empty()) return 1.0;
+  const double add = eps / static_cast<double>(k_ * seed_rows.size());
   for (Band& b : bands_) {
     for (double& x : b.a) x *= 1.0 - eps;
     for (size_t i = 0; i < b.width(); ++i) {
       const int64_t row = b.lo + static_cast<int64_t>(i);
-      if (!seed_rows.empty() && !std::binary_search(seed_rows.begin(), seed_rows.end(), row)) continue;
+      if (!std::binary_search(seed_rows.begin(), seed_rows.end(), row)) continue;
       for (size_t k = 0; k < k_; ++k) b.a[k * b.width() + i] += add;
     }
+  }
+  return 1.0 - eps;
+}
+
+void SparseSequenceFilter::EmitBand(const float* q, double mean, double sd, Band* b) const {
+  const double lambda = opts_.filter.lambda;
+  for (size_t i = 0; i < b->width(); ++i) {
+    const double d = 1.0 - Dot(ref_.row(static_cast<size_t>(b->lo) + i), q, ref_.dim());
+    const double e = std::exp(-lambda * (d - mean) / sd);
+    for (size_t k = 0; k < k_; ++k) b->a[k * b->width() + i] *= e;
   }
 }
 
 // The emission on the support, z-scored with the sample's statistics;
-// false when gated (no emission).
-bool SparseSequenceFilter::Update(const float* q, double query_norm) {
-  if (query_norm < gate_) return false;
-  double s = 0.0, s2 = 0.0;
-  for (size_t r : sample_) {
-    const double d = 1.0 - Dot(ref_.row(r), q, ref_.dim());
-    s += d;
-    s2 += d * d;
-  }
-  const double mean = s / static_cast<double>(sample_.size());
-  const double sd = std::sqrt(std::max(0.0, s2 / static_cast<double>(sample_.size()) - mean * mean));
-  if (!(sd > 0.0)) return false;
-  const double lambda = opts_.filter.lambda;
-  for (Band& b : bands_) {
-    for (size_t i = 0; i < b.width(); ++i) {
-      const double d = 1.0 - Dot(ref_.row(static_cast<size_t>(b.lo) + i), q, ref_.dim());
-      const double e = std::exp(-lambda * (d - mean) / sd);
-      for (size_t k = 0; k < k_; ++k) b.a[k * b.width() + i] *= e;
+// false when gated (no emission). The step goes into the replay history.
+bool SparseSequenceFilter::Update(const float* q, double query_norm, double kept) {
+  Past p;
+  p.kept = kept;
+  if (opts_.replay > 0) p.q.assign(q, q + ref_.dim());
+  if (query_norm >= gate_) {
+    double s = 0.0, s2 = 0.0;
+    for (size_t r : sample_) {
+      const double d = 1.0 - Dot(ref_.row(r), q, ref_.dim());
+      s += d;
+      s2 += d * d;
     }
+    p.mean = s / static_cast<double>(sample_.size());
+    p.sd = std::sqrt(std::max(0.0, s2 / static_cast<double>(sample_.size()) - p.mean * p.mean));
+    p.informative = p.sd > 0.0;
   }
-  Normalise();
-  return true;
+  p.informative = p.informative && !bands_.empty();
+  const bool informative = p.informative;
+  if (informative) {
+    for (Band& b : bands_) EmitBand(q, p.mean, p.sd, &b);
+    double total = 0.0;
+    for (const Band& b : bands_) total = std::accumulate(b.a.begin(), b.a.end(), total);
+    if (total > 0.0 && std::isfinite(total)) p.normaliser = total;
+    Normalise();
+  }
+  if (opts_.replay > 0) {
+    past_.push_back(std::move(p));
+    if (past_.size() > static_cast<size_t>(opts_.replay)) past_.pop_front();
+  }
+  return informative;
 }
 
 void SparseSequenceFilter::Prune() {
@@ -271,12 +337,12 @@ FilterEstimate SparseSequenceFilter::Push(const float* q, double query_norm, std
   if (!first) Predict();
   std::vector<int64_t> seed_rows;
   Seed(seeds, &seed_rows);
-  if (first) {
+  if (first && past_.empty()) {
     for (Band& b : bands_) std::fill(b.a.begin(), b.a.end(), 1.0);  // uniform over the seeds' rows
   }
   Normalise();
-  if (!first) Relocalise(seed_rows);
-  const bool informative = !bands_.empty() && Update(q, query_norm);
+  const double kept = first ? 1.0 : Relocalise(seed_rows);
+  const bool informative = Update(q, query_norm, kept);
   Prune();
   return Estimate(step_++, informative);
 }

@@ -4,7 +4,7 @@
 //
 //   bench_store ingest --dir DIR [--n 1000000] [--dim 4096] [--k 128] [--chunk 1000] [--index auto|exact|flann]
 //   bench_store open --dir DIR
-//   bench_store session-recall --dir DIR [--vehicles 16] [--frames 1000] [--noise 0.3]
+//   bench_store session-recall --dir DIR [--vehicles 16] [--frames 1000] [--noise 0.3] [--sequence filter|seqmatch]
 //                              [--search auto|global|tracking] [--global-every 10] [--track-window 64]
 //                              [--global-checks 128] [--search-checks 0]
 //
@@ -180,6 +180,15 @@ int SessionRecall(int argc, char** argv) {
   so.track_window = std::stoi(bench::Flag(argc, argv, "--track-window", "64"));
   so.global_checks = std::stoi(bench::Flag(argc, argv, "--global-checks", "128"));
   so.search_checks = std::stoi(bench::Flag(argc, argv, "--search-checks", "0"));
+  const std::string sequence = bench::Flag(argc, argv, "--sequence", "");
+  if (!sequence.empty()) {
+    auto m = api::ParseSequenceMethod(sequence);
+    if (!m.ok()) {
+      std::fprintf(stderr, "%s\n", m.status().ToString().c_str());
+      return 2;
+    }
+    so.sequence = *m;
+  }
   auto store = OpenStore(dir);
   if (!store) return 1;
   auto snap = store->Snapshot("bench");
@@ -200,7 +209,7 @@ int SessionRecall(int argc, char** argv) {
   index::Matrix queries(vehicles * frames, snap->stored_dim);
   index::Neighbors searched;  // each searched frame's top-1, as the session saw it
   searched.k = 1;
-  size_t rows = 0, correct = 0, matched = 0, tracked = 0;
+  size_t rows = 0, correct = 0, matched = 0, tracked = 0, confident = 0;
   uint64_t global = 0, local = 0;
   const double t0 = bench::Now();
   for (size_t v = 0; v < vehicles; ++v) {
@@ -220,6 +229,7 @@ int SessionRecall(int argc, char** argv) {
       searched.distances.push_back(fs.last_candidates().distances[0]);
       ++rows;
       tracked += fs.tracking();
+      confident += r.confidence >= 0.5f;
       // Accuracy counts the frames whose delta window is all on one side of the jump.
       const bool straddles =
           r.centre + 2 >= static_cast<int64_t>(jump_at) && r.centre < static_cast<int64_t>(jump_at) + 2;
@@ -234,18 +244,26 @@ int SessionRecall(int argc, char** argv) {
   }
   const double stream_s = bench::Now() - t0;
   index::Neighbors exact;
+  const bool with_oracle = bench::Flag(argc, argv, "--oracle", "1") != "0";  // 0: skip the exact search (profiling)
   auto oracle = index::BuildIndex(snap->index->vectors(), index::IndexOptions{});
-  if (!oracle.ok() || !(*oracle)->Search(queries.view().Slice(0, rows), 1, &exact).ok()) return 1;
+  if (!oracle.ok()) return 1;
+  if (with_oracle && !(*oracle)->Search(queries.view().Slice(0, rows), 1, &exact).ok()) return 1;
   searched.queries = rows;
   std::printf("map: %zu vectors, %s; search %s (global every %d, window +-%d)\n", snap->rows(),
               snap->index->Describe().c_str(), api::SearchModeName(so.search), so.global_every, so.track_window);
   std::printf("frames searched          %8zu  (%zu vehicles x %zu frames, %.0f%% of them localised)\n", rows, vehicles,
               frames, 100.0 * static_cast<double>(tracked) / static_cast<double>(rows));
+  std::printf("confidence >= 0.5        %8.4f  of searched frames (method %s%s)\n",
+              static_cast<double>(confident) / static_cast<double>(std::max<size_t>(rows, 1)),
+              api::SequenceMethodName(so.sequence.value_or(snap->config.sequence)),
+              so.sequence == api::SequenceMethod::kFilter && snap->rows() > so.dense_filter_max_rows ? ", sparse" : "");
   std::printf("searches                 %8llu global, %llu local windows\n", static_cast<unsigned long long>(global),
               static_cast<unsigned long long>(local));
   // A different id at the same distance (a tie) is not a miss.
-  std::printf("recall@1 vs exact        %8.4f  (searched top-1 = exact top-1 of the same delta)\n",
-              index::RecallAt1(searched, exact));
+  if (with_oracle) {
+    std::printf("recall@1 vs exact        %8.4f  (searched top-1 = exact top-1 of the same delta)\n",
+                index::RecallAt1(searched, exact));
+  }
   std::printf("matches within +-2       %8.4f  (%zu matched)\n",
               matched ? static_cast<double>(correct) / static_cast<double>(matched) : 0.0, matched);
   std::sort(relocalise.begin(), relocalise.end());

@@ -8,7 +8,17 @@
 //  - seeds (the top candidates of a search of the whole map, given by the
 //    caller) open bands of +-band_half_width rows where there are none; the
 //    relocalisation mass eps is spread uniformly over the seeds' rows
-//    instead of the dense filter's velocity-SeqMatch proposal over every row;
+//    instead of the dense filter's velocity-SeqMatch proposal over every row
+//    (a step without seeds relocalises nothing);
+//  - a new band first replays the last `replay` query deltas (kept by the
+//    filter with their z-score statistics and normalisers): it starts with
+//    eps over its rows that many steps back and goes through the same
+//    predict and emission steps the support went through, so it arrives
+//    with the evidence the dense filter would have given those rows. A
+//    kidnapped vehicle's true place, once seeded, outweighs at once the
+//    stale bands that no emission has favoured since the jump. A seed inside
+//    a band is replayed too, each state keeping the larger of the band's
+//    mass and the replay's (seeds within W/2 of a replayed one share it);
 //  - distances are computed exactly on the support only; the column's mean
 //    and std for the z-score come from a fixed, evenly spaced sample of the
 //    reference (sample_rows rows, the same every step);
@@ -19,10 +29,13 @@
 //    at most max_bands are kept (by mass), and the posterior renormalised.
 // No fixed-lag smoothing: every answer is final at once (lag 0).
 // Cost per step: about (bands x (2 W + 1) + sample_rows) dot products plus
-// the dense filter's work on the support. Not thread-safe.
+// the dense filter's work on the support, and replay x (2 W + 1 + replay x
+// max V) dot products per new band. Memory: replay x dim floats besides
+// the support. Not thread-safe.
 #pragma once
 
 #include <cstdint>
+#include <deque>
 #include <span>
 #include <vector>
 
@@ -32,13 +45,14 @@
 namespace deltamap::index {
 
 struct SparseFilterOptions {
-  FilterOptions filter;       // lambda, rho, tau, epsilon, velocities, confidence_window (lag and proposal unused)
-  int band_half_width = 64;   // rows either side of a seed or a peak. Default: 64.
-  int max_bands = 8;          // strongest hypotheses kept. Default: 8.
-  double band_floor = 1e-4;   // a band with less posterior mass is dropped. Default: 1e-4.
-  double edge_floor = 1e-6;   // band edges below this x the largest row mass are trimmed. Default: 1e-6.
-  int max_band_rows = 2048;   // a band is cut to this many rows around its peak. Default: 2048.
-  size_t sample_rows = 1024;  // reference rows for the z-score's mean and std. Default: 1024.
+  FilterOptions filter;      // lambda, rho, tau, epsilon, velocities, confidence_window (lag and proposal unused)
+  int band_half_width = 64;  // rows either side of a seed or a peak. Default: 64.
+  int max_bands = 8;         // strongest hypotheses kept. Default: 8.
+  double band_floor = 1e-4;  // a band with less posterior mass is dropped. Default: 1e-4.
+  double edge_floor = 1e-6;  // band edges below this x the largest row mass are trimmed. Default: 1e-6.
+  int max_band_rows = 2048;  // a band is cut to this many rows around its peak. Default: 2048.
+  size_t sample_rows = 256;  // reference rows for the z-score's mean and std. Default: 1024.
+  int replay = 10;           // past query deltas a new band replays (0 = none). Default: 10.
 };
 
 Status ValidateSparseFilterOptions(const SparseFilterOptions& o);
@@ -68,11 +82,22 @@ class SparseSequenceFilter {
     std::vector<double> a;   // K x (hi - lo), row-major by velocity
     size_t width() const { return static_cast<size_t>(hi - lo); }
   };
+  struct Past {  // one step's query delta and what its update did
+    std::vector<float> q;
+    bool informative = false;
+    double mean = 0.0, sd = 1.0;  // the z-score's statistics
+    double kept = 1.0;            // the factor relocalisation kept the old mass with
+    double normaliser = 1.0;      // the posterior's sum after the emission
+  };
   std::pair<int64_t, int64_t> SegmentOf(int64_t row) const;
   void Predict();
+  void PredictBand(Band* b) const;
+  void EmitBand(const float* q, double mean, double sd, Band* b) const;
+  Band Replayed(int64_t seed, int64_t lo, int64_t hi) const;
+  void MaxInto(const Band& rep, Band* b) const;
   void Seed(std::span<const int64_t> seeds, std::vector<int64_t>* seed_rows);
-  void Relocalise(const std::vector<int64_t>& seed_rows);
-  bool Update(const float* q, double query_norm);
+  double Relocalise(const std::vector<int64_t>& seed_rows);
+  bool Update(const float* q, double query_norm, double kept);
   void Prune();
   void Normalise();
   FilterEstimate Estimate(int64_t step, bool informative) const;
@@ -85,6 +110,7 @@ class SparseSequenceFilter {
   std::vector<size_t> sample_;  // rows for the z-score statistics
   double gate_ = 0.0;
   std::vector<Band> bands_;
+  std::deque<Past> past_;  // the last `replay` steps, newest last
   int64_t step_ = 0;
 };
 
