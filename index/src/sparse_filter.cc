@@ -133,8 +133,10 @@ void SparseSequenceFilter::Seed(std::span<const int64_t> seeds, std::vector<int6
     const bool near = std::any_of(replayed.begin(), replayed.end(),
                                   [&](int64_t s) { return std::llabs(s - r) <= W / 2 && SegmentOf(s).first == sb; });
     if (near) continue;  // that replay covers this seed's neighbourhood
+    const bool supported = past_.empty() || DiagonalEvidence(r) >= opts_.replay_min_evidence;
+    if (!supported && !bands_.empty()) continue;
     replayed.push_back(r);
-    Band rep = Replayed(r, lo, hi);
+    Band rep = supported ? Replayed(r, lo, hi) : Fresh(lo, hi);
     auto cover = std::find_if(bands_.begin(), bands_.end(), [&](const Band& b) { return r >= b.lo && r < b.hi; });
     if (cover == bands_.end()) {
       bands_.push_back(std::move(rep));
@@ -145,6 +147,38 @@ void SparseSequenceFilter::Seed(std::span<const int64_t> seeds, std::vector<int6
   std::sort(seed_rows->begin(), seed_rows->end());
   seed_rows->erase(std::unique(seed_rows->begin(), seed_rows->end()), seed_rows->end());
   Merge();
+}
+
+// How well the last `replay` queries match the reference on a straight run
+// into row r at the best proposal velocity: minus the mean z-score along it
+// (0 without history). A seed from a search of one frame that nothing
+// before supports (most of a top-K list) is not worth a replay.
+double SparseSequenceFilter::DiagonalEvidence(int64_t r) const {
+  const int64_t sb = SegmentOf(r).first, m = static_cast<int64_t>(past_.size());
+  double best = 0.0;
+  for (double v : opts_.filter.proposal_velocities) {
+    double sum = 0.0;
+    int used = 0;
+    for (int64_t j = 1; j <= m; ++j) {
+      const Past& p = past_[static_cast<size_t>(m - j)];
+      const int64_t row = r - static_cast<int64_t>(std::lround(static_cast<double>(j) * v));
+      if (row < sb) break;
+      if (!p.informative) continue;
+      sum += (1.0 - Dot(ref_.row(static_cast<size_t>(row)), p.q.data(), ref_.dim()) - p.mean) / p.sd;
+      ++used;
+    }
+    if (used > 0) best = std::max(best, -sum / used);
+  }
+  return best;
+}
+
+// A band over [lo, hi) at this step with eps over its rows.
+SparseSequenceFilter::Band SparseSequenceFilter::Fresh(int64_t lo, int64_t hi) const {
+  Band b;
+  b.lo = lo;
+  b.hi = hi;
+  b.a.assign(k_ * b.width(), opts_.filter.epsilon / static_cast<double>(k_ * b.width()));
+  return b;
 }
 
 // A replay and the band that already holds its seed estimate the same

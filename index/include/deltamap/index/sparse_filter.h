@@ -18,7 +18,9 @@
 //    kidnapped vehicle's true place, once seeded, outweighs at once the
 //    stale bands that no emission has favoured since the jump. A seed inside
 //    a band is replayed too, each state keeping the larger of the band's
-//    mass and the replay's (seeds within W/2 of a replayed one share it);
+//    mass and the replay's (seeds within W/2 of a replayed one share it).
+//    Only seeds that a straight run of those deltas supports are replayed
+//    (replay_min_evidence); the rest of a top-K list opens bands with eps;
 //  - distances are computed exactly on the support only; the column's mean
 //    and std for the z-score come from a fixed, evenly spaced sample of the
 //    reference (sample_rows rows, the same every step);
@@ -53,6 +55,10 @@ struct SparseFilterOptions {
   int max_band_rows = 2048;  // a band is cut to this many rows around its peak. Default: 2048.
   size_t sample_rows = 256;  // reference rows for the z-score's mean and std. Default: 1024.
   int replay = 10;           // past query deltas a new band replays (0 = none). Default: 10.
+  // Only seeds with at least this much evidence along a straight run into
+  // them over those deltas (minus the mean z-score, best of the proposal
+  // velocities) are replayed; the others open a band with eps. Default: 1.
+  double replay_min_evidence = 1.0;
 };
 
 Status ValidateSparseFilterOptions(const SparseFilterOptions& o);
@@ -94,6 +100,8 @@ class SparseSequenceFilter {
   void PredictBand(Band* b) const;
   void EmitBand(const float* q, double mean, double sd, Band* b) const;
   Band Replayed(int64_t seed, int64_t lo, int64_t hi) const;
+  Band Fresh(int64_t lo, int64_t hi) const;
+  double DiagonalEvidence(int64_t r) const;
   void MaxInto(const Band& rep, Band* b) const;
   void Seed(std::span<const int64_t> seeds, std::vector<int64_t>* seed_rows);
   double Relocalise(const std::vector<int64_t>& seed_rows);
