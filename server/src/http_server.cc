@@ -29,6 +29,10 @@ using tcp = net::ip::tcp;
 
 namespace {
 
+// Largest read of a request body per recvmsg (the connection's buffer grows
+// to this once it receives a body at least this large).
+constexpr std::uint64_t kBodyReadBytes = 64 * 1024;
+
 std::string Lower(std::string s) {
   for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
   return s;
@@ -209,6 +213,12 @@ class Conn : public std::enable_shared_from_this<Conn> {
     if (body_->is_done()) {  // no body (or all of it came with the header)
       return net::dispatch(stream_.get_executor(), [self = shared_from_this()] { self->OnBody({}, 0); });
     }
+    // Beast reads at most the buffer's free capacity (at least 512 bytes)
+    // per call, and the parser moves each piece into the body, so a buffer
+    // sized for the header would read a 160 KB batch in ~330 recvmsg calls.
+    // Up to 64 KiB per read instead (kept for the connection's next bodies).
+    const auto cl = body_->content_length();
+    buf_.reserve(static_cast<size_t>(std::min<std::uint64_t>(cl ? *cl : 0, kBodyReadBytes)));
     stream_.expires_after(
         std::chrono::duration_cast<std::chrono::steady_clock::duration>(Clock(srv_.opts.read_timeout_s)));
     http::async_read_some(stream_, buf_, *body_, beast::bind_front_handler(&Conn::OnBodyPiece, shared_from_this()));
