@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cassert>
 #include <cmath>
+#include <cstring>
 #include <numeric>
 
 #include "kernels/lanes.h"
@@ -60,13 +61,16 @@ void SparseSequenceFilter::Predict() {
   for (Band& b : bands_) PredictBand(&b);
 }
 
-void SparseSequenceFilter::PredictBand(Band* b) const {
+void SparseSequenceFilter::PredictBand(Band* b) {
   const auto& v = opts_.filter.velocities;
   const int64_t grow = static_cast<int64_t>(std::ceil(v.back())) + 1;
   const double rho = opts_.filter.rho;
   const int64_t se = SegmentOf(b->lo).second, hi = std::min(se, b->hi + grow);
   const size_t w_old = b->width(), w = static_cast<size_t>(hi - b->lo);
-  std::vector<double> shifted(k_ * w, 0.0), mixed(k_ * w, 0.0);
+  std::vector<double>& shifted = shifted_;
+  std::vector<double>& mixed = mixed_;
+  shifted.assign(k_ * w, 0.0);
+  mixed.assign(k_ * w, 0.0);
   for (size_t k = 0; k < k_; ++k) {
     const int64_t n = static_cast<int64_t>(std::floor(v[k]));
     const double f = v[k] - static_cast<double>(n);
@@ -89,7 +93,7 @@ void SparseSequenceFilter::PredictBand(Band* b) const {
     }
   }
   b->hi = hi;
-  b->a = std::move(mixed);
+  b->a.swap(mixed);  // the band's old storage becomes the next scratch
 }
 
 // A band that ends as [lo, hi) now, as it would be had it entered the
@@ -97,7 +101,7 @@ void SparseSequenceFilter::PredictBand(Band* b) const {
 // further back (the vehicle drove up to max V rows per step since), and
 // every stored step's predict, relocalisation share, emission and
 // normaliser is applied to it.
-SparseSequenceFilter::Band SparseSequenceFilter::Replayed(int64_t seed, int64_t lo, int64_t hi) const {
+SparseSequenceFilter::Band SparseSequenceFilter::Replayed(int64_t seed, int64_t lo, int64_t hi) {
   Band b;
   b.lo = lo;
   b.hi = hi;
@@ -133,11 +137,15 @@ void SparseSequenceFilter::Seed(std::span<const int64_t> seeds, std::vector<int6
     const bool near = std::any_of(replayed.begin(), replayed.end(),
                                   [&](int64_t s) { return std::llabs(s - r) <= W / 2 && SegmentOf(s).first == sb; });
     if (near) continue;  // that replay covers this seed's neighbourhood
+    auto cover = std::find_if(bands_.begin(), bands_.end(), [&](const Band& b) { return r >= b.lo && r < b.hi; });
+    // Rows near the last answer, in its band, have had every emission since
+    // that band opened: a replay would only repeat them.
+    if (cover != bands_.end() && last_ref_ >= cover->lo && last_ref_ < cover->hi && std::llabs(r - last_ref_) <= W)
+      continue;
     const bool supported = past_.empty() || DiagonalEvidence(r) >= opts_.replay_min_evidence;
     if (!supported && !bands_.empty()) continue;
     replayed.push_back(r);
     Band rep = supported ? Replayed(r, lo, hi) : Fresh(lo, hi);
-    auto cover = std::find_if(bands_.begin(), bands_.end(), [&](const Band& b) { return r >= b.lo && r < b.hi; });
     if (cover == bands_.end()) {
       bands_.push_back(std::move(rep));
     } else {
@@ -294,46 +302,56 @@ bool SparseSequenceFilter::Update(const float* q, double query_norm, double kept
 
 void SparseSequenceFilter::Prune() {
   double pmax = 0.0;
-  std::vector<std::vector<double>> p(bands_.size());
+  marginals_.resize(bands_.size());
   for (size_t j = 0; j < bands_.size(); ++j) {
     const Band& b = bands_[j];
-    p[j].assign(b.width(), 0.0);
-    for (size_t k = 0; k < k_; ++k)
-      for (size_t i = 0; i < b.width(); ++i) p[j][i] += b.a[k * b.width() + i];
-    pmax = std::max(pmax, *std::max_element(p[j].begin(), p[j].end()));
+    std::vector<double>& p = marginals_[j];
+    p.assign(b.a.begin(), b.a.begin() + static_cast<long>(b.width()));
+    for (size_t k = 1; k < k_; ++k)
+      for (size_t i = 0; i < b.width(); ++i) p[i] += b.a[k * b.width() + i];
+    pmax = std::max(pmax, *std::max_element(p.begin(), p.end()));
   }
   const double edge = opts_.edge_floor * pmax;
-  const int64_t W = opts_.band_half_width;
-  std::vector<std::pair<double, Band>> kept;
+  std::vector<std::pair<double, size_t>> kept;  // (mass, band)
   for (size_t j = 0; j < bands_.size(); ++j) {
-    Band& b = bands_[j];
-    const int64_t peak = static_cast<int64_t>(std::max_element(p[j].begin(), p[j].end()) - p[j].begin());
-    int64_t lo = 0, hi = static_cast<int64_t>(b.width());
-    while (lo < peak - W && p[j][static_cast<size_t>(lo)] < edge) ++lo;
-    while (hi - 1 > peak + W && p[j][static_cast<size_t>(hi - 1)] < edge) --hi;
-    const int64_t cap = opts_.max_band_rows;
-    if (hi - lo > cap) {  // the rows around the peak, as far as the band allows
-      lo = std::clamp<int64_t>(peak - cap / 2, lo, hi - cap);
-      hi = lo + cap;
-    }
-    const double mass = std::accumulate(p[j].begin() + lo, p[j].begin() + hi, 0.0);
-    if (mass < opts_.band_floor) continue;
-    Band t;
-    t.lo = b.lo + lo;
-    t.hi = b.lo + hi;
-    t.a.resize(k_ * t.width());
-    for (size_t k = 0; k < k_; ++k) {
-      std::copy(b.a.begin() + static_cast<long>(k * b.width()) + lo,
-                b.a.begin() + static_cast<long>(k * b.width()) + hi, t.a.begin() + static_cast<long>(k * t.width()));
-    }
-    kept.emplace_back(mass, std::move(t));
+    const double mass = Trim(marginals_[j], edge, &bands_[j]);
+    if (mass >= opts_.band_floor) kept.emplace_back(mass, j);
   }
   std::sort(kept.begin(), kept.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
   if (kept.size() > static_cast<size_t>(opts_.max_bands)) kept.resize(static_cast<size_t>(opts_.max_bands));
-  bands_.clear();
-  for (auto& [m, b] : kept) bands_.push_back(std::move(b));
-  std::sort(bands_.begin(), bands_.end(), [](const Band& a, const Band& b) { return a.lo < b.lo; });
+  std::vector<Band> out;
+  out.reserve(kept.size());
+  for (const auto& [m, j] : kept) out.push_back(std::move(bands_[j]));
+  std::sort(out.begin(), out.end(), [](const Band& a, const Band& b) { return a.lo < b.lo; });
+  bands_ = std::move(out);
   Normalise();
+}
+
+// Cuts the band's edges below `edge` (never within +-W of its peak) and
+// caps it at max_band_rows around the peak, in place; p is its marginal.
+// Returns the mass kept.
+double SparseSequenceFilter::Trim(const std::vector<double>& p, double edge, Band* b) const {
+  const int64_t W = opts_.band_half_width, w = static_cast<int64_t>(b->width());
+  const int64_t peak = static_cast<int64_t>(std::max_element(p.begin(), p.end()) - p.begin());
+  int64_t lo = 0, hi = w;
+  while (lo < peak - W && p[static_cast<size_t>(lo)] < edge) ++lo;
+  while (hi - 1 > peak + W && p[static_cast<size_t>(hi - 1)] < edge) --hi;
+  const int64_t cap = opts_.max_band_rows;
+  if (hi - lo > cap) {  // the rows around the peak, as far as the band allows
+    lo = std::clamp<int64_t>(peak - cap / 2, lo, hi - cap);
+    hi = lo + cap;
+  }
+  const double mass = std::accumulate(p.begin() + lo, p.begin() + hi, 0.0);
+  if (lo == 0 && hi == w) return mass;
+  const size_t nw = static_cast<size_t>(hi - lo);
+  for (size_t k = 0; k < k_; ++k) {  // destinations never pass their sources
+    const double* src = b->a.data() + k * static_cast<size_t>(w) + static_cast<size_t>(lo);
+    std::memmove(b->a.data() + k * nw, src, nw * sizeof(double));
+  }
+  b->a.resize(k_ * nw);
+  b->lo += lo;
+  b->hi = b->lo + static_cast<int64_t>(nw);
+  return mass;
 }
 
 FilterEstimate SparseSequenceFilter::Estimate(int64_t step, bool informative) const {
@@ -378,7 +396,9 @@ FilterEstimate SparseSequenceFilter::Push(const float* q, double query_norm, std
   const double kept = first ? 1.0 : Relocalise(seed_rows);
   const bool informative = Update(q, query_norm, kept);
   Prune();
-  return Estimate(step_++, informative);
+  const FilterEstimate e = Estimate(step_++, informative);
+  last_ref_ = e.ref;
+  return e;
 }
 
 size_t SparseSequenceFilter::support_rows() const {

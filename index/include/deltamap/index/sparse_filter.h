@@ -97,9 +97,9 @@ class SparseSequenceFilter {
   };
   std::pair<int64_t, int64_t> SegmentOf(int64_t row) const;
   void Predict();
-  void PredictBand(Band* b) const;
+  void PredictBand(Band* b);
   void EmitBand(const float* q, double mean, double sd, Band* b) const;
-  Band Replayed(int64_t seed, int64_t lo, int64_t hi) const;
+  Band Replayed(int64_t seed, int64_t lo, int64_t hi);
   Band Fresh(int64_t lo, int64_t hi) const;
   double DiagonalEvidence(int64_t r) const;
   void MaxInto(const Band& rep, Band* b) const;
@@ -107,6 +107,7 @@ class SparseSequenceFilter {
   double Relocalise(const std::vector<int64_t>& seed_rows);
   bool Update(const float* q, double query_norm, double kept);
   void Prune();
+  double Trim(const std::vector<double>& p, double edge, Band* b) const;
   void Normalise();
   FilterEstimate Estimate(int64_t step, bool informative) const;
   void Merge();
@@ -119,7 +120,11 @@ class SparseSequenceFilter {
   double gate_ = 0.0;
   std::vector<Band> bands_;
   std::deque<Past> past_;  // the last `replay` steps, newest last
+  // Scratch, kept between steps so a step allocates nothing in the steady state.
+  std::vector<double> shifted_, mixed_;
+  std::vector<std::vector<double>> marginals_;
   int64_t step_ = 0;
+  int64_t last_ref_ = -1;  // the last answer's row
 };
 
 }  // namespace deltamap::index
