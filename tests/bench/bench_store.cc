@@ -5,6 +5,7 @@
 //   bench_store ingest --dir DIR [--n 1000000] [--dim 4096] [--k 128] [--chunk 1000] [--index auto|exact|flann]
 //   bench_store open --dir DIR
 //   bench_store session-recall --dir DIR [--vehicles 16] [--frames 1000] [--noise 0.3] [--sequence filter|seqmatch]
+//                              [--compare-dense 1] [--oracle 0]
 //                              [--search auto|global|tracking] [--global-every 10] [--track-window 64]
 //                              [--global-checks 128] [--search-checks 0]
 //
@@ -212,11 +213,27 @@ int SessionRecall(int argc, char** argv) {
   size_t rows = 0, correct = 0, matched = 0, tracked = 0, confident = 0;
   uint64_t global = 0, local = 0;
   const double t0 = bench::Now();
+  // --compare-dense: every vehicle also runs the dense filter (every stored
+  // row, K x N state) beside its session; agreement = the same reference
+  // frame within +-1 as the dense filter's immediate answer.
+  const bool compare = bench::Flag(argc, argv, "--compare-dense", "0") != "0";
+  api::SessionOptions dense_opts = so;
+  dense_opts.dense_filter_max_rows = UINT64_MAX;
+  size_t compared = 0, agreed = 0;
   for (size_t v = 0; v < vehicles; ++v) {
     api::FrameStream fs(snap, so);
+    std::unique_ptr<api::FrameStream> dense;
+    if (compare) dense = std::make_unique<api::FrameStream>(snap, dense_opts);
     int64_t back_at = -1;
     for (size_t f = 0; f < frames; ++f) {
       const api::FrameResult r = fs.Push(route.row(place(v, f)), f);
+      if (dense) {
+        const api::FrameResult d = dense->Push(route.row(place(v, f)), f);
+        if (r.has_match && d.has_match) {
+          ++compared;
+          agreed += r.traverse == d.traverse && std::llabs(r.frame - d.frame) <= 1;
+        }
+      }
       if (r.centre < 0) continue;
       const int64_t truth = static_cast<int64_t>(place(v, static_cast<size_t>(r.centre)));
       const bool right = r.has_match && std::llabs(r.frame - truth) <= 2;
@@ -266,6 +283,10 @@ int SessionRecall(int argc, char** argv) {
   }
   std::printf("matches within +-2       %8.4f  (%zu matched)\n",
               matched ? static_cast<double>(correct) / static_cast<double>(matched) : 0.0, matched);
+  if (compare) {
+    std::printf("agreement with dense     %8.4f  (%zu frames both answered; the dense filter's immediate answer)\n",
+                compared ? static_cast<double>(agreed) / static_cast<double>(compared) : 0.0, compared);
+  }
   std::sort(relocalise.begin(), relocalise.end());
   std::printf(
       "relocalised after jump   %8.0f frames median, %.0f max (frames after the jump until the match is right)\n",
