@@ -103,13 +103,16 @@ Result<HttpReply> PostIdempotent(HttpClient& c, const std::string& target, const
   return r;
 }
 
-// One tab-separated line: seq, status, centre[, traverse, frame, score, ratio, current frame].
+// One tab-separated line: seq, status, centre[, traverse, frame, score, ratio,
+// current frame]; a revision (the filter's smoothed answer for an earlier
+// centre, which replaces that centre's line) ends with a "revised" field.
 void PrintFrame(const wire::FrameAnswer& f, std::ostream& out) {
   out << f.seq << "\t" << f.status << "\t" << f.centre;
   if (f.has_match) {
     out << "\t" << f.traverse << "\t" << f.frame << "\t" << f.score << "\t" << f.ratio << "\t"
         << f.current_frame_estimate;
   }
+  if (f.revised) out << "\trevised";
   out << "\n";
 }
 

@@ -57,7 +57,7 @@ Result<api::MapStatus> BuildMap(HttpClient& c, const std::string& name, const st
 Result<std::vector<index::MatchRecord>> BatchMatch(HttpClient& c, const std::string& name,
                                                    const std::string& query_bytes, int seqmatch, size_t candidates) {
   auto r = c.Request("POST",
-                     "/v1/maps/" + name + "/match?ranked=1&seqmatch_length=" + std::to_string(seqmatch) +
+                     "/v1/maps/" + name + "/match?sequence=seqmatch&ranked=1&seqmatch_length=" + std::to_string(seqmatch) +
                          "&candidates=" + std::to_string(candidates),
                      query_bytes, "application/x-npy");
   DELTAMAP_RETURN_IF_ERROR(Ok2xx(r, "match on " + name));
@@ -181,7 +181,7 @@ Status MatchRows(const Ctx& x, MadeMaps* made, Report* rep, MatchOutputs* mo) {
     if (op != "delta") continue;
     mo->delta_map = name;
     for (const auto& r : seq) mo->delta_seq_matches.emplace_back(r.query, r.ref);
-    DELTAMAP_ASSIGN_OR_RETURN(auto streamed, StreamQuery(x, name));
+    DELTAMAP_ASSIGN_OR_RETURN(auto streamed, StreamQuery(x, name, R"({"sequence": "seqmatch"})"));
     AddRow(x, rep, mo, op, with_seq + " (stream, batches of " + std::to_string(x.o.stream_batch) + ")",
            with_seq + " (stream)", true, true, streamed);
     DELTAMAP_RETURN_IF_ERROR(BeyondRows(x, name, base, rep, mo));

@@ -107,19 +107,24 @@ TEST_F(OnlineCliTest, KilledUploadResumesWithoutResendingThenStreamsAndEvaluates
   ASSERT_EQ(maps.first, 0) << maps.second;
   EXPECT_EQ(maps.second.rfind("m\tready\t", 0), 0u) << maps.second;
 
-  // Stream the query in batches of 7; one line per frame, answers saved.
+  // Stream the query in batches of 7 (the map's default method, the filter);
+  // one line per frame, plus one per revision (marked), answers saved.
   auto stream = Sh(C("stream m " + P("query.npy") + " --batch 7 --answers " + P("answers.jsonl")));
   ASSERT_EQ(stream.first, 0) << stream.second;
-  size_t lines = 0, matched = 0;
+  size_t lines = 0, matched = 0, revised = 0;
   std::istringstream in(stream.second);
   for (std::string line; std::getline(in, line);) {
     if (line.rfind("deltamap:", 0) == 0) continue;
+    const bool rev = line.size() > 8 && line.compare(line.size() - 8, 8, "\trevised") == 0;
+    revised += rev;
+    if (rev) continue;
     ++lines;
     matched += line.find("\tmatched\t") != std::string::npos;
   }
   const auto q = dc::ReadNpyFile(P("query.npy"));
   ASSERT_TRUE(q.ok());
   EXPECT_EQ(lines, q->rows());
+  EXPECT_GT(revised, q->rows() / 2);  // lag 3: every centre past the first few is revised once
   EXPECT_GT(matched, q->rows() * 9 / 10);
   // eval computes the metrics from the saved answers.
   auto ev = Sh(B() + " eval " + P("answers.jsonl") + " --radius 10 --ref-positions " + P("ref_positions.npy") +

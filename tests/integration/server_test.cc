@@ -163,16 +163,20 @@ TEST(ServerTest, UploadStreamRestartOverRealHttp) {
   ASSERT_EQ(up.status, 202) << up.body;
   EXPECT_EQ(up.headers["X-Request-Id"], "test-PUT");
   WaitReady(s.port(), "m");
-  // Sessions in batches of 1, 7 and 10 frames match the in-process pipeline frame for frame.
+  // Sessions (the map's default, the filter) in batches of 1, 7 and 10
+  // frames match the in-process pipeline answer for answer, revisions included.
   api::FrameStream ref(s.store->Snapshot("m"), api::SessionOptions{});
+  ASSERT_EQ(ref.method(), api::SequenceMethod::kFilter);
   std::vector<api::FrameResult> want;
-  for (size_t j = 0; j < 200; ++j) want.push_back(ref.Push(pair.query.row(j), j));
+  for (size_t j = 0; j < 200; ++j) ref.PushBatch(index::MatrixView(pair.query.row(j), 1, pair.query.dim()), j, &want);
+  ASSERT_GT(want.size(), size_t{300});  // a revision for most centres
   const index::Matrix q = index::Matrix::FromView(pair.query.view().Slice(0, 200));
   for (size_t batch : {1, 7, 10}) {
     const auto got = StreamSession(s.port(), "m", q, batch);
     ASSERT_EQ(got.size(), want.size());
     for (size_t j = 0; j < want.size(); ++j) {
       ASSERT_EQ(got[j]["status"], api::FrameStatusName(want[j].status)) << "batch " << batch << " frame " << j;
+      ASSERT_EQ(got[j].value("revised", false), want[j].revised) << "batch " << batch << " answer " << j;
       if (want[j].has_match) {
         ASSERT_EQ(got[j]["match"]["frame"], want[j].frame) << "batch " << batch << " frame " << j;
         ASSERT_EQ(got[j]["centre"], want[j].centre);

@@ -155,15 +155,15 @@ class ClientTest(unittest.TestCase):
     def client(self):
         return Client(self.server.url)
 
-    def build_map(self, name, **kw):
+    def build_map(self, name, sequence=None, **kw):
         c = self.client()
-        c.create_map(name, dim=24, delta_length=8, pca_components=0, seqmatch_length=10)
+        c.create_map(name, dim=24, delta_length=8, pca_components=0, seqmatch_length=10, sequence=sequence)
         calls = []
         st = c.upload_traverse(name, "ref", self.ref, chunk_frames=100, progress=lambda a, b: calls.append((a, b)), **kw)
         return c, st, calls
 
     def test_upload_match_and_stream(self):
-        c, st, calls = self.build_map("m1")
+        c, st, calls = self.build_map("m1", sequence="seqmatch")
         self.assertEqual(st["state"], "ready")
         self.assertEqual(st["traverses"][0]["frames"], 600)
         self.assertEqual(calls, [(k, 600) for k in range(100, 601, 100)])
@@ -268,7 +268,11 @@ class ClientTest(unittest.TestCase):
                 a += s1.post(qf.slice(seq, 10))
                 b += s2.post(self.qry[seq:seq + 10])
             self.assertEqual(a, b)
-            self.assertEqual(len(a), 600)
+            # The map's default method, the filter: an answer per frame, and
+            # a revision (lag 3) for most centres.
+            self.assertEqual([f["seq"] for f in a if not f.get("revised")], list(range(600)))
+            self.assertGreater(sum(1 for f in a if f.get("revised")), 500)
+            self.assertTrue(all(f["method"] == "filter" for f in a if f["status"] != "warming_up"))
         finally:
             shutil.rmtree(d)
         with self.assertRaises(DeltamapError) as e:

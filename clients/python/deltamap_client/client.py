@@ -235,9 +235,14 @@ class Client:
         return self._json("GET", "/v1/maps")["maps"]
 
     def create_map(self, name, dim, descriptor="delta", delta_length=4, pca_components=128, seqmatch_length=10,
-                   index="auto"):
+                   index="auto", sequence=None, whiten=False):
+        """Creates a map; sequence: "filter" (the server's default) or "seqmatch"."""
         cfg = {"dim": dim, "descriptor": descriptor, "delta_length": delta_length,
                "pca_components": pca_components, "seqmatch_length": seqmatch_length, "index": index}
+        if sequence is not None:
+            cfg["sequence"] = sequence
+        if whiten:
+            cfg["whiten"] = True
         return self._json("PUT", "/v1/maps/" + self._q(name), cfg)
 
     def map_status(self, name):
@@ -332,11 +337,16 @@ class Client:
         return self._json("DELETE", "/v1/sessions/" + self._q(session_id))
 
     # -- batch -----------------------------------------------------------
-    def match(self, map_name, frames, seqmatch_length=None, candidates=None, causal=False, ranked=False):
-        """A whole query traverse in one request; returns the per-frame list."""
+    def match(self, map_name, frames, seqmatch_length=None, candidates=None, causal=False, ranked=False,
+              sequence=None):
+        """A whole query traverse in one request; returns the per-frame list.
+
+        sequence: "filter" or "seqmatch" (default: the map's)."""
         f = _frames(frames)
         body, headers = f.raw(0, f.n)
         params = {}
+        if sequence is not None:
+            params["sequence"] = sequence
         if seqmatch_length is not None:
             params["seqmatch_length"] = seqmatch_length
         if candidates is not None:

@@ -64,7 +64,7 @@ TEST(RestTest, ChunkedUploadWithRetryThenCommit) {
 TEST(RestTest, SessionStreamsAndRetries) {
   Fixture f;
   f.CreateAndUpload();
-  auto open = f.Call(Req("POST", "/v1/maps/m/sessions", R"({"seqmatch_length": 10})"));
+  auto open = f.Call(Req("POST", "/v1/maps/m/sessions", R"({"sequence": "seqmatch", "seqmatch_length": 10})"));
   ASSERT_EQ(open.status, 201) << open.body;
   const std::string id = Body(open)["session_id"];
   json all = json::array();

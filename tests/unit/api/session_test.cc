@@ -24,6 +24,7 @@ struct Fixture {
     store = std::move(MapStore::Open(o)).value();
     MapConfig c = testing::SmallConfig(48);
     c.seqmatch_length = 10;
+    c.sequence = SequenceMethod::kSeqMatch;  // SeqMatch sessions (session_filter_test.cc has the filter's)
     EXPECT_TRUE(store->CreateMap("m", c, nullptr).ok());
     EXPECT_TRUE(Upload(*store, "m", "ref", pair.reference, 256).ok());
     EXPECT_TRUE(store->PutPositions("m", "ref", pair.reference_xy).ok());

@@ -21,13 +21,13 @@ TEST(WireTest, MapConfigRoundTripsIncludingFlann) {
   c.flann.iterations = 5;
   c.flann.trees = 2;
   c.flann.checks = 512;
-  c.sequence = SequenceMethod::kFilter;
+  c.sequence = SequenceMethod::kSeqMatch;
   c.whiten = true;
   auto back = DecodeMapConfig(EncodeMapConfig(c));
   ASSERT_OK(back.status());
   EXPECT_TRUE(*back == c);
   EXPECT_TRUE(back->whiten);
-  EXPECT_EQ(back->sequence, SequenceMethod::kFilter);
+  EXPECT_EQ(back->sequence, SequenceMethod::kSeqMatch);
   // Whitening scales a PCA's components: without a PCA it is refused.
   c.pca_components = 0;
   EXPECT_EQ(ValidateMapConfig(c).code(), StatusCode::kInvalidArgument);
@@ -37,6 +37,7 @@ TEST(WireTest, MapConfigRoundTripsIncludingFlann) {
 TEST(WireTest, MapConfigDefaultsAndStrictFields) {
   auto d = DecodeMapConfig(R"({"dim": 16})");
   ASSERT_OK(d.status());
+  EXPECT_EQ(d->sequence, SequenceMethod::kFilter);  // a map created with its dimension only runs the filter
   EXPECT_TRUE(*d == [] {
     MapConfig c;
     c.dim = 16;

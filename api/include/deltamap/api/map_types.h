@@ -39,10 +39,10 @@ struct MapConfig {
   int seqmatch_length = 10;                // default Ls for sessions and batch match
   IndexChoice index = IndexChoice::kAuto;  // auto: exact up to exact_max_rows, else FLANN k-means
   index::IndexOptions flann;               // FLANN parameters (type is set from `index`)
-  // Sessions' default sequence method. Default: seqmatch, until the filter
-  // runs on a sparse support: a default must serve every map size, and the
-  // dense filter serves maps of up to kMaxDenseFilterRows rows.
-  SequenceMethod sequence = SequenceMethod::kSeqMatch;
+  // Sessions' and batch matches' default sequence method. Default: filter
+  // (dense up to SessionOptions::dense_filter_max_rows stored rows, sparse
+  // above). Records written before maps had one decode as seqmatch.
+  SequenceMethod sequence = SequenceMethod::kFilter;
   // Shrinkage whitening of the PCA components (a = 3), fitted with the PCA
   // on the first traverse. Needs a PCA. Default: false.
   bool whiten = false;
