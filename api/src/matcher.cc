@@ -52,6 +52,10 @@ Result<std::vector<FrameMatch>> FilterQuery(const MapSnapshot& map, index::Matri
     return Status::Unprocessable("dimension mismatch: map '" + map.name + "' takes " + std::to_string(map.config.dim) +
                                  "-D descriptors, query has " + std::to_string(frames.dim()));
   }
+  // FrameStream requires finite frames, as a session checks them per batch.
+  if (const int64_t bad = index::FirstNonFiniteRow(frames); bad >= 0) {
+    return Status::Unprocessable("frame " + std::to_string(bad) + " contains NaN or Inf");
+  }
   if (params.lag < -1 || params.lag > 20) return Status::InvalidArgument("lag must be in [0, 20]");
   SessionOptions so;
   so.sequence = SequenceMethod::kFilter;
@@ -83,9 +87,21 @@ Result<std::vector<FrameMatch>> FilterQuery(const MapSnapshot& map, index::Matri
   return out;
 }
 
+Result<SequenceMethod> ResolveMatchMethod(const MapSnapshot& map, const MatchParams& params) {
+  const bool seqmatch_fields =
+      params.seqmatch_length > 0 || params.causal || !params.velocities.empty() || params.ranked;
+  if (!params.sequence) return seqmatch_fields ? SequenceMethod::kSeqMatch : map.config.sequence;
+  if (*params.sequence == SequenceMethod::kFilter && seqmatch_fields) {
+    return Status::InvalidArgument(
+        "seqmatch_length, causal, velocities and ranked apply to sequence=seqmatch, not to the filter");
+  }
+  return *params.sequence;
+}
+
 Result<std::vector<FrameMatch>> MatchQuery(const MapSnapshot& map, index::MatrixView frames,
                                            const MatchParams& params) {
-  if (params.sequence == SequenceMethod::kFilter) return FilterQuery(map, frames, params);
+  DELTAMAP_ASSIGN_OR_RETURN(const SequenceMethod method, ResolveMatchMethod(map, params));
+  if (method == SequenceMethod::kFilter) return FilterQuery(map, frames, params);
   if (params.candidates < 1 || params.candidates > 1000)
     return Status::InvalidArgument("candidates must be in [1, 1000]");
   DELTAMAP_ASSIGN_OR_RETURN(const index::Sequence seq, QueryVectors(map, frames));

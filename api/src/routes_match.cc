@@ -41,6 +41,8 @@ Result<MatchParams> ParamsOf(const HttpRequest& req) {
     }
     DELTAMAP_RETURN_IF_ERROR(CheckVelocities(mp.velocities));
   }
+  mp.ranked = QueryFlag(req, "ranked");
+  if (req.query.count("seqmatch_length") && ls == 0 && !mp.sequence) mp.sequence = SequenceMethod::kSeqMatch;
   return mp;
 }
 

@@ -4,6 +4,9 @@
 // accepted, and the dense filter refused on maps too large for it.
 #include <gtest/gtest.h>
 
+#include <functional>
+#include <limits>
+
 #include <cmath>
 #include <map>
 
@@ -200,6 +203,7 @@ TEST(SessionFilterTest, SeqMatchVelocitiesStreamAsTheBatchRouteMatches) {
   ASSERT_OK(s.status());
   const Streamed st = Stream(sm, s->id, f.pair.query, 10);
   MatchParams p;
+  p.sequence = SequenceMethod::kSeqMatch;
   p.causal = true;
   p.seqmatch_length = 20;
   p.velocities = o.velocities;
@@ -217,6 +221,37 @@ TEST(SessionFilterTest, SeqMatchVelocitiesStreamAsTheBatchRouteMatches) {
   EXPECT_EQ(sm.Open("m", o).status().code(), StatusCode::kInvalidArgument);
   o.velocities.assign(17, 1.0);
   EXPECT_EQ(sm.Open("m", o).status().code(), StatusCode::kInvalidArgument);
+}
+
+// The batch path's method: the map's (the filter here) unless SeqMatch's
+// own fields are set; the filter with one of them is refused, not ignored;
+// the filter checks the frames as a session does.
+TEST(SessionFilterTest, BatchMatchesRunTheMapsMethodUnlessSeqMatchFieldsAskOtherwise) {
+  Fixture f;
+  const auto snap = f.store->Snapshot("m");
+  ASSERT_EQ(snap->config.sequence, SequenceMethod::kFilter);
+  MatchParams p;
+  EXPECT_EQ(ResolveMatchMethod(*snap, p).value(), SequenceMethod::kFilter);
+  auto plain = MatchQuery(*snap, f.pair.query.view().Slice(0, 200), p);
+  ASSERT_OK(plain.status());
+  EXPECT_TRUE((*plain)[100].filtered);
+  for (auto set : std::vector<std::function<void(MatchParams*)>>{[](MatchParams* m) { m->seqmatch_length = 1; },
+                                                                 [](MatchParams* m) { m->causal = true; },
+                                                                 [](MatchParams* m) {
+                                                                   m->velocities = {1.0, 1.1};
+                                                                 },
+                                                                 [](MatchParams* m) { m->ranked = true; }}) {
+    MatchParams q;
+    set(&q);
+    EXPECT_EQ(ResolveMatchMethod(*snap, q).value(), SequenceMethod::kSeqMatch);
+    q.sequence = SequenceMethod::kFilter;
+    EXPECT_EQ(MatchQuery(*snap, f.pair.query.view(), q).status().code(), StatusCode::kInvalidArgument);
+  }
+  index::Matrix bad = index::Matrix::FromView(f.pair.query.view().Slice(0, 50));
+  bad.at(17, 3) = std::numeric_limits<float>::quiet_NaN();
+  const Status s = MatchQuery(*snap, bad.view(), p).status();
+  EXPECT_EQ(s.code(), StatusCode::kUnprocessable);
+  EXPECT_NE(s.message().find("frame 17"), std::string::npos) << s.message();
 }
 
 TEST(SessionFilterTest, BadFilterOptionsAreRefusedAtOpen) {

@@ -22,11 +22,19 @@ struct MatchParams {
   // kFilter: the frames go through a session's pipeline (FrameStream) with
   // the filter, so a batch match equals a session's final answers frame for
   // frame (the latest answer per centre); seqmatch_length, candidates and
-  // causal do not apply. Unset or kSeqMatch: SeqMatch as above.
+  // causal do not apply. kSeqMatch: SeqMatch as above. Unset: SeqMatch when
+  // any of SeqMatch's own fields (seqmatch_length, causal, velocities,
+  // ranked) is set, else the map's method (MapConfig::sequence); kFilter
+  // with one of them is kInvalidArgument (it would be ignored).
   std::optional<SequenceMethod> sequence;
   int lag = -1;                    // the filter's fixed lag (-1 = 3)
   std::vector<double> velocities;  // SeqMatch slopes; empty = the straight diagonal
+  bool ranked = false;             // the caller lists each frame's top-K (SeqMatch's candidates)
 };
+
+// The method MatchQuery runs for these parameters on this map (see
+// MatchParams::sequence); kInvalidArgument for the filter with SeqMatch fields.
+Result<SequenceMethod> ResolveMatchMethod(const MapSnapshot& map, const MatchParams& params);
 
 struct FrameMatch {
   int64_t query_frame = 0;
