@@ -54,7 +54,7 @@ components:
         pca_components: {type: integer}
         seqmatch_length: {type: integer}
         index: {type: string, enum: [auto, exact, flann]}
-        sequence: {type: string, enum: [seqmatch, filter], description: "sessions' default sequence method (default seqmatch)"}
+        sequence: {type: string, enum: [seqmatch, filter], description: "sessions' and batch matches' default sequence method (default filter; records from before maps had one: seqmatch)"}
         whiten: {type: boolean, description: "shrinkage-whiten the PCA components (a = 3); needs pca_components > 0 (default false)"}
         flann: {$ref: "#/components/schemas/FlannParams"}
     Traverse:
@@ -380,7 +380,7 @@ paths:
       - {name: candidates, in: query, schema: {type: integer}}
       - {name: causal, in: query, schema: {type: boolean}}
       - {name: ranked, in: query, schema: {type: boolean}, description: "add each frame's top-K candidate frames, best first"}
-      - {name: sequence, in: query, schema: {type: string, enum: [seqmatch, filter]}, description: "filter: a session's pipeline, its final answer per frame (default seqmatch)"}
+      - {name: sequence, in: query, schema: {type: string, enum: [seqmatch, filter]}, description: "filter: a session's pipeline, its final answer per frame. Default: the map's method, or seqmatch when seqmatch_length, causal, velocities or ranked is given (400 with filter)"}
       - {name: lag, in: query, schema: {type: integer}, description: "the filter's fixed lag, 0-20 (default 3)"}
       - {name: velocities, in: query, schema: {type: string}, description: "SeqMatch slopes, comma-separated (e.g. 0.8,0.9,1,1.1,1.25)"}
     post:

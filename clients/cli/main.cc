@@ -45,14 +45,18 @@ default http://127.0.0.1:8080; --key KEY or DELTAMAP_API_KEY for a bearer key):
       chunked upload with a progress bar (frames/s, ETA), then the build with its
       progress; an interrupted upload resumes where the server's staged frames end
   stream MAP query.npy [--batch 10] [--fps F] [--session-json '{...}'] [--answers out.jsonl] [--quiet]
-      replays a traverse through a session as a vehicle would; one line per frame:
+      replays a traverse through a session as a vehicle would; one line per answer:
       seq, status, centre, traverse, frame, score, ratio, current_frame_estimate
+      (the filter's revision of an earlier centre ends with "revised")
   eval --report DIR --reference REF.npy --query QUERY.npy [-L 4] [--seqmatch 10] [--pca 0]
        [--radius 1] [--recall-k 1,5,10] [--pca-sweep 8,16,32,64,128,256,512,full|none]
        [--ref-positions R.npy --query-positions Q.npy] [--batch 10] [--title T] [--prefix report] [--keep-maps]
+       [--no-stress]
       the paper's comparison through the API: Raw, Smoothed and Delta, each without and
-      with SeqMatch, plus Delta + SeqMatch streamed through a session; writes report.md,
-      results.json, PR curves (SVG, PNG), a distance-matrix image and a PCA sweep
+      with SeqMatch, plus Delta + SeqMatch, the filter and SeqMatch 20 V5 streamed through
+      sessions, and the query's stress streams (piecewise, kidnap, stops; frame-identity
+      ground truth); writes report.md, results.json, PR curves (SVG, PNG), a distance-matrix
+      image, a match trace and a PCA sweep
 
 offline commands (local files, no server):
   describe --op raw|smooth|delta [-L 16] [--reference-compat] IN.npy OUT.npy
@@ -484,7 +488,7 @@ int Report(int argc, char** argv) {
   Args a = Parse(argc, argv, 2,
                  With({"--report", "--reference", "--query", "-L", "--seqmatch", "--pca", "--radius", "--recall-k",
                        "--pca-sweep", "--ref-positions", "--query-positions", "--batch", "--title", "--prefix"}),
-                 {"--keep-maps"});
+                 {"--keep-maps", "--no-stress"});
   dc::ReportOptions o;
   o.dir = a.values.at("--report");
   if (!a.values.count("--reference") || !a.values.count("--query")) Fail("eval --report needs --reference and --query");
@@ -511,6 +515,7 @@ int Report(int argc, char** argv) {
   if (a.values.count("--title")) o.title = a.values.at("--title");
   if (a.values.count("--prefix")) o.prefix = a.values.at("--prefix");
   o.keep_maps = a.flags.count("--keep-maps") > 0;
+  o.stress = a.flags.count("--no-stress") == 0;
   std::ostringstream cmd;
   cmd << "deltamap";
   for (int i = 1; i < argc; ++i) {

@@ -1,4 +1,6 @@
 #include "deltamap/clients/report.h"
+#include "deltamap/clients/stress_files.h"
+#include "deltamap/index/stress.h"
 
 #include <nlohmann/json.hpp>
 
@@ -56,10 +58,11 @@ Result<api::MapStatus> BuildMap(HttpClient& c, const std::string& name, const st
 
 Result<std::vector<index::MatchRecord>> BatchMatch(HttpClient& c, const std::string& name,
                                                    const std::string& query_bytes, int seqmatch, size_t candidates) {
-  auto r = c.Request("POST",
-                     "/v1/maps/" + name + "/match?sequence=seqmatch&ranked=1&seqmatch_length=" + std::to_string(seqmatch) +
-                         "&candidates=" + std::to_string(candidates),
-                     query_bytes, "application/x-npy");
+  auto r =
+      c.Request("POST",
+                "/v1/maps/" + name + "/match?sequence=seqmatch&ranked=1&seqmatch_length=" + std::to_string(seqmatch) +
+                    "&candidates=" + std::to_string(candidates),
+                query_bytes, "application/x-npy");
   DELTAMAP_RETURN_IF_ERROR(Ok2xx(r, "match on " + name));
   return ParseAnswers(r->body, false);
 }
@@ -138,7 +141,8 @@ void AddRow(const Ctx& x, Report* rep, MatchOutputs* mo, const std::string& op, 
 // answers scored by the SeqMatch score, or by confidence (1 - confidence,
 // stationary frames never accepted) when by_confidence.
 Result<std::vector<index::MatchRecord>> StreamQuery(const Ctx& x, const std::string& map,
-                                                    const std::string& session_json = "", bool by_confidence = false) {
+                                                    const std::string& session_json = "", bool by_confidence = false,
+                                                    const std::string& query_npy = "") {
   StreamOptions so;
   so.batch = x.o.stream_batch;
   so.print = false;
@@ -146,9 +150,12 @@ Result<std::vector<index::MatchRecord>> StreamQuery(const Ctx& x, const std::str
   std::string answers;
   so.answers = &answers;
   std::ostringstream sink;
-  DELTAMAP_RETURN_IF_ERROR(Stream(x.c, map, x.o.query, so, sink, x.term).status());
+  DELTAMAP_RETURN_IF_ERROR(Stream(x.c, map, query_npy.empty() ? x.o.query : query_npy, so, sink, x.term).status());
   return by_confidence ? ParseAnswersByConfidence(answers) : ParseAnswers(answers, false);
 }
+
+constexpr char kV5Session[] =
+    R"({"sequence": "seqmatch", "seqmatch_length": 20, "velocities": [0.8, 0.9, 1, 1.1, 1.25]})";
 
 // The sequence methods beyond the paper, streamed on the Delta map: the
 // velocity-state filter, and SeqMatch Ls 20 searching the V5 slopes.
@@ -156,12 +163,60 @@ Status BeyondRows(const Ctx& x, const std::string& map, const std::string& base,
   const std::string batches = " (stream, batches of " + std::to_string(x.o.stream_batch) + ")";
   DELTAMAP_ASSIGN_OR_RETURN(mo->filter, StreamQuery(x, map, R"({"sequence": "filter"})", true));
   AddRow(x, rep, mo, "delta", base + " + filter" + batches, base + " + filter (stream)", true, true, mo->filter);
-  DELTAMAP_ASSIGN_OR_RETURN(
-      auto v5,
-      StreamQuery(x, map,
-                  R"({"sequence": "seqmatch", "seqmatch_length": 20, "velocities": [0.8, 0.9, 1, 1.1, 1.25]})"));
+  DELTAMAP_ASSIGN_OR_RETURN(auto v5, StreamQuery(x, map, kV5Session));
   AddRow(x, rep, mo, "delta", base + " + SeqMatch 20, velocities V5" + batches, base + " + SeqMatch 20 V5 (stream)",
          true, true, v5);
+  return Status::Ok();
+}
+
+// One stress stream of the query (seed 1), written under DIR/stress-<kind>,
+// streamed on the Delta map with the filter and with SeqMatch 20 V5.
+Result<StressRow> StressStreamRow(const Ctx& x, const std::string& map, index::StressKind kind) {
+  StressRow row;
+  row.kind = index::StressKindName(kind);
+  const std::string dir = x.Path("stress-" + row.kind);
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) return Status::InvalidArgument("cannot create '" + dir + "': " + ec.message());
+  index::StressOptions so;
+  so.kind = kind;
+  so.seed = 1;
+  std::string summary;
+  DELTAMAP_RETURN_IF_ERROR(WriteStressStream(x.o.query, so, dir, &summary));
+  DELTAMAP_ASSIGN_OR_RETURN(const index::GroundTruth gt,
+                            LoadGroundTruth(dir + "/ref_positions.npy", dir + "/query_positions.npy"));
+  DELTAMAP_ASSIGN_OR_RETURN(auto filter, StreamQuery(x, map, R"({"sequence": "filter"})", true, dir + "/query.npy"));
+  DELTAMAP_ASSIGN_OR_RETURN(auto v5, StreamQuery(x, map, kV5Session, false, dir + "/query.npy"));
+  row.frames = filter.size();
+  row.filter_top1 = index::TopOneAccuracy(filter, gt, x.o.radius);
+  row.filter_r100p = index::RecallAt100Precision(filter, gt, x.o.radius);
+  row.v5_top1 = index::TopOneAccuracy(v5, gt, x.o.radius);
+  DELTAMAP_ASSIGN_OR_RETURN(index::Matrix src, ReadNpyFile(x.o.query));
+  DELTAMAP_ASSIGN_OR_RETURN(const index::StressStream s, index::MakeStressStream(src.rows(), so));
+  if (!s.jumps.empty()) {
+    row.recovery = index::RecoveryAfterJumps(filter, gt, x.o.radius, s.jumps);
+    std::sort(row.recovery.begin(), row.recovery.end());
+  }
+  std::vector<int64_t> stopped;
+  for (size_t t = 0; t < s.stopped.size(); ++t)
+    if (s.stopped[t]) stopped.push_back(static_cast<int64_t>(t));
+  if (!stopped.empty()) {
+    row.stopped = stopped.size();
+    row.stopped_safe = index::StoppedFramesSafe(filter, gt, x.o.radius, stopped);
+  }
+  return row;
+}
+
+// The stress rows, when the ground truth is frame identity (the streams'
+// ground truth is the query frame each stream frame shows).
+Status StressRows(const Ctx& x, const std::string& map, Report* rep) {
+  if (!x.o.stress || x.positions) return Status::Ok();
+  for (auto kind : {index::StressKind::kPiecewise, index::StressKind::kKidnap, index::StressKind::kStops}) {
+    auto row = StressStreamRow(x, map, kind);
+    if (row.status().code() == StatusCode::kUnprocessable) continue;  // the query is too short for this kind
+    DELTAMAP_RETURN_IF_ERROR(row.status());
+    rep->stress.push_back(std::move(*row));
+  }
   return Status::Ok();
 }
 
@@ -185,6 +240,7 @@ Status MatchRows(const Ctx& x, MadeMaps* made, Report* rep, MatchOutputs* mo) {
     AddRow(x, rep, mo, op, with_seq + " (stream, batches of " + std::to_string(x.o.stream_batch) + ")",
            with_seq + " (stream)", true, true, streamed);
     DELTAMAP_RETURN_IF_ERROR(BeyondRows(x, name, base, rep, mo));
+    DELTAMAP_RETURN_IF_ERROR(StressRows(x, name, rep));
   }
   return Status::Ok();
 }
@@ -345,6 +401,18 @@ Status WriteResultsJson(const Ctx& x, const Report& rep) {
                    {"explained_variance", p.explained_variance}});
   }
   res["pca_sweep"] = pca;
+  json stress = json::array();
+  for (const auto& r : rep.stress) {
+    json j = {{"kind", r.kind},
+              {"frames", r.frames},
+              {"filter_top1", r.filter_top1},
+              {"filter_r_at_100p", r.filter_r100p},
+              {"seqmatch20_v5_top1", r.v5_top1}};
+    if (!r.recovery.empty()) j["filter_recovery_frames"] = r.recovery;
+    if (r.stopped_safe >= 0) j["filter_stopped_safe"] = r.stopped_safe;
+    stress.push_back(std::move(j));
+  }
+  res["stress"] = stress;
   return WriteFile(x.Path("results.json"), res.dump(2) + "\n");
 }
 
@@ -356,6 +424,29 @@ std::string RadiusText(double radius) {
 }
 
 // report.md: what was run, then the table of rows and the figures.
+void MarkdownStress(const Ctx& x, const Report& rep, std::ostringstream& md) {
+  if (rep.stress.empty()) return;
+  md << "**Stress streams** (`deltamap synth resample QUERY --kind K --seed 1`, written with their ground truth "
+        "under `stress-<kind>/`): the query replayed as a fleet drives it, streamed on the Delta map in batches of "
+     << x.o.stream_batch << ".\n\n"
+     << "| stream | frames | filter top-1 | filter R@100P | SeqMatch 20 V5 top-1 | |\n|---|---|---|---|---|---|\n";
+  for (const StressRow& r : rep.stress) {
+    md << "| " << r.kind << " | " << r.frames << " | " << F4(r.filter_top1) << " | " << F4(r.filter_r100p) << " | "
+       << F4(r.v5_top1) << " | ";
+    if (!r.recovery.empty()) {
+      md << "filter recovery after " << r.recovery.size() << " jumps (frames to 5 correct in a row): median "
+         << r.recovery[r.recovery.size() / 2] << ", max " << r.recovery.back();
+    }
+    if (r.stopped_safe >= 0) {
+      md << "stopped frames at the place or not accepted: " << F4(r.stopped_safe) << " of " << r.stopped;
+    }
+    md << " |\n";
+  }
+  md << "\n*Piecewise: the speed changes every 150-300 frames, ratio U(0.75, 1.33); kidnap: blocks of 60-250 "
+        "frames from random places; stops: 4 stops per 1,000 frames of 20-100 repeated frames. Stopped frames "
+        "count as wrong in top-1 unless answered at the place.*\n\n";
+}
+
 void MarkdownMain(const Ctx& x, const Report& rep, std::ostringstream& md) {
   namespace fs = std::filesystem;
   const ReportOptions& o = x.o;
@@ -397,6 +488,7 @@ void MarkdownMain(const Ctx& x, const Report& rep, std::ostringstream& md) {
      << (std::max(x.n_qry, x.n_ref) > 900 ? ", each pixel the minimum of a block" : "")
      << "). Green: the ground truth; red: the Delta + SeqMatch " << x.Ls
      << " matches. Red points on the green line are correct matches; points off it are wrong.*\n\n";
+  MarkdownStress(x, rep, md);
   md << "![match trace](match_trace.png)\n\n"
      << "*The velocity-state filter's final answers through a session (`{\"sequence\": \"filter\"}`): each query "
         "frame against the reference frame it was matched to, by confidence; stationary frames (the vehicle stands "

@@ -131,7 +131,8 @@ void SparseSequenceFilter::Seed(std::span<const int64_t> seeds, std::vector<int6
   std::vector<int64_t> replayed;  // seeds replayed this step
   for (int64_t r : seeds) {
     if (r < 0 || r >= n) continue;
-    const auto [sb, se] = SegmentOf(r);
+    const std::pair<int64_t, int64_t> seg = SegmentOf(r);  // not a structured binding: the lambda below uses it
+    const int64_t sb = seg.first, se = seg.second;
     const int64_t lo = std::max(sb, r - W), hi = std::min(se, r + W + 1);
     for (int64_t i = lo; i < hi; ++i) seed_rows->push_back(i);
     const bool near = std::any_of(replayed.begin(), replayed.end(),

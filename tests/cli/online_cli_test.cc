@@ -13,6 +13,8 @@
 #include <sstream>
 #include <string>
 
+#include <nlohmann/json.hpp>
+
 #include "../testing/server_process.h"
 #include "../testing/shell.h"
 #include "../testing/temp_dir.h"
@@ -174,6 +176,37 @@ std::vector<double> TableRow(const std::string& md, const std::string& name) {
     if (cell.find_first_not_of(' ') != std::string::npos) out.push_back(std::atof(cell.c_str()));
   }
   return out;
+}
+
+// With frame-identity ground truth the report adds the query's stress
+// streams: each kind's files beside it, its rows in report.md and
+// results.json, sized and scored against those files' ground truth.
+TEST_F(OnlineCliTest, ReportAddsTheStressStreamsOfAFrameAlignedQuery) {
+  fs::create_directories(dir_ / "aligned");
+  auto s = Sh(B() + " synth --out-dir " + P("aligned") + " --frames 1500 --dim 32 --speed 1,1");
+  ASSERT_EQ(s.first, 0) << s.second;
+  auto rep = Sh(C("eval --report " + P("srep") + " --reference " + P("aligned/ref.npy") + " --query " +
+                  P("aligned/query.npy") + " -L 8 --seqmatch 10 --pca-sweep none"));
+  ASSERT_EQ(rep.first, 0) << rep.second;
+  const std::string md = Slurp(dir_ / "srep" / "report.md");
+  EXPECT_NE(md.find("**Stress streams**"), std::string::npos) << md;
+  const auto res = nlohmann::json::parse(Slurp(dir_ / "srep" / "results.json"), nullptr, false);
+  ASSERT_TRUE(res.is_object());
+  ASSERT_EQ(res["stress"].size(), 3u) << res.dump();
+  for (const auto& row : res["stress"]) {
+    const std::string kind = row["kind"];
+    const fs::path d = dir_ / "srep" / ("stress-" + kind);
+    for (const char* f : {"query.npy", "query_positions.npy", "ref_positions.npy", "stress.json"})
+      EXPECT_TRUE(fs::exists(d / f)) << d / f;
+    auto q = dc::ReadNpyFile((d / "query.npy").string());
+    ASSERT_TRUE(q.ok());
+    EXPECT_EQ(row["frames"].get<size_t>() + 7, q->rows()) << kind;  // answers start at the first delta (L = 8)
+    EXPECT_GT(row["filter_top1"].get<double>(), 0.5) << kind;
+    EXPECT_NE(md.find("| " + kind + " | " + std::to_string(row["frames"].get<size_t>()) + " |"), std::string::npos);
+    const auto sj = nlohmann::json::parse(Slurp(d / "stress.json"), nullptr, false);
+    if (kind == "kidnap") EXPECT_EQ(row["filter_recovery_frames"].size(), sj["jumps"].size());
+    if (kind == "stops") EXPECT_GE(row["filter_stopped_safe"].get<double>(), 0.9);
+  }
 }
 
 TEST_F(OnlineCliTest, ReportTableEqualsMetricsComputedIndependently) {

@@ -10,6 +10,10 @@
 //   distance_matrix.png  query x reference cosine distances of the delta
 //                        descriptors, ground truth and SeqMatch matches drawn on
 //   pca_sweep.svg/.png   single-frame top-1 against PCA dimension
+//   stress-<kind>/       the query's stress streams (deltamap synth resample,
+//                        seed 1: piecewise speed, kidnap, stops) with their
+//                        ground truth, streamed with the filter and SeqMatch 20
+//                        V5 on the Delta map (frame-identity ground truth only)
 // The maps it creates (named PREFIX-...) are deleted at the end unless keep_maps.
 #pragma once
 
@@ -37,6 +41,7 @@ struct ReportOptions {
   size_t stream_batch = 10;
   std::string prefix = "report";
   bool keep_maps = false;
+  bool stress = true;  // the stress-stream rows (skipped when the ground truth is positions)
 };
 
 struct ReportRow {
@@ -56,9 +61,20 @@ struct PcaPoint {
   double explained_variance = 0;
 };
 
+// One stress stream, streamed on the Delta map by both methods.
+struct StressRow {
+  std::string kind;  // piecewise | kidnap | stops
+  size_t frames = 0;
+  double filter_top1 = 0, filter_r100p = 0, v5_top1 = 0;
+  std::vector<int64_t> recovery;  // kidnap: the filter's frames to recover after each jump, sorted
+  double stopped_safe = -1;       // stops: the filter's stopped frames at the place or not accepted
+  size_t stopped = 0;
+};
+
 struct Report {
   std::vector<ReportRow> rows;
   std::vector<PcaPoint> pca;
+  std::vector<StressRow> stress;
 };
 
 Result<Report> RunReport(HttpClient& c, const ReportOptions& opts, const Terminal& term);
