@@ -187,6 +187,9 @@ Result<StressRow> StressStreamRow(const Ctx& x, const std::string& map, index::S
                             LoadGroundTruth(dir + "/ref_positions.npy", dir + "/query_positions.npy"));
   DELTAMAP_ASSIGN_OR_RETURN(auto filter, StreamQuery(x, map, R"({"sequence": "filter"})", true, dir + "/query.npy"));
   DELTAMAP_ASSIGN_OR_RETURN(auto v5, StreamQuery(x, map, kV5Session, false, dir + "/query.npy"));
+  // The frames are the query's, re-ordered (as large as the query): not kept
+  // in the report; the same command with the seed remakes them.
+  std::filesystem::remove(dir + "/query.npy", ec);
   row.frames = filter.size();
   row.filter_top1 = index::TopOneAccuracy(filter, gt, x.o.radius);
   row.filter_r100p = index::RecallAt100Precision(filter, gt, x.o.radius);
@@ -426,8 +429,9 @@ std::string RadiusText(double radius) {
 // report.md: what was run, then the table of rows and the figures.
 void MarkdownStress(const Ctx& x, const Report& rep, std::ostringstream& md) {
   if (rep.stress.empty()) return;
-  md << "**Stress streams** (`deltamap synth resample QUERY --kind K --seed 1`, written with their ground truth "
-        "under `stress-<kind>/`): the query replayed as a fleet drives it, streamed on the Delta map in batches of "
+  md << "**Stress streams** (`deltamap synth resample QUERY --kind K --seed 1`, their ground truth "
+        "and stress.json under `stress-<kind>/`; the frames are not kept, the command remakes them): the query "
+        "replayed as a fleet drives it, streamed on the Delta map in batches of "
      << x.o.stream_batch << ".\n\n"
      << "| stream | frames | filter top-1 | filter R@100P | SeqMatch 20 V5 top-1 | |\n|---|---|---|---|---|---|\n";
   for (const StressRow& r : rep.stress) {

@@ -196,14 +196,15 @@ TEST_F(OnlineCliTest, ReportAddsTheStressStreamsOfAFrameAlignedQuery) {
   for (const auto& row : res["stress"]) {
     const std::string kind = row["kind"];
     const fs::path d = dir_ / "srep" / ("stress-" + kind);
-    for (const char* f : {"query.npy", "query_positions.npy", "ref_positions.npy", "stress.json"})
+    for (const char* f : {"query_positions.npy", "ref_positions.npy", "stress.json"})
       EXPECT_TRUE(fs::exists(d / f)) << d / f;
-    auto q = dc::ReadNpyFile((d / "query.npy").string());
-    ASSERT_TRUE(q.ok());
-    EXPECT_EQ(row["frames"].get<size_t>() + 7, q->rows()) << kind;  // answers start at the first delta (L = 8)
+    EXPECT_FALSE(fs::exists(d / "query.npy")) << "the stream's frames are the query's data: not kept";
+    const auto sj = nlohmann::json::parse(Slurp(d / "stress.json"), nullptr, false);
+    ASSERT_TRUE(sj.is_object()) << Slurp(d / "stress.json");
+    EXPECT_EQ(row["frames"].get<size_t>() + 7, sj["frames"].get<size_t>())
+        << kind;  // answers from the first delta (L = 8)
     EXPECT_GT(row["filter_top1"].get<double>(), 0.5) << kind;
     EXPECT_NE(md.find("| " + kind + " | " + std::to_string(row["frames"].get<size_t>()) + " |"), std::string::npos);
-    const auto sj = nlohmann::json::parse(Slurp(d / "stress.json"), nullptr, false);
     if (kind == "kidnap") EXPECT_EQ(row["filter_recovery_frames"].size(), sj["jumps"].size());
     if (kind == "stops") EXPECT_GE(row["filter_stopped_safe"].get<double>(), 0.9);
   }
