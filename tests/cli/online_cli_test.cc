@@ -183,10 +183,10 @@ std::vector<double> TableRow(const std::string& md, const std::string& name) {
 // results.json, sized and scored against those files' ground truth.
 TEST_F(OnlineCliTest, ReportAddsTheStressStreamsOfAFrameAlignedQuery) {
   fs::create_directories(dir_ / "aligned");
-  auto s = Sh(B() + " synth --out-dir " + P("aligned") + " --frames 1500 --dim 32 --speed 1,1");
+  auto s = Sh(B() + " synth --out-dir " + P("aligned") + " --frames 1000 --dim 32 --speed 1,1");
   ASSERT_EQ(s.first, 0) << s.second;
   auto rep = Sh(C("eval --report " + P("srep") + " --reference " + P("aligned/ref.npy") + " --query " +
-                  P("aligned/query.npy") + " -L 8 --seqmatch 10 --pca-sweep none"));
+                  P("aligned/query.npy") + " -L 8 --seqmatch 10 --pca-sweep none --batch 25"));
   ASSERT_EQ(rep.first, 0) << rep.second;
   const std::string md = Slurp(dir_ / "srep" / "report.md");
   EXPECT_NE(md.find("**Stress streams**"), std::string::npos) << md;
