@@ -46,7 +46,13 @@ SparseSequenceFilter::SparseSequenceFilter(MatrixView ref, SparseFilterOptions o
   for (size_t s = 0; s < starts.size(); ++s)
     segments_.emplace_back(starts[s], s + 1 < starts.size() ? starts[s + 1] : n);
   const size_t m = std::min(opts_.sample_rows, ref_.rows());
-  for (size_t i = 0; i < m; ++i) sample_.push_back(i * ref_.rows() / m);
+  // A contiguous copy: the sample's rows are spread over the whole map, and
+  // read from it every step they cost a cache miss each.
+  sample_.resize(m * ref_.dim());
+  for (size_t i = 0; i < m; ++i) {
+    const float* row = ref_.row(i * ref_.rows() / m);
+    std::copy(row, row + ref_.dim(), sample_.begin() + static_cast<long>(i * ref_.dim()));
+  }
 }
 
 std::pair<int64_t, int64_t> SparseSequenceFilter::SegmentOf(int64_t row) const {
@@ -273,16 +279,21 @@ void SparseSequenceFilter::EmitBand(const float* q, double mean, double sd, Band
 bool SparseSequenceFilter::Update(const float* q, double query_norm, double kept) {
   Past p;
   p.kept = kept;
+  if (opts_.replay > 0 && past_.size() >= static_cast<size_t>(opts_.replay)) {
+    p.q = std::move(past_.front().q);  // the oldest step's buffer, reused
+    past_.pop_front();
+  }
   if (opts_.replay > 0) p.q.assign(q, q + ref_.dim());
   if (query_norm >= gate_) {
     double s = 0.0, s2 = 0.0;
-    for (size_t r : sample_) {
-      const double d = 1.0 - Dot(ref_.row(r), q, ref_.dim());
+    const size_t m = sample_.size() / ref_.dim();
+    for (size_t i = 0; i < m; ++i) {
+      const double d = 1.0 - Dot(sample_.data() + i * ref_.dim(), q, ref_.dim());
       s += d;
       s2 += d * d;
     }
-    p.mean = s / static_cast<double>(sample_.size());
-    p.sd = std::sqrt(std::max(0.0, s2 / static_cast<double>(sample_.size()) - p.mean * p.mean));
+    p.mean = s / static_cast<double>(m);
+    p.sd = std::sqrt(std::max(0.0, s2 / static_cast<double>(m) - p.mean * p.mean));
     p.informative = p.sd > 0.0;
   }
   p.informative = p.informative && !bands_.empty();

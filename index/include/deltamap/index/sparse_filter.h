@@ -32,8 +32,8 @@
 // No fixed-lag smoothing: every answer is final at once (lag 0).
 // Cost per step: about (bands x (2 W + 1) + sample_rows) dot products plus
 // the dense filter's work on the support, and replay x (2 W + 1 + replay x
-// max V) dot products per new band. Memory: replay x dim floats besides
-// the support. Not thread-safe.
+// max V) dot products per new band. Memory: (replay + sample_rows) x dim
+// floats besides the support. Not thread-safe.
 #pragma once
 
 #include <cstdint>
@@ -53,7 +53,7 @@ struct SparseFilterOptions {
   double band_floor = 1e-4;  // a band with less posterior mass is dropped. Default: 1e-4.
   double edge_floor = 1e-6;  // band edges below this x the largest row mass are trimmed. Default: 1e-6.
   int max_band_rows = 2048;  // a band is cut to this many rows around its peak. Default: 2048.
-  size_t sample_rows = 256;  // reference rows for the z-score's mean and std. Default: 1024.
+  size_t sample_rows = 256;  // reference rows for the z-score's mean and std. Default: 256.
   int replay = 10;           // past query deltas a new band replays (0 = none). Default: 10.
   // Only seeds with at least this much evidence along a straight run into
   // them over those deltas (minus the mean z-score, best of the proposal
@@ -116,7 +116,7 @@ class SparseSequenceFilter {
   SparseFilterOptions opts_;
   size_t k_ = 0;
   std::vector<std::pair<int64_t, int64_t>> segments_;
-  std::vector<size_t> sample_;  // rows for the z-score statistics
+  std::vector<float> sample_;  // the z-score statistics' rows, contiguous (sample_rows x dim)
   double gate_ = 0.0;
   std::vector<Band> bands_;
   std::deque<Past> past_;  // the last `replay` steps, newest last
