@@ -210,7 +210,7 @@ int SessionRecall(int argc, char** argv) {
   index::Matrix queries(vehicles * frames, snap->stored_dim);
   index::Neighbors searched;  // each searched frame's top-1, as the session saw it
   searched.k = 1;
-  size_t rows = 0, correct = 0, matched = 0, tracked = 0, confident = 0;
+  size_t rows = 0, searched_rows = 0, correct = 0, matched = 0, tracked = 0, confident = 0;
   uint64_t global = 0, local = 0;
   const double t0 = bench::Now();
   // --compare-dense: every vehicle also runs the dense filter (every stored
@@ -241,9 +241,13 @@ int SessionRecall(int argc, char** argv) {
         back_at = static_cast<int64_t>(f);
         relocalise.push_back(static_cast<double>(f - jump_at));
       }
-      std::copy(fs.last_query().begin(), fs.last_query().end(), queries.row(rows));
-      searched.ids.push_back(fs.last_candidates().ids[0]);
-      searched.distances.push_back(fs.last_candidates().distances[0]);
+      // Search recall only where the frame itself was searched (SeqMatch
+      // sessions; the filter searches now and then, or never when dense).
+      if (fs.method() == api::SequenceMethod::kSeqMatch) {
+        std::copy(fs.last_query().begin(), fs.last_query().end(), queries.row(searched_rows++));
+        searched.ids.push_back(fs.last_candidates().ids[0]);
+        searched.distances.push_back(fs.last_candidates().distances[0]);
+      }
       ++rows;
       tracked += fs.tracking();
       confident += r.confidence >= 0.5f;
@@ -261,11 +265,14 @@ int SessionRecall(int argc, char** argv) {
   }
   const double stream_s = bench::Now() - t0;
   index::Neighbors exact;
-  const bool with_oracle = bench::Flag(argc, argv, "--oracle", "1") != "0";  // 0: skip the exact search (profiling)
-  auto oracle = index::BuildIndex(snap->index->vectors(), index::IndexOptions{});
-  if (!oracle.ok()) return 1;
-  if (with_oracle && !(*oracle)->Search(queries.view().Slice(0, rows), 1, &exact).ok()) return 1;
-  searched.queries = rows;
+  // --oracle 0 skips the exact search (profiling); there is nothing to check
+  // it against when no frame was searched by itself.
+  const bool with_oracle = bench::Flag(argc, argv, "--oracle", "1") != "0" && searched_rows > 0;
+  if (with_oracle) {
+    auto oracle = index::BuildIndex(snap->index->vectors(), index::IndexOptions{});
+    if (!oracle.ok() || !(*oracle)->Search(queries.view().Slice(0, searched_rows), 1, &exact).ok()) return 1;
+  }
+  searched.queries = searched_rows;
   std::printf("map: %zu vectors, %s; search %s (global every %d, window +-%d)\n", snap->rows(),
               snap->index->Describe().c_str(), api::SearchModeName(so.search), so.global_every, so.track_window);
   std::printf("frames searched          %8zu  (%zu vehicles x %zu frames, %.0f%% of them localised)\n", rows, vehicles,
