@@ -67,9 +67,13 @@ void SparseSequenceFilter::Predict() {
   for (Band& b : bands_) PredictBand(&b);
 }
 
+int64_t SparseSequenceFilter::GrowRows() const {
+  return static_cast<int64_t>(std::ceil(opts_.filter.velocities.back())) + 1;
+}
+
 void SparseSequenceFilter::PredictBand(Band* b) {
   const auto& v = opts_.filter.velocities;
-  const int64_t grow = static_cast<int64_t>(std::ceil(v.back())) + 1;
+  const int64_t grow = GrowRows();
   const double rho = opts_.filter.rho;
   const int64_t se = SegmentOf(b->lo).second, hi = std::min(se, b->hi + grow);
   const size_t w_old = b->width(), w = static_cast<size_t>(hi - b->lo);
@@ -113,11 +117,10 @@ SparseSequenceFilter::Band SparseSequenceFilter::Replayed(int64_t seed, int64_t 
   b.hi = hi;
   const int64_t m = static_cast<int64_t>(past_.size());
   if (m > 0) {
-    const auto& v = opts_.filter.velocities;
-    const int64_t grow = static_cast<int64_t>(std::ceil(v.back())) + 1;
+    const double v_max = opts_.filter.velocities.back();
     const int64_t sb = SegmentOf(seed).first;
-    b.lo = std::max(sb, lo - static_cast<int64_t>(std::ceil(static_cast<double>(m) * v.back())));
-    b.hi = std::max(b.lo + 1, hi - m * grow);
+    b.lo = std::max(sb, lo - static_cast<int64_t>(std::ceil(static_cast<double>(m) * v_max)));
+    b.hi = std::max(b.lo + 1, hi - m * GrowRows());
   }
   b.a.assign(k_ * b.width(), opts_.filter.epsilon / static_cast<double>(k_ * b.width()));
   for (size_t j = 0; j < past_.size(); ++j) {
@@ -305,10 +308,7 @@ bool SparseSequenceFilter::Update(const float* q, double query_norm, double kept
     if (total > 0.0 && std::isfinite(total)) p.normaliser = total;
     Normalise();
   }
-  if (opts_.replay > 0) {
-    past_.push_back(std::move(p));
-    if (past_.size() > static_cast<size_t>(opts_.replay)) past_.pop_front();
-  }
+  if (opts_.replay > 0) past_.push_back(std::move(p));  // the oldest went above
   return informative;
 }
 

@@ -19,8 +19,9 @@
 //    stale bands that no emission has favoured since the jump. A seed inside
 //    a band is replayed too, each state keeping the larger of the band's
 //    mass and the replay's (seeds within W/2 of a replayed one share it).
-//    Only seeds that a straight run of those deltas supports are replayed
-//    (replay_min_evidence); the rest of a top-K list opens bands with eps;
+//    Only seeds that a straight run of those deltas supports are used
+//    (replay_min_evidence); the rest of a top-K list is skipped while the
+//    filter has bands (with none, they open bands with eps);
 //  - distances are computed exactly on the support only; the column's mean
 //    and std for the z-score come from a fixed, evenly spaced sample of the
 //    reference (sample_rows rows, the same every step);
@@ -57,7 +58,8 @@ struct SparseFilterOptions {
   int replay = 10;           // past query deltas a new band replays (0 = none). Default: 10.
   // Only seeds with at least this much evidence along a straight run into
   // them over those deltas (minus the mean z-score, best of the proposal
-  // velocities) are replayed; the others open a band with eps. Default: 1.
+  // velocities) are replayed; the others are skipped while the filter has
+  // bands, and open a band with eps when it has none. Default: 1.
   double replay_min_evidence = 1.0;
 };
 
@@ -97,6 +99,7 @@ class SparseSequenceFilter {
   };
   std::pair<int64_t, int64_t> SegmentOf(int64_t row) const;
   void Predict();
+  int64_t GrowRows() const;  // rows a band grows forward per predict: ceil(max V) + 1
   void PredictBand(Band* b);
   void EmitBand(const float* q, double mean, double sd, Band* b) const;
   Band Replayed(int64_t seed, int64_t lo, int64_t hi);
