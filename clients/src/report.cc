@@ -182,7 +182,8 @@ Result<StressRow> StressStreamRow(const Ctx& x, const std::string& map, index::S
   so.kind = kind;
   so.seed = 1;
   std::string summary;
-  DELTAMAP_RETURN_IF_ERROR(WriteStressStream(x.o.query, so, dir, &summary));
+  index::StressStream s;
+  DELTAMAP_RETURN_IF_ERROR(WriteStressStream(x.o.query, so, dir, &summary, &s));
   DELTAMAP_ASSIGN_OR_RETURN(const index::GroundTruth gt,
                             LoadGroundTruth(dir + "/ref_positions.npy", dir + "/query_positions.npy"));
   DELTAMAP_ASSIGN_OR_RETURN(auto filter, StreamQuery(x, map, R"({"sequence": "filter"})", true, dir + "/query.npy"));
@@ -194,8 +195,6 @@ Result<StressRow> StressStreamRow(const Ctx& x, const std::string& map, index::S
   row.filter_top1 = index::TopOneAccuracy(filter, gt, x.o.radius);
   row.filter_r100p = index::RecallAt100Precision(filter, gt, x.o.radius);
   row.v5_top1 = index::TopOneAccuracy(v5, gt, x.o.radius);
-  DELTAMAP_ASSIGN_OR_RETURN(index::Matrix src, ReadNpyFile(x.o.query));
-  DELTAMAP_ASSIGN_OR_RETURN(const index::StressStream s, index::MakeStressStream(src.rows(), so));
   if (!s.jumps.empty()) {
     row.recovery = index::RecoveryAfterJumps(filter, gt, x.o.radius, s.jumps);
     std::sort(row.recovery.begin(), row.recovery.end());

@@ -28,7 +28,7 @@ std::string Json(const index::StressOptions& o, const index::StressStream& s, si
 }  // namespace
 
 Status WriteStressStream(const std::string& in_npy, const index::StressOptions& o, const std::string& out_dir,
-                         std::string* summary) {
+                         std::string* summary, index::StressStream* made) {
   DELTAMAP_ASSIGN_OR_RETURN(index::Matrix src, ReadNpyFile(in_npy));
   DELTAMAP_ASSIGN_OR_RETURN(index::StressStream s, index::MakeStressStream(src.rows(), o));
   index::Matrix out(s.rows.size(), src.dim());
@@ -47,6 +47,7 @@ Status WriteStressStream(const std::string& in_npy, const index::StressOptions& 
   m << "deltamap: " << index::StressKindName(o.kind) << " stream of " << in_npy << " (seed " << o.seed
     << "): " << s.rows.size() << " frames from " << src.rows() << " into " << out_dir;
   *summary = m.str();
+  if (made) *made = std::move(s);
   return Status::Ok();
 }
 

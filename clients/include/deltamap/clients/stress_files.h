@@ -16,8 +16,8 @@ namespace deltamap::clients {
 //   stress.json          kind, seed, frames, jumps (kidnap), stopped frames (stops)
 // so `deltamap eval ... --ref-positions ref_positions.npy --query-positions
 // query_positions.npy --radius 1` scores answers against it in frames.
-// *summary: one line for the user.
+// *summary: one line for the user; *made (optional): the stream written.
 Status WriteStressStream(const std::string& in_npy, const index::StressOptions& o, const std::string& out_dir,
-                         std::string* summary);
+                         std::string* summary, index::StressStream* made = nullptr);
 
 }  // namespace deltamap::clients
