@@ -27,8 +27,18 @@ if(DELTAMAP_SANITIZE)
   # vptr check is off: it misreads Boost.System 1.74's error categories
   # ("does not point to an object of type error_category") on every
   # comparison of an Asio error code.
+  # Line tables are all a sanitizer report needs (file:line per frame); full
+  # debug information and -O3 made this build take twice as long (http_server.cc
+  # 69 s at -O3 -g, 41 s at -O1 with line tables, clang-14). -O1 is also the
+  # level AddressSanitizer's documentation recommends.
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    set(DELTAMAP_SANITIZE_DEBUG -gline-tables-only)
+  else()
+    set(DELTAMAP_SANITIZE_DEBUG -g1)
+  endif()
+  string(REGEX REPLACE "-O[0-9s]" "-O1" CMAKE_CXX_FLAGS_RELEASE "${CMAKE_CXX_FLAGS_RELEASE}")
   add_compile_options(-fsanitize=${DELTAMAP_SANITIZE} -fno-sanitize=vptr -fno-omit-frame-pointer
-                      -fno-sanitize-recover=all -g)
+                      -fno-sanitize-recover=all ${DELTAMAP_SANITIZE_DEBUG})
   add_link_options(-fsanitize=${DELTAMAP_SANITIZE})
   if(DELTAMAP_SANITIZE MATCHES "address")
     add_compile_definitions(DELTAMAP_ASAN=1)  # the same test with gcc and clang

@@ -4,6 +4,7 @@
 #  deltamap_api:      the map store (index/ + storage/ glue), sessions,
 #                     matching and the REST handlers.
 find_package(nlohmann_json 3.11 CONFIG REQUIRED)
+find_package(ZLIB REQUIRED)  # crc32_z: the traverse records' frames_crc32
 
 add_library(deltamap_api_wire STATIC src/map_types.cc src/session_types.cc src/wire.cc src/wire_sessions.cc)
 target_include_directories(deltamap_api_wire PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
@@ -30,4 +31,4 @@ add_library(deltamap_api STATIC
   src/traverse_build.cc)
 target_include_directories(deltamap_api PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(deltamap_api PUBLIC deltamap_api_wire deltamap_index deltamap_storage  # map_store.h names storage::Engine
-                                   PRIVATE nlohmann_json::nlohmann_json)
+                                   PRIVATE nlohmann_json::nlohmann_json ZLIB::ZLIB)

@@ -12,12 +12,15 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 # libcairo2-dev: the evaluation report's figures; python3 and curl: the Python
-# client's and the curl evaluation script's tests; universal-ctags: the
+# client's and the curl evaluation script's tests; python3-venv, python3-wheel
+# and python3-numpy: the client installed by pip into a venv, offline, and
+# its array answers; zlib1g-dev: the traverses' CRC-32; universal-ctags: the
 # product-code size check (tests/lint/check_sizes.py); libyaml-cpp-dev: the
 # OpenAPI spec test (tests/unit/api/spec_test.cc); clang-14, libclang-rt-14-dev
 # and libomp-14-dev: the sanitizer build and the libFuzzer targets.
 PACKAGES=(cmake g++ make pkg-config libflann-dev liblz4-dev libeigen3-dev libboost-dev librocksdb-dev
           nlohmann-json3-dev prometheus-cpp-dev libgtest-dev libgmock-dev libcairo2-dev python3 curl
+          python3-venv python3-wheel python3-numpy zlib1g-dev
           universal-ctags libyaml-cpp-dev clang-14 libclang-rt-14-dev libomp-14-dev)
 
 if [[ "${DELTAMAP_SKIP_APT:-0}" != 1 ]]; then

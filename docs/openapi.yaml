@@ -67,6 +67,7 @@ components:
         vectors: {type: integer}
         first_centre: {type: integer}
         has_positions: {type: boolean}
+        frames_crc32: {type: integer, description: "CRC-32 (zlib) of the uploaded frames as float32 little-endian, row after row; absent for traverses committed before it was kept"}
     MapStatus:
       type: object
       additionalProperties: false

@@ -20,6 +20,7 @@ std::string EncodeMapRecord(const MapRecord& r) {
                  {"has_positions", ti.has_positions},
                  {"has_frame_ids", ti.has_frame_ids},
                  {"delta_norm", ti.delta_norm}});
+    if (ti.frames_crc32) t.back()["frames_crc32"] = *ti.frames_crc32;
   }
   const OJson j = {{"format", kMapRecordFormat},
                    {"id", r.id},
@@ -44,6 +45,7 @@ TraverseInfo DecodeTraverse(const Json& t) {  // throws on a missing or mistyped
   ti.has_positions = t.at("has_positions").get<bool>();
   ti.has_frame_ids = t.value("has_frame_ids", false);
   ti.delta_norm = t.value("delta_norm", 0.0);
+  if (t.contains("frames_crc32")) ti.frames_crc32 = t.at("frames_crc32").get<uint32_t>();
   return ti;
 }
 

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <cstring>
 
+#include <zlib.h>
+
 #include "deltamap/index/map_space.h"
 #include "deltamap/storage/keys.h"
 
@@ -95,17 +97,20 @@ Result<std::shared_ptr<const index::Pca>> FitMapPca(const ChunkReader& reader, c
 
 // Step 2: every staged frame through the map's streaming encoder (window
 // carried across chunks), into rows [old_rows, ...) of *all; *median_norm
-// gets the median norm of the new vectors before normalisation.
+// gets the median norm of the new vectors before normalisation, *crc the
+// CRC-32 of the frames (TraverseInfo::frames_crc32).
 Status ProjectStaged(const ChunkReader& reader, const index::MapSpace& space, uint64_t n, uint64_t old_rows,
-                     uint64_t out_rows, index::Matrix* all, double* median_norm, const std::atomic<bool>* cancel,
-                     const ProgressFn& progress) {
+                     uint64_t out_rows, index::Matrix* all, double* median_norm, uint32_t* crc,
+                     const std::atomic<bool>* cancel, const ProgressFn& progress) {
   progress("project", 0.0);
   index::MapSpace::Stream stream(space);
   index::Matrix scratch;
   std::vector<float> norms(out_rows);
   uint64_t produced = 0, seen = 0;
+  uLong running = crc32_z(0L, Z_NULL, 0);
   DELTAMAP_RETURN_IF_ERROR(reader.ForEach([&](uint64_t, const index::Matrix& c) -> Status {
     DELTAMAP_RETURN_IF_ERROR(Proceed(cancel));
+    running = crc32_z(running, reinterpret_cast<const Bytef*>(c.data()), c.rows() * c.dim() * sizeof(float));
     const index::MatrixView projected =
         stream.Project(c.view(), index::MapSpace::Stream::Projection::kBatched, &scratch);
     for (size_t r = 0; r < projected.rows(); ++r) {
@@ -118,6 +123,7 @@ Status ProjectStaged(const ChunkReader& reader, const index::MapSpace& space, ui
     return Status::Ok();
   }));
   if (produced != out_rows) return Status::Internal("descriptor stream produced an unexpected number of rows");
+  *crc = static_cast<uint32_t>(running);
   std::nth_element(norms.begin(), norms.begin() + static_cast<long>(out_rows / 2), norms.end());
   *median_norm = out_rows ? norms[out_rows / 2] : 0.0;
   return Status::Ok();
@@ -205,7 +211,9 @@ Result<BuildOutput> BuildTraverse(KvStore& kv, const MapStoreOptions& opts, cons
   index::Matrix all(old_rows + out_rows, k);
   if (old_rows) std::memcpy(all.data(), in.old->index->vectors().data(), old_rows * k * sizeof(float));
   double delta_norm = 0.0;
-  DELTAMAP_RETURN_IF_ERROR(ProjectStaged(reader, space, n, old_rows, out_rows, &all, &delta_norm, in.cancel, progress));
+  uint32_t crc = 0;
+  DELTAMAP_RETURN_IF_ERROR(
+      ProjectStaged(reader, space, n, old_rows, out_rows, &all, &delta_norm, &crc, in.cancel, progress));
   // 3. The index over every traverse of the new generation.
   progress("index", 0.0);
   const index::IndexOptions iopt = ResolveIndex(cfg, all.rows(), opts.exact_max_rows);
@@ -220,6 +228,7 @@ Result<BuildOutput> BuildTraverse(KvStore& kv, const MapStoreOptions& opts, cons
   ti.first_centre = index::FirstCentre(dopt);
   ti.rows = out_rows;
   ti.delta_norm = delta_norm;
+  ti.frames_crc32 = crc;
   DELTAMAP_RETURN_IF_ERROR(
       WriteNewVectors(kv, opts, in.record.id, ti.id, idx->vectors(), old_rows, in.cancel, progress));
   DELTAMAP_RETURN_IF_ERROR(Proceed(in.cancel));

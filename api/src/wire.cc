@@ -130,11 +130,13 @@ constexpr int64_t kIntMax = std::numeric_limits<int32_t>::max();
 constexpr int64_t kIntMin = std::numeric_limits<int32_t>::min();
 
 OJson TraverseJson(const TraverseInfo& t) {
-  return {{"name", t.name},
-          {"frames", t.frames},
-          {"vectors", t.rows},
-          {"first_centre", t.first_centre},
-          {"has_positions", t.has_positions}};
+  OJson j = {{"name", t.name},
+             {"frames", t.frames},
+             {"vectors", t.rows},
+             {"first_centre", t.first_centre},
+             {"has_positions", t.has_positions}};
+  if (t.frames_crc32) j["frames_crc32"] = *t.frames_crc32;
+  return j;
 }
 
 OJson MapStatusJson(const MapStatus& s) {
@@ -173,6 +175,12 @@ Status TraverseFromJson(const Json& j, TraverseInfo* t) {
   DELTAMAP_RETURN_IF_ERROR(ReadUint(j, "frames", &t->frames));
   DELTAMAP_RETURN_IF_ERROR(ReadUint(j, "vectors", &t->rows));
   DELTAMAP_RETURN_IF_ERROR(ReadInt(j, "first_centre", 0, std::numeric_limits<int64_t>::max(), &t->first_centre));
+  if (j.contains("frames_crc32")) {
+    uint64_t crc = 0;
+    DELTAMAP_RETURN_IF_ERROR(ReadUint(j, "frames_crc32", &crc));
+    if (crc > UINT32_MAX) return Status::InvalidArgument("'frames_crc32' must fit 32 bits");
+    t->frames_crc32 = static_cast<uint32_t>(crc);
+  }
   return ReadBool(j, "has_positions", &t->has_positions);
 }
 

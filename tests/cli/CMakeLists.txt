@@ -12,19 +12,13 @@ target_compile_definitions(deltamap_online_cli_tests PRIVATE DELTAMAP_CLI="$<TAR
 add_dependencies(deltamap_online_cli_tests deltamap deltamapd)
 gtest_discover_tests(deltamap_online_cli_tests DISCOVERY_TIMEOUT 60)
 
-# The Python client against a real deltamapd, with Debian's python3
-# (deploy/setup.sh installs it; a missing interpreter fails the configure
-# rather than silently dropping the test).
-if(EXISTS /usr/bin/python3 AND NOT Python3_EXECUTABLE)
-  set(Python3_EXECUTABLE /usr/bin/python3)
-endif()
-find_package(Python3 REQUIRED COMPONENTS Interpreter)
+# The Python client as users install it: pip into a new venv, its tests run
+# from outside the repository against a real deltamapd, with Debian's numpy
+# (deploy/setup.sh installs python3-venv, python3-wheel and python3-numpy).
 add_test(NAME python_client
-         COMMAND ${Python3_EXECUTABLE} -m unittest -v test_client
-         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
-set_tests_properties(python_client PROPERTIES
-                     ENVIRONMENT "DELTAMAP_BIN=$<TARGET_FILE:deltamapd>;PYTHONPATH=${PROJECT_SOURCE_DIR}/clients/python"
-                     TIMEOUT 300)
+         COMMAND bash ${PROJECT_SOURCE_DIR}/tests/python/venv_test.sh $<TARGET_FILE:deltamapd> ${PROJECT_SOURCE_DIR}
+                 ${CMAKE_CURRENT_BINARY_DIR}/python_client)
+set_tests_properties(python_client PROPERTIES TIMEOUT 300)
 
 # The curl evaluation script against a live server on a small synthetic map.
 add_test(NAME curl_evaluation

@@ -1,12 +1,17 @@
 """deltamap_client against a real deltamapd (started here on 127.0.0.1:0).
 
-Run by ctest with DELTAMAP_BIN pointing at the server binary and
-PYTHONPATH at clients/python; standard library only (numpy cases are
-skipped when it is absent).
+Run by ctest (tests/python/venv_test.sh) with DELTAMAP_BIN pointing at the
+server binary, from outside the repository, with the package installed into
+a new venv by pip (DELTAMAP_EXPECT_INSTALLED=1 checks it is that copy that
+is imported). Standard library only; the numpy cases are skipped when it is
+absent.
 """
 
+import http.client
+import inspect
 import math
 import os
+import pathlib
 import random
 import re
 import shutil
@@ -17,9 +22,11 @@ import subprocess
 import sys
 import tempfile
 import time
+import typing
 import unittest
 
-from deltamap_client import Client, DeltamapError, NpyFile, read_npy_header
+import deltamap_client
+from deltamap_client import Client, DeltamapConnectionError, DeltamapError, NpyFile, read_npy_header
 
 try:
     import numpy as np
@@ -153,7 +160,9 @@ class ClientTest(unittest.TestCase):
         cls.server.stop()
 
     def client(self):
-        return Client(self.server.url)
+        c = Client(self.server.url)
+        self.addCleanup(c.close)
+        return c
 
     def build_map(self, name, sequence=None, **kw):
         c = self.client()
@@ -234,11 +243,15 @@ class ClientTest(unittest.TestCase):
         c = self.client()
         c.create_map("m3", dim=24, delta_length=8, pca_components=0)
         # An interrupted upload: the first 300 frames staged, then the client died.
-        partial = Client(self.server.url)
+        partial = http.client.HTTPConnection("127.0.0.1", self.server.port, timeout=30)
         for off in (0, 100, 200):
             body = struct.pack("<%df" % (100 * 24), *[v for r in self.ref[off:off + 100] for v in r])
-            partial._json("POST", "/v1/maps/m3/traverses/ref/chunks", params={"offset": off}, body=body,
-                          headers={"X-Shape": "100,24", "Content-Type": "application/octet-stream"})
+            partial.request("POST", "/v1/maps/m3/traverses/ref/chunks?offset=%d" % off, body=body,
+                            headers={"X-Shape": "100,24", "Content-Type": "application/octet-stream"})
+            r = partial.getresponse()
+            r.read()
+            self.assertEqual(r.status, 200)
+        partial.close()
         self.assertEqual(c.map_status("m3")["staging"], [{"traverse": "ref", "contiguous_frames": 300}])
         calls = []
         st = c.upload_traverse("m3", "ref", self.ref, chunk_frames=100, progress=lambda a, b: calls.append(a))
@@ -287,6 +300,120 @@ class ClientTest(unittest.TestCase):
         self.assertEqual(e.exception.status, 422)
         self.assertTrue(c.ready())
 
+    def test_pathlike_context_managers_and_idempotent_upload(self):
+        d = pathlib.Path(tempfile.mkdtemp())
+        try:
+            path = d / "ref.npy"
+            write_npy_f4(str(path), self.ref)
+            self.assertEqual(NpyFile(path).dim, 24)
+            with Client(self.server.url) as c:
+                c.create_map("m7", dim=24, delta_length=8, pca_components=0)
+                st = c.upload_traverse("m7", "ref", path, chunk_frames=200)
+                self.assertEqual(st["generation"], 1)
+                crc = st["traverses"][0]["frames_crc32"]
+                # The same data again, as a file, as rows or as a u8 copy's
+                # float32 values: nothing is sent, nothing is rebuilt.
+                calls = []
+                again = c.upload_traverse("m7", "ref", self.ref, progress=lambda a, b: calls.append(a))
+                self.assertEqual(calls, [])
+                self.assertEqual(again["generation"], 1)
+                self.assertEqual(c.upload_traverse("m7", "ref", path)["generation"], 1)
+                # Different data: a clear 409, the stored traverse untouched.
+                other = [[v + 1.0 for v in r] for r in self.ref]
+                with self.assertRaises(DeltamapError) as e:
+                    c.upload_traverse("m7", "ref", other)
+                self.assertEqual(e.exception.status, 409)
+                self.assertIn("replace=True", e.exception.message)
+                self.assertIn("%08x" % crc, e.exception.message)
+                self.assertEqual(c.map_status("m7")["traverses"][0]["frames_crc32"], crc)
+                # replace=True: the old traverse goes, the new one is committed.
+                st = c.upload_traverse("m7", "ref", other, replace=True)
+                self.assertEqual([t["name"] for t in st["traverses"]], ["ref"])
+                self.assertNotEqual(st["traverses"][0]["frames_crc32"], crc)
+                with c.open_session("m7") as s:
+                    self.assertEqual(len(s.post(self.qry[:10])), 10)
+                with self.assertRaises(DeltamapError) as e:
+                    c.session_state(s.id)  # closed on exit
+                self.assertEqual(e.exception.status, 404)
+                with c.open_session("m7") as s2:
+                    c.close_session(s2.id)  # already gone at exit: no error
+        finally:
+            shutil.rmtree(str(d))
+
+    def test_u8_frames_have_the_crc_of_their_float32_values(self):
+        d = tempfile.mkdtemp()
+        try:
+            rows = [[(7 * i + 3 * j) % 256 for j in range(24)] for i in range(300)]
+            path = os.path.join(d, "u8.npy")
+            header = "{'descr': '|u1', 'fortran_order': False, 'shape': (300, 24), }"
+            header += " " * (64 - (10 + len(header) + 1) % 64) + "\n"
+            with open(path, "wb") as f:
+                f.write(b"\x93NUMPY\x01\x00" + struct.pack("<H", len(header)) + header.encode("latin1"))
+                f.write(bytes(v for r in rows for v in r))
+            c = self.client()
+            c.create_map("m8", dim=24, delta_length=8, pca_components=0)
+            st = c.upload_traverse("m8", "ref", path)  # sent as u8, stored as float32
+            calls = []
+            c.upload_traverse("m8", "ref", [[float(v) for v in r] for r in rows], progress=lambda a, b: calls.append(a))
+            self.assertEqual(calls, [])
+            self.assertEqual(c.map_status("m8")["generation"], st["generation"])
+        finally:
+            shutil.rmtree(d)
+
+    def test_connection_failures_name_the_url_and_the_cause(self):
+        s = socket.socket()
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+        s.close()  # nothing listens there now
+        with self.assertRaises(DeltamapConnectionError) as e:
+            Client("http://127.0.0.1:%d" % port).list_maps()
+        self.assertEqual(e.exception.status, 0)
+        self.assertIn("127.0.0.1:%d/v1/maps" % port, str(e.exception))
+        self.assertIsInstance(e.exception.__cause__, ConnectionRefusedError)
+        self.assertIsInstance(e.exception, DeltamapError)
+        # https:// to a plain-HTTP server: the TLS handshake fails, reported the same way.
+        with self.assertRaises(DeltamapConnectionError) as e:
+            Client("https://127.0.0.1:%d" % self.server.port, timeout=5).list_maps()
+        self.assertIn("https://127.0.0.1:%d/v1/maps" % self.server.port, str(e.exception))
+        with self.assertRaises(ValueError):
+            Client("ftp://127.0.0.1:1")
+
+    def test_every_public_name_has_a_docstring_and_type_hints(self):
+        for name in deltamap_client.__all__:
+            if name == "__version__":
+                continue
+            obj = getattr(deltamap_client, name)
+            if name == "MATCH_COLUMNS":
+                self.assertEqual(len(obj), 6)
+                continue
+            self.assertTrue(inspect.getdoc(obj), name)
+            if inspect.isclass(obj):
+                for m, f in inspect.getmembers(obj, inspect.isfunction):
+                    if m.startswith("_") and m not in ("__init__", "__enter__", "__exit__"):
+                        continue
+                    if m not in ("__init__", "__enter__", "__exit__"):
+                        self.assertTrue(inspect.getdoc(f), "%s.%s has no docstring" % (name, m))
+                    self.assert_annotated(f, "%s.%s" % (name, m))
+            else:
+                self.assert_annotated(obj, name)
+        pydoc = __import__("pydoc")
+        self.assertIn("upload_traverse(self, map_name: 'str'", pydoc.render_doc(Client, renderer=pydoc.plaintext))
+
+    def assert_annotated(self, f, what):
+        hints = typing.get_type_hints(f, localns=vars(deltamap_client))  # every hint resolves
+        self.assertIn("return", hints, "%s has no return annotation" % what)
+        for p in list(inspect.signature(f).parameters)[1 if inspect.signature(f).parameters.get("self") else 0:]:
+            if p not in ("args", "kwargs", "options"):
+                self.assertIn(p, hints, "%s: parameter %s has no annotation" % (what, p))
+
+    def test_the_installed_package_is_the_one_imported(self):
+        if os.environ.get("DELTAMAP_EXPECT_INSTALLED") != "1":
+            self.skipTest("not run from an installed copy")
+        where = os.path.dirname(deltamap_client.__file__)
+        self.assertIn("site-packages", where)
+        self.assertTrue(os.path.exists(os.path.join(where, "py.typed")))
+        self.assertTrue(deltamap_client.__version__)
+
     @unittest.skipIf(np is None, "numpy not installed")
     def test_numpy_arrays(self):  # pragma: no cover - when numpy is present
         c, _, _ = self.build_map("m5")
@@ -294,6 +421,20 @@ class ClientTest(unittest.TestCase):
         a = c.match("m5", q)
         b = c.match("m5", self.qry)
         self.assertEqual([f["match"] for f in a], [f["match"] for f in b])
+        calls = []  # the same frames as float64: the same CRC, nothing sent
+        c.upload_traverse("m5", "ref", np.asarray(self.ref, dtype=np.float64), progress=lambda a, b: calls.append(a))
+        self.assertEqual(calls, [])
+        arr = c.match("m5", q, as_array=True)
+        self.assertEqual(arr.shape, (600, 6))
+        self.assertEqual(arr.dtype, np.float64)
+        for row, f in zip(arr, a):
+            self.assertEqual(int(row[0]), f["seq"])
+            self.assertEqual(int(row[2]), f["match"]["frame"] if f["match"] else -1)
+        dist = c.distances("m5", q)
+        self.assertEqual(dist.dtype, np.float32)
+        self.assertEqual(dist.shape, (600, 600))
+        self.assertTrue(np.isnan(dist[0]).all())  # no delta at the query's first frames
+        self.assertLess(np.nanargmin(dist[300]) - 300, 3)
 
 
 if __name__ == "__main__":

@@ -1,21 +1,31 @@
-"""deltamap_client: a vehicle-side and map-maker client for deltamapd.
+"""deltamap_client: the Python client of deltamapd (visual place recognition
+with delta descriptors).
 
-Standard library only; numpy is used when it is installed (arrays in and
-out), never required. Frames may be given as a path to a ``.npy`` file, a
-numpy array, or a list of lists of numbers.
+Standard library only; numpy is used when it is installed (arrays in, and
+answers as arrays with ``as_array=True`` and ``distances()``), never
+required. Frames may be a ``.npy`` path (str or os.PathLike), an NpyFile
+(sliced lazily), a numpy array or a list of rows::
 
-    from deltamap_client import Client
-    c = Client("http://127.0.0.1:8080", api_key=None)
-    c.create_map("nordland", dim=2048, delta_length=4, pca_components=0)
-    c.upload_traverse("nordland", "summer", "summer_pixels_u8.npy")   # chunked, resumable, waits for the build
-    winter = NpyFile("winter_pixels_u8.npy")
-    s = c.open_session("nordland")
-    for seq in range(0, len(winter), 10):
-        for frame in s.post(winter.slice(seq, 10)):      # retried with the same seq if the link drops
-            print(frame["status"], frame["match"])
+    from deltamap_client import Client, NpyFile
+    with Client("http://127.0.0.1:8080") as c:
+        c.create_map("nordland", dim=2048, delta_length=4)
+        c.upload_traverse("nordland", "summer", "summer_pixels_u8.npy")  # resumable, idempotent, waits for the build
+        winter = NpyFile("winter_pixels_u8.npy")
+        with c.open_session("nordland") as s:
+            for seq in range(0, len(winter), 10):
+                for frame in s.post(winter.slice(seq, 10)):  # retried with the same seq if the link drops
+                    print(frame["seq"], frame["status"], frame["match"])
+
+Every failed request raises DeltamapError (``status``, ``code``,
+``message``, ``url``); an unreachable server raises its subclass
+DeltamapConnectionError (status 0, the cause chained).
 """
 
-from .client import Client, DeltamapError, NpyFile, Session, read_npy_header
+from .client import MATCH_COLUMNS, Client, has_numpy
+from .errors import DeltamapConnectionError, DeltamapError
+from .npy import FrameSlice, NpyFile, read_npy_header
+from .session import Session
 
-__all__ = ["Client", "DeltamapError", "NpyFile", "Session", "read_npy_header"]
-__version__ = "0.1.0"
+__all__ = ["Client", "DeltamapConnectionError", "DeltamapError", "FrameSlice", "MATCH_COLUMNS", "NpyFile",
+           "Session", "has_numpy", "read_npy_header", "__version__"]
+__version__ = "0.2.0"

@@ -1,258 +1,110 @@
-"""HTTP client for deltamapd (see docs/api.md). Standard library only."""
+"""The deltamapd client: maps, traverses, sessions and batch matches
+(the REST API of docs/api.md)."""
 
-import ast
-import http.client
-import json
-import socket
-import struct
+from __future__ import annotations
+
+from types import TracebackType
+import logging
+import ssl
 import time
 import urllib.parse
+from typing import Any, Callable, Dict, List, Optional, Sequence, Type, Union
 
-try:  # optional
-    import numpy as _np
-except ImportError:  # pragma: no cover - exercised when numpy is absent
-    _np = None
+from .errors import DeltamapError
+from .npy import FramesLike, PathLike, as_frames, decode_npy, numpy_available
+from .session import Session
+from .transport import Transport, with_retries
 
-_RETRY_STATUS = (429, 503)
+log = logging.getLogger("deltamap_client")
 
+Json = Dict[str, Any]
+Progress = Callable[[int, int], None]
 
-class DeltamapError(Exception):
-    """A non-2xx answer: HTTP status, the server's error code and message."""
-
-    def __init__(self, status, code, message, request_id=None, body=None):
-        super().__init__("HTTP %d %s: %s" % (status, code, message))
-        self.status = status
-        self.code = code
-        self.message = message
-        self.request_id = request_id
-        self.body = body or {}
-
-
-def read_npy_header(path):
-    """(descr, shape, data_offset) of a .npy file, without numpy."""
-    with open(path, "rb") as f:
-        magic = f.read(8)
-        if magic[:6] != b"\x93NUMPY":
-            raise ValueError("%s is not a .npy file" % path)
-        major = magic[6]
-        if major == 1:
-            (hlen,) = struct.unpack("<H", f.read(2))
-            offset = 10 + hlen
-        else:
-            (hlen,) = struct.unpack("<I", f.read(4))
-            offset = 12 + hlen
-        header = ast.literal_eval(f.read(hlen).decode("latin1"))
-    if header.get("fortran_order"):
-        raise ValueError("%s: fortran-order arrays are not supported" % path)
-    shape = tuple(header["shape"])
-    if len(shape) != 2:
-        raise ValueError("%s: expected a 2-D array (frames, dim), got shape %r" % (path, shape))
-    return header["descr"], shape, offset
-
-
-_ITEM_SIZE = {"u1": 1, "i1": 1, "f2": 2, "f4": 4, "f8": 8}
-
-
-class _Frames:
-    """Frames from a .npy path, a numpy array or a list of lists, sliced into raw bodies."""
-
-    def __init__(self, frames):
-        self._path = None
-        self._array = None
-        self._rows = None
-        if isinstance(frames, str):
-            self._path = frames
-            self.descr, shape, self._offset = read_npy_header(frames)
-            self.n, self.dim = shape
-            self._item = _ITEM_SIZE.get(self.descr[1:])
-            if self._item is None:
-                raise ValueError("%s: unsupported dtype %s" % (frames, self.descr))
-        elif _np is not None and isinstance(frames, _np.ndarray):
-            if frames.ndim != 2:
-                raise ValueError("frames must be 2-D (frames, dim)")
-            if frames.dtype not in (_np.float32, _np.float64, _np.uint8, _np.float16):
-                frames = frames.astype(_np.float32)
-            self._array = _np.ascontiguousarray(frames)
-            self.descr = self._array.dtype.str
-            self.n, self.dim = self._array.shape
-        else:
-            rows = [list(map(float, r)) for r in frames]
-            if not rows or not rows[0]:
-                raise ValueError("frames must be a non-empty list of non-empty rows")
-            self.dim = len(rows[0])
-            if any(len(r) != self.dim for r in rows):
-                raise ValueError("every frame must have the same length")
-            self._rows = rows
-            self.descr = "<f4"
-            self.n = len(rows)
-
-    def raw(self, start, count):
-        """(body bytes, headers) for rows [start, start+count)."""
-        count = min(count, self.n - start)
-        if self._path is not None:
-            with open(self._path, "rb") as f:
-                f.seek(self._offset + start * self.dim * self._item)
-                body = f.read(count * self.dim * self._item)
-        elif self._array is not None:
-            body = self._array[start:start + count].tobytes()
-        else:
-            flat = [v for r in self._rows[start:start + count] for v in r]
-            body = struct.pack("<%df" % len(flat), *flat)
-        return body, {"X-Shape": "%d,%d" % (count, self.dim), "X-Dtype": self.descr,
-                      "Content-Type": "application/octet-stream"}
-
-
-class _Slice:
-    """Rows [start, start+n) of another frames source."""
-
-    def __init__(self, src, start, count):
-        self._src = src
-        self.start = start
-        self.n = max(0, min(count, src.n - start))
-        self.dim = src.dim
-        self.descr = src.descr
-
-    def raw(self, start, count):
-        return self._src.raw(self.start + start, min(count, self.n - start))
-
-
-class NpyFile:
-    """A .npy file read lazily, in slices, without numpy:
-
-        winter = NpyFile("winter.npy")
-        for seq in range(0, len(winter), 10):
-            session.post(winter.slice(seq, 10))
-    """
-
-    def __init__(self, path):
-        self._f = _Frames(path)
-        self.path = path
-        self.dim = self._f.dim
-        self.dtype = self._f.descr
-
-    def __len__(self):
-        return self._f.n
-
-    def slice(self, start, count):
-        return _Slice(self._f, start, count)
-
-
-def _frames(frames):
-    if isinstance(frames, NpyFile):
-        return frames.slice(0, len(frames))
-    return frames if hasattr(frames, "raw") else _Frames(frames)
-
-
-class Session:
-    """An open vehicle session; post() numbers the batches itself."""
-
-    def __init__(self, client, session_id, info):
-        self.client = client
-        self.id = session_id
-        self.info = info
-        self.next_seq = 0
-
-    def post(self, frames, **kw):
-        f = _frames(frames)
-        out = self.client.post_frames(self.id, self.next_seq, f, **kw)
-        self.next_seq += f.n
-        return out
-
-    def state(self):
-        return self.client.session_state(self.id)
-
-    def close(self):
-        self.client.close_session(self.id)
+#: Columns of ``match(..., as_array=True)``: one row per query frame, -1 where there is no match.
+MATCH_COLUMNS = ("query_frame", "traverse", "frame", "score", "single_frame_score", "ratio")
 
 
 class Client:
-    """Client(base_url, api_key=None): one keep-alive connection to a deltamapd."""
+    """A client of one deltamapd over one keep-alive connection.
 
-    def __init__(self, base_url, api_key=None, timeout=60.0):
-        u = urllib.parse.urlsplit(base_url if "://" in base_url else "http://" + base_url)
-        if u.scheme != "http":
-            raise ValueError("only http:// URLs are supported, got %r" % base_url)
-        self.host = u.hostname or "127.0.0.1"
-        self.port = u.port or 80
-        self.api_key = api_key
-        self.timeout = timeout
-        self._conn = None
+    Args:
+        base_url: ``http://host:port`` or ``https://host:port`` (a bare
+            ``host:port`` means http).
+        api_key: sent as ``Authorization: Bearer KEY`` when given.
+        timeout: seconds per request.
+        ssl_context: for https, e.g. ``ssl.create_default_context(cafile=...)``
+            (default: the system's trust store).
 
-    # -- transport -------------------------------------------------------
-    def _request(self, method, path, body=None, headers=None, params=None):
-        if params:
-            path += "?" + urllib.parse.urlencode(params)
-        h = {"Accept": "application/json"}
-        if self.api_key:
-            h["Authorization"] = "Bearer " + self.api_key
-        h.update(headers or {})
-        for attempt in (0, 1):  # one transparent reconnect for a stale keep-alive connection
-            fresh = self._conn is None
-            if fresh:
-                self._conn = http.client.HTTPConnection(self.host, self.port, timeout=self.timeout)
-            try:
-                self._conn.request(method, path, body=body, headers=h)
-                r = self._conn.getresponse()
-                data = r.read()
-                if r.getheader("Connection", "").lower() == "close":
-                    self._close()
-                return r.status, r.getheader("Content-Type", ""), data, r
-            except (http.client.HTTPException, OSError):
-                self._close()
-                if fresh or attempt == 1:
-                    raise
-        raise ConnectionError("unreachable")
+    Every failed request raises DeltamapError: the server's status, code and
+    message, or status 0 (DeltamapConnectionError) when there was no answer.
+    Usable as a context manager (the connection is closed on exit).
+    """
 
-    def _close(self):
-        if self._conn is not None:
-            self._conn.close()
-            self._conn = None
+    def __init__(self, base_url: str, api_key: Optional[str] = None, timeout: float = 60.0,
+                 ssl_context: Optional[ssl.SSLContext] = None) -> None:
+        self._t = Transport(base_url, api_key, timeout, ssl_context)
+        self.base_url: str = self._t.base_url
 
-    def _json(self, method, path, obj=None, params=None, body=None, headers=None, ok=(200, 201, 202)):
-        if obj is not None:
-            body = json.dumps(obj).encode()
-            headers = dict(headers or {}, **{"Content-Type": "application/json"})
-        status, ctype, data, resp = self._request(method, path, body, headers, params)
-        if status not in ok:
-            raise self._error(status, data, resp)
-        return json.loads(data.decode()) if data else {}
+    def __enter__(self) -> "Client":
+        return self
+
+    def __exit__(self, exc_type: Optional[Type[BaseException]], exc: Optional[BaseException],
+                 tb: Optional[TracebackType]) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Closes the connection (a later request opens a new one)."""
+        self._t.close()
 
     @staticmethod
-    def _error(status, data, resp):
-        try:
-            e = json.loads(data.decode())["error"]
-            return DeltamapError(status, e.get("code", ""), e.get("message", ""), e.get("request_id"),
-                                 json.loads(data.decode()))
-        except (ValueError, KeyError, TypeError):
-            return DeltamapError(status, "", data[:300].decode("latin1"), resp.getheader("X-Request-Id"))
-
-    @staticmethod
-    def _q(name):
+    def _q(name: str) -> str:
         return urllib.parse.quote(name, safe="")
 
     # -- maps ------------------------------------------------------------
-    def list_maps(self):
-        return self._json("GET", "/v1/maps")["maps"]
+    def list_maps(self) -> List[Json]:
+        """Every map's status (as map_status())."""
+        return self._t.json("GET", "/v1/maps")["maps"]
 
-    def create_map(self, name, dim, descriptor="delta", delta_length=4, pca_components=128, seqmatch_length=10,
-                   index="auto", sequence=None, whiten=False):
-        """Creates a map; sequence: "filter" (the server's default) or "seqmatch"."""
-        cfg = {"dim": dim, "descriptor": descriptor, "delta_length": delta_length,
-               "pca_components": pca_components, "seqmatch_length": seqmatch_length, "index": index}
+    def create_map(self, name: str, dim: int, descriptor: str = "delta", delta_length: int = 4,
+                   pca_components: int = 128, seqmatch_length: int = 10, index: str = "auto",
+                   sequence: Optional[str] = None, whiten: bool = False) -> Json:
+        """Creates a map (idempotent: the same configuration again is no error).
+
+        Args:
+            dim: the frames' dimension.
+            descriptor: ``"delta"`` (the paper's) or ``"raw"``.
+            delta_length: the filter length L (frames).
+            pca_components: dimensions kept by the map's PCA (0: none).
+            seqmatch_length: SeqMatch's sequence length Ls.
+            index: ``"auto"``, ``"exact"`` or ``"flann"``.
+            sequence: ``"filter"`` (the server's default) or ``"seqmatch"``.
+            whiten: shrinkage-whiten the PCA components.
+        Returns the map's status.
+        """
+        cfg: Json = {"dim": dim, "descriptor": descriptor, "delta_length": delta_length,
+                     "pca_components": pca_components, "seqmatch_length": seqmatch_length, "index": index}
         if sequence is not None:
             cfg["sequence"] = sequence
         if whiten:
             cfg["whiten"] = True
-        return self._json("PUT", "/v1/maps/" + self._q(name), cfg)
+        return self._t.json("PUT", "/v1/maps/" + self._q(name), cfg)
 
-    def map_status(self, name):
-        return self._json("GET", "/v1/maps/" + self._q(name))
+    def map_status(self, name: str) -> Json:
+        """The map's state, build progress, traverses (with ``frames_crc32``) and configuration."""
+        return self._t.json("GET", "/v1/maps/" + self._q(name))
 
-    def delete_map(self, name):
-        return self._json("DELETE", "/v1/maps/" + self._q(name))
+    def delete_map(self, name: str) -> Json:
+        """Deletes the map and everything in it."""
+        return self._t.json("DELETE", "/v1/maps/" + self._q(name))
 
-    def wait_ready(self, name, timeout=3600.0, poll=0.2, progress=None):
-        """Polls the map until it is ready; raises DeltamapError-like RuntimeError if it failed."""
+    def wait_ready(self, name: str, timeout: float = 3600.0, poll: float = 0.2,
+                   progress: Optional[Callable[[Json], None]] = None) -> Json:
+        """Polls the map until it is ready and returns its status.
+
+        Raises DeltamapError (code ``"BuildFailed"``) if the build failed and
+        TimeoutError after ``timeout`` seconds. ``progress(status)`` is called
+        after each poll.
+        """
         t0 = time.monotonic()
         while True:
             s = self.map_status(name)
@@ -261,90 +113,169 @@ class Client:
             if s["state"] == "ready":
                 return s
             if s["state"] == "failed":
-                raise RuntimeError("map %s failed to build: %s" % (name, s.get("message", "")))
+                raise DeltamapError(422, "BuildFailed", "map %s failed to build: %s" % (name, s.get("message", "")),
+                                    body=s, url=self.base_url + "/v1/maps/" + self._q(name))
             if time.monotonic() - t0 > timeout:
                 raise TimeoutError("map %s still %s after %.0f s" % (name, s["state"], timeout))
             time.sleep(poll)
 
-    def upload_traverse(self, map_name, traverse, frames, chunk_frames=1000, wait=True, positions=None,
-                        progress=None, retries=5):
-        """Chunked, resumable upload of a traverse, then the commit (and the build, with wait).
+    def _wait_settled(self, name: str, poll: float = 0.2) -> Json:
+        """The map's status once no build is running or queued (ready, or
+        empty after its last traverse was deleted)."""
+        while True:
+            s = self.map_status(name)
+            if s["state"] in ("ready", "empty", "ingesting") and not s.get("builds_queued"):
+                return s
+            if s["state"] == "failed":
+                raise DeltamapError(422, "BuildFailed", "map %s failed to build: %s" % (name, s.get("message", "")),
+                                    body=s, url=self.base_url + "/v1/maps/" + self._q(name))
+            time.sleep(poll)
 
-        Frames already staged on the server for this traverse (an interrupted
-        upload) are not sent again; a resent chunk is acknowledged by the
-        server without being stored twice. progress(frames_sent, total) is
-        called after each chunk. Returns the map status (after the build with wait).
+    # -- traverses -------------------------------------------------------
+    def upload_traverse(self, map_name: str, traverse: str, frames: FramesLike, chunk_frames: int = 1000,
+                        wait: bool = True, positions: Any = None, progress: Optional[Progress] = None,
+                        retries: int = 5, replace: bool = False) -> Json:
+        """Uploads a reference traverse in chunks, commits it and (with
+        ``wait``) waits for the build. Returns the map's status.
+
+        Idempotent: if the map already has a traverse of this name with the
+        same frames (same count and CRC-32), nothing is sent. Different frames
+        raise DeltamapError 409, unless ``replace=True``: then the old
+        traverse is deleted first. Frames already staged by an interrupted
+        upload are not sent again. ``progress(frames_sent, total)`` is called
+        after each chunk.
+
+        Args:
+            frames: a ``.npy`` path (str or os.PathLike), NpyFile, numpy array
+                or list of rows.
+            positions: an N x 2 ``.npy`` path, array or list of (x, y) to store
+                with the traverse.
         """
-        f = _frames(frames)
+        f = as_frames(frames)
         st = self.map_status(map_name)
-        start = 0
-        for s in st.get("staging", []):
-            if s["traverse"] == traverse:
-                start = min(int(s["contiguous_frames"]), f.n)
-        base = "/v1/maps/%s/traverses/%s" % (self._q(map_name), self._q(traverse))
-        off = start
-        while off < f.n:
-            body, headers = f.raw(off, chunk_frames)
-            n = int(headers["X-Shape"].split(",")[0])
-            self._with_retries(lambda: self._json("POST", base + "/chunks", params={"offset": off}, body=body,
-                                                  headers=headers), retries)
-            off += n
-            if progress:
-                progress(off, f.n)
-        self._json("POST", base + "/commit")
+        existing = next((t for t in st.get("traverses", []) if t["name"] == traverse), None)
+        if existing is not None:
+            if self._same_frames(existing, f):
+                log.info("traverse %s/%s already holds these %d frames; nothing sent", map_name, traverse, f.n)
+                if positions is not None:
+                    self.put_positions(map_name, traverse, positions)
+                return self.wait_ready(map_name) if wait else self.map_status(map_name)
+            if not replace:
+                raise DeltamapError(409, "Conflict", self._differs(map_name, traverse, existing, f),
+                                    url=self.base_url + "/v1/maps/%s/traverses/%s" % (self._q(map_name),
+                                                                                     self._q(traverse)))
+            self.delete_traverse(map_name, traverse)
+            st = self._wait_settled(map_name)
+        self._send_chunks(map_name, traverse, f, st, chunk_frames, progress, retries)
+        self._t.json("POST", "/v1/maps/%s/traverses/%s/commit" % (self._q(map_name), self._q(traverse)))
         status = self.wait_ready(map_name) if wait else self.map_status(map_name)
         if positions is not None:
             self.put_positions(map_name, traverse, positions)
         return status
 
-    def put_positions(self, map_name, traverse, positions):
+    @staticmethod
+    def _same_frames(existing: Json, f: Any) -> bool:
+        return ("frames_crc32" in existing and int(existing["frames"]) == f.n and hasattr(f, "crc32") and
+                int(existing["frames_crc32"]) == f.crc32())
+
+    @staticmethod
+    def _differs(map_name: str, traverse: str, existing: Json, f: Any) -> str:
+        if "frames_crc32" not in existing:
+            why = "it was committed before the server kept a checksum, so it cannot be compared"
+        else:
+            why = "it holds %d frames with CRC-32 %08x, these are %d frames" % (
+                existing["frames"], existing["frames_crc32"], f.n)
+            if hasattr(f, "crc32"):
+                why += " with CRC-32 %08x" % f.crc32()
+        return "traverse %s/%s exists and %s; pass replace=True to replace it" % (map_name, traverse, why)
+
+    def _send_chunks(self, map_name: str, traverse: str, f: Any, st: Json, chunk_frames: int,
+                     progress: Optional[Progress], retries: int) -> None:
+        start = 0
+        for s in st.get("staging", []):
+            if s["traverse"] == traverse:
+                start = min(int(s["contiguous_frames"]), f.n)
+        path = "/v1/maps/%s/traverses/%s/chunks" % (self._q(map_name), self._q(traverse))
+        off = start
+        while off < f.n:
+            body, headers = f.raw(off, chunk_frames)
+            n = int(headers["X-Shape"].split(",")[0])
+            params = {"offset": off}
+            with_retries(lambda: self._t.json("POST", path, params=params, body=body, headers=headers), retries)
+            off += n
+            if progress:
+                progress(off, f.n)
+
+    def delete_traverse(self, map_name: str, traverse: str) -> Json:
+        """Deletes a committed traverse (the map is rebuilt without it) or a staged one."""
+        return self._t.json("DELETE", "/v1/maps/%s/traverses/%s" % (self._q(map_name), self._q(traverse)))
+
+    def put_positions(self, map_name: str, traverse: str, positions: Any) -> Json:
+        """Stores N x 2 positions (a ``.npy`` path, an array or a list of (x, y)) for a committed traverse."""
         path = "/v1/maps/%s/traverses/%s/positions" % (self._q(map_name), self._q(traverse))
-        if isinstance(positions, str):
+        if isinstance(positions, (str, bytes)) or hasattr(positions, "__fspath__"):
             with open(positions, "rb") as fh:
-                return self._json("PUT", path, body=fh.read(), headers={"Content-Type": "application/x-npy"})
-        if _np is not None and isinstance(positions, _np.ndarray):
+                return self._t.json("PUT", path, body=fh.read(), headers={"Content-Type": "application/x-npy"})
+        if hasattr(positions, "tolist"):
             positions = positions.tolist()
-        return self._json("PUT", path, {"positions": [list(map(float, p)) for p in positions]})
+        return self._t.json("PUT", path, {"positions": [list(map(float, p)) for p in positions]})
 
     # -- sessions --------------------------------------------------------
-    def open_session(self, map_name, **options):
-        """Opens a session; options: seqmatch_length, candidates, max_ratio, search, ..."""
-        info = self._json("POST", "/v1/maps/%s/sessions" % self._q(map_name), options)
+    def open_session(self, map_name: str, **options: Any) -> Session:
+        """Opens a session on a map and returns it (a context manager).
+
+        Options (docs/api.md): ``sequence``, ``seqmatch_length``,
+        ``candidates``, ``max_ratio``, ``search``, ``velocities``, ``lag``, ...
+        """
+        info = self._t.json("POST", "/v1/maps/%s/sessions" % self._q(map_name), options)
         return Session(self, info["session_id"], info)
 
-    def post_frames(self, session, seq, frames, retries=5, backoff=0.1):
-        """Posts frames seq, seq+1, ...; returns the answer's per-frame list.
-
-        frames: a list of lists, a numpy array, a .npy path, or NpyFile.slice().
+    def post_frames(self, session: Union[Session, str], seq: int, frames: FramesLike, retries: int = 5,
+                    backoff: float = 0.1) -> List[Json]:
+        """Posts frames ``seq, seq+1, ...`` to a session; returns one answer per frame
+        (plus revisions of earlier frames, marked ``"revised": true``, with the filter).
 
         Retries (lost connection, timeout, 429, 503) resend the same seq: the
         server answers a repeated batch from its record without applying it
         twice, so a retry never skips or duplicates frames. A gap raises
-        DeltamapError(409) whose body["error"] carries "expected_seq".
+        DeltamapError 409 whose ``body["error"]["expected_seq"]`` says where to resume.
         """
         sid = session.id if isinstance(session, Session) else session
-        f = _frames(frames)
+        f = as_frames(frames)
         body, headers = f.raw(0, f.n)
         path = "/v1/sessions/%s/frames" % self._q(sid)
-        ans = self._with_retries(lambda: self._json("POST", path, params={"seq": seq}, body=body, headers=headers),
-                                 retries, backoff)
+        ans = with_retries(lambda: self._t.json("POST", path, params={"seq": seq}, body=body, headers=headers),
+                           retries, backoff)
         return ans["frames"]
 
-    def session_state(self, session_id):
-        return self._json("GET", "/v1/sessions/" + self._q(session_id))
+    def session_state(self, session_id: str) -> Json:
+        """A session's state: next_seq, its options and the map generation it pinned."""
+        return self._t.json("GET", "/v1/sessions/" + self._q(session_id))
 
-    def close_session(self, session_id):
-        return self._json("DELETE", "/v1/sessions/" + self._q(session_id))
+    def close_session(self, session_id: str) -> Json:
+        """Closes a session."""
+        return self._t.json("DELETE", "/v1/sessions/" + self._q(session_id))
 
     # -- batch -----------------------------------------------------------
-    def match(self, map_name, frames, seqmatch_length=None, candidates=None, causal=False, ranked=False,
-              sequence=None):
-        """A whole query traverse in one request; returns the per-frame list.
+    def match(self, map_name: str, frames: FramesLike, seqmatch_length: Optional[int] = None,
+              candidates: Optional[int] = None, causal: bool = False, ranked: bool = False,
+              sequence: Optional[str] = None, as_array: bool = False) -> Any:
+        """Matches a whole query traverse in one request.
 
-        sequence: "filter" or "seqmatch" (default: the map's)."""
-        f = _frames(frames)
+        Returns one answer per frame (a list of dicts), or with ``as_array``
+        an N x 6 float64 numpy array with the columns MATCH_COLUMNS (-1 where
+        a frame has no match; a list of rows without numpy).
+
+        Args:
+            sequence: ``"filter"`` or ``"seqmatch"`` (default: the map's;
+                SeqMatch when one of its own parameters is given).
+            seqmatch_length: SeqMatch's Ls (1: single-frame matching).
+            causal: SeqMatch diagonals end at the frame, as in a session.
+            ranked: add each frame's top-K candidates (``"ranked"``).
+        """
+        f = as_frames(frames)
         body, headers = f.raw(0, f.n)
-        params = {}
+        params: Json = {}
         if sequence is not None:
             params["sequence"] = sequence
         if seqmatch_length is not None:
@@ -355,23 +286,34 @@ class Client:
             params["causal"] = 1
         if ranked:
             params["ranked"] = 1
-        return self._json("POST", "/v1/maps/%s/match" % self._q(map_name), params=params, body=body,
-                          headers=headers)["frames"]
+        path = "/v1/maps/%s/match" % self._q(map_name)
+        if as_array:
+            return decode_npy(self._t.npy(path, body, headers, params))
+        return self._t.json("POST", path, params=params, body=body, headers=headers)["frames"]
 
-    def ready(self):
-        status, _, _, _ = self._request("GET", "/readyz")
+    def distances(self, map_name: str, frames: FramesLike, traverse: Optional[str] = None) -> Any:
+        """Cosine distances of a query traverse's descriptors to one reference
+        traverse (default: the map's first): a query frames x reference frames
+        float32 numpy array, NaN at boundary frames (a list of rows without numpy)."""
+        f = as_frames(frames)
+        body, headers = f.raw(0, f.n)
+        params = {"traverse": traverse} if traverse is not None else None
+        return decode_npy(self._t.npy("/v1/maps/%s/distances" % self._q(map_name), body, headers, params))
+
+    # -- probes ----------------------------------------------------------
+    def ready(self) -> bool:
+        """True when the server answers /readyz with 200 (its maps are loaded)."""
+        status, _, _ = self._t.request("GET", "/readyz")
         return status == 200
 
-    # -- helpers ---------------------------------------------------------
-    def _with_retries(self, fn, retries, backoff=0.1):
-        for attempt in range(retries + 1):
-            try:
-                return fn()
-            except DeltamapError as e:
-                if e.status not in _RETRY_STATUS or attempt == retries:
-                    raise
-            except (OSError, http.client.HTTPException, socket.timeout):
-                if attempt == retries:
-                    raise
-            time.sleep(backoff * (2 ** attempt))
-        raise RuntimeError("unreachable")
+    def version(self) -> Json:
+        """The server's /version."""
+        return self._t.json("GET", "/version")
+
+
+def has_numpy() -> bool:
+    """True when answers can be numpy arrays."""
+    return numpy_available()
+
+
+__all__: Sequence[str] = ("Client", "MATCH_COLUMNS", "PathLike", "has_numpy")

@@ -162,6 +162,40 @@ TEST(MapStoreTest, RestartServesTheSameGenerationAndResults) {
   }
 }
 
+// CRC-32 (reflected, polynomial 0xEDB88320), bit by bit: an implementation
+// independent of the zlib one the store uses.
+uint32_t BitwiseCrc32(const unsigned char* p, size_t n) {
+  uint32_t c = 0xFFFFFFFFu;
+  for (size_t i = 0; i < n; ++i) {
+    c ^= p[i];
+    for (int b = 0; b < 8; ++b) c = (c >> 1) ^ (0xEDB88320u & (0u - (c & 1u)));
+  }
+  return ~c;
+}
+
+TEST(MapStoreTest, ATraverseKeepsTheCrcOfItsFramesWhateverTheChunking) {
+  TempDir d;
+  const auto p = Pair(1500, 32, 5);
+  const uint32_t want = BitwiseCrc32(reinterpret_cast<const unsigned char*>(p.reference.data()),
+                                     p.reference.rows() * p.reference.dim() * sizeof(float));
+  {
+    auto s = OpenStore(d.path());
+    ASSERT_OK(s->CreateMap("a", SmallConfig(32), nullptr));
+    ASSERT_OK(s->CreateMap("b", SmallConfig(32), nullptr));
+    ASSERT_OK(Upload(*s, "a", "ref", p.reference, 512));
+    ASSERT_OK(Upload(*s, "b", "ref", p.reference, 1500));
+    ASSERT_OK(Upload(*s, "b", "qry", p.query, 700));
+    EXPECT_EQ(s->Snapshot("a")->traverses[0].frames_crc32, std::optional<uint32_t>(want));
+    EXPECT_EQ(s->Snapshot("b")->traverses[0].frames_crc32, std::optional<uint32_t>(want));
+    EXPECT_NE(s->Snapshot("b")->traverses[1].frames_crc32, std::optional<uint32_t>(want));
+  }
+  auto s = OpenStore(d.path());  // kept in the record
+  auto status = s->GetStatus("a");
+  ASSERT_OK(status.status());
+  ASSERT_EQ(status->traverses.size(), 1u);
+  EXPECT_EQ(status->traverses[0].frames_crc32, std::optional<uint32_t>(want));
+}
+
 TEST(MapStoreTest, SeveralTraversesShareThePcaAndNeverMix) {
   TempDir d;
   auto s = OpenStore(d.path());

@@ -77,7 +77,11 @@ TEST(WireTest, MapStatusRoundTrips) {
   t.rows = 1000;
   t.first_centre = 2;
   t.has_positions = true;
-  s.traverses = {t};
+  t.frames_crc32 = 0xDEADBEEFu;
+  TraverseInfo old = t;  // committed before frames_crc32 was kept
+  old.name = "old";
+  old.frames_crc32.reset();
+  s.traverses = {t, old};
   s.config.dim = 8;
   s.stored_dim = 8;
   s.explained_variance = 0.5;
@@ -91,7 +95,9 @@ TEST(WireTest, MapStatusRoundTrips) {
   EXPECT_DOUBLE_EQ(back->progress, 0.25);
   EXPECT_EQ(back->message, s.message);
   EXPECT_EQ(back->generation, 3u);
-  ASSERT_EQ(back->traverses.size(), 1u);
+  ASSERT_EQ(back->traverses.size(), 2u);
+  EXPECT_EQ(back->traverses[0].frames_crc32, std::optional<uint32_t>(0xDEADBEEFu));
+  EXPECT_FALSE(back->traverses[1].frames_crc32.has_value());
   EXPECT_EQ(back->traverses[0].name, "ref");
   EXPECT_EQ(back->traverses[0].rows, 1000u);
   EXPECT_EQ(back->traverses[0].first_centre, 2);

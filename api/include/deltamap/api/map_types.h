@@ -12,6 +12,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -62,6 +63,11 @@ struct TraverseInfo {
   // Median norm of this traverse's map-space vectors before normalisation
   // (the filter's still-vehicle gate); 0 for traverses committed before it was kept.
   double delta_norm = 0.0;
+  // CRC-32 (zlib's polynomial) of the uploaded frames as float32
+  // little-endian, row after row: lets a client tell a re-upload of the same
+  // data from different data. An accidental-change check, not a security
+  // hash. Unset for traverses committed before it was kept.
+  std::optional<uint32_t> frames_crc32;
 };
 
 // One immutable generation of a map, ready to search.
