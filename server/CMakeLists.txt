@@ -2,7 +2,7 @@
 find_package(Boost 1.74 REQUIRED)
 find_package(prometheus-cpp CONFIG REQUIRED)  # no version: the package ships no version file
 find_package(nlohmann_json 3.11 CONFIG REQUIRED)
-add_library(deltamap_server STATIC src/version.cc src/http_server.cc src/metrics.cc)
+add_library(deltamap_server STATIC src/version.cc src/http_server.cc src/metrics.cc src/process_stats.cc)
 target_include_directories(deltamap_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(deltamap_server PUBLIC deltamap_api
                       PRIVATE Boost::headers prometheus-cpp::core nlohmann_json::nlohmann_json Threads::Threads)

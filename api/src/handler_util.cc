@@ -117,10 +117,22 @@ Result<std::shared_ptr<const MapSnapshot>> ReadySnapshot(const MapStore& store, 
   return Status::FailedPrecondition("map '" + map + "' is " + MapStateName(s.state) + ", not ready");
 }
 
-void ObserveMatch(const RestOptions& opts, double seconds, size_t matched) {
-  if (!opts.observer) return;
-  opts.observer->OnSearchSeconds(seconds);
-  opts.observer->OnFramesMatched(matched);
+void ObserveFrames(const RestOptions& opts, MatchKind kind, const FrameOutcomes& frames, double seconds) {
+  if (opts.observer) opts.observer->OnFrames(kind, frames, seconds);
+}
+
+FrameOutcomes CountOutcomes(const std::vector<FrameResult>& frames) {
+  FrameOutcomes o;
+  for (const FrameResult& f : frames) {
+    if (f.revised) continue;
+    switch (f.status) {
+      case FrameStatus::kWarmingUp: ++o.warming_up; break;
+      case FrameStatus::kStationary: ++o.stationary; break;
+      case FrameStatus::kNoMatch: ++o.no_match; break;
+      case FrameStatus::kMatched: ++(f.accepted ? o.matched : o.low_confidence); break;
+    }
+  }
+  return o;
 }
 
 }  // namespace deltamap::api

@@ -37,6 +37,7 @@ Result<index::Matrix> ParseDescriptors(const HttpRequest& req, uint32_t dim, con
 Result<std::shared_ptr<const MapSnapshot>> ReadySnapshot(const MapStore& store, const std::string& map);
 
 // Reports one matched batch or request to the observer, if any.
-void ObserveMatch(const RestOptions& opts, double seconds, size_t matched);
+// Reports one session batch or batch match to the observer, if any.
+void ObserveFrames(const RestOptions& opts, MatchKind kind, const FrameOutcomes& frames, double seconds);
 
 }  // namespace deltamap::api

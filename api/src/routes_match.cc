@@ -97,6 +97,23 @@ wire::FrameAnswer AnswerOf(const MapSnapshot& snap, const FrameMatch& f, bool wi
   return a;
 }
 
+// A batch match's frames by outcome: a SeqMatch match is always `matched`
+// (the batch path has no confidence threshold), a filter match below the
+// threshold `low_confidence`; frames without a descriptor count as no match.
+FrameOutcomes OutcomesOf(const std::vector<FrameMatch>& m) {
+  FrameOutcomes o;
+  for (const auto& f : m) {
+    if (f.row < 0) {
+      ++o.no_match;
+    } else if (f.stationary) {
+      ++o.stationary;
+    } else {
+      ++(f.filtered && !f.accepted ? o.low_confidence : o.matched);
+    }
+  }
+  return o;
+}
+
 HttpResponse Match(const Call& c) {
   auto ready = ReadySnapshot(c.svc.store, c.param("map"));
   if (!ready.ok()) return Fail(c, ready.status());
@@ -117,9 +134,8 @@ HttpResponse Match(const Call& c) {
   const auto t0 = std::chrono::steady_clock::now();
   auto m = MatchQuery(*snap, frames->view(), *params);
   if (!m.ok()) return Fail(c, m.status());
-  size_t matched = 0;
-  for (const auto& f : *m) matched += f.row >= 0;
-  ObserveMatch(c.svc.opts, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), matched);
+  ObserveFrames(c.svc.opts, MatchKind::kBatchMatch, OutcomesOf(*m),
+                std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   if (c.req.header("accept").find("application/x-npy") != std::string::npos) return MatchesNpy(*m);
   const bool with_ranked = QueryFlag(c.req, "ranked");
   std::vector<wire::FrameAnswer> out;

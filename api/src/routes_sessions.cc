@@ -68,12 +68,8 @@ HttpResponse PostFrames(const Call& c) {
   if (!r.ok()) return FailBatch(c, r.status(), expected);
   std::vector<wire::FrameAnswer> out;
   out.reserve(r->size());
-  size_t matched = 0;
-  for (const auto& f : *r) {
-    out.push_back(wire::FromFrameResult(f));
-    matched += f.has_match;
-  }
-  ObserveMatch(c.svc.opts, seconds, matched);
+  for (const auto& f : *r) out.push_back(wire::FromFrameResult(f));
+  ObserveFrames(c.svc.opts, MatchKind::kSessionBatch, CountOutcomes(*r), seconds);
   return JsonResponse(200, wire::EncodeFrames(out));
 }
 

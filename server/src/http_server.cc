@@ -300,7 +300,7 @@ class Conn : public std::enable_shared_from_this<Conn> {
 
   void Finish(int status, size_t out) {
     const double dur = NowS() - start_;
-    if (srv_.metrics) srv_.metrics->ObserveRequest(route_.empty() ? "unmatched" : route_, status, dur);
+    if (srv_.metrics) srv_.metrics->ObserveRequest(method_, route_.empty() ? "unmatched" : route_, status, dur);
     nlohmann::json line = {
         {"ts", std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count()},
         {"level", status >= 500 ? "error" : "info"},

@@ -1,6 +1,7 @@
 // deltamapd: the deltamap service. Flags override environment variables
 // (DELTAMAP_<FLAG>, e.g. DELTAMAP_DATA_DIR), which override defaults.
 #include <malloc.h>
+#include <sys/statvfs.h>
 
 #include <atomic>
 #include <chrono>
@@ -188,7 +189,8 @@ deltamap::api::RestOptions RestOptionsOf(const Config& cfg, deltamap::api::ApiOb
 
 // Expires idle sessions and refreshes the gauges once a second until *stop.
 void Housekeeping(const std::atomic<bool>& stop, deltamap::api::SessionManager& sessions,
-                  const deltamap::api::MapStore& store, deltamap::server::Metrics& metrics) {
+                  const deltamap::api::MapStore& store, const std::string& data_dir,
+                  deltamap::server::Metrics& metrics) {
   bool metrics_reported_errors = false;  // log a storage error once, when it starts
   for (int tick = 0; !stop; ++tick) {
     // Freed memory back to the kernel once a minute: sessions, uploads and
@@ -197,8 +199,13 @@ void Housekeeping(const std::atomic<bool>& stop, deltamap::api::SessionManager& 
     if (tick % 60 == 59) malloc_trim(0);
     sessions.Expire();
     metrics.SetSessions(static_cast<double>(sessions.size()));
-    metrics.SetEvictions(static_cast<double>(sessions.evictions()));
-    for (const auto& m : store.List()) metrics.SetMapPoints(m.name, static_cast<double>(m.frames));
+    metrics.SetEvictionsTotal(static_cast<double>(sessions.evictions()));
+    metrics.SetMaps(store.List());
+    struct statvfs fs {};
+    if (statvfs(data_dir.c_str(), &fs) == 0) {
+      metrics.SetDataDirSpace(static_cast<double>(fs.f_bavail) * static_cast<double>(fs.f_frsize),
+                              static_cast<double>(fs.f_blocks) * static_cast<double>(fs.f_frsize));
+    }
     const size_t errors = store.storage_errors();
     if (errors && !metrics_reported_errors) Log("error", "storage error: writes stopped", {{"databases", errors}});
     metrics_reported_errors = errors > 0;
@@ -226,14 +233,14 @@ int main(int argc, char** argv) {
   lim.max_sessions = static_cast<size_t>(Num(cfg, "max-sessions"));
   lim.max_batch_frames = static_cast<size_t>(Num(cfg, "max-batch-frames"));
   deltamap::api::SessionManager sessions(*store, lim);
-  deltamap::server::Metrics metrics;
+  deltamap::server::Metrics metrics(deltamap::server::Version());
   deltamap::api::RestApi api(*store, sessions, RestOptionsOf(cfg, &metrics));
   deltamap::server::HttpServer server(api, &metrics, so);
   if (auto s = server.Start(); !s.ok()) Die(s.ToString());
   Log("info", "serving", {{"listen", so.host + ":" + std::to_string(server.port())}, {"data_dir", cfg.at("data-dir")}});
 
   std::atomic<bool> stop{false};
-  std::thread housekeeping([&] { Housekeeping(stop, sessions, *store, metrics); });
+  std::thread housekeeping([&] { Housekeeping(stop, sessions, *store, cfg.at("data-dir"), metrics); });
   int sig = 0;
   sigwait(&set, &sig);
   Log("info", "shutting down", {{"signal", sig}, {"grace_s", Num(cfg, "shutdown-grace")}});

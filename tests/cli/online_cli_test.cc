@@ -56,7 +56,8 @@ class OnlineCliTest : public ::testing::Test {
     auto c = dc::HttpClient::Create(server_->url());
     auto r = (*c)->Request("GET", "/metrics");
     const std::string key =
-        "deltamap_http_requests_total{code=\"2xx\",route=\"/v1/maps/{map}/traverses/{traverse}/chunks\"} ";
+        "deltamap_http_requests_total{code=\"200\",method=\"POST\",route=\"/v1/maps/{map}/traverses/{traverse}/"
+        "chunks\"} ";
     const size_t p = r->body.find(key);
     return p == std::string::npos ? 0 : std::atof(r->body.c_str() + p + key.size());
   }

@@ -12,6 +12,8 @@
 #include <nlohmann/json.hpp>
 
 #include <chrono>
+#include <cmath>
+#include <cstring>
 #include <thread>
 
 #include "../unit/api/store_test_util.h"
@@ -20,6 +22,7 @@
 #include "deltamap/index/npy.h"
 #include "deltamap/server/http_server.h"
 #include "deltamap/server/metrics.h"
+#include "deltamap/server/process_stats.h"
 
 namespace deltamap::server {
 namespace {
@@ -96,6 +99,7 @@ struct Server {
     store = std::move(api::MapStore::Open(o)).value();
     sessions = std::make_unique<api::SessionManager>(*store, api::SessionLimits{});
     ro.max_small_body_bytes = 1 << 20;
+    if (!ro.observer) ro.observer = &metrics;
     rest = std::make_unique<api::RestApi>(*store, *sessions, ro);
     so.port = 0;
     so.log_line = [this](const std::string& l) {
@@ -192,8 +196,9 @@ TEST(ServerTest, UploadStreamRestartOverRealHttp) {
   EXPECT_EQ(Send(s.port(), "GET", "/readyz").status, 200);
   auto m = Send(s.port(), "GET", "/metrics");
   EXPECT_EQ(m.status, 200);
-  EXPECT_NE(m.body.find("deltamap_http_requests_total{code=\"2xx\",route=\"/v1/sessions/{id}/frames\"}"),
-            std::string::npos)
+  EXPECT_NE(
+      m.body.find("deltamap_http_requests_total{code=\"200\",method=\"POST\",route=\"/v1/sessions/{id}/frames\"}"),
+      std::string::npos)
       << m.body.substr(0, 2000);
   {
     std::lock_guard<std::mutex> g(s.log_mu);
@@ -212,6 +217,97 @@ TEST(ServerTest, UploadStreamRestartOverRealHttp) {
     }
   }
   again.Stop();
+}
+
+// The value of one series in Prometheus text, or NaN if it is absent.
+double Sample(const std::string& text, const std::string& series) {
+  const std::string key = "\n" + series + " ";
+  const size_t at = ("\n" + text).find(key);
+  if (at == std::string::npos) return std::nan("");
+  return std::stod(text.substr(at + key.size() - 1));
+}
+
+TEST(ServerTest, MetricsExistFromTheStartWithExactCodesOutcomesAndProcessFigures) {
+  Server s;
+  s.Start(s.dir.path());
+  const std::string before = Send(s.port(), "GET", "/metrics").body;
+  // Before any request: every route's counters at 0, so increase() sees the
+  // first 404 and the first 5xx.
+  const std::string map404 = "deltamap_http_requests_total{code=\"404\",method=\"GET\",route=\"/v1/maps/{map}\"}";
+  const std::string frames500 =
+      "deltamap_http_requests_total{code=\"500\",method=\"POST\",route=\"/v1/sessions/{id}/frames\"}";
+  EXPECT_EQ(Sample(before, map404), 0.0) << before.substr(0, 3000);
+  EXPECT_EQ(Sample(before, frames500), 0.0);
+  EXPECT_EQ(Sample(before, "deltamap_frames_total{kind=\"session\",outcome=\"matched\"}"), 0.0);
+  EXPECT_EQ(Sample(before, "deltamap_frames_total{kind=\"session\",outcome=\"warming_up\"}"), 0.0);
+  EXPECT_EQ(Sample(before, "deltamap_session_evictions_total"), 0.0);
+  EXPECT_EQ(Sample(before, "deltamap_maps{state=\"failed\"}"), 0.0);
+  EXPECT_EQ(Sample(before, "deltamap_build_info{api=\"v1\",version=\"unknown\"}"), 1.0);
+  EXPECT_GT(Sample(before, "process_resident_memory_bytes"), 1e6);
+  EXPECT_GT(Sample(before, "process_open_fds"), 3.0);
+  EXPECT_GT(Sample(before, "process_max_fds"), Sample(before, "process_open_fds"));
+  EXPECT_GT(Sample(before, "process_start_time_seconds"), 1.7e9);
+  EXPECT_GE(Sample(before, "process_cpu_seconds_total"), 0.0);
+  // Histograms reach their real ranges.
+  EXPECT_EQ(Sample(before, "deltamap_build_duration_seconds_bucket{le=\"3600\"}"), 0.0);
+  EXPECT_EQ(Sample(before, "deltamap_match_duration_seconds_bucket{le=\"600\"}"), 0.0);
+  EXPECT_EQ(Sample(before, "deltamap_session_batch_duration_seconds_bucket{le=\"0.0001\"}"), 0.0);
+  // A 404 counts under its exact code.
+  EXPECT_EQ(Send(s.port(), "GET", "/v1/maps/nope").status, 404);
+  // A map, a session of 40 frames in batches of 10, a batch match of them.
+  const auto p = api::testing::Pair(400, 32, 7);
+  CreateMapWithTraverse(s.port(), p.reference);
+  index::Matrix q(40, 32);
+  std::memcpy(q.data(), p.query.data(), q.rows() * 32 * sizeof(float));
+  const auto answers = StreamSession(s.port(), "m", q, 10);
+  ASSERT_EQ(
+      Send(s.port(), "POST", "/v1/maps/m/match?sequence=seqmatch", index::EncodeNpy(q.view()), "application/x-npy")
+          .status,
+      200);
+  const std::string after = Send(s.port(), "GET", "/metrics").body;
+  EXPECT_EQ(Sample(after, map404), 1.0);
+  EXPECT_EQ(Sample(after, frames500), 0.0);
+  EXPECT_EQ(
+      Sample(after, "deltamap_http_requests_total{code=\"200\",method=\"POST\",route=\"/v1/sessions/{id}/frames\"}"),
+      4.0);
+  EXPECT_EQ(Sample(after, "deltamap_build_duration_seconds_count"), 1.0);
+  EXPECT_EQ(Sample(after, "deltamap_session_batch_duration_seconds_count"), 4.0);
+  EXPECT_EQ(Sample(after, "deltamap_match_duration_seconds_count"), 1.0);
+  // Every frame once, under one outcome: the session's first L-1 warm up.
+  double session_frames = 0;
+  for (const char* o : {"matched", "low_confidence", "no_match", "warming_up", "stationary"}) {
+    session_frames += Sample(after, std::string("deltamap_frames_total{kind=\"session\",outcome=\"") + o + "\"}");
+  }
+  EXPECT_EQ(session_frames, 40.0);
+  size_t warming = 0;
+  for (const auto& a : answers) warming += a["status"] == "warming_up" && !a.value("revised", false);
+  EXPECT_EQ(Sample(after, "deltamap_frames_total{kind=\"session\",outcome=\"warming_up\"}"), double(warming));
+  EXPECT_GT(warming, 0u);
+  double match_frames = 0;
+  for (const char* o : {"matched", "no_match"}) {
+    match_frames += Sample(after, std::string("deltamap_frames_total{kind=\"match\",outcome=\"") + o + "\"}");
+  }
+  EXPECT_EQ(match_frames, 40.0);
+  EXPECT_GT(Sample(after, "deltamap_frames_total{kind=\"match\",outcome=\"matched\"}"), 20.0);
+  s.Stop();
+}
+
+TEST(ProcessStatsTest, ParsesAStatLineWhoseCommandHasSpacesAndParentheses) {
+  StatLine st;
+  ASSERT_TRUE(
+      ParseStatLine("4242 (my (odd) cmd) S 1 4242 4242 0 -1 4194560 500 0 0 0 123 45 0 0 20 0 3 0 "
+                    "98765 104857600 2560 18446744073709551615",
+                    &st));
+  EXPECT_EQ(st.utime, 123);
+  EXPECT_EQ(st.stime, 45);
+  EXPECT_EQ(st.starttime, 98765);
+  EXPECT_EQ(st.vsize, 104857600);
+  EXPECT_EQ(st.rss, 2560);
+  EXPECT_FALSE(ParseStatLine("4242 (cmd) S 1 2", &st));
+  EXPECT_FALSE(ParseStatLine("no parenthesis", &st));
+  const ProcessStats self = ReadProcessStats();
+  EXPECT_TRUE(self.ok);
+  EXPECT_GT(self.resident_bytes, 0);
 }
 
 TEST(ServerTest, ThirtyTwoConcurrentSessionsMatchTheSerialRun) {

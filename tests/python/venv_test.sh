@@ -8,7 +8,9 @@ set -euo pipefail
 deltamapd=$(realpath "$1") repo=$(realpath "$2") work=$3
 rm -rf "$work" && mkdir -p "$work"
 /usr/bin/python3 -m venv --system-site-packages "$work/venv"
-"$work/venv/bin/pip" install --quiet --no-build-isolation --no-index "$repo/clients/python"
+# A copy: setuptools writes build/ and *.egg-info beside the sources it builds.
+cp -r "$repo/clients/python" "$work/src"
+"$work/venv/bin/pip" install --quiet --no-build-isolation --no-index "$work/src"
 cp "$repo/tests/python/test_client.py" "$work/"
 cd "$work"
 "$work/venv/bin/python" -c 'import deltamap_client, numpy; print("deltamap_client", deltamap_client.__version__,

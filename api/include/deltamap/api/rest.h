@@ -62,12 +62,27 @@ std::string BearerKey(const HttpRequest& req);
 
 // What the API reports for metrics; server/ adapts it to Prometheus.
 // Called from request and build threads; implementations must be thread-safe.
+// The frames one session batch or batch match answered, by outcome. A
+// revision (the filter's later answer for an earlier frame) is not counted
+// again.
+struct FrameOutcomes {
+  size_t matched = 0;         // a match the session accepts (batch SeqMatch: every match)
+  size_t low_confidence = 0;  // a match below the session's min_confidence
+  size_t no_match = 0;
+  size_t warming_up = 0;  // before the first delta descriptor
+  size_t stationary = 0;  // the vehicle stands still (the filter)
+};
+FrameOutcomes CountOutcomes(const std::vector<FrameResult>& frames);
+
+enum class MatchKind { kSessionBatch, kBatchMatch };
+
 class ApiObserver {
  public:
   virtual ~ApiObserver() = default;
-  virtual void OnFramesMatched(size_t frames) = 0;   // per session batch or match request
-  virtual void OnSearchSeconds(double seconds) = 0;  // search + SeqMatch of one batch or request
-  virtual void OnBuildSeconds(double seconds) = 0;   // one successful commit
+  // One session batch or batch match: its frames and the time spent matching
+  // them (projection, deltas, search, sequence method; not the HTTP parts).
+  virtual void OnFrames(MatchKind kind, const FrameOutcomes& frames, double seconds) = 0;
+  virtual void OnBuildSeconds(double seconds) = 0;  // one successful commit
 };
 
 struct RestOptions {

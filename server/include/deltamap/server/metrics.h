@@ -1,10 +1,15 @@
 // Prometheus metrics of deltamapd (prometheus-cpp core, served on the API
-// port by the server). Families are created once; label sets are bounded:
-// route templates and status classes, never session or vehicle ids.
+// port by the server; names and labels in docs/api.md, "Metrics").
+//
+// Every series an alert or a rate() needs exists from the start at 0: the
+// request counters for every route and every status the server answers, the
+// frame counters for every outcome. Label sets are bounded: route templates,
+// status codes, map names; never session or vehicle ids.
 #pragma once
 
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "deltamap/api/rest.h"
 
@@ -12,21 +17,26 @@ namespace deltamap::server {
 
 class Metrics : public api::ApiObserver {
  public:
-  Metrics();
+  explicit Metrics(const std::string& version = "");
   ~Metrics() override;
-  void ObserveRequest(const std::string& route, int status, double seconds);
-  void AddFramesMatched(double n);
+  // One finished request: `route` is the template (RestApi::RouteOf) or
+  // "unmatched"; a method outside the usual ones is counted as "OTHER".
+  void ObserveRequest(const std::string& method, const std::string& route, int status, double seconds);
   void SetSessions(double n);
-  void SetEvictions(double total);
-  void SetStorageErrors(double n);  // databases whose writes are stopped (disk full)
-  void SetMapPoints(const std::string& map, double n);
-  void ObserveSearch(double seconds);  // one session batch or match request
-  void ObserveBuild(double seconds);   // one commit
+  void SetEvictionsTotal(double total);  // the session manager's running count
+  void SetStorageErrors(double n);       // databases whose writes are stopped (disk full)
+  // The maps' gauges (points, build progress, queued builds, maps by state);
+  // series of maps no longer listed are removed.
+  void SetMaps(const std::vector<api::MapStatus>& maps);
+  void SetDataDirSpace(double free_bytes, double total_bytes);  // the file system of --data-dir
   // api::ApiObserver
-  void OnFramesMatched(size_t frames) override { AddFramesMatched(static_cast<double>(frames)); }
-  void OnSearchSeconds(double seconds) override { ObserveSearch(seconds); }
-  void OnBuildSeconds(double seconds) override { ObserveBuild(seconds); }
-  std::string Serialize() const;  // Prometheus text format 0.0.4
+  void OnFrames(api::MatchKind kind, const api::FrameOutcomes& frames, double seconds) override;
+  void OnBuildSeconds(double seconds) override;
+  // Prometheus text format 0.0.4; the process_* gauges are read at this moment.
+  std::string Serialize() const;
+
+  // The status codes every route's request counter starts with.
+  static const std::vector<int>& KnownStatuses();
 
  private:
   struct Impl;
