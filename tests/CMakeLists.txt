@@ -13,5 +13,9 @@ endif()
 
 # Function and file sizes of the product code (Universal Ctags, python3).
 find_program(DELTAMAP_CTAGS NAMES ctags-universal ctags REQUIRED)
+if(EXISTS /usr/bin/python3 AND NOT Python3_EXECUTABLE)
+  set(Python3_EXECUTABLE /usr/bin/python3)  # Debian's, with python3-numpy and python3-venv
+endif()
 find_package(Python3 REQUIRED COMPONENTS Interpreter)
+add_subdirectory(monitoring)
 add_test(NAME product_code_sizes COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/lint/check_sizes.py ${PROJECT_SOURCE_DIR})
