@@ -18,4 +18,11 @@ if(EXISTS /usr/bin/python3 AND NOT Python3_EXECUTABLE)
 endif()
 find_package(Python3 REQUIRED COMPONENTS Interpreter)
 add_subdirectory(monitoring)
+
+# The systemd unit's hardening: systemd-analyze rates its exposure 0-10;
+# above 2.0 fails (deploy/setup.sh installs systemd for the tool).
+find_program(DELTAMAP_SYSTEMD_ANALYZE systemd-analyze REQUIRED)
+add_test(NAME systemd_unit_security
+         COMMAND ${DELTAMAP_SYSTEMD_ANALYZE} security --offline=true --threshold=20
+                 ${PROJECT_SOURCE_DIR}/deploy/deltamapd.service)
 add_test(NAME product_code_sizes COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/lint/check_sizes.py ${PROJECT_SOURCE_DIR})

@@ -89,6 +89,9 @@ offline commands (local files, no server):
   calibrate answers.jsonl [--precision 0.99] [--radius 1] [--ref-positions R.npy --query-positions Q.npy]
       the smallest session min_confidence that reaches that precision on a
       labelled run, and the share of correct answers it keeps (JSON on stdout)
+  slice IN.npy START COUNT OUT.npy
+      rows START..START+COUNT-1 of a traverse (fewer at its end) into a new .npy of
+      the same dtype, e.g. a batch to post with curl
   store <command> --data-dir DIR ...   offline administration of a map store
       (the embedded RocksDB a deltamapd serves; not while a server holds it)
     create MAP --dim D [--op delta] [-L 4] [--pca 128] [--seqmatch 10] [--index auto|exact|flann]
@@ -584,12 +587,27 @@ int Synth(int argc, char** argv) {
   if (o.reference_frames < 32 || o.dim < 2) Fail("synth needs --frames >= 32 and --dim >= 2");
   const di::SyntheticPair p = di::MakeSyntheticPair(o);
   const std::string d = a.values.at("--out-dir");
+  FailIf(dc::MakeDirs(d));
   FailIf(dc::WriteFile(d + "/ref.npy", di::EncodeNpy(p.reference.view())));
   FailIf(dc::WriteFile(d + "/query.npy", di::EncodeNpy(p.query.view())));
   FailIf(dc::WriteFile(d + "/ref_positions.npy", di::EncodeNpyDoubles(p.reference_xy, p.reference.rows(), 2)));
   FailIf(dc::WriteFile(d + "/query_positions.npy", di::EncodeNpyDoubles(p.query_xy, p.query.rows(), 2)));
   std::fprintf(stderr, "deltamap: wrote %zu reference and %zu query frames of dim %zu to %s\n", p.reference.rows(),
                p.query.rows(), o.dim, d.c_str());
+  return 0;
+}
+
+int Slice(int argc, char** argv) {
+  Args a = Parse(argc, argv, 2, {}, {});
+  if (a.positional.size() != 4) Fail("slice needs IN.npy START COUNT OUT.npy");
+  const long start = ToInt("START", a.positional[1]), count = ToInt("COUNT", a.positional[2]);
+  if (start < 0 || count < 1) Fail("slice needs START >= 0 and COUNT >= 1");
+  uint64_t written = 0;
+  FailIf(dc::SliceNpy(a.positional[0], static_cast<uint64_t>(start), static_cast<uint64_t>(count), a.positional[3],
+                      &written));
+  std::fprintf(stderr, "deltamap: wrote rows %lld..%lld of %s to %s\n", static_cast<long long>(start),
+               static_cast<long long>(start) + static_cast<long long>(written) - 1, a.positional[0].c_str(),
+               a.positional[3].c_str());
   return 0;
 }
 
@@ -668,6 +686,7 @@ int main(int argc, char** argv) {
   if (cmd == "upload") return Upload(argc, argv);
   if (cmd == "stream") return Stream(argc, argv);
   if (cmd == "synth") return Synth(argc, argv);
+  if (cmd == "slice") return Slice(argc, argv);
   if (cmd == "store") return Store(argc, argv);
   Fail("unknown command '" + cmd + "' (see deltamap --help)");
 }

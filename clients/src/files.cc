@@ -1,6 +1,8 @@
+#include <algorithm>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 
@@ -33,6 +35,13 @@ Status WriteFile(const std::string& path, const std::string& bytes) {
   out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
   out.close();
   if (!out) return Status::Internal("error writing '" + path + "'");
+  return Status::Ok();
+}
+
+Status MakeDirs(const std::string& dir) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) return Status::Internal("cannot create directory '" + dir + "': " + ec.message());
   return Status::Ok();
 }
 
@@ -79,6 +88,21 @@ Status NpyRowReader::Next(size_t n, index::Matrix* out) {
   DELTAMAP_RETURN_IF_ERROR(NextRaw(n, &buf_));
   index::ConvertNpyRows(h_, buf_.data(), n, out);
   return Status::Ok();
+}
+
+Status SliceNpy(const std::string& in, uint64_t start, uint64_t count, const std::string& out, uint64_t* written) {
+  DELTAMAP_ASSIGN_OR_RETURN(auto reader, NpyRowReader::Open(in));
+  if (count == 0) return Status::InvalidArgument("slice: COUNT must be at least 1");
+  if (start >= reader->rows()) {
+    return Status::InvalidArgument("slice: START " + std::to_string(start) + " is past the last row of " + in + " (" +
+                                   std::to_string(reader->rows()) + " rows)");
+  }
+  const uint64_t n = std::min(count, reader->rows() - start);
+  DELTAMAP_RETURN_IF_ERROR(reader->Seek(start));
+  std::string body;
+  DELTAMAP_RETURN_IF_ERROR(reader->NextRaw(static_cast<size_t>(n), &body));
+  *written = n;
+  return WriteFile(out, index::EncodeNpyHeader(reader->header().descr, n, reader->dim()) + body);
 }
 
 Status NpyRowReader::Seek(uint64_t r) {

@@ -38,6 +38,7 @@ Status WriteStressStream(const std::string& in_npy, const index::StressOptions& 
     truth[2 * t] = static_cast<double>(s.rows[t]);
   }
   for (size_t i = 0; i < src.rows(); ++i) ref[2 * i] = static_cast<double>(i);
+  DELTAMAP_RETURN_IF_ERROR(MakeDirs(out_dir));
   DELTAMAP_RETURN_IF_ERROR(WriteFile(out_dir + "/query.npy", index::EncodeNpy(out.view())));
   DELTAMAP_RETURN_IF_ERROR(
       WriteFile(out_dir + "/query_positions.npy", index::EncodeNpyDoubles(truth, s.rows.size(), 2)));

@@ -235,6 +235,10 @@ std::string Header(const char* descr, uint64_t rows, uint64_t cols) {
 }
 }  // namespace
 
+std::string EncodeNpyHeader(const std::string& descr, uint64_t rows, uint64_t cols) {
+  return Header(descr.c_str(), rows, cols);
+}
+
 std::string EncodeNpy(MatrixView m) {
   std::string out = Header("<f4", m.rows(), m.dim());
   out.reserve(out.size() + m.rows() * m.dim() * 4);

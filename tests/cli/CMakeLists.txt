@@ -25,3 +25,8 @@ add_test(NAME curl_evaluation
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/curl_eval_test.sh $<TARGET_FILE:deltamapd> $<TARGET_FILE:deltamap>
                  ${PROJECT_SOURCE_DIR}/clients/curl/evaluate.sh)
 set_tests_properties(curl_evaluation PROPERTIES TIMEOUT 300)
+
+# The README's quick start, its two blocks run as written (port aside).
+add_test(NAME quickstart COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/quickstart_test.sh ${PROJECT_SOURCE_DIR}/README.md
+                                 ${PROJECT_BINARY_DIR})
+set_tests_properties(quickstart PROPERTIES TIMEOUT 240)

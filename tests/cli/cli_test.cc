@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <string>
 
 #include "../testing/shell.h"
@@ -28,9 +29,11 @@ class CliTest : public ::testing::Test {
 };
 
 TEST_F(CliTest, SynthMatchEvalEndToEnd) {
-  ProcResult s = Sh(Bin() + " synth --out-dir " + dir_.string() + " --frames 1000 --dim 32");
+  ProcResult s = Sh(Bin() + " synth --out-dir " + P("new/dir") + " --frames 1000 --dim 32");  // created
   ASSERT_EQ(s.code, 0) << s.out;
-  ASSERT_TRUE(fs::exists(P("ref.npy")) && fs::exists(P("query_positions.npy")));
+  ASSERT_TRUE(fs::exists(P("new/dir/ref.npy")) && fs::exists(P("new/dir/query_positions.npy")));
+  s = Sh(Bin() + " synth --out-dir " + dir_.string() + " --frames 1000 --dim 32");
+  ASSERT_EQ(s.code, 0) << s.out;
   ProcResult m = Sh(Bin() + " match " + P("ref.npy") + " " + P("query.npy") + " --op delta -L 8 --seqmatch 10 --out " +
                     P("m.csv"));
   ASSERT_EQ(m.code, 0) << m.out;
@@ -59,6 +62,39 @@ TEST_F(CliTest, DescribeWritesOneRowPerCentre) {
   ProcResult c = Sh(Bin() + " describe --op delta -L 16 --reference-compat " + P("ref.npy") + " " + P("c.npy"));
   ASSERT_EQ(c.code, 0) << c.out;
   EXPECT_NE(c.out.find("200 frames -> 200 delta descriptors, first centre frame 0"), std::string::npos) << c.out;
+}
+
+std::string ReadAll(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>());
+}
+
+TEST_F(CliTest, SliceCutsRowsKeepingTheDtypeAndClipsAtTheEnd) {
+  // A 5 x 3 uint8 array written by hand: row r holds r*10, r*10+1, r*10+2.
+  std::string head = "{'descr': '|u1', 'fortran_order': False, 'shape': (5, 3), }";
+  head += std::string(64 - (10 + head.size() + 1) % 64, ' ') + "\n";
+  std::string npy = std::string("\x93NUMPY\x01\x00", 8) + char(head.size() & 0xff) + char(head.size() >> 8) + head;
+  for (int r = 0; r < 5; ++r) {
+    for (int c = 0; c < 3; ++c) npy += static_cast<char>(r * 10 + c);
+  }
+  std::ofstream(P("in.npy"), std::ios::binary) << npy;
+  ProcResult s = Sh(Bin() + " slice " + P("in.npy") + " 1 2 " + P("out.npy"));
+  ASSERT_EQ(s.code, 0) << s.out;
+  EXPECT_NE(s.out.find("wrote rows 1..2"), std::string::npos) << s.out;
+  const std::string out = ReadAll(P("out.npy"));
+  EXPECT_NE(out.find("'descr': '|u1'"), std::string::npos) << out.substr(0, 80);
+  EXPECT_NE(out.find("'shape': (2, 3)"), std::string::npos) << out.substr(0, 80);
+  EXPECT_EQ(out.size() % 64, 6u);  // 64-byte aligned header, then 6 bytes
+  EXPECT_EQ(out.substr(out.size() - 6), std::string("\x0a\x0b\x0c\x14\x15\x16", 6));
+  // Past the end: clipped; starting past it: an error.
+  ProcResult tail = Sh(Bin() + " slice " + P("in.npy") + " 3 10 " + P("tail.npy"));
+  ASSERT_EQ(tail.code, 0) << tail.out;
+  EXPECT_NE(ReadAll(P("tail.npy")).find("'shape': (2, 3)"), std::string::npos);
+  ProcResult past = Sh(Bin() + " slice " + P("in.npy") + " 5 1 " + P("x.npy"));
+  EXPECT_NE(past.code, 0);
+  EXPECT_NE(past.out.find("START 5 is past the last row"), std::string::npos) << past.out;
+  EXPECT_NE(Sh(Bin() + " slice " + P("in.npy") + " 0 0 " + P("x.npy")).code, 0);
+  EXPECT_NE(Sh(Bin() + " slice " + P("in.npy") + " 0 1").code, 0);
 }
 
 TEST_F(CliTest, ErrorsAreOneClearLineWithNonZeroExit) {

@@ -24,7 +24,14 @@ namespace deltamap::clients {
 // Whole-file helpers.
 Result<std::string> ReadFile(const std::string& path);
 Status WriteFile(const std::string& path, const std::string& bytes);
+// Creates a directory and its parents if they do not exist.
+Status MakeDirs(const std::string& dir);
 Result<index::Matrix> ReadNpyFile(const std::string& path);
+// Rows [start, start + count) of a 2-D .npy file (fewer at its end) into a
+// new .npy of the same dtype, read without loading the file; *written gets
+// the number of rows. Errors: an unreadable or malformed file, start past
+// the last row, count 0.
+Status SliceNpy(const std::string& in, uint64_t start, uint64_t count, const std::string& out, uint64_t* written);
 
 // Streams the rows of a 2-D .npy file in chunks without loading it whole.
 class NpyRowReader {

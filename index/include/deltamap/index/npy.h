@@ -58,6 +58,9 @@ bool LooksLikeNpy(std::string_view bytes);
 
 // Encodes rows x dim float32 ('<f4', C order, format 1.0, 64-byte aligned).
 std::string EncodeNpy(MatrixView m);
+// The format 1.0 header (64-byte aligned) of a C-order rows x cols array of
+// dtype `descr`, to be followed by its raw data.
+std::string EncodeNpyHeader(const std::string& descr, uint64_t rows, uint64_t cols);
 std::string EncodeNpyDoubles(const std::vector<double>& v, uint64_t rows, uint64_t cols);
 
 }  // namespace deltamap::index
