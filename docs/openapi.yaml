@@ -136,6 +136,42 @@ components:
         state: {type: string, enum: [building, deleting]}
         queued: {type: integer, description: "builds ahead of this one"}
         frames: {type: integer, description: "frames received (whole-traverse upload)"}
+    SessionList:
+      type: object
+      additionalProperties: false
+      required: [sessions]
+      properties:
+        sessions: {type: array, items: {$ref: "#/components/schemas/SessionState"}}
+    TracePoint:
+      type: object
+      additionalProperties: false
+      required: [seq, centre, traverse, frame, status, confidence, accepted, revised]
+      properties:
+        seq: {type: integer, description: "the frame whose batch produced this answer"}
+        centre: {type: integer, description: "the query frame the answer is for (-1 while warming up)"}
+        traverse: {type: integer, description: "index into the map's traverses; -1 without a match"}
+        frame: {type: integer, description: "the matched reference frame; -1 without a match"}
+        status: {type: string, enum: [warming_up, matched, no_match, stationary]}
+        confidence: {type: number}
+        accepted: {type: boolean}
+        revised: {type: boolean}
+    Trace:
+      type: object
+      additionalProperties: false
+      required: [session_id, map, next_seq, trace]
+      properties:
+        session_id: {type: string}
+        map: {type: string}
+        next_seq: {type: integer}
+        trace: {type: array, items: {$ref: "#/components/schemas/TracePoint"}}
+    Positions:
+      type: object
+      additionalProperties: false
+      required: [map, traverse, positions]
+      properties:
+        map: {type: string}
+        traverse: {type: string}
+        positions: {type: array, items: {type: array, items: {type: number}, minItems: 2, maxItems: 2}}
     MapTraverse:
       type: object
       additionalProperties: false
@@ -354,6 +390,14 @@ paths:
         default: {$ref: "#/components/responses/Error"}
   /v1/maps/{map}/traverses/{traverse}/positions:
     parameters: [{$ref: "#/components/parameters/Map"}, {$ref: "#/components/parameters/Traverse"}]
+    get:
+      operationId: getPositions
+      summary: the traverse's positions (404 when it has none)
+      responses:
+        "200":
+          description: frames x 2 positions
+          content: {application/json: {schema: {$ref: "#/components/schemas/Positions"}}}
+        default: {$ref: "#/components/responses/Error"}
     put:
       operationId: putPositions
       summary: N x 2 positions of a committed traverse
@@ -418,6 +462,27 @@ paths:
         "200":
           description: one frame object per posted frame
           content: {application/json: {schema: {$ref: "#/components/schemas/Frames"}}}
+        default: {$ref: "#/components/responses/Error"}
+  /v1/sessions:
+    get:
+      operationId: listSessions
+      summary: every open session (admin key)
+      responses:
+        "200":
+          description: sessions
+          content: {application/json: {schema: {$ref: "#/components/schemas/SessionList"}}}
+        default: {$ref: "#/components/responses/Error"}
+  /v1/sessions/{id}/trace:
+    parameters:
+      - {$ref: "#/components/parameters/Session"}
+      - {name: since, in: query, schema: {type: integer}, description: "only answers from this seq on (default 0)"}
+    get:
+      operationId: getSessionTrace
+      summary: the session's last 512 answers, oldest first (revisions included), for drawing a match trace
+      responses:
+        "200":
+          description: trace
+          content: {application/json: {schema: {$ref: "#/components/schemas/Trace"}}}
         default: {$ref: "#/components/responses/Error"}
   /v1/sessions/{id}:
     parameters: [{$ref: "#/components/parameters/Session"}]

@@ -18,6 +18,7 @@ if(EXISTS /usr/bin/python3 AND NOT Python3_EXECUTABLE)
 endif()
 find_package(Python3 REQUIRED COMPONENTS Interpreter)
 add_subdirectory(monitoring)
+add_subdirectory(ui)
 
 # The systemd unit's hardening: systemd-analyze rates its exposure 0-10;
 # above 2.0 fails (deploy/setup.sh installs systemd for the tool).

@@ -30,6 +30,19 @@ HttpResponse GetSession(const Call& c) {
   return s.ok() ? JsonResponse(200, wire::EncodeSessionState(*s)) : Fail(c, s.status());
 }
 
+HttpResponse ListSessions(const Call& c) { return JsonResponse(200, wire::EncodeSessionList(c.svc.sessions.List())); }
+
+// The session's recent answers (?since=SEQ: only those from that seq on).
+HttpResponse GetTrace(const Call& c) {
+  const std::string& id = c.param("id");
+  auto since = QueryInt(c.req, "since", false, 0);
+  if (!since.ok()) return Fail(c, since.status());
+  auto info = c.svc.sessions.Get(id);
+  if (!info.ok()) return Fail(c, info.status());
+  auto trace = c.svc.sessions.Trace(id, *since);
+  return trace.ok() ? JsonResponse(200, wire::EncodeTrace(*info, *trace)) : Fail(c, trace.status());
+}
+
 HttpResponse CloseSession(const Call& c) {
   const std::string& id = c.param("id");
   Status s = c.svc.sessions.Close(id);
@@ -81,6 +94,8 @@ std::vector<Route> SessionRoutes() {
       {"POST", "/v1/sessions/{id}/frames", Role::kVehicle, BodySize::kSmall, PostFrames},
       {"GET", "/v1/sessions/{id}", Role::kVehicle, BodySize::kSmall, GetSession},
       {"DELETE", "/v1/sessions/{id}", Role::kVehicle, BodySize::kSmall, CloseSession},
+      {"GET", "/v1/sessions", Role::kAdmin, BodySize::kSmall, ListSessions},
+      {"GET", "/v1/sessions/{id}/trace", Role::kVehicle, BodySize::kSmall, GetTrace},
   };
 }
 

@@ -141,6 +141,21 @@ HttpResponse PutPositions(const Call& c) {
   return s.ok() ? JsonResponse(200, wire::EncodeMapTraverse(map, trav)) : Fail(c, s);
 }
 
+HttpResponse GetPositions(const Call& c) {
+  const std::string &map = c.param("map"), &trav = c.param("traverse");
+  auto ready = ReadySnapshot(c.svc.store, map);
+  if (!ready.ok()) return Fail(c, ready.status());
+  const MapSnapshot& snap = **ready;
+  for (size_t t = 0; t < snap.traverses.size(); ++t) {
+    if (snap.traverses[t].name != trav) continue;
+    if (snap.positions[t].empty()) {
+      return Fail(c, Status::NotFound("traverse '" + trav + "' of map '" + map + "' has no positions"));
+    }
+    return JsonResponse(200, wire::EncodePositions(map, trav, snap.positions[t]));
+  }
+  return Fail(c, Status::NotFound("map '" + map + "' has no committed traverse '" + trav + "'"));
+}
+
 }  // namespace
 
 std::vector<Route> TraverseRoutes() {
@@ -150,6 +165,7 @@ std::vector<Route> TraverseRoutes() {
       {"POST", "/v1/maps/{map}/traverses/{traverse}/chunks", Role::kAdmin, BodySize::kLarge, PutChunk},
       {"POST", "/v1/maps/{map}/traverses/{traverse}/commit", Role::kAdmin, BodySize::kSmall, Commit},
       {"PUT", "/v1/maps/{map}/traverses/{traverse}/positions", Role::kAdmin, BodySize::kLarge, PutPositions},
+      {"GET", "/v1/maps/{map}/traverses/{traverse}/positions", Role::kVehicle, BodySize::kSmall, GetPositions},
   };
 }
 

@@ -314,27 +314,69 @@ Result<std::vector<FrameResult>> SessionManager::Post(const std::string& id, uin
   s->last_rows = frames.rows();
   s->last_results = out;
   s->next_seq = seq + frames.rows();
+  for (const FrameResult& f : out) {
+    TracePoint t;
+    t.seq = f.seq;
+    t.centre = f.centre;
+    t.traverse = f.has_match ? f.traverse : -1;
+    t.frame = f.has_match ? f.frame : -1;
+    t.status = f.status;
+    t.confidence = f.confidence;
+    t.accepted = f.accepted;
+    t.revised = f.revised;
+    s->trace.push_back(t);
+    if (s->trace.size() > kSessionTraceLength) s->trace.pop_front();
+  }
   return out;
+}
+
+SessionInfo SessionManager::InfoOf(const Session& s) const {
+  SessionInfo info;
+  info.id = s.id;
+  info.map = s.map;
+  info.dim = static_cast<uint32_t>(s.stream->dim());
+  info.generation = s.generation;
+  info.next_seq = s.next_seq;
+  info.frames = s.next_seq;
+  info.idle_seconds = Now() - s.last_used;
+  info.expires_in_s = std::max(0.0, limits_.idle_ttl_s - info.idle_seconds);
+  info.options = s.opts;
+  info.search = s.stream->search_mode();
+  info.tracking = s.stream->tracking();
+  info.global_searches = s.stream->global_searches();
+  info.local_searches = s.stream->local_searches();
+  return info;
 }
 
 Result<SessionInfo> SessionManager::Get(const std::string& id) {
   DELTAMAP_ASSIGN_OR_RETURN(std::shared_ptr<Session> s, Find(id));
   std::lock_guard<std::mutex> sl(s->mu);
-  SessionInfo info;
-  info.id = s->id;
-  info.map = s->map;
-  info.dim = static_cast<uint32_t>(s->stream->dim());
-  info.generation = s->generation;
-  info.next_seq = s->next_seq;
-  info.frames = s->next_seq;
-  info.idle_seconds = Now() - s->last_used;
-  info.expires_in_s = std::max(0.0, limits_.idle_ttl_s - info.idle_seconds);
-  info.options = s->opts;
-  info.search = s->stream->search_mode();
-  info.tracking = s->stream->tracking();
-  info.global_searches = s->stream->global_searches();
-  info.local_searches = s->stream->local_searches();
-  return info;
+  return InfoOf(*s);
+}
+
+std::vector<SessionInfo> SessionManager::List() const {
+  std::vector<std::shared_ptr<Session>> all;
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    for (const auto& [id, s] : sessions_) all.push_back(s);
+  }
+  std::vector<SessionInfo> out;
+  out.reserve(all.size());
+  for (const auto& s : all) {
+    std::lock_guard<std::mutex> sl(s->mu);
+    out.push_back(InfoOf(*s));
+  }
+  return out;
+}
+
+Result<std::vector<TracePoint>> SessionManager::Trace(const std::string& id, uint64_t since_seq) const {
+  DELTAMAP_ASSIGN_OR_RETURN(std::shared_ptr<Session> s, Find(id));
+  std::lock_guard<std::mutex> sl(s->mu);
+  std::vector<TracePoint> out;
+  for (const TracePoint& t : s->trace) {
+    if (t.seq >= since_seq) out.push_back(t);
+  }
+  return out;
 }
 
 Status SessionManager::Close(const std::string& id) {

@@ -102,4 +102,31 @@ std::string EncodeSessionState(const SessionInfo& s) {
                     {"local_searches", s.local_searches}});
 }
 
+std::string EncodeSessionList(const std::vector<SessionInfo>& sessions) {
+  OJson list = OJson::array();
+  for (const SessionInfo& s : sessions) list.push_back(OJson::parse(EncodeSessionState(s)));
+  return Dump(OJson{{"sessions", list}});
+}
+
+std::string EncodeTrace(const SessionInfo& s, const std::vector<TracePoint>& trace) {
+  OJson points = OJson::array();
+  for (const TracePoint& t : trace) {
+    points.push_back({{"seq", t.seq},
+                      {"centre", t.centre},
+                      {"traverse", t.traverse},
+                      {"frame", t.frame},
+                      {"status", FrameStatusName(t.status)},
+                      {"confidence", t.confidence},
+                      {"accepted", t.accepted},
+                      {"revised", t.revised}});
+  }
+  return Dump(OJson{{"session_id", s.id}, {"map", s.map}, {"next_seq", s.next_seq}, {"trace", points}});
+}
+
+std::string EncodePositions(std::string_view map, std::string_view traverse, const std::vector<double>& xy) {
+  OJson rows = OJson::array();
+  for (size_t i = 0; i + 1 < xy.size(); i += 2) rows.push_back({xy[i], xy[i + 1]});
+  return Dump(OJson{{"map", map}, {"traverse", traverse}, {"positions", rows}});
+}
+
 }  // namespace deltamap::api::wire

@@ -19,6 +19,7 @@
 #include <nlohmann/json.hpp>
 
 #include "deltamap/server/metrics.h"
+#include "deltamap/server/ui.h"
 
 namespace deltamap::server {
 
@@ -88,6 +89,29 @@ bool IsPrintableId(const std::string& id) {
 double NowS() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
 // The server's shared state, seen by every connection.
+// A file of the web console, with headers that keep it to its own origin;
+// /ui redirects to /ui/, an unknown file is the API's JSON 404.
+api::HttpResponse UiResponse(const std::string& path, const std::string& request_id) {
+  api::HttpResponse r;
+  if (path == "/ui") {
+    r.status = 308;
+    r.content_type = "text/plain";
+    r.headers = {{"Location", "/ui/"}};
+    return r;
+  }
+  const UiAsset* a = FindUiAsset(path);
+  if (!a) return api::ErrorResponse(Status::NotFound("the console has no file '" + path + "'"), request_id);
+  r.content_type = std::string(a->content_type);
+  r.body = std::string(a->body);
+  r.headers = {{"Cache-Control", "no-cache"},
+               {"X-Content-Type-Options", "nosniff"},
+               {"Referrer-Policy", "no-referrer"},
+               {"Content-Security-Policy",
+                "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data:; connect-src 'self'; "
+                "frame-ancestors 'none'"}};
+  return r;
+}
+
 struct ServerCore {
   api::RestApi& api;
   Metrics* metrics;
@@ -263,6 +287,10 @@ class Conn : public std::enable_shared_from_this<Conn> {
       r.content_type = "text/plain; version=0.0.4; charset=utf-8";
       r.body = srv_.metrics->Serialize();
       return Reply(std::move(r));
+    }
+    if (req.method == "GET" && IsUiPath(req.path)) {
+      route_ = "/ui";
+      return Reply(UiResponse(req.path, request_id_));
     }
     net::post(*srv_.workers, [self = shared_from_this(), req = std::move(req)]() mutable {
       api::HttpResponse res = self->srv_.api.Handle(req);

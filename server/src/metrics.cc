@@ -175,6 +175,8 @@ Metrics::Metrics(const std::string& version) : impl_(std::make_unique<Impl>()) {
   }
   for (int status : {200, 401}) m.RequestCounter("GET", "/metrics", status);
   m.Latency("/metrics");
+  for (int status : {200, 308, 404}) m.RequestCounter("GET", "/ui", status);
+  m.Latency("/ui");
   for (int status : {404, 405}) m.RequestCounter("GET", "unmatched", status);
   m.Latency("unmatched");
   for (api::MatchKind k : {api::MatchKind::kSessionBatch, api::MatchKind::kBatchMatch}) {

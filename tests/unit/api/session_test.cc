@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <set>
 
 #include "deltamap/api/matcher.h"
 #include "store_test_util.h"
@@ -166,6 +167,41 @@ TEST(SessionTest, TrackingSearchMatchesGlobalSearchAndRelocalisesAfterAJump) {
   bad.global_every = 0;
   EXPECT_EQ(sm.Open("m", bad).status().code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(ParseSearchMode("nearby").status().code(), StatusCode::kInvalidArgument);
+}
+
+TEST(SessionTest, TheTraceKeepsTheLastAnswersAndListsShowEverySession) {
+  Fixture f;
+  SessionManager sm(*f.store, SessionLimits{});
+  auto a = sm.Open("m", SessionOptions{});
+  auto b = sm.Open("m", SessionOptions{});
+  ASSERT_OK(a.status());
+  ASSERT_OK(b.status());
+  const std::vector<FrameResult> all = Stream(sm, a->id, f.pair.query, 10);
+  const uint64_t n = f.pair.query.rows();
+  ASSERT_GT(n, 2 * kSessionTraceLength);
+  auto trace = sm.Trace(a->id, 0);
+  ASSERT_OK(trace.status());
+  ASSERT_EQ(trace->size(), kSessionTraceLength);  // the newest 512 answers
+  for (size_t i = 0; i < trace->size(); ++i) {
+    const FrameResult& r = all[all.size() - kSessionTraceLength + i];
+    const TracePoint& t = (*trace)[i];
+    EXPECT_EQ(t.seq, r.seq);
+    EXPECT_EQ(t.centre, r.centre);
+    EXPECT_EQ(t.frame, r.has_match ? r.frame : -1);
+    EXPECT_EQ(t.status, r.status);
+    EXPECT_EQ(t.accepted, r.accepted);
+  }
+  auto recent = sm.Trace(a->id, n - 10);
+  ASSERT_OK(recent.status());
+  ASSERT_EQ(recent->size(), 10u);
+  EXPECT_EQ(recent->front().seq, n - 10);
+  EXPECT_TRUE(sm.Trace(b->id, 0)->empty());
+  EXPECT_EQ(sm.Trace("s-nope", 0).status().code(), StatusCode::kNotFound);
+  const std::vector<SessionInfo> list = sm.List();
+  ASSERT_EQ(list.size(), 2u);
+  std::set<std::string> ids = {list[0].id, list[1].id};
+  EXPECT_TRUE(ids.count(a->id) && ids.count(b->id));
+  for (const auto& s : list) EXPECT_EQ(s.next_seq, s.id == a->id ? n : 0u);
 }
 
 TEST(SessionTest, RetriesAreIdempotentAndGapsAreRefused) {

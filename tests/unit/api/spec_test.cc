@@ -197,6 +197,10 @@ void DriveEveryRoute(SpecDriver& d) {
   d.Call("POST", frames, index::EncodeNpy(pair.query.view().Slice(10, 10)), {{"seq", "30"}});  // 409 + expected_seq
   d.Call("POST", frames, index::EncodeNpy(pair.query.view().Slice(10, 10)), {{"seq", "10"}});
   d.Call("GET", "/v1/sessions/" + id);
+  d.Call("GET", "/v1/sessions");
+  d.Call("GET", "/v1/sessions/" + id + "/trace", "", {{"since", "5"}});
+  d.Call("GET", "/v1/maps/m/traverses/ref/positions");
+  d.Call("GET", "/v1/maps/m/traverses/second/positions");  // 404: none
   d.Call("DELETE", "/v1/sessions/" + id);
   d.Call("GET", "/v1/sessions/" + id);  // 404
   d.Call("POST", "/v1/maps/m/traverses/staged/chunks", index::EncodeNpy(pair.query.view().Slice(0, 20)),

@@ -26,6 +26,7 @@
 #pragma once
 
 #include <cstdint>
+#include <deque>
 #include <functional>
 #include <map>
 #include <memory>
@@ -132,6 +133,11 @@ class SessionManager {
   Result<std::vector<FrameResult>> Post(const std::string& id, uint64_t seq, index::MatrixView frames,
                                         uint64_t* expected_seq = nullptr);
   Result<SessionInfo> Get(const std::string& id);
+  // Every open session, by id.
+  std::vector<SessionInfo> List() const;
+  // The session's last kSessionTraceLength answers with seq >= since_seq,
+  // oldest first (revisions included, under the seq that caused them).
+  Result<std::vector<TracePoint>> Trace(const std::string& id, uint64_t since_seq) const;
   Status Close(const std::string& id);
   // Drops sessions idle longer than the TTL; returns how many.
   size_t Expire();
@@ -149,9 +155,11 @@ class SessionManager {
     uint64_t last_seq = UINT64_MAX;
     size_t last_rows = 0;
     std::vector<FrameResult> last_results;
+    std::deque<TracePoint> trace;  // at most kSessionTraceLength
     double last_used = 0;
-    std::mutex mu;
+    mutable std::mutex mu;
   };
+  SessionInfo InfoOf(const Session& s) const;  // REQUIRES: s.mu held
   double Now() const;
   static std::string NewSessionId();
   Result<std::shared_ptr<Session>> Find(const std::string& id) const;

@@ -91,6 +91,18 @@ struct FrameResult {
   bool revised = false;
 };
 
+// One answer as a session's trace keeps it (GET /v1/sessions/{id}/trace):
+// what a console draws, query frame against matched frame.
+struct TracePoint {
+  uint64_t seq = 0;
+  int64_t centre = -1, traverse = -1, frame = -1;
+  FrameStatus status = FrameStatus::kWarmingUp;
+  float confidence = 0;
+  bool accepted = false, revised = false;
+};
+// The answers a session's trace keeps, newest last (about 40 B each).
+inline constexpr size_t kSessionTraceLength = 512;
+
 struct SessionInfo {
   std::string id, map;
   uint32_t dim = 0;  // input descriptor dimension the session takes

@@ -72,6 +72,14 @@ std::string EncodeSessionOpened(const SessionInfo& s);
 Result<SessionInfo> DecodeSessionOpened(std::string_view body);
 // GET /v1/sessions/{id}.
 std::string EncodeSessionState(const SessionInfo& s);
+// {"sessions": [SessionState...]} (GET /v1/sessions).
+std::string EncodeSessionList(const std::vector<SessionInfo>& sessions);
+// {"session_id", "next_seq", "trace": [{seq, centre, traverse, frame, status,
+// confidence, accepted, revised}...]}; traverse: an index into the map's
+// traverses, -1 (and frame -1) without a match.
+std::string EncodeTrace(const SessionInfo& s, const std::vector<TracePoint>& trace);
+// {"map", "traverse", "positions": [[x, y]...]} of frames x 2 values.
+std::string EncodePositions(std::string_view map, std::string_view traverse, const std::vector<double>& xy);
 
 // ---- Frame answers: {"frames": [frame, ...]} of a session batch and of a
 // batch match. A frame: seq, status, centre, match (null or {traverse,
