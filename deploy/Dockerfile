@@ -6,7 +6,7 @@
 FROM debian:12 AS build
 RUN apt-get update && apt-get install -y --no-install-recommends \
       cmake g++ make pkg-config libflann-dev liblz4-dev libeigen3-dev libboost-dev librocksdb-dev \
-      nlohmann-json3-dev prometheus-cpp-dev libcairo2-dev zlib1g-dev && rm -rf /var/lib/apt/lists/*
+      nlohmann-json3-dev prometheus-cpp-dev libcairo2-dev zlib1g-dev libstb-dev && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
 COPY . .
 RUN cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DDELTAMAP_BUILD_TESTS=OFF -DDELTAMAP_BUILD_BENCHMARKS=OFF \
@@ -16,7 +16,7 @@ RUN cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DDELTAMAP_BUILD_TESTS=OFF -D
 
 FROM debian:12
 RUN apt-get update && apt-get install -y --no-install-recommends \
-      librocksdb7.8 libprometheus-cpp-core1.0 liblz4-1 zlib1g libgomp1 libcairo2 curl && rm -rf /var/lib/apt/lists/* \
+      librocksdb7.8 libprometheus-cpp-core1.0 liblz4-1 zlib1g libgomp1 libcairo2 libstb0 curl && rm -rf /var/lib/apt/lists/* \
  && useradd --system --home /var/lib/deltamap deltamap && mkdir -p /var/lib/deltamap && chown deltamap /var/lib/deltamap
 COPY --from=build /out/deltamapd /out/deltamap /usr/local/bin/
 COPY --from=build /out/lib/ /usr/local/lib/

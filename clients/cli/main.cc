@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "deltamap/clients/convert.h"
 #include "deltamap/clients/offline.h"
 #include "deltamap/clients/online.h"
 #include "deltamap/clients/report.h"
@@ -89,6 +90,10 @@ offline commands (local files, no server):
   calibrate answers.jsonl [--precision 0.99] [--radius 1] [--ref-positions R.npy --query-positions Q.npy]
       the smallest session min_confidence that reaches that precision on a
       labelled run, and the share of correct answers it keeps (JSON on stdout)
+  convert IMAGE_DIR OUT.npy [--size 64x32] [--patch-norm P] [--list files.txt]
+      a folder of images (PNG/JPEG, sorted by name) into one row per image: grey,
+      resized to W x H, row-major, uint8; --patch-norm P: each P x P block to zero
+      mean and unit variance, float32 (SeqSLAM's patch normalisation)
   slice IN.npy START COUNT OUT.npy
       rows START..START+COUNT-1 of a traverse (fewer at its end) into a new .npy of
       the same dtype, e.g. a batch to post with curl
@@ -597,6 +602,27 @@ int Synth(int argc, char** argv) {
   return 0;
 }
 
+int Convert(int argc, char** argv) {
+  Args a = Parse(argc, argv, 2, {"--size", "--patch-norm", "--list"}, {});
+  if (a.positional.size() != 2) Fail("convert needs IMAGE_DIR OUT.npy");
+  dc::ConvertOptions o;
+  if (a.values.count("--size")) {
+    const std::string v = a.values.at("--size");
+    const size_t x = v.find('x');
+    if (x == std::string::npos) Fail("--size takes WxH, e.g. 64x32");
+    o.width = static_cast<int>(ToInt("--size", v.substr(0, x)));
+    o.height = static_cast<int>(ToInt("--size", v.substr(x + 1)));
+  }
+  if (a.values.count("--patch-norm")) o.patch = static_cast<int>(ToInt("--patch-norm", a.values.at("--patch-norm")));
+  if (a.values.count("--list")) o.list_path = a.values.at("--list");
+  uint64_t rows = 0;
+  FailIf(dc::ConvertImages(a.positional[0], a.positional[1], o, &rows));
+  std::fprintf(stderr, "deltamap: %llu images of %s -> %s (%llu x %d, %s)\n", static_cast<unsigned long long>(rows),
+               a.positional[0].c_str(), a.positional[1].c_str(), static_cast<unsigned long long>(rows),
+               o.width * o.height, o.patch > 0 ? "float32, patch-normalised" : "uint8");
+  return 0;
+}
+
 int Slice(int argc, char** argv) {
   Args a = Parse(argc, argv, 2, {}, {});
   if (a.positional.size() != 4) Fail("slice needs IN.npy START COUNT OUT.npy");
@@ -687,6 +713,7 @@ int main(int argc, char** argv) {
   if (cmd == "stream") return Stream(argc, argv);
   if (cmd == "synth") return Synth(argc, argv);
   if (cmd == "slice") return Slice(argc, argv);
+  if (cmd == "convert") return Convert(argc, argv);
   if (cmd == "store") return Store(argc, argv);
   Fail("unknown command '" + cmd + "' (see deltamap --help)");
 }

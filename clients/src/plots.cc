@@ -44,6 +44,32 @@ std::string Num(double v) {
   return b;
 }
 
+// A marker of one of five shapes centred on (x, y).
+void Marker(cairo_t* cr, int shape, double x, double y, double r) {
+  switch (shape % 5) {
+    case 0: cairo_arc(cr, x, y, r, 0, 2 * M_PI); break;
+    case 1: cairo_rectangle(cr, x - r, y - r, 2 * r, 2 * r); break;
+    case 2:
+      cairo_move_to(cr, x, y - 1.2 * r);
+      cairo_line_to(cr, x + 1.1 * r, y + 0.8 * r);
+      cairo_line_to(cr, x - 1.1 * r, y + 0.8 * r);
+      cairo_close_path(cr);
+      break;
+    case 3:
+      cairo_move_to(cr, x, y - 1.3 * r);
+      cairo_line_to(cr, x + 1.3 * r, y);
+      cairo_line_to(cr, x, y + 1.3 * r);
+      cairo_line_to(cr, x - 1.3 * r, y);
+      cairo_close_path(cr);
+      break;
+    default:
+      cairo_rectangle(cr, x - r, y - 0.35 * r, 2 * r, 0.7 * r);
+      cairo_rectangle(cr, x - 0.35 * r, y - r, 0.7 * r, 2 * r);
+      break;
+  }
+  cairo_fill(cr);
+}
+
 void DrawChart(cairo_t* cr, const Chart& c) {
   cairo_set_source_rgb(cr, 1, 1, 1);
   cairo_paint(cr);
@@ -66,8 +92,7 @@ void DrawChart(cairo_t* cr, const Chart& c) {
     cairo_set_source_rgb(cr, 0.2, 0.2, 0.2);
     Text(cr, X(xt[i]), kTop + ph + 18, i < c.x_tick_labels.size() ? c.x_tick_labels[i] : Num(xt[i]), 12, 0.5);
   }
-  for (int i = 0; i <= 5; ++i) {
-    const double y = c.y_min + (c.y_max - c.y_min) * i / 5.0;
+  for (double y : NiceTicks(c.y_min, c.y_max, 7)) {
     cairo_set_source_rgb(cr, 0.9, 0.9, 0.9);
     cairo_move_to(cr, kLeft, Y(y));
     cairo_line_to(cr, kLeft + pw, Y(y));
@@ -100,16 +125,20 @@ void DrawChart(cairo_t* cr, const Chart& c) {
         cairo_line_to(cr, X(se.xy[i].first), Y(se.xy[i].second));
     }
     cairo_stroke(cr);
+    const int shape = static_cast<int>(s);
     if (se.points_only) {
       for (const auto& p : se.xy) {
         cairo_arc(cr, X(p.first), Y(p.second), 1.6, 0, 2 * M_PI);
         cairo_fill(cr);
       }
     } else if (se.markers) {
-      for (const auto& p : se.xy) {
-        cairo_arc(cr, X(p.first), Y(p.second), 3.5, 0, 2 * M_PI);
-        cairo_fill(cr);
-      }
+      for (const auto& p : se.xy) Marker(cr, shape, X(p.first), Y(p.second), 3.5);
+    } else if (!se.xy.empty()) {
+      // About ten, staggered by the series' position so coinciding curves
+      // alternate their markers.
+      const size_t step = std::max<size_t>(1, se.xy.size() / 10);
+      const size_t first = step * s / std::max<size_t>(1, c.series.size());
+      for (size_t i = first; i < se.xy.size(); i += step) Marker(cr, shape, X(se.xy[i].first), Y(se.xy[i].second), 3.5);
     }
     cairo_restore(cr);
     // legend
@@ -118,9 +147,15 @@ void DrawChart(cairo_t* cr, const Chart& c) {
     cairo_set_source_rgb(cr, col.r, col.g, col.b);
     cairo_set_line_width(cr, 2);
     cairo_set_dash(cr, dash, se.dashed ? 2 : 0, 0);
-    cairo_move_to(cr, kLeft + pw + 12, ly - 4);
-    cairo_line_to(cr, kLeft + pw + 36, ly - 4);
-    cairo_stroke(cr);
+    if (se.points_only) {
+      cairo_arc(cr, kLeft + pw + 24, ly - 4, 2.5, 0, 2 * M_PI);
+      cairo_fill(cr);
+    } else {
+      cairo_move_to(cr, kLeft + pw + 12, ly - 4);
+      cairo_line_to(cr, kLeft + pw + 36, ly - 4);
+      cairo_stroke(cr);
+      Marker(cr, static_cast<int>(s), kLeft + pw + 24, ly - 4, 3.5);
+    }
     cairo_restore(cr);
     cairo_set_source_rgb(cr, 0.1, 0.1, 0.1);
     Text(cr, kLeft + pw + 42, ly, se.label, 12);
@@ -136,6 +171,22 @@ Status CheckSurface(cairo_surface_t* s, const std::string& path) {
 }
 
 }  // namespace
+
+std::vector<double> NiceTicks(double lo, double hi, int max_ticks) {
+  std::vector<double> out;
+  if (!(hi > lo) || max_ticks < 2) return {lo};
+  const double raw = (hi - lo) / (max_ticks - 1);
+  const double mag = std::pow(10.0, std::floor(std::log10(raw)));
+  double step = mag * 10;
+  for (double m : {1.0, 2.0, 5.0, 10.0}) {
+    if (m * mag >= raw) {
+      step = m * mag;
+      break;
+    }
+  }
+  for (double t = std::ceil(lo / step - 1e-9) * step; t <= hi + 1e-9 * step; t += step) out.push_back(t);
+  return out;
+}
 
 Status WriteChart(const Chart& chart, const std::string& svg_path, const std::string& png_path) {
   if (!(chart.x_max > chart.x_min) || !(chart.y_max > chart.y_min)) return Status::InvalidArgument("empty chart range");
@@ -190,6 +241,31 @@ Status BlockMinimum(const index::Matrix& dist, size_t block, int w, int h, std::
   return Status::Ok();
 }
 
+// The grey scale of the image, lo (black) at the bottom to hi (white) at the
+// top, with round-number labels and its name.
+void DrawColourBar(cairo_t* cr, double x, double y, int h, float lo, float hi) {
+  const double bw = 14;
+  for (int i = 0; i < h; ++i) {
+    const double g = 1.0 - static_cast<double>(i) / std::max(1, h - 1);
+    cairo_set_source_rgb(cr, g, g, g);
+    cairo_rectangle(cr, x, y + i, bw, 1.2);
+    cairo_fill(cr);
+  }
+  cairo_set_source_rgb(cr, 0, 0, 0);
+  cairo_set_line_width(cr, 1);
+  cairo_rectangle(cr, x - 0.5, y - 0.5, bw + 1, h + 1);
+  cairo_stroke(cr);
+  if (!(hi > lo)) return;
+  for (double v : NiceTicks(lo, hi, 5)) {
+    const double ty = y + (1.0 - (v - lo) / (hi - lo)) * (h - 1);
+    cairo_move_to(cr, x + bw, ty);
+    cairo_line_to(cr, x + bw + 4, ty);
+    cairo_stroke(cr);
+    Text(cr, x + bw + 6, ty + 4, Num(v), 10);
+  }
+  Text(cr, x + bw + 52, y + h / 2.0, "cosine distance (clipped to 2nd-98th pct)", 11, 0.5, false, -M_PI / 2);
+}
+
 }  // namespace
 
 Status WriteDistanceImage(const index::Matrix& dist, const MatrixOverlay& ov, const std::string& png_path, int max_px) {
@@ -202,7 +278,7 @@ Status WriteDistanceImage(const index::Matrix& dist, const MatrixOverlay& ov, co
   std::vector<float> img;
   float lo = 0, hi = 0;
   DELTAMAP_RETURN_IF_ERROR(BlockMinimum(dist, block, w, h, &img, &lo, &hi));
-  const int ml = 70, mr = 20, mt = 44, mb = 64;
+  const int ml = 70, mr = 110, mt = 44, mb = 64;  // the right margin holds the colour bar
   const int W = w + ml + mr, H = h + mt + mb;
   cairo_surface_t* s = cairo_image_surface_create(CAIRO_FORMAT_RGB24, W, H);
   cairo_t* cr = cairo_create(s);
@@ -255,11 +331,13 @@ Status WriteDistanceImage(const index::Matrix& dist, const MatrixOverlay& ov, co
   cairo_set_line_width(cr, 1);
   cairo_rectangle(cr, ml - 0.5, mt - 0.5, w + 1, h + 1);
   cairo_stroke(cr);
-  for (int i = 0; i <= 4; ++i) {
-    const double r = static_cast<double>(nr - 1) * i / 4, q = static_cast<double>(nq - 1) * i / 4;
+  for (double r : NiceTicks(0, static_cast<double>(nr - 1))) {
     Text(cr, X(r), mt + h + 16, std::to_string(std::llround(r)), 11, 0.5);
+  }
+  for (double q : NiceTicks(0, static_cast<double>(nq - 1))) {
     Text(cr, ml - 6, Y(q) + 4, std::to_string(std::llround(q)), 11, 1.0);
   }
+  DrawColourBar(cr, ml + w + 22, mt, h, lo, hi);
   Text(cr, ml + w / 2.0, H - 28, "reference frame", 13, 0.5);
   Text(cr, 18, mt + h / 2.0, "query frame", 13, 0.5, false, -M_PI / 2);
   Text(cr, W / 2.0, 24, ov.title, 14, 0.5, true);

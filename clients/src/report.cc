@@ -5,11 +5,13 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <map>
 #include <sstream>
 
 #include "deltamap/api/wire.h"
@@ -96,7 +98,15 @@ struct Ctx {
   bool positions = false;
   size_t candidates = 10;
   std::string L, Ls;
+  std::chrono::steady_clock::time_point t0 = std::chrono::steady_clock::now();
   std::string Path(const std::string& file) const { return (std::filesystem::path(o.dir) / file).string(); }
+  // One line per step on stderr when it is not a terminal (a terminal has
+  // the uploads' and streams' own progress lines).
+  void Step(const std::string& what) const {
+    if (term.progress) return;
+    std::fprintf(stderr, "eval --report: %6.1f s  %s\n",
+                 std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), what.c_str());
+  }
 };
 
 // Deletes the maps a report made, on every way out, unless keep_maps.
@@ -128,13 +138,22 @@ struct MatchOutputs {
   std::vector<index::MatchRecord> filter;  // the filter's stream, distance = 1 - confidence
 };
 
+// The PR curve's colour: one per descriptor for the batch rows (grey raw,
+// orange smoothed, blue delta; dashed single-frame), its own for each
+// streamed method, so coinciding curves keep their group and their marker.
+int CurveColour(const std::string& op, const std::string& legend, bool stream) {
+  if (stream) return legend.find("filter") != std::string::npos ? 2 : legend.find("V5") != std::string::npos ? 4 : 1;
+  return op == "raw" ? 7 : op == "smooth" ? 3 : 0;
+}
+
 // One table row and one PR curve (dashed: single-frame) per way of matching.
 void AddRow(const Ctx& x, Report* rep, MatchOutputs* mo, const std::string& op, const std::string& row_name,
             const std::string& legend, bool seq, bool stream, const std::vector<index::MatchRecord>& recs) {
   std::vector<index::PrPoint> curve;
   rep->rows.push_back(Score(row_name, op, seq, stream, recs, x.gt, x.o, &curve));
-  mo->pr_series.push_back({legend, {}, !seq});
+  mo->pr_series.push_back({legend, {}, !seq, false, false, CurveColour(op, legend, stream)});
   for (const auto& p : curve) mo->pr_series.back().xy.emplace_back(p.recall, p.precision);
+  x.Step(row_name + ": top-1 " + F4(rep->rows.back().top1));
 }
 
 // The streaming path: a vehicle session with these options (JSON), its
@@ -178,6 +197,7 @@ Result<StressRow> StressStreamRow(const Ctx& x, const std::string& map, index::S
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
   if (ec) return Status::InvalidArgument("cannot create '" + dir + "': " + ec.message());
+  x.Step("stress stream " + row.kind + ": filter and SeqMatch 20 V5");
   index::StressOptions so;
   so.kind = kind;
   so.seed = 1;
@@ -228,6 +248,7 @@ Status MatchRows(const Ctx& x, MadeMaps* made, Report* rep, MatchOutputs* mo) {
   for (const std::string op : {"raw", "smooth", "delta"}) {
     const std::string name = x.o.prefix + "-" + op;
     made->Add(name);
+    x.Step("map " + name + ": uploading and building");
     DELTAMAP_RETURN_IF_ERROR(BuildMap(x.c, name, op, x.o, x.o.pca_components, x.term).status());
     const std::string base = std::string(OpTitle(op)) + (op == "raw" ? "" : " L=" + x.L);
     const std::string with_seq = base + " + SeqMatch " + x.Ls;
@@ -319,6 +340,7 @@ Status PcaSweep(const Ctx& x, MadeMaps* made, Report* rep) {
       if (k < 0 || (k > 0 && static_cast<uint64_t>(k) >= x.dim)) continue;
       const std::string name = x.o.prefix + "-pca-" + op + "-" + std::to_string(k);
       made->Add(name);
+      x.Step("PCA sweep: " + op + " k = " + (k == 0 ? std::string("full") : std::to_string(k)));
       DELTAMAP_ASSIGN_OR_RETURN(api::MapStatus st, BuildMap(x.c, name, op, x.o, k, x.term));
       DELTAMAP_ASSIGN_OR_RETURN(auto single, BatchMatch(x.c, name, x.query_bytes, 1, x.candidates));
       PcaPoint p;
@@ -336,27 +358,40 @@ Status PcaSweep(const Ctx& x, MadeMaps* made, Report* rep) {
 
 Status WritePcaChart(const Ctx& x, const Report& rep) {
   Chart ch;
-  ch.title = "Single-frame top-1 against PCA dimension";
+  ch.title = "Single-frame top-1 kept against PCA dimension";
   ch.x_label = "PCA components k (full = no PCA, " + std::to_string(x.dim) + "-D)";
-  ch.y_label = "top-1 within radius";
+  ch.y_label = "top-1 at k / top-1 at full dimension";
   ch.log2_x = true;
   auto x_of = [&](const PcaPoint& p) { return p.k == 0 ? static_cast<double>(x.dim) : p.k; };
-  double kmin = 1e9, kmax = 0, ymax = 0;
+  // The claim is about the share of full-dimension top-1 a small k keeps;
+  // without a full-dimension point (--pca-sweep without "full") the chart
+  // shows top-1 itself.
+  std::map<std::string, double> full;
+  for (const auto& p : rep.pca) {
+    if (p.k == 0 && p.top1 > 0) full[p.descriptor] = p.top1;
+  }
+  const bool relative = full.size() == 2;
+  if (!relative) {
+    ch.title = "Single-frame top-1 against PCA dimension";
+    ch.y_label = "top-1 within radius";
+  }
+  auto kept = [&](const PcaPoint& p) { return relative ? p.top1 / full[p.descriptor] : p.top1; };
+  double kmin = 1e9, kmax = 0, ymax = 1;
   for (const auto& p : rep.pca) {
     kmin = std::min(kmin, x_of(p));
     kmax = std::max(kmax, x_of(p));
-    ymax = std::max(ymax, p.top1);
+    ymax = std::max(ymax, kept(p));
   }
   ch.x_min = kmin / 1.2;
   ch.x_max = kmax * 1.2;
-  ch.y_max = std::min(1.0, std::ceil(ymax * 10 + 0.5) / 10);
+  ch.y_max = std::ceil(ymax * 10 + 0.5) / 10;
   for (const std::string op : {"raw", "delta"}) {
     ChartSeries s;
     s.label = op == "raw" ? "Raw" : "Delta L=" + x.L;
     s.markers = true;
     for (const auto& p : rep.pca) {
       if (p.descriptor != op) continue;
-      s.xy.emplace_back(x_of(p), p.top1);
+      s.xy.emplace_back(x_of(p), kept(p));
       if (op == "raw") {
         ch.x_ticks.push_back(x_of(p));
         ch.x_tick_labels.push_back(p.k == 0 ? "full" : std::to_string(p.k));
@@ -562,6 +597,7 @@ Result<Report> RunReport(HttpClient& c, const ReportOptions& o, const Terminal& 
   Report rep;
   MatchOutputs mo;
   DELTAMAP_RETURN_IF_ERROR(MatchRows(x, &made, &rep, &mo));
+  x.Step("figures: PR curves, distance matrix, match trace");
   DELTAMAP_RETURN_IF_ERROR(WritePrChart(x, std::move(mo.pr_series)));
   DELTAMAP_RETURN_IF_ERROR(WriteDistanceFigure(x, mo));
   DELTAMAP_RETURN_IF_ERROR(WriteTraceFigure(x, mo));
@@ -572,6 +608,7 @@ Result<Report> RunReport(HttpClient& c, const ReportOptions& o, const Terminal& 
   MarkdownMain(x, rep, md);
   if (!rep.pca.empty()) MarkdownPca(x, rep, md);
   DELTAMAP_RETURN_IF_ERROR(WriteFile(x.Path("report.md"), md.str()));
+  x.Step("done: " + x.Path("report.md"));
   return rep;
 }
 

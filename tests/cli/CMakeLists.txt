@@ -1,11 +1,13 @@
-add_executable(deltamap_clients_tests pipeline_test.cc cli_test.cc store_cli_test.cc)
-target_link_libraries(deltamap_clients_tests PRIVATE deltamap_clients deltamap_api GTest::gtest_main)
-target_compile_definitions(deltamap_clients_tests PRIVATE DELTAMAP_CLI="$<TARGET_FILE:deltamap>")
+add_executable(deltamap_clients_tests pipeline_test.cc cli_test.cc store_cli_test.cc convert_test.cc)
+target_link_libraries(deltamap_clients_tests PRIVATE deltamap_clients deltamap_api GTest::gtest_main
+                                                     PkgConfig::STB)  # convert_test writes its images with stb
+target_compile_definitions(deltamap_clients_tests PRIVATE DELTAMAP_CLI="$<TARGET_FILE:deltamap>"
+                                                          DELTAMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(deltamap_clients_tests deltamap)
 gtest_discover_tests(deltamap_clients_tests DISCOVERY_TIMEOUT 60)
 
 # Online commands against a real deltamapd process.
-add_executable(deltamap_online_cli_tests online_cli_test.cc)
+add_executable(deltamap_online_cli_tests online_cli_test.cc plots_test.cc)
 target_link_libraries(deltamap_online_cli_tests PRIVATE deltamap_clients deltamap_clients_online GTest::gtest_main)
 target_compile_definitions(deltamap_online_cli_tests PRIVATE DELTAMAP_CLI="$<TARGET_FILE:deltamap>"
                            DELTAMAP_SERVER_BIN="$<TARGET_FILE:deltamapd>")
