@@ -20,5 +20,7 @@ add_library(deltamap_clients_online STATIC src/http_client.cc src/online.cc src/
 target_link_libraries(deltamap_clients_online PUBLIC deltamap_clients deltamap_api_wire
                       PRIVATE Boost::headers nlohmann_json::nlohmann_json PkgConfig::CAIRO Threads::Threads)
 
-add_executable(deltamap cli/main.cc)
-target_link_libraries(deltamap PRIVATE deltamap_clients deltamap_clients_store deltamap_clients_online)
+# Flag parsing through CLI11 (Debian's libcli11-dev), in cli/args.cc only.
+find_package(CLI11 2.1 CONFIG REQUIRED)
+add_executable(deltamap cli/main.cc cli/args.cc)
+target_link_libraries(deltamap PRIVATE deltamap_clients deltamap_clients_store deltamap_clients_online CLI11::CLI11)

@@ -6,7 +6,7 @@
 FROM debian:12 AS build
 RUN apt-get update && apt-get install -y --no-install-recommends \
       cmake g++ make pkg-config libflann-dev liblz4-dev libeigen3-dev libboost-dev librocksdb-dev \
-      nlohmann-json3-dev prometheus-cpp-dev libcairo2-dev zlib1g-dev libstb-dev && rm -rf /var/lib/apt/lists/*
+      nlohmann-json3-dev prometheus-cpp-dev libcairo2-dev zlib1g-dev libstb-dev libcli11-dev && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
 COPY . .
 RUN cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DDELTAMAP_BUILD_TESTS=OFF -DDELTAMAP_BUILD_BENCHMARKS=OFF \

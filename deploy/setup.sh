@@ -18,13 +18,14 @@ cd "$(dirname "$0")/.."
 # promtool): the alert rules' tests and the scrape test (policy-rc.d keeps
 # the package from starting its own daemon); systemd: systemd-analyze rates
 # the unit's hardening; chromium: the web console's test (headless);
-# libstb-dev: `deltamap convert` decodes and resizes images; universal-ctags: the
+# libstb-dev: `deltamap convert` decodes and resizes images; libcli11-dev:
+# the CLI's flag parsing; universal-ctags: the
 # product-code size check (tests/lint/check_sizes.py); libyaml-cpp-dev: the
 # OpenAPI spec test (tests/unit/api/spec_test.cc); clang-14, libclang-rt-14-dev
 # and libomp-14-dev: the sanitizer build and the libFuzzer targets.
 PACKAGES=(cmake g++ make pkg-config libflann-dev liblz4-dev libeigen3-dev libboost-dev librocksdb-dev
           nlohmann-json3-dev prometheus-cpp-dev libgtest-dev libgmock-dev libcairo2-dev python3 curl
-          python3-venv python3-wheel python3-numpy zlib1g-dev prometheus systemd chromium libstb-dev
+          python3-venv python3-wheel python3-numpy zlib1g-dev prometheus systemd chromium libstb-dev libcli11-dev
           universal-ctags libyaml-cpp-dev clang-14 libclang-rt-14-dev libomp-14-dev)
 
 if [[ "${DELTAMAP_SKIP_APT:-0}" != 1 ]]; then

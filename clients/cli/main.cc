@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "args.h"
 #include "deltamap/clients/convert.h"
 #include "deltamap/clients/offline.h"
 #include "deltamap/clients/online.h"
@@ -32,7 +33,7 @@ extern "C" const char* __lsan_default_suppressions() { return "leak:libfontconfi
 
 namespace {
 
-const char* kUsage = R"(usage: deltamap <command> [options]
+const char* kUsage = R"(usage: deltamap <command> [options]   (deltamap <command> --help: its options and defaults)
 
 online commands (talk to a deltamapd over HTTP; --server URL or DELTAMAP_SERVER,
 default http://127.0.0.1:8080; --key KEY or DELTAMAP_API_KEY for a bearer key):
@@ -127,44 +128,7 @@ void FailIf(const dm::Status& s) {
   if (!s.ok()) Fail(s.message());
 }
 
-struct Args {
-  std::vector<std::string> positional;
-  std::map<std::string, std::string> values;
-  std::map<std::string, bool> flags;
-};
-
-Args Parse(int argc, char** argv, int start, const std::vector<std::string>& with_value,
-           const std::vector<std::string>& flags) {
-  Args a;
-  for (int i = start; i < argc; ++i) {
-    std::string s = argv[i];
-    if (s.size() > 1 && s[0] == '-') {
-      std::string key = s, val;
-      const auto eq = s.find('=');
-      if (eq != std::string::npos) {
-        key = s.substr(0, eq);
-        val = s.substr(eq + 1);
-      }
-      bool known_value = false, known_flag = false;
-      for (const auto& w : with_value) known_value |= (w == key);
-      for (const auto& f : flags) known_flag |= (f == key);
-      if (known_value) {
-        if (eq == std::string::npos) {
-          if (i + 1 >= argc) Fail("option " + key + " needs a value");
-          val = argv[++i];
-        }
-        a.values[key] = val;
-      } else if (known_flag) {
-        a.flags[key] = true;
-      } else {
-        Fail("unknown option " + key + " (see deltamap --help)");
-      }
-    } else {
-      a.positional.push_back(s);
-    }
-  }
-  return a;
-}
+using deltamap::cli::Args;
 
 long ToInt(const std::string& name, const std::string& v) {
   char* end = nullptr;
@@ -221,7 +185,7 @@ di::DescriptorOptions DescriptorFrom(const Args& a) {
 }
 
 int Describe(int argc, char** argv) {
-  Args a = Parse(argc, argv, 2, {"--op", "-L"}, {"--reference-compat"});
+  Args a = deltamap::cli::Parse(argc, argv, 2, "describe", {"--op", "-L"}, {"--reference-compat"});
   if (a.positional.size() != 2) Fail("describe needs IN.npy and OUT.npy");
   const di::DescriptorOptions d = DescriptorFrom(a);
   auto in = dc::ReadNpyFile(a.positional[0]);
@@ -237,10 +201,10 @@ int Describe(int argc, char** argv) {
 }
 
 int Match(int argc, char** argv) {
-  Args a = Parse(argc, argv, 2,
-                 {"--op", "-L", "--pca", "--seqmatch", "--min-pairs", "--index", "--checks", "--candidates",
-                  "--seqmatch-mode", "--sequence", "--lag", "--velocities", "--out"},
-                 {"--reference-compat", "--causal", "--velocity", "--verbose", "--whiten", "--sparse"});
+  Args a = deltamap::cli::Parse(argc, argv, 2, "match",
+                                {"--op", "-L", "--pca", "--seqmatch", "--min-pairs", "--index", "--checks",
+                                 "--candidates", "--seqmatch-mode", "--sequence", "--lag", "--velocities", "--out"},
+                                {"--reference-compat", "--causal", "--velocity", "--verbose", "--whiten", "--sparse"});
   if (a.positional.size() != 2) Fail("match needs REF.npy and QUERY.npy");
   dc::MatchOptions o;
   o.descriptor = DescriptorFrom(a);
@@ -310,9 +274,10 @@ int Match(int argc, char** argv) {
 }
 
 int Eval(int argc, char** argv) {
-  Args a = Parse(argc, argv, 2,
-                 {"--radius", "--recall-k", "--ref-positions", "--query-positions", "--pr-csv", "--pr-svg", "--stress"},
-                 {"--by-ratio", "--json"});
+  Args a = deltamap::cli::Parse(
+      argc, argv, 2, "eval",
+      {"--radius", "--recall-k", "--ref-positions", "--query-positions", "--pr-csv", "--pr-svg", "--stress"},
+      {"--by-ratio", "--json"});
   if (a.positional.size() != 1) Fail("eval needs one matches.csv or answers file");
   dc::EvalOptions o;
   if (a.values.count("--radius")) o.radii = ToDoubles("--radius", a.values.at("--radius"));
@@ -338,7 +303,8 @@ int Eval(int argc, char** argv) {
 }
 
 int Calibrate(int argc, char** argv) {
-  Args a = Parse(argc, argv, 2, {"--radius", "--ref-positions", "--query-positions", "--precision"}, {});
+  Args a = deltamap::cli::Parse(argc, argv, 2, "calibrate",
+                                {"--radius", "--ref-positions", "--query-positions", "--precision"}, {});
   if (a.positional.size() != 1) Fail("calibrate needs one answers file (stream --answers)");
   const double radius = a.values.count("--radius") ? ToDoubles("--radius", a.values.at("--radius")).at(0) : 1.0;
   const double precision =
@@ -431,8 +397,9 @@ std::vector<std::string> With(std::vector<std::string> v) {
 }
 
 int Maps(int argc, char** argv) {
-  Args a = Parse(argc, argv, 2, With({"--dim", "--op", "-L", "--pca", "--seqmatch", "--index", "--sequence"}),
-                 {"--json", "--whiten"});
+  Args a = deltamap::cli::Parse(argc, argv, 2, "maps",
+                                With({"--dim", "--op", "-L", "--pca", "--seqmatch", "--index", "--sequence"}),
+                                {"--json", "--whiten"});
   auto c = Connect(a);
   const std::string sub = a.positional.empty() ? "list" : a.positional[0];
   if (sub == "list") {
@@ -451,9 +418,10 @@ int Maps(int argc, char** argv) {
 }
 
 int Upload(int argc, char** argv) {
-  Args a = Parse(argc, argv, 2,
-                 With({"--chunk-frames", "--positions", "--op", "-L", "--pca", "--seqmatch", "--index", "--sequence"}),
-                 {"--no-wait", "--create", "--whiten"});
+  Args a = deltamap::cli::Parse(
+      argc, argv, 2, "upload",
+      With({"--chunk-frames", "--positions", "--op", "-L", "--pca", "--seqmatch", "--index", "--sequence"}),
+      {"--no-wait", "--create", "--whiten"});
   if (a.positional.size() != 3) Fail("usage: deltamap upload MAP TRAVERSE frames.npy [options]");
   auto c = Connect(a);
   dc::UploadOptions o;
@@ -473,7 +441,8 @@ int Upload(int argc, char** argv) {
 }
 
 int Stream(int argc, char** argv) {
-  Args a = Parse(argc, argv, 2, With({"--batch", "--fps", "--session-json", "--answers"}), {"--quiet"});
+  Args a = deltamap::cli::Parse(argc, argv, 2, "stream", With({"--batch", "--fps", "--session-json", "--answers"}),
+                                {"--quiet"});
   if (a.positional.size() != 2) Fail("usage: deltamap stream MAP query.npy [options]");
   auto c = Connect(a);
   dc::StreamOptions o;
@@ -493,10 +462,11 @@ int Stream(int argc, char** argv) {
 }
 
 int Report(int argc, char** argv) {
-  Args a = Parse(argc, argv, 2,
-                 With({"--report", "--reference", "--query", "-L", "--seqmatch", "--pca", "--radius", "--recall-k",
-                       "--pca-sweep", "--ref-positions", "--query-positions", "--batch", "--title", "--prefix"}),
-                 {"--keep-maps", "--no-stress"});
+  Args a = deltamap::cli::Parse(
+      argc, argv, 2, "eval --report",
+      With({"--report", "--reference", "--query", "-L", "--seqmatch", "--pca", "--radius", "--recall-k", "--pca-sweep",
+            "--ref-positions", "--query-positions", "--batch", "--title", "--prefix"}),
+      {"--keep-maps", "--no-stress"});
   dc::ReportOptions o;
   o.dir = a.values.at("--report");
   if (!a.values.count("--reference") || !a.values.count("--query")) Fail("eval --report needs --reference and --query");
@@ -544,7 +514,8 @@ int Report(int argc, char** argv) {
 }
 
 int Resample(int argc, char** argv) {
-  Args a = Parse(argc, argv, 3, {"--kind", "--out-dir", "--seed", "--ratio", "--ratio-range", "--stops-per-1000"}, {});
+  Args a = deltamap::cli::Parse(argc, argv, 3, "synth resample",
+                                {"--kind", "--out-dir", "--seed", "--ratio", "--ratio-range", "--stops-per-1000"}, {});
   if (a.positional.size() != 1 || !a.values.count("--out-dir")) Fail("synth resample needs IN.npy and --out-dir DIR");
   di::StressOptions o;
   if (a.values.count("--kind")) {
@@ -570,8 +541,9 @@ int Resample(int argc, char** argv) {
 
 int Synth(int argc, char** argv) {
   if (argc > 2 && std::string(argv[2]) == "resample") return Resample(argc, argv);
-  Args a = Parse(argc, argv, 2,
-                 {"--out-dir", "--frames", "--dim", "--seed", "--speed", "--offset", "--noise", "--correlation"}, {});
+  Args a = deltamap::cli::Parse(
+      argc, argv, 2, "synth",
+      {"--out-dir", "--frames", "--dim", "--seed", "--speed", "--offset", "--noise", "--correlation"}, {});
   if (!a.values.count("--out-dir")) Fail("synth needs --out-dir DIR");
   di::SyntheticOptions o;
   if (a.values.count("--frames")) o.reference_frames = static_cast<size_t>(ToInt("--frames", a.values.at("--frames")));
@@ -603,7 +575,7 @@ int Synth(int argc, char** argv) {
 }
 
 int Convert(int argc, char** argv) {
-  Args a = Parse(argc, argv, 2, {"--size", "--patch-norm", "--list"}, {});
+  Args a = deltamap::cli::Parse(argc, argv, 2, "convert", {"--size", "--patch-norm", "--list"}, {});
   if (a.positional.size() != 2) Fail("convert needs IMAGE_DIR OUT.npy");
   dc::ConvertOptions o;
   if (a.values.count("--size")) {
@@ -624,7 +596,7 @@ int Convert(int argc, char** argv) {
 }
 
 int Slice(int argc, char** argv) {
-  Args a = Parse(argc, argv, 2, {}, {});
+  Args a = deltamap::cli::Parse(argc, argv, 2, "slice", {}, {});
   if (a.positional.size() != 4) Fail("slice needs IN.npy START COUNT OUT.npy");
   const long start = ToInt("START", a.positional[1]), count = ToInt("COUNT", a.positional[2]);
   if (start < 0 || count < 1) Fail("slice needs START >= 0 and COUNT >= 1");
@@ -640,10 +612,10 @@ int Slice(int argc, char** argv) {
 int Store(int argc, char** argv) {
   if (argc < 3) Fail("store needs a command (create, ingest, positions, status, delete, backup, match)");
   const std::string sub = argv[2];
-  Args a =
-      Parse(argc, argv, 3,
-            {"--data-dir", "--dim", "--op", "-L", "--pca", "--seqmatch", "--index", "--chunk", "--candidates", "--out"},
-            {"--causal"});
+  Args a = deltamap::cli::Parse(
+      argc, argv, 3, "store " + sub,
+      {"--data-dir", "--dim", "--op", "-L", "--pca", "--seqmatch", "--index", "--chunk", "--candidates", "--out"},
+      {"--causal"});
   const std::string dir = a.values.count("--data-dir") ? a.values.at("--data-dir") : "";
   if (dir.empty()) Fail("store " + sub + " needs --data-dir DIR");
   auto need = [&](size_t n, const char* what) {

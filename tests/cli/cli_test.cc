@@ -97,6 +97,24 @@ TEST_F(CliTest, SliceCutsRowsKeepingTheDtypeAndClipsAtTheEnd) {
   EXPECT_NE(Sh(Bin() + " slice " + P("in.npy") + " 0 1").code, 0);
 }
 
+TEST_F(CliTest, EverySubcommandHasAHelpListingItsOptionsAndDefaults) {
+  const std::vector<std::pair<std::string, std::vector<std::string>>> cases = {
+      {"upload", {"MAP TRAVERSE frames.npy", "--chunk-frames VALUE=1000", "--create", "--key"}},
+      {"stream", {"--batch VALUE=10", "--session-json VALUE={}", "--quiet"}},
+      {"match", {"REF.npy QUERY.npy", "-L VALUE=16", "--seqmatch VALUE=1 (single frame)", "--sparse"}},
+      {"eval --report", {"--pca-sweep VALUE=8,16,32,64,128,256,512,full", "--no-stress"}},
+      {"synth resample", {"--kind", "--seed VALUE=1"}},
+      {"convert", {"IMAGE_DIR OUT.npy", "--size VALUE=64x32"}},
+      {"store ingest", {"--data-dir", "--chunk VALUE=4096"}},
+  };
+  for (const auto& [cmd, want] : cases) {
+    ProcResult h = Sh(Bin() + " " + cmd + " --help");
+    EXPECT_EQ(h.code, 0) << cmd << ": " << h.out;
+    for (const std::string& w : want)
+      EXPECT_NE(h.out.find(w), std::string::npos) << cmd << " --help lacks " << w << "\n" << h.out;
+  }
+}
+
 TEST_F(CliTest, ErrorsAreOneClearLineWithNonZeroExit) {
   ASSERT_EQ(Sh(Bin() + " synth --out-dir " + dir_.string() + " --frames 100 --dim 8").code, 0);
   struct Case {
