@@ -10,6 +10,12 @@
 
 #include "../testing/temp_dir.h"
 
+#if defined(DELTAMAP_ASAN)
+// fontconfig (under cairo's text) keeps its caches for the process lifetime,
+// as in the CLI (clients/cli/main.cc); LeakSanitizer should not report them.
+extern "C" const char* __lsan_default_suppressions() { return "leak:libfontconfig\n"; }
+#endif
+
 namespace deltamap::clients {
 namespace {
 
