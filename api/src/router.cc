@@ -17,6 +17,29 @@ std::vector<std::string> Split(const std::string& path) {
   return out;
 }
 
+int HexValue(char c) {
+  if (c >= '0' && c <= '9') return c - '0';
+  if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+  if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+  return -1;
+}
+
+// A path segment with its %XX escapes decoded (RFC 3986; "%7E" is "~"). An
+// escape that is not two hex digits stays as it is, and then names nothing.
+std::string PercentDecode(const std::string& s) {
+  std::string out;
+  out.reserve(s.size());
+  for (size_t i = 0; i < s.size(); ++i) {
+    if (s[i] == '%' && i + 2 < s.size() && HexValue(s[i + 1]) >= 0 && HexValue(s[i + 2]) >= 0) {
+      out.push_back(static_cast<char>(HexValue(s[i + 1]) * 16 + HexValue(s[i + 2])));
+      i += 2;
+    } else {
+      out.push_back(s[i]);
+    }
+  }
+  return out;
+}
+
 bool IsParam(const std::string& segment) {
   return segment.size() > 2 && segment.front() == '{' && segment.back() == '}';
 }
@@ -52,7 +75,8 @@ const std::vector<Route>& RouteTable() {
 
 RouteMatch FindRoute(const std::string& method, const std::string& path) {
   RouteMatch m;
-  const auto parts = Split(path);
+  auto parts = Split(path);  // split first: an escaped '/' (%2F) stays inside its segment
+  for (auto& p : parts) p = PercentDecode(p);
   for (const auto& r : RouteTable()) {
     std::map<std::string, std::string> params;
     if (!Fits(r, parts, &params)) continue;

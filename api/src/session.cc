@@ -204,13 +204,13 @@ double SessionManager::Now() const {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
-// "s-" and 128 bits from the kernel's CSPRNG (getrandom / /dev/urandom),
-// as 32 hex digits: ids cannot be guessed, so a session cannot be hijacked
-// by counting.
-std::string SessionManager::NewSessionId() {
+// "{map}~{node}~" and 128 bits from the kernel's CSPRNG (getrandom /
+// /dev/urandom) as 32 hex digits: a proxy routes on the first two fields,
+// and ids cannot be guessed, so a session cannot be hijacked by counting.
+std::string SessionManager::NewSessionId(const std::string& map) const {
   static const char* kHex = "0123456789abcdef";
   std::random_device urandom("/dev/urandom");
-  std::string id = "s-";
+  std::string id = map + "~" + limits_.node_id + "~";
   for (int w = 0; w < 4; ++w) {
     const uint32_t v = urandom();
     for (int i = 7; i >= 0; --i) id.push_back(kHex[(v >> (4 * i)) & 15]);
@@ -252,7 +252,7 @@ Result<SessionInfo> SessionManager::Open(const std::string& map, const SessionOp
     return Status::ResourceExhausted("too many sessions (" + std::to_string(limits_.max_sessions) + ")");
   }
   auto s = std::make_shared<Session>();
-  s->id = NewSessionId();
+  s->id = NewSessionId(map);
   s->map = map;
   s->opts = opts;
   s->generation = snap->generation;
@@ -275,6 +275,10 @@ Result<std::shared_ptr<SessionManager::Session>> SessionManager::Find(const std:
   std::lock_guard<std::mutex> l(mu_);
   auto it = sessions_.find(id);
   if (it == sessions_.end()) return Status::NotFound("session '" + id + "' does not exist (or expired)");
+  SessionIdParts parts;
+  if (!ParseSessionId(id, &parts) || parts.map != it->second->map) {  // never for an id this node made
+    return Status::NotFound("session '" + id + "' does not name its map");
+  }
   return it->second;
 }
 

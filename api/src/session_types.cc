@@ -54,4 +54,15 @@ Status CheckVelocities(const std::vector<double>& v) {
   return Status::Ok();
 }
 
+bool ParseSessionId(const std::string& id, SessionIdParts* out) {
+  const size_t a = id.find('~');
+  if (a == std::string::npos) return false;
+  const size_t b = id.find('~', a + 1);
+  if (b == std::string::npos || id.find('~', b + 1) != std::string::npos) return false;
+  out->map = id.substr(0, a);
+  out->node = id.substr(a + 1, b - a - 1);
+  out->random = id.substr(b + 1);
+  return !out->map.empty() && !out->node.empty() && !out->random.empty();
+}
+
 }  // namespace deltamap::api

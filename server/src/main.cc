@@ -2,8 +2,11 @@
 // (DELTAMAP_<FLAG>, e.g. DELTAMAP_DATA_DIR), which override defaults.
 #include <malloc.h>
 #include <sys/statvfs.h>
+#include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
+#include <cctype>
 #include <chrono>
 #include <csignal>
 #include <cstdio>
@@ -51,6 +54,7 @@ const Flag kFlags[] = {
     {"shutdown-grace", "25", "seconds to drain requests on SIGTERM", false},
     {"max-staging-bytes", "0", "bytes of uploads in progress over all maps at most (507 beyond; 0 = no quota)", false},
     {"max-connections", "4096", "open connections at most (503 beyond; keep the fd limit above it)", false},
+    {"node-id", "", "this node's name in session ids {map}~{node}~{random} (default: the host name)", false},
 };
 
 [[noreturn]] void Die(const std::string& msg) {
@@ -122,6 +126,22 @@ Config ParseConfig(int argc, char** argv) {
   }
   for (const char* k : {"admin-key", "vehicle-key", "metrics-key"}) ReadKeyFile(&cfg, k);
   return cfg;
+}
+
+// --node-id, else the host name: 1-63 characters of [A-Za-z0-9_.-] (a
+// Kubernetes pod name or a host name fits; '~' separates the id's fields).
+std::string NodeId(const Config& cfg) {
+  std::string id = cfg.at("node-id");
+  if (id.empty()) {
+    char host[256] = {0};
+    if (gethostname(host, sizeof(host) - 1) == 0) id = host;
+    if (id.empty()) id = "local";
+  }
+  const bool ok = id.size() <= 63 && std::all_of(id.begin(), id.end(), [](char c) {
+                    return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.';
+                  });
+  if (!ok) Die("--node-id must be 1-63 characters of [A-Za-z0-9_.-], got '" + id + "'");
+  return id;
 }
 
 double Num(const Config& cfg, const std::string& k) {
@@ -232,6 +252,7 @@ int main(int argc, char** argv) {
   lim.idle_ttl_s = Num(cfg, "session-ttl");
   lim.max_sessions = static_cast<size_t>(Num(cfg, "max-sessions"));
   lim.max_batch_frames = static_cast<size_t>(Num(cfg, "max-batch-frames"));
+  lim.node_id = NodeId(cfg);
   deltamap::api::SessionManager sessions(*store, lim);
   deltamap::server::Metrics metrics(deltamap::server::Version());
   deltamap::api::RestApi api(*store, sessions, RestOptionsOf(cfg, &metrics));

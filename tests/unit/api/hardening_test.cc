@@ -179,7 +179,7 @@ TEST(HardeningTest, ReadinessListsMapsOnlyToACallerWithAKey) {
 TEST(HardeningTest, SessionIdsCarry128RandomBits) {
   Fixture f;
   f.CreateAndUpload();
-  const std::regex shape("s-[0-9a-f]{32}");
+  const std::regex shape("m~local~[0-9a-f]{32}");  // {map}~{node}~{random}
   std::set<std::string> ids;
   for (int i = 0; i < 200; ++i) {
     auto r = f.Call(Req("POST", "/v1/maps/m/sessions", "{}"));

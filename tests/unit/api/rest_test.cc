@@ -61,6 +61,54 @@ TEST(RestTest, ChunkedUploadWithRetryThenCommit) {
   EXPECT_EQ(Body(f.Call(Req("GET", "/v1/maps/m")))["frames"], 793);
 }
 
+// Scale-out contract: a session id names its map and node, so a proxy can
+// route on it; path segments are percent-decoded ("%7E" is "~").
+TEST(RestTest, SessionIdsNameMapAndNodeAndPathSegmentsArePercentDecoded) {
+  TempDir dir;
+  MapStoreOptions so;
+  so.path = dir.path();
+  auto store = std::move(MapStore::Open(so)).value();
+  SessionLimits lim;
+  lim.node_id = "node-b.2";
+  SessionManager sessions(*store, lim);
+  RestApi api(*store, sessions, RestOptions{});
+  const auto pair = Pair(400, 32, 3);
+  ASSERT_EQ(api.Handle(Req("PUT", "/v1/maps/route-7", R"({"dim": 32, "delta_length": 4, "pca_components": 0})")).status,
+            201);
+  ASSERT_EQ(api.Handle(Req("PUT", "/v1/maps/route-7/traverses/ref", index::EncodeNpy(pair.reference.view()), {},
+                           {{"content-type", "application/x-npy"}}))
+                .status,
+            202);
+  for (int i = 0; i < 600 && store->GetStatus("route-7")->state != MapState::kReady; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  auto open = api.Handle(Req("POST", "/v1/maps/route%2D7/sessions", "{}"));  // %2D is '-'
+  ASSERT_EQ(open.status, 201) << open.body;
+  const std::string id = Body(open)["session_id"];
+  SessionIdParts parts;
+  ASSERT_TRUE(ParseSessionId(id, &parts)) << id;
+  EXPECT_EQ(parts.map, "route-7");
+  EXPECT_EQ(parts.node, "node-b.2");
+  EXPECT_EQ(parts.random.size(), 32u);
+  // The same session under its escaped id.
+  std::string escaped = id;
+  for (size_t p = escaped.find('~'); p != std::string::npos; p = escaped.find('~', p)) escaped.replace(p, 1, "%7E");
+  EXPECT_EQ(api.Handle(Req("POST", "/v1/sessions/" + escaped + "/frames",
+                           index::EncodeNpy(pair.query.view().Slice(0, 10)), {{"seq", "0"}}))
+                .status,
+            200);
+  auto state = api.Handle(Req("GET", "/v1/sessions/" + id));
+  ASSERT_EQ(state.status, 200);
+  EXPECT_EQ(Body(state)["next_seq"], 10);
+  // The id's map must be the session's: the random part under another map is no session.
+  EXPECT_EQ(api.Handle(Req("GET", "/v1/sessions/other~node-b.2~" + parts.random)).status, 404);
+  // Malformed ids and escapes name nothing; they are 404s, not crashes.
+  for (const char* bad : {"nope", "a~b", "a~~c", "~b~c", "a~b~c~d", "%7", "%GG", "%"}) {
+    EXPECT_EQ(api.Handle(Req("GET", std::string("/v1/sessions/") + bad)).status, 404) << bad;
+    EXPECT_FALSE(ParseSessionId(bad, &parts)) << bad;
+  }
+}
+
 TEST(RestTest, SessionStreamsAndRetries) {
   Fixture f;
   f.CreateAndUpload();

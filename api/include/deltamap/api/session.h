@@ -113,6 +113,9 @@ class FrameStream {
 };
 
 struct SessionLimits {
+  // This node's name in session ids ({map}~{node}~{128 random bits, hex}), so
+  // a proxy routes a session's calls from its id alone; [A-Za-z0-9_.-].
+  std::string node_id = "local";
   size_t max_sessions = 1024;
   double idle_ttl_s = 300;
   size_t max_batch_frames = 1000;
@@ -161,7 +164,7 @@ class SessionManager {
   };
   SessionInfo InfoOf(const Session& s) const;  // REQUIRES: s.mu held
   double Now() const;
-  static std::string NewSessionId();
+  std::string NewSessionId(const std::string& map) const;
   Result<std::shared_ptr<Session>> Find(const std::string& id) const;
   const MapStore& store_;
   SessionLimits limits_;

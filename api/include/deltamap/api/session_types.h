@@ -103,6 +103,13 @@ struct TracePoint {
 // The answers a session's trace keeps, newest last (about 40 B each).
 inline constexpr size_t kSessionTraceLength = 512;
 
+// The fields of a session id "{map}~{node}~{random}"; false when `id` is not
+// of that form (three non-empty fields).
+struct SessionIdParts {
+  std::string map, node, random;
+};
+bool ParseSessionId(const std::string& id, SessionIdParts* out);
+
 struct SessionInfo {
   std::string id, map;
   uint32_t dim = 0;  // input descriptor dimension the session takes

@@ -120,7 +120,7 @@ Result<index::Matrix> DecodeDescriptorsJson(std::string_view body, const char* k
 std::string PrettyJson(std::string_view body);
 
 // ---- Small answers.
-// {"<key>": "<value>"}, e.g. {"deleted": "summer"}, {"closed": "s-..."}.
+// {"<key>": "<value>"}, e.g. {"deleted": "summer"}, {"closed": "m~node~..."}.
 std::string EncodeNamed(std::string_view key, std::string_view value);
 // {"map": m, "traverse": t}: the answer of a positions upload.
 std::string EncodeMapTraverse(std::string_view map, std::string_view traverse);
