@@ -37,10 +37,9 @@ HttpResponse GetTrace(const Call& c) {
   const std::string& id = c.param("id");
   auto since = QueryInt(c.req, "since", false, 0);
   if (!since.ok()) return Fail(c, since.status());
-  auto info = c.svc.sessions.Get(id);
-  if (!info.ok()) return Fail(c, info.status());
-  auto trace = c.svc.sessions.Trace(id, *since);
-  return trace.ok() ? JsonResponse(200, wire::EncodeTrace(*info, *trace)) : Fail(c, trace.status());
+  SessionInfo info;
+  auto trace = c.svc.sessions.Trace(id, *since, &info);
+  return trace.ok() ? JsonResponse(200, wire::EncodeTrace(info, *trace)) : Fail(c, trace.status());
 }
 
 HttpResponse CloseSession(const Call& c) {

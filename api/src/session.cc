@@ -373,9 +373,11 @@ std::vector<SessionInfo> SessionManager::List() const {
   return out;
 }
 
-Result<std::vector<TracePoint>> SessionManager::Trace(const std::string& id, uint64_t since_seq) const {
+Result<std::vector<TracePoint>> SessionManager::Trace(const std::string& id, uint64_t since_seq,
+                                                      SessionInfo* info) const {
   DELTAMAP_ASSIGN_OR_RETURN(std::shared_ptr<Session> s, Find(id));
   std::lock_guard<std::mutex> sl(s->mu);
+  if (info) *info = InfoOf(*s);
   std::vector<TracePoint> out;
   for (const TracePoint& t : s->trace) {
     if (t.seq >= since_seq) out.push_back(t);

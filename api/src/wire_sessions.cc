@@ -90,21 +90,27 @@ Result<SessionInfo> DecodeSessionOpened(std::string_view body) {
   return s;
 }
 
-std::string EncodeSessionState(const SessionInfo& s) {
-  return Dump(OJson{{"session_id", s.id},
-                    {"map", s.map},
-                    {"generation", s.generation},
-                    {"next_seq", s.next_seq},
-                    {"expires_in_s", static_cast<float>(s.expires_in_s)},
-                    {"search", SearchModeName(s.search)},
-                    {"tracking", s.tracking},
-                    {"global_searches", s.global_searches},
-                    {"local_searches", s.local_searches}});
+namespace {
+
+OJson SessionStateJson(const SessionInfo& s) {
+  return OJson{{"session_id", s.id},
+               {"map", s.map},
+               {"generation", s.generation},
+               {"next_seq", s.next_seq},
+               {"expires_in_s", static_cast<float>(s.expires_in_s)},
+               {"search", SearchModeName(s.search)},
+               {"tracking", s.tracking},
+               {"global_searches", s.global_searches},
+               {"local_searches", s.local_searches}};
 }
+
+}  // namespace
+
+std::string EncodeSessionState(const SessionInfo& s) { return Dump(SessionStateJson(s)); }
 
 std::string EncodeSessionList(const std::vector<SessionInfo>& sessions) {
   OJson list = OJson::array();
-  for (const SessionInfo& s : sessions) list.push_back(OJson::parse(EncodeSessionState(s)));
+  for (const SessionInfo& s : sessions) list.push_back(SessionStateJson(s));
   return Dump(OJson{{"sessions", list}});
 }
 

@@ -193,10 +193,7 @@ Status BeyondRows(const Ctx& x, const std::string& map, const std::string& base,
 Result<StressRow> StressStreamRow(const Ctx& x, const std::string& map, index::StressKind kind) {
   StressRow row;
   row.kind = index::StressKindName(kind);
-  const std::string dir = x.Path("stress-" + row.kind);
-  std::error_code ec;
-  std::filesystem::create_directories(dir, ec);
-  if (ec) return Status::InvalidArgument("cannot create '" + dir + "': " + ec.message());
+  const std::string dir = x.Path("stress-" + row.kind);  // WriteStressStream creates it
   x.Step("stress stream " + row.kind + ": filter and SeqMatch 20 V5");
   index::StressOptions so;
   so.kind = kind;
@@ -210,6 +207,7 @@ Result<StressRow> StressStreamRow(const Ctx& x, const std::string& map, index::S
   DELTAMAP_ASSIGN_OR_RETURN(auto v5, StreamQuery(x, map, kV5Session, false, dir + "/query.npy"));
   // The frames are the query's, re-ordered (as large as the query): not kept
   // in the report; the same command with the seed remakes them.
+  std::error_code ec;
   std::filesystem::remove(dir + "/query.npy", ec);
   row.frames = filter.size();
   row.filter_top1 = index::TopOneAccuracy(filter, gt, x.o.radius);

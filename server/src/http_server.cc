@@ -88,7 +88,6 @@ bool IsPrintableId(const std::string& id) {
 
 double NowS() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
-// The server's shared state, seen by every connection.
 // A file of the web console, with headers that keep it to its own origin;
 // /ui redirects to /ui/, an unknown file is the API's JSON 404.
 api::HttpResponse UiResponse(const std::string& path, const std::string& request_id) {
@@ -112,6 +111,7 @@ api::HttpResponse UiResponse(const std::string& path, const std::string& request
   return r;
 }
 
+// The server's shared state, seen by every connection.
 struct ServerCore {
   api::RestApi& api;
   Metrics* metrics;

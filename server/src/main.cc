@@ -4,9 +4,7 @@
 #include <sys/statvfs.h>
 #include <unistd.h>
 
-#include <algorithm>
 #include <atomic>
-#include <cctype>
 #include <chrono>
 #include <csignal>
 #include <cstdio>
@@ -128,8 +126,9 @@ Config ParseConfig(int argc, char** argv) {
   return cfg;
 }
 
-// --node-id, else the host name: 1-63 characters of [A-Za-z0-9_.-] (a
-// Kubernetes pod name or a host name fits; '~' separates the id's fields).
+// --node-id, else the host name: a name as maps have (api::CheckName), of at
+// most 63 characters (a Kubernetes pod name or a host name fits; '~', which
+// separates a session id's fields, cannot be in it).
 std::string NodeId(const Config& cfg) {
   std::string id = cfg.at("node-id");
   if (id.empty()) {
@@ -137,10 +136,8 @@ std::string NodeId(const Config& cfg) {
     if (gethostname(host, sizeof(host) - 1) == 0) id = host;
     if (id.empty()) id = "local";
   }
-  const bool ok = id.size() <= 63 && std::all_of(id.begin(), id.end(), [](char c) {
-                    return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.';
-                  });
-  if (!ok) Die("--node-id must be 1-63 characters of [A-Za-z0-9_.-], got '" + id + "'");
+  if (id.size() > 63 || !deltamap::api::CheckName("node", id).ok())
+    Die("--node-id must be 1-63 characters of [A-Za-z0-9_.-], not '.' or '..', got '" + id + "'");
   return id;
 }
 

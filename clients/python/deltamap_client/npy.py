@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import array
 import ast
+import io
 import os
 import struct
 import sys
@@ -22,6 +23,20 @@ Headers = dict
 _ITEM_SIZE = {"u1": 1, "i1": 1, "f2": 2, "f4": 4, "f8": 8}
 
 
+def _read_header(f: Any, what: str) -> Tuple[dict, int]:
+    """The header dict of the ``.npy`` read from ``f`` and its data offset."""
+    magic = f.read(8)
+    if magic[:6] != b"\x93NUMPY":
+        raise ValueError("%s is not a .npy file" % what)
+    if magic[6] == 1:
+        (hlen,) = struct.unpack("<H", f.read(2))
+        offset = 10 + hlen
+    else:
+        (hlen,) = struct.unpack("<I", f.read(4))
+        offset = 12 + hlen
+    return ast.literal_eval(f.read(hlen).decode("latin1")), offset
+
+
 def read_npy_header(path: PathLike) -> Tuple[str, Tuple[int, ...], int]:
     """Reads a ``.npy`` file's header without numpy.
 
@@ -29,16 +44,7 @@ def read_npy_header(path: PathLike) -> Tuple[str, Tuple[int, ...], int]:
     Raises ValueError for a file that is not a 2-D, C-order ``.npy``.
     """
     with open(path, "rb") as f:
-        magic = f.read(8)
-        if magic[:6] != b"\x93NUMPY":
-            raise ValueError("%s is not a .npy file" % os.fspath(path))
-        if magic[6] == 1:
-            (hlen,) = struct.unpack("<H", f.read(2))
-            offset = 10 + hlen
-        else:
-            (hlen,) = struct.unpack("<I", f.read(4))
-            offset = 12 + hlen
-        header = ast.literal_eval(f.read(hlen).decode("latin1"))
+        header, offset = _read_header(f, os.fspath(path))
     if header.get("fortran_order"):
         raise ValueError("%s: fortran-order arrays are not supported" % os.fspath(path))
     shape = tuple(header["shape"])
@@ -195,17 +201,8 @@ def as_frames(frames: FramesLike) -> Union[Frames, FrameSlice]:
 def decode_npy(data: bytes) -> Any:
     """A ``.npy`` answer as a numpy array, or, without numpy, as a list of rows."""
     if _np is not None:
-        import io
         return _np.load(io.BytesIO(data), allow_pickle=False)
-    if data[:6] != b"\x93NUMPY":
-        raise ValueError("the answer is not a .npy")
-    if data[6] == 1:
-        (hlen,) = struct.unpack("<H", data[8:10])
-        offset = 10 + hlen
-    else:
-        (hlen,) = struct.unpack("<I", data[8:12])
-        offset = 12 + hlen
-    header = ast.literal_eval(data[offset - hlen:offset].decode("latin1"))
+    header, offset = _read_header(io.BytesIO(data), "the answer")
     rows, cols = header["shape"]
     code = {"<f4": "f", "<f8": "d"}[header["descr"]]
     vals = array.array(code, data[offset:offset + rows * cols * array.array(code).itemsize])

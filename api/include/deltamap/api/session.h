@@ -139,8 +139,9 @@ class SessionManager {
   // Every open session, by id.
   std::vector<SessionInfo> List() const;
   // The session's last kSessionTraceLength answers with seq >= since_seq,
-  // oldest first (revisions included, under the seq that caused them).
-  Result<std::vector<TracePoint>> Trace(const std::string& id, uint64_t since_seq) const;
+  // oldest first (revisions included, under the seq that caused them), and
+  // *info its state at the same moment (when info is not null).
+  Result<std::vector<TracePoint>> Trace(const std::string& id, uint64_t since_seq, SessionInfo* info = nullptr) const;
   Status Close(const std::string& id);
   // Drops sessions idle longer than the TTL; returns how many.
   size_t Expire();
