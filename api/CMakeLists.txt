@@ -11,13 +11,17 @@ target_include_directories(deltamap_api_wire PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/
 target_link_libraries(deltamap_api_wire PUBLIC deltamap_index PRIVATE nlohmann_json::nlohmann_json)
 
 add_library(deltamap_api STATIC
+  src/backups.cc
   src/build_pool.cc
   src/catalog.cc
+  src/follower.cc
   src/handler_util.cc
   src/map_record.cc
   src/map_store.cc
+  src/map_store_copy.cc
   src/matcher.cc
   src/rest.cc
+  src/routes_admin.cc
   src/router.cc
   src/routes_maps.cc
   src/routes_match.cc

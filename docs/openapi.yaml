@@ -272,8 +272,53 @@ components:
       additionalProperties: false
       required: [status, maps]
       properties:
-        status: {type: string, enum: [ready, loading, shutting_down]}
+        status: {type: string, enum: [ready, loading, shutting_down, waiting_for_backup]}
         maps: {type: object, additionalProperties: {type: string}}
+    BackupManifest:
+      type: object
+      additionalProperties: false
+      required: [format, id, created, node, catalog_backup, maps, size, bytes_added, seconds]
+      properties:
+        format: {type: integer, enum: [1]}
+        id: {type: integer, description: "the backup's number in its directory, 1, 2, ..."}
+        created: {type: integer, description: seconds since the epoch}
+        node: {type: string, description: "the writer's --node-id"}
+        catalog_backup: {type: integer, description: "BackupEngine backup id of the catalog's database"}
+        maps:
+          type: array
+          items:
+            type: object
+            additionalProperties: false
+            required: [name, id, generation, frames, backup, size]
+            properties:
+              name: {type: string}
+              id: {type: integer}
+              generation: {type: integer, description: the generation the backup holds}
+              frames: {type: integer}
+              backup: {type: integer, description: "BackupEngine backup id in maps/<id>"}
+              size: {type: integer, description: bytes of that backup's files}
+        size: {type: integer, description: "bytes of every file the backup needs, shared with earlier ones or not"}
+        bytes_added: {type: integer, description: bytes this backup added to the directory}
+        seconds: {type: number}
+    BackupList:
+      type: object
+      additionalProperties: false
+      required: [backup_dir, backups]
+      properties:
+        backup_dir: {type: string}
+        backups: {type: array, items: {$ref: "#/components/schemas/BackupManifest"}, description: oldest first}
+        follower:
+          type: object
+          description: only on a follower (--follow)
+          additionalProperties: false
+          required: [backup_dir, serving, newest, last_poll, error, last_restore_seconds]
+          properties:
+            backup_dir: {type: string}
+            serving: {type: integer, description: "backup id served; 0 = none yet"}
+            newest: {type: integer}
+            last_poll: {type: integer}
+            error: {type: string, description: "why the last look failed; empty when it worked"}
+            last_restore_seconds: {type: number}
     Version:
       type: object
       additionalProperties: false
@@ -511,10 +556,27 @@ paths:
         "200":
           description: ok
           content: {application/json: {schema: {$ref: "#/components/schemas/Liveness"}}}
+  /v1/admin/backups:
+    post:
+      operationId: createBackup
+      summary: back up the live store into --backup-dir (admin key; incremental; 409 on a follower or without --backup-dir)
+      responses:
+        "201":
+          description: the new backup
+          content: {application/json: {schema: {$ref: "#/components/schemas/BackupManifest"}}}
+        default: {$ref: "#/components/responses/Error"}
+    get:
+      operationId: listBackups
+      summary: the backups in the backup directory (a follower's, the one it follows), and on a follower what it serves
+      responses:
+        "200":
+          description: backups
+          content: {application/json: {schema: {$ref: "#/components/schemas/BackupList"}}}
+        default: {$ref: "#/components/responses/Error"}
   /readyz:
     get:
       operationId: readyz
-      summary: readiness (503 while loading or shutting down)
+      summary: readiness (503 while loading, shutting down, or a follower waiting for its first backup)
       security: []
       responses:
         "200":

@@ -145,14 +145,6 @@ Status Catalog::Remove(const std::string& name, uint32_t id, const std::function
   return Status::Ok();
 }
 
-Status Catalog::Backup(const std::string& dir, const std::function<Status(const CopyMap&)>& each_map) {
-  std::error_code ec;
-  fs::create_directories(fs::path(dir) / "maps", ec);
-  if (ec) return Status::Internal("creating '" + dir + "/maps': " + ec.message());
-  DELTAMAP_RETURN_IF_ERROR(kv_->Checkpoint(dir + "/catalog"));
-  return each_map([&dir](uint32_t id, KvStore& kv) { return kv.Checkpoint(dir + "/maps/" + std::to_string(id)); });
-}
-
 Status Catalog::Close() { return kv_ ? kv_->Close() : Status::Ok(); }
 
 }  // namespace deltamap::api

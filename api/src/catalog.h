@@ -46,10 +46,6 @@ class Catalog {
   // goes. Ok once the rename is done; a failure after it is finished by the
   // next Open().
   Status Remove(const std::string& name, uint32_t id, const std::function<void(const std::string&)>& log);
-  // Checkpoints the catalog into <dir>/catalog, then calls `each_map` with a
-  // function that checkpoints one map's database into <dir>/maps/<id>.
-  using CopyMap = std::function<Status(uint32_t id, storage::KvStore& kv)>;
-  Status Backup(const std::string& dir, const std::function<Status(const CopyMap&)>& each_map);
   // The catalog's own database.
   storage::KvStore& kv() { return *kv_; }
   Status Close();

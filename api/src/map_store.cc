@@ -1,22 +1,8 @@
-// MapStore: the entry table and the public operations. The jobs live
+// MapStore: the public operations, and opening and loading the maps. The
+// entry table and its locking rule are map_store_impl.h; the jobs live
 // beside it: the record codec (map_record.cc), staging (staging.cc), open
-// and loading (snapshot_loader.cc) and the commit steps (traverse_build.cc).
-//
-// Locking rule, once:
-//  - Impl::mu guards the table `maps` and every Entry field except write_mu;
-//    it is held only for short reads and swaps, never across I/O or a build.
-//  - Entry::write_mu serialises the writes to one map (chunks, commits,
-//    deletions, attributes); it is taken before Impl::mu, never after, and
-//    it is held across a short write's I/O, never across a build.
-//  - A build (commit, traverse deletion) claims its map under write_mu by
-//    setting state kBuilding, runs without any lock, and publishes under
-//    write_mu again. Every write checks the claim under write_mu (Writable)
-//    and answers kFailedPrecondition (409) at once while it is held, so a
-//    build never makes a request wait and nothing changes the map under it.
-//  - Readers (Snapshot, GetStatus, List) take only Impl::mu and copy a
-//    shared_ptr or a status out.
-//  - Impl::catalog_mu serialises the catalog (create, delete, backup, close);
-//    it is taken before any Entry::write_mu.
+// and loading (snapshot_loader.cc), the commit steps (traverse_build.cc) and
+// whole-store copies (map_store_copy.cc).
 #include "deltamap/api/map_store.h"
 
 #include <malloc.h>
@@ -24,12 +10,13 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <filesystem>
 #include <map>
 #include <mutex>
 
-#include "catalog.h"
 #include "deltamap/storage/keys.h"
 #include "map_record.h"
+#include "map_store_impl.h"
 #include "snapshot_loader.h"
 #include "staging.h"
 #include "traverse_build.h"
@@ -40,129 +27,6 @@ using storage::BlobKind;
 using storage::Cf;
 using storage::KvStore;
 namespace keys = storage::keys;
-
-struct MapStore::Impl {
-  struct Entry {
-    MapRecord record;
-    std::shared_ptr<const MapSnapshot> snapshot;
-    MapState state = MapState::kEmpty;  // kFailed and kBuilding are kept; the rest is derived (StateOf)
-    std::string phase, message;
-    double progress = 0.0;
-    std::map<std::string, Manifest> staging;
-    std::mutex write_mu;
-    bool deleted = false;
-    std::shared_ptr<KvStore> kv;  // the map's database; null when it could not be opened
-    std::string dir;              // its directory (the database and staging/)
-    std::string staging_error;    // why the last staging file write failed, if it did
-  };
-
-  MapStoreOptions opts;
-  std::shared_ptr<storage::Engine> engine;  // shared by the catalog and every map's store
-  std::mutex catalog_mu;
-  std::unique_ptr<Catalog> catalog;
-  mutable std::mutex mu;
-  std::map<std::string, std::shared_ptr<Entry>> maps;
-  std::atomic<uint64_t> staged_bytes{0};   // counted against opts.max_staging_bytes
-  std::atomic<bool> cancel_builds{false};  // set by CancelBuilds(): every build stops at its next step
-
-  static uint64_t PayloadBytes(const Manifest& m, uint32_t dim) { return StagedRows(m) * dim * sizeof(float); }
-  // REQUIRES: mu held. Forgets a traverse's staging (its data is deleted by the caller).
-  void DropStaging(Entry& e, const std::string& traverse) {
-    auto it = e.staging.find(traverse);
-    if (it == e.staging.end()) return;
-    staged_bytes -= PayloadBytes(it->second, e.record.config.dim);
-    e.staging.erase(it);
-  }
-
-  void Log(const std::string& ev, const std::string& map, const std::string& detail) const {
-    if (opts.log) opts.log(ev, map, detail);
-  }
-
-  Result<std::shared_ptr<Entry>> Require(const std::string& name) const {
-    std::lock_guard<std::mutex> l(mu);
-    auto it = maps.find(name);
-    if (it == maps.end()) return Status::NotFound("map '" + name + "' does not exist");
-    return it->second;
-  }
-
-  // REQUIRES: write_mu held. Whether the map takes writes now.
-  Status Writable(const std::string& name, const Entry& e) const {
-    std::lock_guard<std::mutex> l(mu);
-    if (e.deleted) return Status::NotFound("map '" + name + "' does not exist");
-    if (e.state == MapState::kFailed)
-      return Status::FailedPrecondition("map '" + name + "' failed to load: " + e.message);
-    if (e.state == MapState::kBuilding)
-      return Status::FailedPrecondition("map '" + name + "' is building (" + e.phase +
-                                        "); it takes writes again when the build ends");
-    return Status::Ok();
-  }
-
-  static MapState StateOf(const Entry& e) {
-    if (e.state == MapState::kFailed || e.state == MapState::kBuilding) return e.state;
-    if (e.snapshot && e.snapshot->index) return MapState::kReady;
-    if (!e.staging.empty()) return MapState::kIngesting;
-    return MapState::kEmpty;
-  }
-
-  // REQUIRES: mu held.
-  static MapStatus StatusOf(const std::string& name, const Entry& e) {
-    MapStatus s;
-    s.name = name;
-    s.state = StateOf(e);
-    s.progress = e.progress;
-    s.phase = e.phase;
-    s.message = e.message;
-    s.generation = e.record.generation;
-    s.config = e.record.config;
-    s.stored_dim = e.record.stored_dim;
-    s.traverses = e.record.traverses;
-    for (const auto& t : e.record.traverses) s.frames += t.rows;
-    if (e.snapshot) {
-      if (e.snapshot->pca) s.explained_variance = e.snapshot->pca->explained_variance_ratio();
-      if (e.snapshot->index) s.index_description = e.snapshot->index->Describe();
-    }
-    for (const auto& [t, m] : e.staging) s.staging.emplace_back(t, Contiguous(m));
-    if (e.kv) s.storage_error = e.kv->storage_error();
-    if (s.storage_error.empty()) s.storage_error = e.staging_error;
-    return s;
-  }
-
-  // REQUIRES: write_mu and mu held, Writable. Claims the map for a build.
-  static void Claim(Entry& e, const std::string& phase) {
-    e.state = MapState::kBuilding;
-    e.phase = phase;
-    e.progress = 0.0;
-  }
-
-  // A running build's progress (the map is claimed).
-  void SetPhase(Entry& e, const std::string& phase, double f) {
-    std::lock_guard<std::mutex> l(mu);
-    e.phase = phase;
-    e.progress = f;
-  }
-
-  // REQUIRES: write_mu and mu held. Ends a build: the claim is released and
-  // the map serves again, with the error if any.
-  static void FinishBuild(Entry& e, const Status& st) {
-    e.state = MapState::kReady;  // refined by StateOf
-    e.phase.clear();
-    e.progress = st.ok() ? 1.0 : 0.0;
-    e.message = st.ok() ? "" : st.message();
-  }
-
-  // REQUIRES: mu held. Swaps a new generation in.
-  static void Serve(Entry& e, BuildOutput out) {
-    e.record = std::move(out.record);
-    e.snapshot = std::move(out.snapshot);
-  }
-
-  // Ok when a commit of `traverse` can start (takes mu; a commit calls it
-  // again under write_mu, where the answer cannot change). Not building.
-  Status CheckCommittable(const std::string& map, const Entry& e, const std::string& traverse,
-                          Manifest* manifest) const;
-  Status LoadAll();
-  std::shared_ptr<Entry> LoadMap(const std::string& name, uint32_t id);
-};
 
 Status MapStore::Impl::CheckCommittable(const std::string& map, const Entry& e, const std::string& traverse,
                                         Manifest* manifest) const {
@@ -179,6 +43,26 @@ Status MapStore::Impl::CheckCommittable(const std::string& map, const Entry& e, 
     cfg = e.record.config;
   }
   return CheckStagedFrames(cfg, traverse, *manifest);
+}
+
+// Staging manifests whose staging file does not exist (a store restored
+// from a backup, which holds no staging files, or a file removed by hand)
+// describe frames that are gone: their entries are deleted, so the uploader
+// sees nothing staged and sends the traverse again from frame 0.
+Status MapStore::Impl::ForgetLostStaging(const std::string& name, Entry& e) {
+  KvStore::Batch b;
+  for (auto it = e.staging.begin(); it != e.staging.end();) {
+    std::error_code ec;
+    if (std::filesystem::exists(StagingPath(e.dir, it->first), ec)) {
+      ++it;
+      continue;
+    }
+    b.DeleteRange(Cf::kMeta, keys::Manifest(e.record.id, it->first, 0),
+                  keys::Manifest(e.record.id, it->first, UINT64_MAX));
+    Log("staging_lost", name, "staged frames of traverse '" + it->first + "' have no staging file; upload it again");
+    it = e.staging.erase(it);
+  }
+  return b.Count() ? e.kv->Write(b, opts.sync) : Status::Ok();
 }
 
 // An entry for every map of the catalog, each loaded from its own database;
@@ -206,6 +90,7 @@ std::shared_ptr<MapStore::Impl::Entry> MapStore::Impl::LoadMap(const std::string
   if (!stored->record.ok()) return fail(stored->record.status());
   e->record = std::move(stored->record).value();
   e->staging = std::move(stored->staging);
+  if (Status st = ForgetLostStaging(name, *e); !st.ok()) return fail(st);
   for (const auto& [t, m] : e->staging) staged_bytes += PayloadBytes(m, e->record.config.dim);
   if (size_t n = RemoveOrphanStagingFiles(e->dir, e->staging))
     Log("orphans_removed", name, std::to_string(n) + " staging file(s) of finished uploads removed");
@@ -552,26 +437,6 @@ size_t MapStore::storage_errors() const {
   return n + (impl_->catalog && !impl_->catalog->kv().storage_error().empty());
 }
 
-// The catalog, then each map's database as of its last write (a map is
-// never written during its checkpoint: its write lock is held).
-Status MapStore::Backup(const std::string& dir) {
-  Impl& I = *impl_;
-  std::lock_guard<std::mutex> c(I.catalog_mu);
-  if (!I.catalog) return Status::Unavailable("store is closed");
-  std::vector<std::shared_ptr<Impl::Entry>> entries;
-  {
-    std::lock_guard<std::mutex> l(I.mu);
-    for (const auto& [name, e] : I.maps) entries.push_back(e);
-  }
-  return I.catalog->Backup(dir, [&](const std::function<Status(uint32_t, KvStore&)>& copy) -> Status {
-    for (const auto& e : entries) {
-      std::lock_guard<std::mutex> w(e->write_mu);
-      if (e->kv && !e->deleted) DELTAMAP_RETURN_IF_ERROR(copy(e->record.id, *e->kv));
-    }
-    return Status::Ok();
-  });
-}
-
 Status MapStore::Close() {
   if (!impl_) return Status::Ok();
   std::lock_guard<std::mutex> c(impl_->catalog_mu);
@@ -585,8 +450,9 @@ Status MapStore::Close() {
   for (auto& [name, e] : maps) {
     std::lock_guard<std::mutex> w(e->write_mu);
     if (!e->kv) continue;
+    // Closed, not reset: a request that found this entry before a Replace()
+    // may still read its storage_error() (a closed store answers it).
     if (Status st = e->kv->Close(); !st.ok() && s.ok()) s = st;
-    e->kv.reset();
   }
   if (Status st = impl_->catalog->Close(); !st.ok() && s.ok()) s = st;
   impl_->catalog.reset();

@@ -6,6 +6,7 @@
 #include <new>
 
 #include "deltamap/api/build_pool.h"
+#include "deltamap/api/follower.h"
 #include "deltamap/api/wire.h"
 #include "router.h"
 
@@ -97,6 +98,11 @@ HttpResponse Guarded(const Route& r, const Call& call, const RestOptions& o) {
   return ErrorResponse(Status::Internal("internal error while serving the request: " + what), call.rid());
 }
 
+std::string ReadOnlyReason(const Follower& f) {
+  return "this server is a read-only follower of the backups in '" + f.backup_dir() +
+         "'; send map writes to the writer that makes them";
+}
+
 }  // namespace
 
 bool Authenticated(const HttpRequest& req, const RestOptions& o) {
@@ -125,6 +131,9 @@ HttpResponse RestApi::Handle(const HttpRequest& req) {
                          req.request_id, m.path_known ? 405 : 404);
   }
   if (Status s = Authorize(req, m.route->role, opts_); !s.ok()) return ErrorResponse(s, req.request_id);
+  if (opts_.follower && m.route->role == Role::kAdmin && req.method != "GET") {
+    return ErrorResponse(Status::FailedPrecondition(ReadOnlyReason(*opts_.follower)), req.request_id);
+  }
   Services svc{store_, sessions_, *builds_, opts_, shutting_down_};
   return Guarded(*m.route, Call{req, m.params, svc}, opts_);
 }

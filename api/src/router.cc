@@ -65,7 +65,7 @@ Route::Route(const char* m, const char* t, Role r, BodySize b, HttpResponse (&h)
 const std::vector<Route>& RouteTable() {
   static const std::vector<Route> table = [] {
     std::vector<Route> all;
-    for (auto group : {MapRoutes, TraverseRoutes, SessionRoutes, MatchRoutes, ProbeRoutes}) {
+    for (auto group : {MapRoutes, TraverseRoutes, SessionRoutes, MatchRoutes, ProbeRoutes, AdminRoutes}) {
       for (auto& r : group()) all.push_back(std::move(r));
     }
     return all;

@@ -67,5 +67,6 @@ std::vector<Route> TraverseRoutes();
 std::vector<Route> SessionRoutes();
 std::vector<Route> MatchRoutes();
 std::vector<Route> ProbeRoutes();
+std::vector<Route> AdminRoutes();
 
 }  // namespace deltamap::api

@@ -1,4 +1,5 @@
 // Probes: liveness, readiness, version; /metrics is answered by the server.
+#include "deltamap/api/follower.h"
 #include "deltamap/api/wire.h"
 #include "handler_util.h"
 #include "router.h"
@@ -16,6 +17,10 @@ HttpResponse Version(const Call& c) { return JsonResponse(200, wire::EncodeVersi
 // says ready or not, never what the server holds.
 HttpResponse Readyz(const Call& c) {
   if (c.svc.shutting_down) return JsonResponse(503, wire::EncodeReadiness("shutting_down", {}));
+  // A follower is ready once it serves a backup (its maps come whole).
+  if (c.svc.opts.follower && c.svc.opts.follower->state().serving == 0) {
+    return JsonResponse(503, wire::EncodeReadiness("waiting_for_backup", {}));
+  }
   const bool show = Authenticated(c.req, c.svc.opts);
   std::vector<std::pair<std::string, std::string>> maps;
   bool ready = true;

@@ -97,6 +97,8 @@ const std::map<std::string, Help>& OptionHelp() {
       {"--list", {"", "write the file names, one per line, in row order"}},
       {"--data-dir", {"", "the store directory (required)"}},
       {"--chunk", {"4096", "frames per ingest chunk"}},
+      {"store restore --data-dir", {"", "the new data directory to restore into (must not exist)"}},
+      {"--id", {"the newest", "backup id to restore"}},
   };
   return h;
 }

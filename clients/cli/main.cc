@@ -107,6 +107,7 @@ offline commands (local files, no server):
     status [MAP]
     delete MAP [TRAVERSE]
     backup OUT_DIR                                  consistent checkpoint; open it with --data-dir
+    restore BACKUP_DIR [--id N]                     a backup of POST /v1/admin/backups into a new --data-dir
     match MAP query.npy [--seqmatch LS] [--candidates K] [--causal] [--out matches.csv]
   synth --out-dir DIR [--frames 2000] [--dim 64] [--seed 7] [--speed 0.8,1.2]
         [--offset 3] [--noise 2] [--correlation 0.9]
@@ -610,12 +611,12 @@ int Slice(int argc, char** argv) {
 }
 
 int Store(int argc, char** argv) {
-  if (argc < 3) Fail("store needs a command (create, ingest, positions, status, delete, backup, match)");
+  if (argc < 3) Fail("store needs a command (create, ingest, positions, status, delete, backup, restore, match)");
   const std::string sub = argv[2];
-  Args a = deltamap::cli::Parse(
-      argc, argv, 3, "store " + sub,
-      {"--data-dir", "--dim", "--op", "-L", "--pca", "--seqmatch", "--index", "--chunk", "--candidates", "--out"},
-      {"--causal"});
+  Args a = deltamap::cli::Parse(argc, argv, 3, "store " + sub,
+                                {"--data-dir", "--dim", "--op", "-L", "--pca", "--seqmatch", "--index", "--chunk",
+                                 "--candidates", "--out", "--id"},
+                                {"--causal"});
   const std::string dir = a.values.count("--data-dir") ? a.values.at("--data-dir") : "";
   if (dir.empty()) Fail("store " + sub + " needs --data-dir DIR");
   auto need = [&](size_t n, const char* what) {
@@ -646,6 +647,10 @@ int Store(int argc, char** argv) {
   } else if (sub == "backup") {
     need(1, "OUT_DIR");
     FailIf(dc::StoreBackup(dir, a.positional[0], std::cout));
+  } else if (sub == "restore") {
+    need(1, "BACKUP_DIR");
+    const uint64_t id = a.values.count("--id") ? static_cast<uint64_t>(ToInt("--id", a.values.at("--id"))) : 0;
+    FailIf(dc::StoreRestore(a.positional[0], id, dir, std::cout));
   } else if (sub == "match") {
     need(2, "MAP query.npy");
     deltamap::api::MatchParams p;

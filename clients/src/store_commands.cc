@@ -5,12 +5,14 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <iostream>
 
+#include "deltamap/api/backups.h"
 #include "deltamap/api/map_store.h"
 #include "deltamap/api/matcher.h"
 #include "deltamap/clients/offline.h"
@@ -172,6 +174,31 @@ Status StoreBackup(const std::string& dir, const std::string& to, std::ostream& 
   DELTAMAP_ASSIGN_OR_RETURN(auto store, OpenStore(dir));
   DELTAMAP_RETURN_IF_ERROR(store->Backup(to));
   out << "backup of " << dir << " written to " << to << " (open it with --data-dir " << to << ")\n";
+  return Status::Ok();
+}
+
+Status StoreRestore(const std::string& backup_dir, uint64_t id, const std::string& to, std::ostream& out) {
+  DELTAMAP_ASSIGN_OR_RETURN(std::vector<api::BackupManifest> all, api::ListBackups(backup_dir));
+  if (all.empty()) return Status::NotFound("no backup in '" + backup_dir + "'");
+  const api::BackupManifest* m = &all.back();
+  if (id != 0) {
+    auto it = std::find_if(all.begin(), all.end(), [id](const api::BackupManifest& b) { return b.id == id; });
+    if (it == all.end()) return Status::NotFound("no backup " + std::to_string(id) + " in '" + backup_dir + "'");
+    m = &*it;
+  }
+  DELTAMAP_RETURN_IF_ERROR(api::RestoreBackup(backup_dir, *m, to));
+  DELTAMAP_ASSIGN_OR_RETURN(auto store, OpenStore(to));
+  for (const auto& e : m->maps) {
+    DELTAMAP_ASSIGN_OR_RETURN(api::MapStatus s, store->GetStatus(e.name));
+    if (s.generation != e.generation) {
+      return Status::Corruption("restored map '" + e.name + "' is at generation " + std::to_string(s.generation) +
+                                ", the backup says " + std::to_string(e.generation));
+    }
+    out << e.name << ": generation " << e.generation << ", " << e.frames << " frames, " << api::MapStateName(s.state)
+        << "\n";
+  }
+  out << "backup " << m->id << " of " << backup_dir << " restored into " << to << " (serve it with --data-dir " << to
+      << ")\n";
   return Status::Ok();
 }
 

@@ -17,6 +17,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "deltamap/api/follower.h"
 #include "deltamap/api/map_store.h"
 #include "deltamap/api/rest.h"
 #include "deltamap/api/session.h"
@@ -53,6 +54,10 @@ const Flag kFlags[] = {
     {"max-staging-bytes", "0", "bytes of uploads in progress over all maps at most (507 beyond; 0 = no quota)", false},
     {"max-connections", "4096", "open connections at most (503 beyond; keep the fd limit above it)", false},
     {"node-id", "", "this node's name in session ids {map}~{node}~{random} (default: the host name)", false},
+    {"backup-dir", "", "directory POST /v1/admin/backups writes backups into (empty = backups off)", false},
+    {"backup-keep", "4", "newest backups kept in --backup-dir (at least 2)", false},
+    {"follow", "", "follow the backups in this directory: serve the newest, read-only (empty = a writer)", false},
+    {"follow-interval", "5", "seconds between looks for a newer backup when following", false},
 };
 
 [[noreturn]] void Die(const std::string& msg) {
@@ -181,16 +186,57 @@ void LogStart(const Config& cfg) {
   }
 }
 
-std::unique_ptr<deltamap::api::MapStore> OpenStore(const Config& cfg) {
+deltamap::api::MapStoreOptions StoreOptionsOf(const Config& cfg) {
   deltamap::api::MapStoreOptions mo;
   mo.path = cfg.at("data-dir");
   mo.max_staging_bytes = static_cast<uint64_t>(Num(cfg, "max-staging-bytes"));
   mo.log = [](const std::string& ev, const std::string& map, const std::string& detail) {
     Log("warn", ev, {{"map", map}, {"detail", detail}});
   };
-  auto store = deltamap::api::MapStore::Open(mo);
+  return mo;
+}
+
+// What the server serves: its own store (a writer), or a follower's.
+struct Serving {
+  std::unique_ptr<deltamap::api::MapStore> own;
+  std::unique_ptr<deltamap::api::Follower> follower;
+  deltamap::api::MapStore& store() { return follower ? follower->store() : *own; }
+};
+
+Serving OpenStore(const Config& cfg) {
+  Serving s;
+  if (!cfg.at("follow").empty()) {
+    if (!cfg.at("backup-dir").empty()) Die("--follow and --backup-dir are both set: a follower makes no backups");
+    deltamap::api::Follower::Options fo{cfg.at("follow"), cfg.at("data-dir"), StoreOptionsOf(cfg)};
+    auto f = deltamap::api::Follower::Open(std::move(fo));
+    if (!f.ok()) Die(f.status().ToString());
+    s.follower = std::move(f).value();
+    return s;
+  }
+  auto store = deltamap::api::MapStore::Open(StoreOptionsOf(cfg));
   if (!store.ok()) Die(store.status().ToString());
-  return std::move(store).value();
+  s.own = std::move(store).value();
+  return s;
+}
+
+// A follower looks for a newer backup every --follow-interval seconds until
+// *stop, logging each swap and each new error once.
+void Follow(const std::atomic<bool>& stop, deltamap::api::Follower& f, double interval_s,
+            deltamap::server::Metrics& metrics) {
+  std::string last_error;
+  while (!stop) {
+    auto swapped = f.Poll();
+    const auto st = f.state();
+    metrics.SetFollower(static_cast<double>(st.serving), static_cast<double>(st.newest), !st.error.empty());
+    if (swapped.ok() && *swapped) {
+      Log("info", "serving backup", {{"backup", st.serving}, {"restore_s", st.last_restore_s}});
+    }
+    if (!st.error.empty() && st.error != last_error) Log("error", "following backups failed", {{"detail", st.error}});
+    last_error = st.error;
+    const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(interval_s);
+    while (!stop && std::chrono::steady_clock::now() < until)
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
 }
 
 deltamap::api::RestOptions RestOptionsOf(const Config& cfg, deltamap::api::ApiObserver* observer) {
@@ -199,6 +245,10 @@ deltamap::api::RestOptions RestOptionsOf(const Config& cfg, deltamap::api::ApiOb
   ro.vehicle_key = cfg.at("vehicle-key");
   ro.max_body_bytes = static_cast<size_t>(Num(cfg, "max-body-bytes"));
   ro.version = deltamap::server::Version();
+  ro.backup_dir = cfg.at("backup-dir");
+  ro.backup_keep = static_cast<uint32_t>(Num(cfg, "backup-keep"));
+  if (ro.backup_keep < 2)
+    Die("--backup-keep must be at least 2 (the newest stays restorable while the next is written)");
   ro.observer = observer;
   ro.log_error = [](const std::string& what, const std::string& detail) { Log("error", what, {{"detail", detail}}); };
   return ro;
@@ -244,7 +294,8 @@ int main(int argc, char** argv) {
   sigaddset(&set, SIGINT);
   pthread_sigmask(SIG_BLOCK, &set, nullptr);
 
-  auto store = OpenStore(cfg);
+  Serving serving = OpenStore(cfg);
+  deltamap::api::MapStore* store = &serving.store();
   deltamap::api::SessionLimits lim;
   lim.idle_ttl_s = Num(cfg, "session-ttl");
   lim.max_sessions = static_cast<size_t>(Num(cfg, "max-sessions"));
@@ -252,19 +303,29 @@ int main(int argc, char** argv) {
   lim.node_id = NodeId(cfg);
   deltamap::api::SessionManager sessions(*store, lim);
   deltamap::server::Metrics metrics(deltamap::server::Version());
-  deltamap::api::RestApi api(*store, sessions, RestOptionsOf(cfg, &metrics));
+  deltamap::api::RestOptions ro = RestOptionsOf(cfg, &metrics);
+  ro.node_id = lim.node_id;
+  ro.follower = serving.follower.get();
+  deltamap::api::RestApi api(*store, sessions, ro);
   deltamap::server::HttpServer server(api, &metrics, so);
   if (auto s = server.Start(); !s.ok()) Die(s.ToString());
   Log("info", "serving", {{"listen", so.host + ":" + std::to_string(server.port())}, {"data_dir", cfg.at("data-dir")}});
 
   std::atomic<bool> stop{false};
   std::thread housekeeping([&] { Housekeeping(stop, sessions, *store, cfg.at("data-dir"), metrics); });
+  std::thread follow;
+  if (serving.follower) {
+    const double interval = Num(cfg, "follow-interval");
+    if (interval < 0.1) Die("--follow-interval must be at least 0.1 seconds");
+    follow = std::thread([&serving, &stop, &metrics, interval] { Follow(stop, *serving.follower, interval, metrics); });
+  }
   int sig = 0;
   sigwait(&set, &sig);
   Log("info", "shutting down", {{"signal", sig}, {"grace_s", Num(cfg, "shutdown-grace")}});
   server.Shutdown(Num(cfg, "shutdown-grace"));
   stop = true;
   housekeeping.join();
+  if (follow.joinable()) follow.join();
   store->CancelBuilds();  // each stops at its next step; its map serves its last generation
   if (api.builds_running()) Log("info", "cancelling builds", {{"builds", api.builds_running()}});
   api.WaitForBuilds();  // a build must never run under a closed store

@@ -101,6 +101,17 @@ struct Metrics::Impl {
                                 .Name("deltamap_data_dir_bytes")
                                 .Help("The data directory's file system: free (to unprivileged users) and total")
                                 .Register(*reg);
+  Family<Gauge>& follower = prometheus::BuildGauge()
+                                .Name("deltamap_follower_backup")
+                                .Help("A follower's backups: the one it serves and the newest it saw (0 on a writer)")
+                                .Register(*reg);
+  Gauge& follower_serving = follower.Add({{"kind", "serving"}});
+  Gauge& follower_newest = follower.Add({{"kind", "newest"}});
+  Gauge& follower_error = prometheus::BuildGauge()
+                              .Name("deltamap_follower_poll_failing")
+                              .Help("1 while a follower's last look for a newer backup failed, else 0")
+                              .Register(*reg)
+                              .Add({});
   Gauge& data_free = data_dir.Add({{"kind", "free"}});
   Gauge& data_total = data_dir.Add({{"kind", "total"}});
   Family<Gauge>& points =
@@ -231,6 +242,12 @@ void Metrics::SetMaps(const std::vector<api::MapStatus>& maps) {
 void Metrics::SetDataDirSpace(double free_bytes, double total_bytes) {
   impl_->data_free.Set(free_bytes);
   impl_->data_total.Set(total_bytes);
+}
+
+void Metrics::SetFollower(double serving, double newest, bool failing) {
+  impl_->follower_serving.Set(serving);
+  impl_->follower_newest.Set(newest);
+  impl_->follower_error.Set(failing ? 1 : 0);
 }
 
 void Metrics::OnFrames(api::MatchKind kind, const api::FrameOutcomes& f, double seconds) {

@@ -6,6 +6,7 @@
 #include <rocksdb/options.h>
 #include <rocksdb/slice_transform.h>
 #include <rocksdb/table.h>
+#include <rocksdb/utilities/backup_engine.h>
 #include <rocksdb/utilities/checkpoint.h>
 #include <rocksdb/write_batch.h>
 #include <rocksdb/write_buffer_manager.h>
@@ -266,6 +267,52 @@ Status KvStore::Checkpoint(const std::string& dir) {
   if (!s.ok()) return FromRocks(s, "checkpoint");
   std::unique_ptr<rocksdb::Checkpoint> owned(cp);
   return FromRocks(owned->CreateCheckpoint(dir), "checkpoint into '" + dir + "'");
+}
+
+namespace {
+
+Result<BackupInfo> LastBackup(rocksdb::BackupEngine& be, const std::string& dir) {
+  std::vector<rocksdb::BackupInfo> all;
+  be.GetBackupInfo(&all);
+  if (all.empty()) return Status::Internal("backup in '" + dir + "' left no backup behind");
+  const rocksdb::BackupInfo& b = all.back();
+  return BackupInfo{b.backup_id, b.timestamp, b.size, b.number_files};
+}
+
+}  // namespace
+
+Result<BackupInfo> KvStore::Backup(const std::string& backup_dir) {
+  if (!impl_->db) return Status::Unavailable("store is closed");
+  rocksdb::BackupEngineOptions bo(backup_dir);
+  bo.sync = true;
+  rocksdb::BackupEngine* raw = nullptr;
+  rocksdb::IOStatus s = rocksdb::BackupEngine::Open(bo, impl_->db->GetEnv(), &raw);
+  if (!s.ok()) return FromRocks(s, "open backup directory '" + backup_dir + "'");
+  std::unique_ptr<rocksdb::BackupEngine> be(raw);
+  rocksdb::CreateBackupOptions co;
+  co.flush_before_backup = true;  // the WAL is not copied; nothing acknowledged is left out
+  if (s = be->CreateNewBackup(co, impl_->db); !s.ok()) return FromRocks(s, "backup into '" + backup_dir + "'");
+  return LastBackup(*be, backup_dir);
+}
+
+Status KvStore::PurgeBackups(const std::string& backup_dir, uint32_t keep) {
+  rocksdb::BackupEngine* raw = nullptr;
+  rocksdb::IOStatus s =
+      rocksdb::BackupEngine::Open(rocksdb::BackupEngineOptions(backup_dir), rocksdb::Env::Default(), &raw);
+  if (!s.ok()) return FromRocks(s, "open backup directory '" + backup_dir + "'");
+  std::unique_ptr<rocksdb::BackupEngine> be(raw);
+  return FromRocks(be->PurgeOldBackups(keep), "purge old backups in '" + backup_dir + "'");
+}
+
+Status KvStore::RestoreBackup(const std::string& backup_dir, uint32_t id, const std::string& db_dir) {
+  rocksdb::BackupEngineOptions bo(backup_dir);
+  rocksdb::BackupEngineReadOnly* raw = nullptr;
+  rocksdb::IOStatus s = rocksdb::BackupEngineReadOnly::Open(bo, rocksdb::Env::Default(), &raw);
+  if (!s.ok()) return FromRocks(s, "open backup directory '" + backup_dir + "'");
+  std::unique_ptr<rocksdb::BackupEngineReadOnly> be(raw);
+  rocksdb::RestoreOptions ro;
+  s = be->RestoreDBFromBackup(ro, id, db_dir, db_dir);
+  return FromRocks(s, "restore backup " + std::to_string(id) + " of '" + backup_dir + "' into '" + db_dir + "'");
 }
 
 Status KvStore::Flush() {

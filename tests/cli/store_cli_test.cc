@@ -10,6 +10,7 @@
 #include "../testing/shell.h"
 #include "../testing/temp_dir.h"
 #include "../testing/test_util.h"
+#include "deltamap/api/backups.h"
 #include "deltamap/api/map_store.h"
 #include "deltamap/clients/offline.h"
 
@@ -71,6 +72,34 @@ TEST_F(StoreCliTest, CreateIngestStatusMatchBackupDelete) {
   EXPECT_NE(restored.second.find("traverse summer: 1200 frames, 1193 vectors (centres 4..1196), positions"),
             std::string::npos)
       << restored.second;
+}
+
+TEST_F(StoreCliTest, RestoreTurnsAServerBackupIntoADataDirectory) {
+  ASSERT_EQ(Sh(Store("create m --dim 64 -L 8 --pca 32")).first, 0);
+  ASSERT_EQ(Sh(Store("ingest m ref " + P("ref.npy"))).first, 0);
+  {  // what POST /v1/admin/backups does, twice: the map at generation 1, then 2
+    deltamap::api::MapStoreOptions o;
+    o.path = P("db");
+    auto store = std::move(deltamap::api::MapStore::Open(o)).value();
+    ASSERT_TRUE(deltamap::api::CreateBackup(*store, {P("bk"), 4, "w"}).ok());
+    ASSERT_TRUE(store->DeleteTraverse("m", "ref").ok());
+    ASSERT_TRUE(deltamap::api::CreateBackup(*store, {P("bk"), 4, "w"}).ok());
+  }
+  auto newest = Sh(B() + " store restore " + P("bk") + " --data-dir " + P("new"));
+  ASSERT_EQ(newest.first, 0) << newest.second;
+  EXPECT_NE(newest.second.find("m: generation 2, 0 frames"), std::string::npos) << newest.second;
+  EXPECT_NE(newest.second.find("backup 2 of"), std::string::npos) << newest.second;
+  auto first = Sh(B() + " store restore " + P("bk") + " --id 1 --data-dir " + P("old"));
+  ASSERT_EQ(first.first, 0) << first.second;
+  EXPECT_NE(first.second.find("m: generation 1, 1193 frames, ready"), std::string::npos) << first.second;
+  auto st = Sh(B() + " store status --data-dir " + P("old"));
+  EXPECT_NE(st.second.find("map m: ready, generation 1, 1193 vectors"), std::string::npos) << st.second;
+  auto again = Sh(B() + " store restore " + P("bk") + " --data-dir " + P("old"));
+  EXPECT_NE(again.first, 0);
+  EXPECT_NE(again.second.find("exists"), std::string::npos) << again.second;
+  auto missing = Sh(B() + " store restore " + P("bk") + " --id 9 --data-dir " + P("x"));
+  EXPECT_NE(missing.first, 0);
+  EXPECT_NE(missing.second.find("no backup 9"), std::string::npos) << missing.second;
 }
 
 TEST_F(StoreCliTest, IngestResumesAfterTheStagedPrefix) {

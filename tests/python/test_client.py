@@ -239,6 +239,37 @@ class ClientTest(unittest.TestCase):
         finally:
             proxy.close()
 
+    def test_a_lost_session_is_reopened_and_its_answers_keep_their_numbering(self):
+        c, _, _ = self.build_map("m9", sequence="seqmatch")
+        s = c.open_session("m9", seqmatch_length=5)
+        first = s.post(self.qry[0:50])
+        old_id = s.id
+        c.close_session(s.id)  # as a node restart would: the session is gone (404)
+        with self.assertLogs("deltamap_client", level="WARNING") as logs:
+            second = s.post(self.qry[50:100])
+        self.assertEqual(s.reopens, 1)
+        self.assertNotEqual(s.id, old_id)
+        self.assertIn("reopened as " + s.id, logs.output[0])
+        self.assertIn("404", logs.output[0])
+        self.assertEqual(s.options, {"seqmatch_length": 5})
+        self.assertEqual(c.session_state(s.id)["next_seq"], 50)  # the batch went to the new session's seq 0..49
+        # This object's numbering goes on: seq 50..99; the new session warmed up again (L - 1 = 7 frames).
+        self.assertEqual([f["seq"] for f in second], list(range(50, 100)))
+        self.assertEqual([f["status"] for f in second[:7]], ["warming_up"] * 7)
+        matched = [f for f in second if f["match"]]
+        self.assertTrue(all(f["centre"] >= 50 for f in matched))
+        ok = sum(1 for f in matched if abs(f["match"]["frame"] - f["centre"]) <= 2)
+        self.assertGreater(ok / len(matched), 0.8)
+        self.assertEqual(len(first), 50)
+        third = s.post(self.qry[100:110])
+        self.assertEqual([f["seq"] for f in third], list(range(100, 110)))
+        # Without reopen the loss is the caller's.
+        n = c.open_session("m9", reopen=False)
+        c.close_session(n.id)
+        with self.assertRaises(DeltamapError) as e:
+            n.post(self.qry[0:10])
+        self.assertEqual(e.exception.status, 404)
+
     def test_resume_sends_only_the_missing_chunks(self):
         c = self.client()
         c.create_map("m3", dim=24, delta_length=8, pca_components=0)

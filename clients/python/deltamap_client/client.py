@@ -221,14 +221,16 @@ class Client:
         return self._t.json("PUT", path, {"positions": [list(map(float, p)) for p in positions]})
 
     # -- sessions --------------------------------------------------------
-    def open_session(self, map_name: str, **options: Any) -> Session:
+    def open_session(self, map_name: str, reopen: bool = True, **options: Any) -> Session:
         """Opens a session on a map and returns it (a context manager).
 
         Options (docs/api.md): ``sequence``, ``seqmatch_length``,
         ``candidates``, ``max_ratio``, ``search``, ``velocities``, ``lag``, ...
+        With ``reopen`` (the default) a lost session is reopened by
+        ``Session.post`` (see Session).
         """
         info = self._t.json("POST", "/v1/maps/%s/sessions" % self._q(map_name), options)
-        return Session(self, info["session_id"], info)
+        return Session(self, info["session_id"], info, map_name=map_name, options=options, reopen=reopen)
 
     def post_frames(self, session: Union[Session, str], seq: int, frames: FramesLike, retries: int = 5,
                     backoff: float = 0.1) -> List[Json]:

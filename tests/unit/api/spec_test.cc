@@ -135,7 +135,9 @@ class SpecDriver {
     so.path = dir_.path();
     store_ = std::move(MapStore::Open(so)).value();
     sessions_ = std::make_unique<SessionManager>(*store_, SessionLimits{});
-    api_ = std::make_unique<RestApi>(*store_, *sessions_, RestOptions{});
+    RestOptions ro;
+    ro.backup_dir = dir_.path("backups");
+    api_ = std::make_unique<RestApi>(*store_, *sessions_, ro);
   }
   json Call(const std::string& method, const std::string& path, std::string body = "",
             std::map<std::string, std::string> query = {}, std::map<std::string, std::string> headers = {}) {
@@ -199,6 +201,8 @@ void DriveEveryRoute(SpecDriver& d) {
   d.Call("GET", "/v1/sessions/" + id);
   d.Call("GET", "/v1/sessions");
   d.Call("GET", "/v1/sessions/" + id + "/trace", "", {{"since", "5"}});
+  d.Call("POST", "/v1/admin/backups");
+  d.Call("GET", "/v1/admin/backups");
   d.Call("GET", "/v1/maps/m/traverses/ref/positions");
   d.Call("GET", "/v1/maps/m/traverses/second/positions");  // 404: none
   d.Call("DELETE", "/v1/sessions/" + id);

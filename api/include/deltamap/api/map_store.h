@@ -108,8 +108,34 @@ class MapStore {
   // Cannot be undone; the store still reads and takes short writes.
   void CancelBuilds();
 
-  // Consistent copy of the whole store into `dir`; MapStore::Open(dir) restores it.
+  // Consistent copy of the whole store into `dir` (RocksDB checkpoints, hard
+  // links on the same filesystem); MapStore::Open(dir) opens it as it is.
   Status Backup(const std::string& dir);
+  // One database of the store, as VisitDatabases passes it: the catalog
+  // (map empty, id 0) or a map's, with the generation and rows it serves.
+  struct DatabaseRef {
+    std::string map;
+    uint32_t id = 0;
+    uint64_t generation = 0;
+    uint64_t frames = 0;
+    storage::KvStore* kv = nullptr;
+  };
+  // Calls `fn` with the catalog's database, then with each map's, in id
+  // order, for consistent copies (checkpoints, backups): the catalog lock is
+  // held throughout (no map is created or deleted) and each map's write lock
+  // while `fn` runs on it (no write changes it; a running build keeps its
+  // invisible vectors, which the copy's Open() removes as orphans). Maps
+  // whose database could not be opened are skipped. Stops at the first error.
+  Status VisitDatabases(const std::function<Status(const DatabaseRef&)>& fn);
+  // Serves what `fresh` holds from now on (a follower taking a newer
+  // backup): its catalog and maps replace this store's, atomically for
+  // readers, and this store's old databases are closed. Sessions and
+  // searches already holding a snapshot keep it (snapshots need no
+  // database). `fresh` must share this store's Engine and take no writes
+  // meanwhile. Returns the old databases' close status.
+  Status Replace(std::unique_ptr<MapStore> fresh);
+  // The directory this store's catalog and maps live under.
+  std::string path() const;
   Status Close();
   uint64_t staged_bytes() const;  // float32 payload of every staged chunk
   // Databases (maps and the catalog) whose writes are stopped by a storage

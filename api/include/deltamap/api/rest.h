@@ -28,6 +28,8 @@
 
 namespace deltamap::api {
 
+class Follower;
+
 struct HttpRequest {
   std::string method;  // "GET", "PUT", ...
   std::string path;    // without the query string
@@ -94,6 +96,15 @@ struct RestOptions {
   size_t max_match_entries = size_t{16} << 20;     // query frames x candidates of a batch match (~512 MB of lists)
   size_t build_workers = 1;  // builds (commits, traverse deletions) run at once; more wait in a queue
   std::string version = "0.1.0";
+  // Backups (POST /v1/admin/backups) go into this directory; empty = no
+  // backups (the route answers 409 saying how to enable them).
+  std::string backup_dir;
+  uint32_t backup_keep = 4;  // newest backups kept in backup_dir (at least 2)
+  std::string node_id;       // this node's name, recorded in its backups
+  // Set on a follower (not owned): the server is read-only (every map write
+  // answers 409 naming the directory it follows), /readyz is 503 until the
+  // first backup is served, and GET /v1/admin/backups shows what it serves.
+  const Follower* follower = nullptr;
   ApiObserver* observer = nullptr;  // not owned; may be null
   // One line per failure the caller did not cause (an exception in a handler
   // or a build, a build that failed); stderr when unset.

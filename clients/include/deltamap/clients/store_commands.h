@@ -26,6 +26,10 @@ Status StoreFrameIds(const std::string& dir, const std::string& map, const std::
 Status StoreStatus(const std::string& dir, const std::string& map, std::ostream& out);  // map empty = all
 Status StoreDelete(const std::string& dir, const std::string& map, const std::string& traverse, std::ostream& out);
 Status StoreBackup(const std::string& dir, const std::string& to, std::ostream& out);
+// Restores backup `id` (0 = the newest) of a backup directory written by
+// POST /v1/admin/backups into the new data directory `to`, and checks that
+// it opens with every map of the manifest at its generation.
+Status StoreRestore(const std::string& backup_dir, uint64_t id, const std::string& to, std::ostream& out);
 // Matches a query traverse against the map; writes the `deltamap match` CSV
 // (match = frame within the matched traverse).
 Status StoreMatch(const std::string& dir, const std::string& map, const std::string& query_npy,

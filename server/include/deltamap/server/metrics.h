@@ -29,6 +29,8 @@ class Metrics : public api::ApiObserver {
   // series of maps no longer listed are removed.
   void SetMaps(const std::vector<api::MapStatus>& maps);
   void SetDataDirSpace(double free_bytes, double total_bytes);  // the file system of --data-dir
+  // A follower's backup ids (serving, newest seen) and whether its last poll failed.
+  void SetFollower(double serving, double newest, bool failing);
   // api::ApiObserver
   void OnFrames(api::MatchKind kind, const api::FrameOutcomes& frames, double seconds) override;
   void OnBuildSeconds(double seconds) override;

@@ -81,6 +81,14 @@ struct StoreOptions {
   std::shared_ptr<Engine> engine;
 };
 
+// One backup of one database in a BackupEngine directory.
+struct BackupInfo {
+  uint32_t id = 0;
+  int64_t timestamp = 0;  // seconds since the epoch
+  uint64_t size = 0;      // bytes of every file the backup needs, shared or not
+  uint32_t files = 0;
+};
+
 class KvStore {
  public:
   class Batch {
@@ -128,6 +136,21 @@ class KvStore {
   // Consistent on-disk copy (hard links where possible) into a new directory.
   // Opening that directory with Open() restores it.
   Status Checkpoint(const std::string& dir);
+  // Adds a backup of this database to the RocksDB BackupEngine directory
+  // `backup_dir` (created if missing), after flushing the memtables, so the
+  // WAL is not needed. Incremental: table and blob files already in
+  // `backup_dir` (same name, size and checksum) are not copied again.
+  // Consistent as of the call; writes may go on meanwhile. Staging files
+  // live outside the database and are not part of it.
+  Result<BackupInfo> Backup(const std::string& backup_dir);
+  // Keeps only the newest `keep` backups of `backup_dir`, deleting the files
+  // no kept backup needs.
+  static Status PurgeBackups(const std::string& backup_dir, uint32_t keep);
+  // Restores backup `id` of `backup_dir` into `db_dir` (created; any
+  // database files there are replaced), verifying each file's checksum.
+  // Another process may be adding backups to `backup_dir` meanwhile;
+  // purging the one being restored makes this fail (kNotFound or kCorruption).
+  static Status RestoreBackup(const std::string& backup_dir, uint32_t id, const std::string& db_dir);
   Status Flush();
   Status Close();
   const std::string& path() const { return path_; }

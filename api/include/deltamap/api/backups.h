@@ -1,0 +1,80 @@
+// Backups of a live map store into a backup directory, and restores of them
+// (docs/scaling.md). A writer adds backups (POST /v1/admin/backups);
+// followers restore the newest one (api/follower.h). Layout:
+//
+//   <dir>/catalog/           RocksDB BackupEngine directory of the catalog's database
+//   <dir>/maps/<id>/         the same for the database of map <id>
+//   <dir>/manifests/<n>.json backup n: the BackupEngine backup of every
+//                            database and each map's generation; written
+//                            last, so a backup without its manifest does not exist
+//   <dir>/LOCK               held (flock) while a backup is written
+//
+// Incremental: each BackupEngine directory shares table and blob files
+// between its backups (same name, size and checksum), so a backup copies only
+// the files written since the last one, plus a few small ones per database.
+// Staging files (uploads in progress) live outside the databases and are
+// never part of a backup. One writer per directory; any number of readers,
+// also while a backup is being written: they see only complete manifests,
+// and the `keep` newest backups stay restorable.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "deltamap/api/map_store.h"
+#include "deltamap/base/status.h"
+
+namespace deltamap::api {
+
+struct BackupManifest {
+  struct Map {
+    std::string name;
+    uint32_t id = 0;
+    uint64_t generation = 0;
+    uint64_t frames = 0;
+    uint32_t backup = 0;  // BackupEngine backup id in <dir>/maps/<id>
+    uint64_t size = 0;    // bytes of that backup's files
+  };
+  uint64_t id = 0;
+  int64_t created = 0;  // seconds since the epoch
+  std::string node;     // the writer's --node-id
+  uint32_t catalog_backup = 0;
+  std::vector<Map> maps;
+  uint64_t size = 0;         // bytes every file of this backup holds, shared with others or not
+  uint64_t bytes_added = 0;  // bytes this backup added to the directory
+  double seconds = 0.0;      // time it took
+};
+
+struct BackupOptions {
+  std::string dir;
+  // Newest backups kept; older manifests, and files only they need, are
+  // removed after each backup. At least 2, so the newest stays restorable
+  // while the next one is written. Default: 4.
+  uint32_t keep = 4;
+  std::string node;  // recorded in the manifest
+};
+
+// Adds a consistent backup of `store` to opts.dir (created if missing):
+// the catalog and each map as of the moment its turn comes, each map under
+// its write lock (MapStore::VisitDatabases). kFailedPrecondition when
+// another backup into the directory is being written (by this process or
+// another); kInvalidArgument for keep < 2.
+Result<BackupManifest> CreateBackup(MapStore& store, const BackupOptions& opts);
+
+// The backups of `dir`, oldest first (a missing directory has none). A
+// manifest that does not parse is kCorruption naming its file.
+Result<std::vector<BackupManifest>> ListBackups(const std::string& dir);
+
+// Restores backup `m` of `dir` into `target`, which must not exist yet: a
+// data directory MapStore::Open() opens, with every file's checksum verified
+// on the way. The index blobs come with it, so opening it loads indexes and
+// never rebuilds them.
+Status RestoreBackup(const std::string& dir, const BackupManifest& m, const std::string& target);
+
+// The manifest's JSON (the file, and the answers of /v1/admin/backups).
+std::string BackupManifestJson(const BackupManifest& m);
+Result<BackupManifest> ParseBackupManifest(std::string_view text);
+
+}  // namespace deltamap::api

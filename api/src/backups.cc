@@ -1,0 +1,250 @@
+// Backups: the manifest codec, the directory lock, CreateBackup (every
+// database through MapStore::VisitDatabases, then the manifest, then
+// retention), ListBackups and RestoreBackup.
+#include "deltamap/api/backups.h"
+
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <set>
+#include <sstream>
+
+#include "wire_json.h"
+
+namespace deltamap::api {
+namespace fs = std::filesystem;
+using wire::Json;
+using wire::OJson;
+
+namespace {
+
+std::string ManifestPath(const std::string& dir, uint64_t id) {
+  return dir + "/manifests/" + std::to_string(id) + ".json";
+}
+std::string MapBackupDir(const std::string& dir, uint32_t map_id) { return dir + "/maps/" + std::to_string(map_id); }
+
+// Bytes of every regular file under `dir`.
+uint64_t DirectoryBytes(const std::string& dir) {
+  uint64_t n = 0;
+  std::error_code ec;
+  for (fs::recursive_directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
+    std::error_code fec;
+    if (it->is_regular_file(fec)) n += it->file_size(fec);
+  }
+  return n;
+}
+
+// flock(2) on <dir>/LOCK for the lifetime of the object.
+class DirLock {
+ public:
+  explicit DirLock(const std::string& dir) : fd_(::open((dir + "/LOCK").c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644)) {}
+  ~DirLock() {
+    if (fd_ >= 0) ::close(fd_);  // releases the lock
+  }
+  DirLock(const DirLock&) = delete;
+  DirLock& operator=(const DirLock&) = delete;
+  Status Acquire(const std::string& dir) {
+    if (fd_ < 0) return Status::Internal("cannot open '" + dir + "/LOCK'");
+    if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+      return Status::FailedPrecondition("a backup into '" + dir + "' is being written; try again when it is done");
+    }
+    return Status::Ok();
+  }
+
+ private:
+  int fd_;
+};
+
+// Writes `text` to `path` through a temporary file, fsynced, then renamed:
+// readers see the whole file or none.
+Status WriteFileAtomically(const std::string& path, const std::string& text) {
+  const std::string tmp = path + ".tmp";
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) return Status::Internal("cannot create '" + tmp + "'");
+  const bool ok = ::write(fd, text.data(), text.size()) == static_cast<ssize_t>(text.size()) && ::fsync(fd) == 0;
+  ::close(fd);
+  if (!ok || std::rename(tmp.c_str(), path.c_str()) != 0) {
+    std::remove(tmp.c_str());
+    return Status::Internal("cannot write '" + path + "'");
+  }
+  const int dfd = ::open(fs::path(path).parent_path().c_str(), O_RDONLY | O_CLOEXEC);
+  if (dfd >= 0) {
+    (void)::fsync(dfd);
+    ::close(dfd);
+  }
+  return Status::Ok();
+}
+
+// Manifest ids present in <dir>/manifests, ascending.
+std::vector<uint64_t> ManifestIds(const std::string& dir) {
+  std::vector<uint64_t> ids;
+  std::error_code ec;
+  for (fs::directory_iterator it(dir + "/manifests", ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string f = it->path().filename().string();
+    if (f.size() < 6 || f.compare(f.size() - 5, 5, ".json") != 0) continue;
+    const std::string stem = f.substr(0, f.size() - 5);
+    if (stem.empty() || stem.size() > 18 || !std::all_of(stem.begin(), stem.end(), ::isdigit)) continue;
+    ids.push_back(std::stoull(stem));
+  }
+  std::sort(ids.begin(), ids.end());
+  return ids;
+}
+
+Result<BackupManifest> ReadManifest(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return Status::NotFound("cannot read '" + path + "'");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  auto m = ParseBackupManifest(ss.str());
+  if (!m.ok()) return Status::Corruption("backup manifest '" + path + "': " + m.status().message());
+  return m;
+}
+
+// Keeps the newest `keep` manifests, then only the BackupEngine backups and
+// map directories they can need. Manifests go first, so no reader picks a
+// backup whose files are being removed.
+Status Retain(const std::string& dir, uint32_t keep) {
+  std::vector<uint64_t> ids = ManifestIds(dir);
+  if (ids.size() > keep) {
+    for (size_t i = 0; i + keep < ids.size(); ++i) std::remove(ManifestPath(dir, ids[i]).c_str());
+    ids.erase(ids.begin(), ids.end() - keep);
+  }
+  std::set<std::string> wanted;
+  for (uint64_t id : ids) {
+    DELTAMAP_ASSIGN_OR_RETURN(BackupManifest m, ReadManifest(ManifestPath(dir, id)));
+    for (const auto& e : m.maps) wanted.insert(std::to_string(e.id));
+  }
+  DELTAMAP_RETURN_IF_ERROR(storage::KvStore::PurgeBackups(dir + "/catalog", keep));
+  std::error_code ec;
+  for (fs::directory_iterator it(dir + "/maps", ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    if (!wanted.count(name)) {
+      std::error_code rec;
+      fs::remove_all(it->path(), rec);  // a deleted map: no kept backup names it
+    } else {
+      DELTAMAP_RETURN_IF_ERROR(storage::KvStore::PurgeBackups(it->path().string(), keep));
+    }
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
+std::string BackupManifestJson(const BackupManifest& m) {
+  OJson maps = OJson::array();
+  for (const auto& e : m.maps) {
+    maps.push_back({{"name", e.name},
+                    {"id", e.id},
+                    {"generation", e.generation},
+                    {"frames", e.frames},
+                    {"backup", e.backup},
+                    {"size", e.size}});
+  }
+  OJson j = {{"format", 1},
+             {"id", m.id},
+             {"created", m.created},
+             {"node", m.node},
+             {"catalog_backup", m.catalog_backup},
+             {"maps", maps},
+             {"size", m.size},
+             {"bytes_added", m.bytes_added},
+             {"seconds", m.seconds}};
+  return wire::Dump(j);
+}
+
+Result<BackupManifest> ParseBackupManifest(std::string_view text) {
+  DELTAMAP_ASSIGN_OR_RETURN(Json j, wire::ParseObject(text));
+  BackupManifest m;
+  int64_t format = 0;
+  DELTAMAP_RETURN_IF_ERROR(wire::ReadInt(j, "format", 0, 1 << 20, &format));
+  if (format != 1) return Status::InvalidArgument("manifest format " + std::to_string(format) + " is not 1");
+  DELTAMAP_RETURN_IF_ERROR(wire::ReadUint(j, "id", &m.id));
+  DELTAMAP_RETURN_IF_ERROR(wire::ReadInt(j, "created", 0, INT64_MAX, &m.created));
+  DELTAMAP_RETURN_IF_ERROR(wire::ReadString(j, "node", &m.node));
+  DELTAMAP_RETURN_IF_ERROR(wire::ReadIntAs(j, "catalog_backup", 1, UINT32_MAX, &m.catalog_backup));
+  DELTAMAP_RETURN_IF_ERROR(wire::ReadUint(j, "size", &m.size));
+  DELTAMAP_RETURN_IF_ERROR(wire::ReadUint(j, "bytes_added", &m.bytes_added));
+  DELTAMAP_RETURN_IF_ERROR(wire::ReadDouble(j, "seconds", &m.seconds));
+  if (!j.contains("maps") || !j["maps"].is_array()) return Status::InvalidArgument("manifest has no 'maps' array");
+  for (const Json& e : j["maps"]) {
+    if (!e.is_object()) return Status::InvalidArgument("a 'maps' entry is not an object");
+    BackupManifest::Map mm;
+    DELTAMAP_RETURN_IF_ERROR(wire::ReadString(e, "name", &mm.name));
+    DELTAMAP_RETURN_IF_ERROR(wire::ReadIntAs(e, "id", 1, UINT32_MAX, &mm.id));
+    DELTAMAP_RETURN_IF_ERROR(wire::ReadUint(e, "generation", &mm.generation));
+    DELTAMAP_RETURN_IF_ERROR(wire::ReadUint(e, "frames", &mm.frames));
+    DELTAMAP_RETURN_IF_ERROR(wire::ReadIntAs(e, "backup", 1, UINT32_MAX, &mm.backup));
+    DELTAMAP_RETURN_IF_ERROR(wire::ReadUint(e, "size", &mm.size));
+    if (mm.name.empty() || mm.id == 0 || mm.backup == 0)
+      return Status::InvalidArgument("a 'maps' entry lacks name, id or backup");
+    m.maps.push_back(std::move(mm));
+  }
+  if (m.id == 0 || m.catalog_backup == 0) return Status::InvalidArgument("manifest lacks 'id' or 'catalog_backup'");
+  return m;
+}
+
+Result<BackupManifest> CreateBackup(MapStore& store, const BackupOptions& opts) {
+  if (opts.keep < 2) return Status::InvalidArgument("keep must be at least 2 (the newest stays restorable)");
+  std::error_code ec;
+  fs::create_directories(opts.dir + "/manifests", ec);
+  if (!ec) fs::create_directories(opts.dir + "/maps", ec);
+  if (ec) return Status::Internal("creating backup directory '" + opts.dir + "': " + ec.message());
+  DirLock lock(opts.dir);
+  DELTAMAP_RETURN_IF_ERROR(lock.Acquire(opts.dir));
+  const auto t0 = std::chrono::steady_clock::now();
+  const uint64_t before = DirectoryBytes(opts.dir);
+  BackupManifest m;
+  const std::vector<uint64_t> ids = ManifestIds(opts.dir);
+  m.id = ids.empty() ? 1 : ids.back() + 1;
+  m.node = opts.node;
+  m.created =
+      std::chrono::duration_cast<std::chrono::seconds>(std::chrono::system_clock::now().time_since_epoch()).count();
+  DELTAMAP_RETURN_IF_ERROR(store.VisitDatabases([&](const MapStore::DatabaseRef& db) -> Status {
+    const std::string to = db.id == 0 ? opts.dir + "/catalog" : MapBackupDir(opts.dir, db.id);
+    DELTAMAP_ASSIGN_OR_RETURN(storage::BackupInfo info, db.kv->Backup(to));
+    m.size += info.size;
+    if (db.id == 0) {
+      m.catalog_backup = info.id;
+    } else {
+      m.maps.push_back({db.map, db.id, db.generation, db.frames, info.id, info.size});
+    }
+    return Status::Ok();
+  }));
+  const uint64_t after = DirectoryBytes(opts.dir);
+  m.bytes_added = after > before ? after - before : 0;
+  m.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  DELTAMAP_RETURN_IF_ERROR(WriteFileAtomically(ManifestPath(opts.dir, m.id), BackupManifestJson(m)));
+  DELTAMAP_RETURN_IF_ERROR(Retain(opts.dir, opts.keep));
+  return m;
+}
+
+Result<std::vector<BackupManifest>> ListBackups(const std::string& dir) {
+  std::vector<BackupManifest> out;
+  for (uint64_t id : ManifestIds(dir)) {
+    auto m = ReadManifest(ManifestPath(dir, id));
+    if (!m.ok() && m.status().code() == StatusCode::kNotFound) continue;  // removed by retention meanwhile
+    if (!m.ok()) return m.status();
+    out.push_back(std::move(m).value());
+  }
+  return out;
+}
+
+Status RestoreBackup(const std::string& dir, const BackupManifest& m, const std::string& target) {
+  std::error_code ec;
+  if (fs::exists(target, ec)) return Status::AlreadyExists("restore target '" + target + "' exists");
+  fs::create_directories(target + "/maps", ec);
+  if (ec) return Status::Internal("creating '" + target + "': " + ec.message());
+  DELTAMAP_RETURN_IF_ERROR(storage::KvStore::RestoreBackup(dir + "/catalog", m.catalog_backup, target + "/catalog"));
+  for (const auto& e : m.maps) {
+    DELTAMAP_RETURN_IF_ERROR(
+        storage::KvStore::RestoreBackup(MapBackupDir(dir, e.id), e.backup, target + "/maps/" + std::to_string(e.id)));
+  }
+  return Status::Ok();
+}
+
+}  // namespace deltamap::api

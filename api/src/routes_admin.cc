@@ -1,0 +1,55 @@
+// Backups: POST /v1/admin/backups makes one of the live store (writer);
+// GET lists those in the backup directory, and on a follower what it serves.
+#include <nlohmann/json.hpp>
+
+#include "deltamap/api/backups.h"
+#include "deltamap/api/follower.h"
+#include "handler_util.h"
+#include "router.h"
+
+namespace deltamap::api {
+namespace {
+
+using Json = nlohmann::json;
+
+Json ManifestJson(const BackupManifest& m) { return Json::parse(BackupManifestJson(m)); }
+
+Json FollowerJson(const Follower& f) {
+  const Follower::State s = f.state();
+  return {{"backup_dir", f.backup_dir()}, {"serving", s.serving}, {"newest", s.newest},
+          {"last_poll", s.last_poll},     {"error", s.error},     {"last_restore_seconds", s.last_restore_s}};
+}
+
+HttpResponse CreateBackupRoute(const Call& c) {
+  const RestOptions& o = c.svc.opts;
+  if (o.backup_dir.empty()) {
+    return Fail(c, Status::FailedPrecondition("backups are off: start deltamapd with --backup-dir DIR"));
+  }
+  if (c.svc.shutting_down) return Fail(c, Status::Unavailable("the server is shutting down"));
+  auto m = CreateBackup(c.svc.store, BackupOptions{o.backup_dir, o.backup_keep, o.node_id});
+  if (!m.ok()) return Fail(c, m.status());
+  return JsonResponse(201, BackupManifestJson(*m));
+}
+
+HttpResponse ListBackupsRoute(const Call& c) {
+  const RestOptions& o = c.svc.opts;
+  const std::string dir = o.follower ? o.follower->backup_dir() : o.backup_dir;
+  Json j = {{"backup_dir", dir}, {"backups", Json::array()}};
+  if (o.follower) j["follower"] = FollowerJson(*o.follower);
+  if (dir.empty()) return JsonResponse(200, j.dump());
+  auto all = ListBackups(dir);
+  if (!all.ok()) return Fail(c, all.status());
+  for (const auto& m : *all) j["backups"].push_back(ManifestJson(m));
+  return JsonResponse(200, j.dump(-1, ' ', false, Json::error_handler_t::replace));
+}
+
+}  // namespace
+
+std::vector<Route> AdminRoutes() {
+  return {
+      {"POST", "/v1/admin/backups", Role::kAdmin, BodySize::kSmall, CreateBackupRoute},
+      {"GET", "/v1/admin/backups", Role::kAdmin, BodySize::kSmall, ListBackupsRoute},
+  };
+}
+
+}  // namespace deltamap::api
