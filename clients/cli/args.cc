@@ -49,6 +49,7 @@ const std::map<std::string, Help>& OptionHelp() {
       {"--session-json", {"{}", "session options as JSON (docs/api.md, \"Sessions\")"}},
       {"--answers", {"", "save every answer as JSON lines to this file"}},
       {"--quiet", {"", "no line per answer"}},
+      {"--no-reopen", {"", "fail on a lost session instead of reopening it (404, 502, 503, 504)"}},
       {"--report", {"", "the report's output directory"}},
       {"--reference", {"", "reference traverse .npy"}},
       {"--query", {"", "query traverse .npy"}},

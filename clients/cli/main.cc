@@ -443,7 +443,7 @@ int Upload(int argc, char** argv) {
 
 int Stream(int argc, char** argv) {
   Args a = deltamap::cli::Parse(argc, argv, 2, "stream", With({"--batch", "--fps", "--session-json", "--answers"}),
-                                {"--quiet"});
+                                {"--quiet", "--no-reopen"});
   if (a.positional.size() != 2) Fail("usage: deltamap stream MAP query.npy [options]");
   auto c = Connect(a);
   dc::StreamOptions o;
@@ -452,13 +452,14 @@ int Stream(int argc, char** argv) {
   if (a.values.count("--session-json")) o.session_json = a.values.at("--session-json");
   if (a.values.count("--answers")) o.answers_path = a.values.at("--answers");
   o.print = !a.flags.count("--quiet");
+  o.reopen = !a.flags.count("--no-reopen");
   auto r = dc::Stream(*c, a.positional[0], a.positional[1], o, std::cout, Term());
   FailIf(r.status());
-  std::fprintf(stderr, "deltamap: session %s: %llu frames, %llu matched, %.2f s (%.0f frames/s), %llu retries\n",
-               r->session_id.c_str(), static_cast<unsigned long long>(r->frames),
-               static_cast<unsigned long long>(r->matched), r->seconds,
-               static_cast<double>(r->frames) / std::max(r->seconds, 1e-9),
-               static_cast<unsigned long long>(r->retries));
+  std::fprintf(
+      stderr, "deltamap: session %s: %llu frames, %llu matched, %.2f s (%.0f frames/s), %llu retries, %llu reopens\n",
+      r->session_id.c_str(), static_cast<unsigned long long>(r->frames), static_cast<unsigned long long>(r->matched),
+      r->seconds, static_cast<double>(r->frames) / std::max(r->seconds, 1e-9),
+      static_cast<unsigned long long>(r->retries), static_cast<unsigned long long>(r->reopens));
   return 0;
 }
 

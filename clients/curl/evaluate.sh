@@ -12,7 +12,9 @@
 #
 # The .npy files may be any dtype the server takes (uint8, float16/32/64).
 # Session batches are cut from the query file with dd and sent as raw
-# bytes with X-Shape and X-Dtype headers, so no numpy is needed anywhere.
+# bytes with X-Shape and X-Dtype headers, so no numpy is needed anywhere. A
+# session lost on the way (404, 502, 503, 504) is reopened and the stream goes
+# on; the saved answers keep the query's numbering.
 set -euo pipefail
 
 server="${DELTAMAP_SERVER:-http://127.0.0.1:8080}"
@@ -33,7 +35,7 @@ while [[ $# -gt 0 ]]; do
     --session) session="$2"; shift 2 ;;
     --key) key="$2"; shift 2 ;;
     --keep-map) keep=1; shift ;;
-    -h|--help) sed -n '2,17p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
     *) echo "evaluate.sh: unknown option $1" >&2; exit 2 ;;
   esac
 done
@@ -109,25 +111,63 @@ if [[ "$mode" == batch ]]; then
   log "batch answers in $out/answers.json"
   answers="$out/answers.json"
 else
-  sid=$(call POST "/v1/maps/$map/sessions" -H 'Content-Type: application/json' -d "$session" |
-        sed -n 's/.*"session_id":"\([^"]*\)".*/\1/p')
+  open_session() {
+    call POST "/v1/maps/$map/sessions" -H 'Content-Type: application/json' -d "$session" |
+      sed -n 's/.*"session_id":"\([^"]*\)".*/\1/p'
+  }
+  sid=$(open_session)
   [[ -n "$sid" ]] || { log "no session id"; exit 1; }
   case "$qdescr" in *1) isz=1 ;; *2) isz=2 ;; *4) isz=4 ;; *8) isz=8 ;; *) log "unsupported dtype $qdescr"; exit 1 ;; esac
   row=$((qdim * isz))
   answers="$out/answers.jsonl"
   : >"$answers"
+  # post_frames SEQ N SESSION_SEQ: posts the batch (its bytes in $out/.batch), the answer
+  # into $out/.answer; prints the HTTP status.
+  post_frames() {
+    curl -sS "${auth[@]}" -o "$out/.answer" -w '%{http_code}' -H 'Content-Type: application/octet-stream' \
+         -H "X-Shape: $2,$qdim" -H "X-Dtype: $qdescr" --data-binary "@$out/.batch" \
+         "$server/v1/sessions/$sid/frames?seq=$3" || echo 000
+  }
+  # shift_answers BASE: adds BASE to every "seq" and every non-negative "centre"
+  # of the JSON answer on stdin (a reopened session counts from 0 again).
+  shift_answers() {
+    awk -v base="$1" '{
+      out = ""; s = $0
+      while (match(s, /"(seq|centre)":-?[0-9]+/)) {
+        tok = substr(s, RSTART, RLENGTH); p = index(tok, ":"); v = substr(tok, p + 1) + 0
+        if (v >= 0) v += base
+        out = out substr(s, 1, RSTART - 1) substr(tok, 1, p) v
+        s = substr(s, RSTART + RLENGTH)
+      }
+      print out s
+    }'
+  }
+  base=0 reopens=0
   t0=$(date +%s.%N)
   for ((seq = 0; seq < qrows; seq += batch)); do
     n=$(( qrows - seq < batch ? qrows - seq : batch ))
     # The batch's bytes, sliced from the file, as raw rows of the file's dtype.
-    dd if="$query" iflag=skip_bytes,count_bytes skip=$((qoff + seq * row)) count=$((n * row)) bs=1M status=none |
-      call POST "/v1/sessions/$sid/frames?seq=$seq" -H 'Content-Type: application/octet-stream' \
-           -H "X-Shape: $n,$qdim" -H "X-Dtype: $qdescr" --data-binary @- >>"$answers"
+    dd if="$query" iflag=skip_bytes,count_bytes skip=$((qoff + seq * row)) count=$((n * row)) bs=1M status=none \
+      >"$out/.batch"
+    status=$(post_frames "$seq" "$n" $((seq - base)))
+    # A lost session (its node restarted, or is gone behind a proxy): reopen
+    # it on the map and resend the batch there from seq 0 (docs/scaling.md).
+    if [[ "$status" =~ ^(404|502|503|504)$ ]]; then
+      old="$sid"
+      sid=$(open_session)
+      [[ -n "$sid" ]] || { log "session $old answered $status and no new session opened"; exit 1; }
+      base=$seq reopens=$((reopens + 1))
+      log "session $old answered $status; reopened as $sid on map $map, resending from frame $seq"
+      status=$(post_frames "$seq" "$n" 0)
+    fi
+    [[ "$status" == 2* ]] || { log "POST /v1/sessions/$sid/frames: HTTP $status: $(cat "$out/.answer")"; exit 1; }
+    if ((base > 0)); then shift_answers "$base" <"$out/.answer" >>"$answers"; else cat "$out/.answer" >>"$answers"; fi
     echo >>"$answers"
   done
+  rm -f "$out/.batch" "$out/.answer"
   secs=$(awk -v a="$t0" -v b="$(date +%s.%N)" 'BEGIN { printf "%.1f", b - a }')
   call DELETE "/v1/sessions/$sid" >/dev/null
-  log "streamed $qrows frames in batches of $batch through session $sid ($secs s); answers in $answers"
+  log "streamed $qrows frames in batches of $batch through session $sid ($secs s, $reopens reopens); answers in $answers"
 fi
 [[ "$keep" == 1 ]] || call DELETE "/v1/maps/$map" >/dev/null
 echo "$answers"

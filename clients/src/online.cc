@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <iostream>
 #include <limits>
 #include <map>
 #include <ostream>
@@ -253,23 +254,80 @@ Result<UploadResult> Upload(HttpClient& c, const std::string& map, const std::st
   return res;
 }
 
+namespace {
+
+Result<std::string> OpenSession(HttpClient& c, const std::string& map, const std::string& session_json) {
+  auto open = c.Request("POST", "/v1/maps/" + Esc(map) + "/sessions", session_json, "application/json");
+  DELTAMAP_RETURN_IF_ERROR(Expect2xx(open));
+  auto opened = wire::DecodeSessionOpened(open->body);
+  if (!opened.ok()) return Status::Internal("the server did not return a session id: " + opened.status().message());
+  return opened->id;
+}
+
+// The session is gone (its node restarted, or it expired) or its node cannot
+// be reached behind a proxy: reopen (docs/scaling.md, "Client contract").
+bool SessionLost(const Result<HttpReply>& r) {
+  return r.ok() && (r->status == 404 || r->status == 502 || r->status == 503 || r->status == 504);
+}
+
+// A vehicle's session as the stream sees it: the server's session and the
+// stream's frame at which that session's seq 0 is.
+struct LiveSession {
+  std::string id;
+  uint64_t base = 0;
+};
+
+// Posts frames [seq, seq + n) of the stream; reopens a lost session (then
+// the batch is the new session's seq 0). Answers come back in the stream's
+// numbering, and *body is their JSON in it.
+Result<std::vector<wire::FrameAnswer>> PostBatch(HttpClient& c, const std::string& map, const StreamOptions& opts,
+                                                 uint64_t seq, const std::string& raw, const HttpClient::Headers& h,
+                                                 LiveSession* s, StreamResult* res, std::string* body) {
+  auto target = [&] { return "/v1/sessions/" + s->id + "/frames?seq=" + std::to_string(seq - s->base); };
+  // Retrying the same seq is safe: the server answers a repeated batch from
+  // its record without applying it twice.
+  Result<HttpReply> r = PostIdempotent(c, target(), raw, h, opts.retries, 100, &res->retries);
+  if (opts.reopen && SessionLost(r)) {
+    const std::string old = s->id;
+    const int status = r->status;
+    DELTAMAP_ASSIGN_OR_RETURN(s->id, OpenSession(c, map, opts.session_json));
+    s->base = seq;
+    ++res->reopens;
+    (opts.log ? *opts.log : std::cerr) << "deltamap: session " << old << " answered " << status << "; reopened as "
+                                       << s->id << " on map " << map << ", resending from frame " << seq << "\n";
+    r = PostIdempotent(c, target(), raw, h, opts.retries, 100, &res->retries);
+  }
+  DELTAMAP_RETURN_IF_ERROR(Expect2xx(r));
+  auto frames = wire::DecodeFrames(r->body);
+  if (!frames.ok()) return Status::Internal("malformed answer for " + target() + ": " + frames.status().message());
+  if (s->base == 0) {
+    *body = std::move(r->body);
+    return frames;
+  }
+  for (auto& f : *frames) {
+    f.seq += s->base;
+    if (f.centre >= 0) f.centre += static_cast<int64_t>(s->base);
+  }
+  *body = wire::EncodeFrames(*frames);
+  return frames;
+}
+
+}  // namespace
+
 Result<StreamResult> Stream(HttpClient& c, const std::string& map, const std::string& npy, const StreamOptions& opts,
                             std::ostream& out, const Terminal& term) {
   if (opts.batch == 0) return Status::InvalidArgument("--batch must be positive");
   DELTAMAP_ASSIGN_OR_RETURN(auto reader, NpyRowReader::Open(npy));
-  auto open = c.Request("POST", "/v1/maps/" + Esc(map) + "/sessions", opts.session_json, "application/json");
-  DELTAMAP_RETURN_IF_ERROR(Expect2xx(open));
-  auto opened = wire::DecodeSessionOpened(open->body);
-  if (!opened.ok()) return Status::Internal("the server did not return a session id: " + opened.status().message());
+  LiveSession session;
+  DELTAMAP_ASSIGN_OR_RETURN(session.id, OpenSession(c, map, opts.session_json));
   StreamResult res;
-  res.session_id = opened->id;
   std::ofstream answers;
   if (!opts.answers_path.empty()) {
     answers.open(opts.answers_path, std::ios::trunc);
     if (!answers) return Status::InvalidArgument("cannot write '" + opts.answers_path + "'");
   }
   const double t0 = Now();
-  std::string raw;
+  std::string raw, body;
   HttpClient::Headers h;
   for (uint64_t seq = 0; seq < reader->rows();) {
     const size_t n = static_cast<size_t>(std::min<uint64_t>(opts.batch, reader->rows() - seq));
@@ -278,16 +336,10 @@ Result<StreamResult> Stream(HttpClient& c, const std::string& map, const std::st
       if (wait > 0) std::this_thread::sleep_for(std::chrono::duration<double>(wait));
     }
     DELTAMAP_RETURN_IF_ERROR(NextRawBody(*reader, n, &raw, &h));
-    const std::string target = "/v1/sessions/" + res.session_id + "/frames?seq=" + std::to_string(seq);
-    // Retrying the same seq is safe: the server answers a repeated batch
-    // from its record without applying it twice.
-    const Result<HttpReply> r = PostIdempotent(c, target, raw, h, opts.retries, 100, &res.retries);
-    DELTAMAP_RETURN_IF_ERROR(Expect2xx(r));
-    auto frames = wire::DecodeFrames(r->body);
-    if (!frames.ok()) return Status::Internal("malformed answer for " + target + ": " + frames.status().message());
-    if (answers.is_open()) answers << r->body << "\n";
-    if (opts.answers) opts.answers->append(r->body).push_back('\n');
-    for (const auto& f : *frames) {
+    DELTAMAP_ASSIGN_OR_RETURN(auto frames, PostBatch(c, map, opts, seq, raw, h, &session, &res, &body));
+    if (answers.is_open()) answers << body << "\n";
+    if (opts.answers) opts.answers->append(body).push_back('\n');
+    for (const auto& f : frames) {
       res.matched += f.status == "matched" && !f.revised;  // a revision re-answers an earlier frame
       if (opts.print) PrintFrame(f, out);
     }
@@ -302,7 +354,8 @@ Result<StreamResult> Stream(HttpClient& c, const std::string& map, const std::st
   }
   ProgressEnd(term);
   res.seconds = Now() - t0;
-  (void)c.Request("DELETE", "/v1/sessions/" + res.session_id);
+  res.session_id = session.id;
+  (void)c.Request("DELETE", "/v1/sessions/" + session.id);
   return res;
 }
 

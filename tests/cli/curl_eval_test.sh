@@ -41,6 +41,33 @@ awk -v a="$s1" 'BEGIN { exit !(a > 0.8) }' || { echo "FAIL: session top-1 $s1 <=
 cli_eval=$("$cli" eval "$dir/cli.jsonl" --radius 10 "${pos[@]}" --json)
 [[ "$cli_eval" == "$session" ]] || { echo "FAIL: curl and CLI sessions differ"; echo "$session"; echo "$cli_eval"; exit 1; }
 
+# A session lost mid-stream (ended by another client, as a node restart
+# would): the script reopens it, goes on, and keeps the query's numbering.
+"$script" --server "$url" --map m --reference "$dir/ref.npy" --query "$dir/query.npy" --out "$dir/r" \
+          --batch 7 --config "$cfg" --keep-map 2>"$dir/r.log" >/dev/null &
+spid=$!
+deleted=""
+for _ in $(seq 600); do
+  list=$(curl -s "$url/v1/sessions")
+  sid=$(sed -n 's/.*"session_id":"\([^"]*\)".*/\1/p' <<<"$list")
+  next=$(sed -n 's/.*"next_seq":\([0-9]*\).*/\1/p' <<<"$list")
+  if [[ -n "$sid" && -n "$next" ]] && (( next >= 100 )); then
+    curl -s -o /dev/null -X DELETE "$url/v1/sessions/$sid"; deleted=1; break
+  fi
+  sleep 0.02
+done
+wait "$spid" || { cat "$dir/r.log"; echo "FAIL: the stream did not survive its lost session"; exit 1; }
+[[ -n "$deleted" ]] || { echo "FAIL: the session was never seen to delete"; exit 1; }
+grep -q "answered 404; reopened as m~" "$dir/r.log" || { cat "$dir/r.log"; echo "FAIL: no reopen logged"; exit 1; }
+/usr/bin/python3 - "$dir/r/answers.jsonl" <<'PY' || { echo "FAIL: answers after the reopen are not numbered 0..799"; exit 1; }
+import json, sys
+seqs = [f["seq"] for line in open(sys.argv[1]) if line.strip() for f in json.loads(line)["frames"] if not f.get("revised")]
+centres = [f["centre"] for line in open(sys.argv[1]) if line.strip() for f in json.loads(line)["frames"]]
+assert seqs == list(range(len(seqs))) and len(seqs) == 799, (len(seqs), seqs[:3])
+assert max(centres) > 700, max(centres)
+PY
+echo "reopen: the stream went on after its session was deleted"
+
 # Batch mode.
 answers=$("$script" --server "$url" --map b --mode batch --reference "$dir/ref.npy" --query "$dir/query.npy" \
           --out "$dir/b" --config "$cfg")

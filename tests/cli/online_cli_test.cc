@@ -6,12 +6,14 @@
 
 #include <csignal>
 
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <thread>
 
 #include <nlohmann/json.hpp>
 
@@ -152,6 +154,54 @@ TEST_F(OnlineCliTest, KilledUploadResumesWithoutResendingThenStreamsAndEvaluates
   auto down = Sh(B() + " maps --server http://127.0.0.1:1");
   EXPECT_NE(down.first, 0);
   EXPECT_NE(down.second.find("cannot connect"), std::string::npos) << down.second;
+}
+
+TEST_F(OnlineCliTest, AStreamWhoseSessionIsLostReopensItAndKeepsItsNumbering) {
+  ASSERT_EQ(Sh(C("upload m ref " + P("ref.npy") + " --create -L 8 --pca 16")).first, 0);
+  auto c = std::move(dc::HttpClient::Create(server_->url())).value();
+  // A second client ends the vehicle's session while it streams, as a node
+  // restart would: the next batch answers 404.
+  std::atomic<bool> deleted{false};
+  std::thread killer([&] {
+    auto k = std::move(dc::HttpClient::Create(server_->url())).value();
+    for (int i = 0; i < 400 && !deleted; ++i) {
+      auto r = k->Request("GET", "/v1/sessions");
+      const auto j = nlohmann::json::parse(r.ok() ? r->body : "{}", nullptr, false);
+      if (j.contains("sessions") && !j["sessions"].empty() && j["sessions"][0].value("next_seq", 0) >= 100) {
+        deleted =
+            k->Request("DELETE", "/v1/sessions/" + j["sessions"][0]["session_id"].get<std::string>())->status == 200;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+  });
+  dc::StreamOptions o;
+  o.fps = 300;
+  o.print = false;
+  std::string answers;
+  o.answers = &answers;
+  std::ostringstream log;
+  o.log = &log;
+  auto r = dc::Stream(*c, "m", P("query.npy"), o, std::cout, dc::Terminal{});
+  killer.join();
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  ASSERT_TRUE(deleted);
+  EXPECT_EQ(r->reopens, 1u);
+  EXPECT_NE(log.str().find("answered 404; reopened as m~"), std::string::npos) << log.str();
+  // Every frame answered once, in the stream's numbering, across both sessions.
+  std::vector<uint64_t> seqs;
+  std::istringstream lines(answers);
+  for (std::string line; std::getline(lines, line);) {
+    const nlohmann::json answer = nlohmann::json::parse(line);
+    for (const auto& f : answer["frames"]) {
+      if (!f.value("revised", false)) seqs.push_back(f["seq"].get<uint64_t>());
+    }
+  }
+  ASSERT_EQ(seqs.size(), r->frames);
+  for (size_t i = 0; i < seqs.size(); ++i) ASSERT_EQ(seqs[i], i);
+  EXPECT_GT(r->matched, r->frames * 8 / 10);
+  // The stream closed the session it ended on.
+  auto open = c->Request("GET", "/v1/sessions");
+  EXPECT_TRUE(open.ok() && nlohmann::json::parse(open->body)["sessions"].empty());
 }
 
 TEST_F(OnlineCliTest, ProgressIsDrawnOnATerminalOnly) {

@@ -63,10 +63,15 @@ struct StreamOptions {
   std::string* answers = nullptr;   // the same lines, appended in memory
   bool print = true;                // one tab-separated line per frame on `out`
   int retries = 5;                  // per batch, on a lost connection, 429 or 503
+  // A lost session (404, or 502/503/504 once retries are spent) is reopened
+  // on the map and the batch resent there from seq 0 (docs/scaling.md,
+  // "Client contract"); the answers keep the stream's numbering.
+  bool reopen = true;
+  std::ostream* log = nullptr;  // one line per reopen; null = stderr
 };
 struct StreamResult {
-  std::string session_id;
-  uint64_t frames = 0, matched = 0, retries = 0;
+  std::string session_id;  // the last session's
+  uint64_t frames = 0, matched = 0, retries = 0, reopens = 0;
   double seconds = 0;
 };
 // Replays a traverse through a session as a vehicle would.
