@@ -272,7 +272,7 @@ components:
       additionalProperties: false
       required: [status, maps]
       properties:
-        status: {type: string, enum: [ready, loading, shutting_down, waiting_for_backup]}
+        status: {type: string, enum: [ready, loading, shutting_down, waiting_for_backup, draining]}
         maps: {type: object, additionalProperties: {type: string}}
     BackupManifest:
       type: object
@@ -300,6 +300,12 @@ components:
         size: {type: integer, description: "bytes of every file the backup needs, shared with earlier ones or not"}
         bytes_added: {type: integer, description: bytes this backup added to the directory}
         seconds: {type: number}
+    Drain:
+      type: object
+      additionalProperties: false
+      required: [draining]
+      properties:
+        draining: {type: boolean}
     BackupList:
       type: object
       additionalProperties: false
@@ -572,6 +578,20 @@ paths:
         "200":
           description: backups
           content: {application/json: {schema: {$ref: "#/components/schemas/BackupList"}}}
+        default: {$ref: "#/components/responses/Error"}
+  /v1/admin/drain:
+    put:
+      operationId: drain
+      summary: "(admin key) /readyz answers 503 draining: proxies send no new sessions; open sessions and every other route go on (201; 200 when already draining)"
+      responses:
+        "200": {description: already draining, content: {application/json: {schema: {$ref: "#/components/schemas/Drain"}}}}
+        "201": {description: draining, content: {application/json: {schema: {$ref: "#/components/schemas/Drain"}}}}
+        default: {$ref: "#/components/responses/Error"}
+    delete:
+      operationId: undrain
+      summary: (admin key) ready again
+      responses:
+        "200": {description: not draining, content: {application/json: {schema: {$ref: "#/components/schemas/Drain"}}}}
         default: {$ref: "#/components/responses/Error"}
   /readyz:
     get:

@@ -98,6 +98,13 @@ HttpResponse Guarded(const Route& r, const Call& call, const RestOptions& o) {
   return ErrorResponse(Status::Internal("internal error while serving the request: " + what), call.rid());
 }
 
+// What a follower refuses: every change to its maps, and backups (the
+// writer makes them). Draining and reads are a follower's too.
+bool IsMapWrite(const Route& r) {
+  return r.role == Role::kAdmin && r.method != "GET" &&
+         (r.tmpl.rfind("/v1/maps", 0) == 0 || r.tmpl == "/v1/admin/backups");
+}
+
 std::string ReadOnlyReason(const Follower& f) {
   return "this server is a read-only follower of the backups in '" + f.backup_dir() +
          "'; send map writes to the writer that makes them";
@@ -131,10 +138,10 @@ HttpResponse RestApi::Handle(const HttpRequest& req) {
                          req.request_id, m.path_known ? 405 : 404);
   }
   if (Status s = Authorize(req, m.route->role, opts_); !s.ok()) return ErrorResponse(s, req.request_id);
-  if (opts_.follower && m.route->role == Role::kAdmin && req.method != "GET") {
+  if (opts_.follower && IsMapWrite(*m.route)) {
     return ErrorResponse(Status::FailedPrecondition(ReadOnlyReason(*opts_.follower)), req.request_id);
   }
-  Services svc{store_, sessions_, *builds_, opts_, shutting_down_};
+  Services svc{store_, sessions_, *builds_, opts_, shutting_down_, draining_};
   return Guarded(*m.route, Call{req, m.params, svc}, opts_);
 }
 

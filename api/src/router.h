@@ -28,6 +28,7 @@ struct Services {
   BuildPool& builds;
   const RestOptions& opts;
   const std::atomic<bool>& shutting_down;
+  std::atomic<bool>& draining;  // PUT /v1/admin/drain: /readyz 503, everything else served
 };
 
 // One call of a handler: the request, its path parameters and the services.

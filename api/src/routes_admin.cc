@@ -1,5 +1,6 @@
-// Backups: POST /v1/admin/backups makes one of the live store (writer);
-// GET lists those in the backup directory, and on a follower what it serves.
+// Admin routes beside the maps: backups (POST /v1/admin/backups makes one of
+// the live store on a writer; GET lists those in the backup directory, and
+// on a follower what it serves) and draining (PUT/DELETE /v1/admin/drain).
 #include <nlohmann/json.hpp>
 
 #include "deltamap/api/backups.h"
@@ -43,12 +44,26 @@ HttpResponse ListBackupsRoute(const Call& c) {
   return JsonResponse(200, j.dump(-1, ' ', false, Json::error_handler_t::replace));
 }
 
+// Draining: /readyz answers 503 "draining", so proxies send this node no new
+// sessions, while its open sessions and every other route go on.
+HttpResponse Drain(const Call& c) {
+  const bool was = c.svc.draining.exchange(true);
+  return JsonResponse(was ? 200 : 201, Json({{"draining", true}}).dump());
+}
+
+HttpResponse Undrain(const Call& c) {
+  c.svc.draining = false;
+  return JsonResponse(200, Json({{"draining", false}}).dump());
+}
+
 }  // namespace
 
 std::vector<Route> AdminRoutes() {
   return {
       {"POST", "/v1/admin/backups", Role::kAdmin, BodySize::kSmall, CreateBackupRoute},
       {"GET", "/v1/admin/backups", Role::kAdmin, BodySize::kSmall, ListBackupsRoute},
+      {"PUT", "/v1/admin/drain", Role::kAdmin, BodySize::kSmall, Drain},
+      {"DELETE", "/v1/admin/drain", Role::kAdmin, BodySize::kSmall, Undrain},
   };
 }
 

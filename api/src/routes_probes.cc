@@ -17,6 +17,7 @@ HttpResponse Version(const Call& c) { return JsonResponse(200, wire::EncodeVersi
 // says ready or not, never what the server holds.
 HttpResponse Readyz(const Call& c) {
   if (c.svc.shutting_down) return JsonResponse(503, wire::EncodeReadiness("shutting_down", {}));
+  if (c.svc.draining) return JsonResponse(503, wire::EncodeReadiness("draining", {}));
   // A follower is ready once it serves a backup (its maps come whole).
   if (c.svc.opts.follower && c.svc.opts.follower->state().serving == 0) {
     return JsonResponse(503, wire::EncodeReadiness("waiting_for_backup", {}));

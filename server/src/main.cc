@@ -17,6 +17,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "deltamap/api/backups.h"
 #include "deltamap/api/follower.h"
 #include "deltamap/api/map_store.h"
 #include "deltamap/api/rest.h"
@@ -56,6 +57,8 @@ const Flag kFlags[] = {
     {"node-id", "", "this node's name in session ids {map}~{node}~{random} (default: the host name)", false},
     {"backup-dir", "", "directory POST /v1/admin/backups writes backups into (empty = backups off)", false},
     {"backup-keep", "4", "newest backups kept in --backup-dir (at least 2)", false},
+    {"backup-every", "0",
+     "seconds between automatic backups into --backup-dir when a map changed (0 = on request only)", false},
     {"follow", "", "follow the backups in this directory: serve the newest, read-only (empty = a writer)", false},
     {"follow-interval", "5", "seconds between looks for a newer backup when following", false},
 };
@@ -281,6 +284,40 @@ void Housekeeping(const std::atomic<bool>& stop, deltamap::api::SessionManager& 
   }
 }
 
+// What a backup would capture: every map's name, id, generation and state.
+std::string StoreSignature(const deltamap::api::MapStore& store) {
+  std::string sig;
+  for (const auto& m : store.List()) {
+    sig += m.name + ":" + std::to_string(m.generation) + ":" + deltamap::api::MapStateName(m.state) + ";";
+  }
+  return sig;
+}
+
+// A writer with --backup-every backs up once every interval in which a map
+// changed (a commit, a deletion) and no build runs, until *stop.
+void AutoBackup(const std::atomic<bool>& stop, deltamap::api::MapStore& store, const deltamap::api::RestApi& api,
+                const deltamap::api::BackupOptions& opts, double interval_s) {
+  std::string last = StoreSignature(store);  // what the store held at start is backed up at the first change
+  bool first = true;
+  while (!stop) {
+    const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(interval_s);
+    while (!stop && std::chrono::steady_clock::now() < until)
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    if (stop) break;
+    const std::string sig = StoreSignature(store);
+    if ((sig == last && !first) || api.builds_running() > 0) continue;
+    auto m = deltamap::api::CreateBackup(store, opts);
+    if (!m.ok()) {
+      Log("error", "automatic backup failed", {{"detail", m.status().ToString()}});
+      continue;
+    }
+    Log("info", "backup",
+        {{"backup", m->id}, {"maps", m->maps.size()}, {"seconds", m->seconds}, {"bytes_added", m->bytes_added}});
+    last = sig;
+    first = false;
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -313,7 +350,12 @@ int main(int argc, char** argv) {
 
   std::atomic<bool> stop{false};
   std::thread housekeeping([&] { Housekeeping(stop, sessions, *store, cfg.at("data-dir"), metrics); });
-  std::thread follow;
+  std::thread follow, backups;
+  if (const double every = Num(cfg, "backup-every"); every > 0) {
+    if (ro.backup_dir.empty()) Die("--backup-every needs --backup-dir");
+    const deltamap::api::BackupOptions bo{ro.backup_dir, ro.backup_keep, ro.node_id};
+    backups = std::thread([&stop, store, &api, bo, every] { AutoBackup(stop, *store, api, bo, every); });
+  }
   if (serving.follower) {
     const double interval = Num(cfg, "follow-interval");
     if (interval < 0.1) Die("--follow-interval must be at least 0.1 seconds");
@@ -326,6 +368,7 @@ int main(int argc, char** argv) {
   stop = true;
   housekeeping.join();
   if (follow.joinable()) follow.join();
+  if (backups.joinable()) backups.join();
   store->CancelBuilds();  // each stops at its next step; its map serves its last generation
   if (api.builds_running()) Log("info", "cancelling builds", {{"builds", api.builds_running()}});
   api.WaitForBuilds();  // a build must never run under a closed store

@@ -343,6 +343,15 @@ TEST(BackupRestTest, AFollowerIsReadOnlyAndReadyOnceItServesABackup) {
     EXPECT_NE(r.body.find("read-only follower"), std::string::npos) << r.body;
   }
   EXPECT_EQ(f->store().GetStatus("a")->state, MapState::kReady);  // nothing was deleted
+  // Draining works on a follower: /readyz 503, sessions still open.
+  EXPECT_EQ(api.Handle(Req("PUT", "/v1/admin/drain")).status, 201);
+  EXPECT_EQ(api.Handle(Req("PUT", "/v1/admin/drain")).status, 200);
+  auto drained = api.Handle(Req("GET", "/readyz"));
+  EXPECT_EQ(drained.status, 503);
+  EXPECT_EQ(Body(drained)["status"], "draining");
+  EXPECT_EQ(api.Handle(Req("POST", "/v1/maps/a/sessions", "{}")).status, 201);
+  EXPECT_EQ(api.Handle(Req("DELETE", "/v1/admin/drain")).status, 200);
+  EXPECT_EQ(api.Handle(Req("GET", "/readyz")).status, 200);
   auto open = api.Handle(Req("POST", "/v1/maps/a/sessions", "{}"));
   EXPECT_EQ(open.status, 201) << open.body;
   auto list = api.Handle(Req("GET", "/v1/admin/backups"));

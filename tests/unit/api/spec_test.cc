@@ -203,6 +203,9 @@ void DriveEveryRoute(SpecDriver& d) {
   d.Call("GET", "/v1/sessions/" + id + "/trace", "", {{"since", "5"}});
   d.Call("POST", "/v1/admin/backups");
   d.Call("GET", "/v1/admin/backups");
+  d.Call("PUT", "/v1/admin/drain");
+  d.Call("GET", "/readyz");  // 503 draining
+  d.Call("DELETE", "/v1/admin/drain");
   d.Call("GET", "/v1/maps/m/traverses/ref/positions");
   d.Call("GET", "/v1/maps/m/traverses/second/positions");  // 404: none
   d.Call("DELETE", "/v1/sessions/" + id);

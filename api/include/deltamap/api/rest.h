@@ -139,6 +139,7 @@ class RestApi {
   RestOptions opts_;
   std::unique_ptr<BuildPool> builds_;
   std::atomic<bool> shutting_down_{false};
+  std::atomic<bool> draining_{false};
 };
 
 }  // namespace deltamap::api
