@@ -18,7 +18,9 @@ cd "$(dirname "$0")/.."
 # promtool): the alert rules' tests and the scrape test (policy-rc.d keeps
 # the package from starting its own daemon); systemd: systemd-analyze rates
 # the unit's hardening; chromium: the web console's test (headless);
-# libstb-dev: `deltamap convert` decodes and resizes images; libcli11-dev:
+# libstb-dev: `deltamap convert` decodes and resizes images; nginx, haproxy,
+# etcd-server, etcd-client and python3-yaml: the loopback cluster test and
+# the deploy/ manifests' test; libcli11-dev:
 # the CLI's flag parsing; universal-ctags: the
 # product-code size check (tests/lint/check_sizes.py); libyaml-cpp-dev: the
 # OpenAPI spec test (tests/unit/api/spec_test.cc); clang-14, libclang-rt-14-dev
@@ -26,6 +28,7 @@ cd "$(dirname "$0")/.."
 PACKAGES=(cmake g++ make pkg-config libflann-dev liblz4-dev libeigen3-dev libboost-dev librocksdb-dev
           nlohmann-json3-dev prometheus-cpp-dev libgtest-dev libgmock-dev libcairo2-dev python3 curl
           python3-venv python3-wheel python3-numpy zlib1g-dev prometheus systemd chromium libstb-dev libcli11-dev
+          nginx haproxy etcd-server etcd-client python3-yaml
           universal-ctags libyaml-cpp-dev clang-14 libclang-rt-14-dev libomp-14-dev)
 
 if [[ "${DELTAMAP_SKIP_APT:-0}" != 1 ]]; then

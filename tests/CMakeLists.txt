@@ -19,6 +19,7 @@ endif()
 find_package(Python3 REQUIRED COMPONENTS Interpreter)
 add_subdirectory(monitoring)
 add_subdirectory(ui)
+add_subdirectory(cluster)
 
 # The systemd unit's hardening: systemd-analyze rates its exposure 0-10;
 # above 2.0 fails (deploy/setup.sh installs systemd for the tool).

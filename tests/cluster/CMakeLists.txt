@@ -1,0 +1,13 @@
+# deltamap on loopback behind Debian's nginx, HAProxy and etcd
+# (docs/scaling.md): the ring and a replica group, with real deltamapd
+# processes and the files of deploy/ unchanged (deploy/setup.sh installs
+# nginx, haproxy, etcd-server and etcd-client with policy-rc.d, so none of
+# their own daemons starts). Bounded: 240 s at most (measured 10 s).
+find_program(DELTAMAP_NGINX nginx PATHS /usr/sbin REQUIRED)
+find_program(DELTAMAP_HAPROXY haproxy PATHS /usr/sbin REQUIRED)
+find_program(DELTAMAP_ETCD etcd REQUIRED)
+find_program(DELTAMAP_ETCDCTL etcdctl REQUIRED)
+add_test(NAME cluster
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/cluster_test.py $<TARGET_FILE:deltamapd>
+                 $<TARGET_FILE:deltamap> ${PROJECT_SOURCE_DIR})
+set_tests_properties(cluster PROPERTIES TIMEOUT 300 ENVIRONMENT "PATH=/usr/sbin:/usr/bin:/bin")
