@@ -20,6 +20,7 @@ find_package(Python3 REQUIRED COMPONENTS Interpreter)
 add_subdirectory(monitoring)
 add_subdirectory(ui)
 add_subdirectory(cluster)
+add_subdirectory(deploy)
 
 # The systemd unit's hardening: systemd-analyze rates its exposure 0-10;
 # above 2.0 fails (deploy/setup.sh installs systemd for the tool).

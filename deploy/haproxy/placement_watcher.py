@@ -15,7 +15,7 @@ Only the Python 3 standard library: etcd's JSON gateway (v3 API, etcd 3.4)
 and HAProxy's stats socket.
 
     placement_watcher.py --etcd http://127.0.0.1:2379 --socket /run/haproxy/admin.sock \\
-        --map-file /etc/haproxy/placement.map [--prefix /deltamap/placement/] [--once]
+        --map-file /etc/haproxy/placement.map [--prefix /deltamap/placement/] [--once | --file-only]
 """
 
 from __future__ import annotations
@@ -159,6 +159,7 @@ def write_file(path: str, placement: Dict[str, str]) -> None:
     with os.fdopen(fd, "w") as f:
         for name in sorted(placement):
             f.write("%s %s\n" % (name, placement[name]))
+    os.chmod(tmp, 0o644)  # HAProxy may run as another user
     os.replace(tmp, path)
 
 
@@ -209,9 +210,16 @@ def main(argv: Optional[list] = None) -> int:
     p.add_argument("--map-file", required=True, help="the placement map file as haproxy.cfg names it")
     p.add_argument("--no-write-file", action="store_true", help="do not rewrite the map file")
     p.add_argument("--once", action="store_true", help="sync once and exit")
+    p.add_argument("--file-only", action="store_true",
+                   help="only write the map file from etcd and exit (before HAProxy starts, e.g. an init container)")
     p.add_argument("--retry", type=float, default=1.0, help="seconds between attempts while etcd or HAProxy is down")
     a = p.parse_args(argv)
     etcd, hap = Etcd(a.etcd, a.prefix), HAProxyMap(a.socket, a.map_file)
+    if a.file_only:
+        placement, rev = etcd.placement()
+        write_file(a.map_file, {k: v for k, v in placement.items() if valid(k, v)})
+        log("placement file written", maps=len(placement), revision=rev)
+        return 0
     if a.once:
         sync(etcd, hap, not a.no_write_file)
         return 0
