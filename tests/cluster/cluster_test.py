@@ -264,8 +264,17 @@ def group_stage(ref, query):
                                "-f", os.path.join(REPO, "deploy/haproxy/groups.cfg")], env=env)
     proxy = "http://127.0.0.1:%d" % bind
     wait_until(lambda: os.path.exists(sock) and http("GET", proxy + "/livez")[0] == 200, "haproxy")
+    etcdctl(endpoint, "put", "/deltamap/placement/early", "g1")  # before the watcher: its first sync applies it
     Proc("watcher", [sys.executable, os.path.join(REPO, "deploy/haproxy/placement_watcher.py"), "--etcd",
                      "http://" + endpoint, "--socket", sock, "--map-file", placement])
+    wait_until(lambda: b"not placed" not in http("GET", proxy + "/v1/maps/early")[1], "the first sync")
+    check(wait_until(lambda: open(placement).read() == "early g1\n", "the map file", timeout=5),
+          "the watcher's first sync placed a map put before it started, "
+          "and wrote the map file")
+    etcdctl(endpoint, "del", "/deltamap/placement/early")
+    wait_until(lambda: b"not placed" in http("GET", proxy + "/v1/maps/early")[1], "the deletion to reach HAProxy")
+    check(wait_until(lambda: open(placement).read() == "", "the map file", timeout=5),
+          "an etcd delete unplaced the map, in HAProxy and in the file")
 
     s, b = http("GET", proxy + "/v1/maps/route")
     check(s == 404 and b"not placed" in b, "an unplaced map is a 404 from the proxy naming the etcd key")
