@@ -26,23 +26,13 @@ import subprocess
 import sys
 import tempfile
 import time
-import urllib.error
-import urllib.request
 
-
-def http(method, url, body=None, headers=None, timeout=600):
-    req = urllib.request.Request(url, data=body, method=method, headers=headers or {})
-    try:
-        with urllib.request.urlopen(req, timeout=timeout) as r:
-            return r.status, r.read()
-    except urllib.error.HTTPError as e:
-        return e.code, e.read()
-    except OSError:
-        return 0, b""
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "testing"))
+from loopback_http import http  # noqa: E402
 
 
 def jget(url):
-    s, b = http("GET", url)
+    s, b = http("GET", url, timeout=600)
     return json.loads(b) if s == 200 else {}
 
 

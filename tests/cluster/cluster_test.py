@@ -37,12 +37,12 @@ import subprocess
 import sys
 import tempfile
 import time
-import urllib.error
-import urllib.request
 
 DELTAMAPD, CLI, REPO = sys.argv[1], sys.argv[2], sys.argv[3]
 MEASURE = int(sys.argv[sys.argv.index("--measure") + 1]) if "--measure" in sys.argv else 0
 sys.path.insert(0, os.path.join(REPO, "clients", "python"))
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "testing"))
+from loopback_http import http  # noqa: E402
 from deltamap_client import Client, DeltamapError, NpyFile  # noqa: E402
 
 RUN = tempfile.mkdtemp(prefix="deltamap_cluster_")
@@ -103,15 +103,6 @@ def wait_until(fn, what, timeout=20.0, every=0.05):
             pass
         time.sleep(every)
     raise AssertionError("timed out after %.0f s waiting for %s" % (timeout, what))
-
-
-def http(method, url, body=None, headers=None, timeout=30):
-    req = urllib.request.Request(url, data=body, method=method, headers=headers or {})
-    try:
-        with urllib.request.urlopen(req, timeout=timeout) as r:
-            return r.status, r.read()
-    except urllib.error.HTTPError as e:
-        return e.code, e.read()
 
 
 def jget(url):
