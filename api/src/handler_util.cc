@@ -69,7 +69,7 @@ Status ParseShape(const std::string& shape, uint64_t* n, uint64_t* d) {
 // Raw values with X-Shape: N,D and X-Dtype (so a shell script can send the
 // data part of any .npy it slices). The shape must account for the body
 // exactly, so nothing is allocated beyond what the body holds.
-Result<index::Matrix> ParseRaw(const HttpRequest& req, const std::string& shape, uint32_t dim) {
+Status ParseRawInto(const HttpRequest& req, const std::string& shape, uint32_t dim, index::Matrix* out) {
   uint64_t n = 0, d = 0;
   DELTAMAP_RETURN_IF_ERROR(ParseShape(shape, &n, &d));
   const std::string descr = req.header("x-dtype").empty() ? "<f4" : req.header("x-dtype");
@@ -85,29 +85,35 @@ Result<index::Matrix> ParseRaw(const HttpRequest& req, const std::string& shape,
                                    shape + " of " + h.descr + " does not account for exactly");
   }
   DELTAMAP_RETURN_IF_ERROR(CheckDim(dim, d, "X-Shape"));
-  index::Matrix m;
-  index::ConvertNpyRows(h, req.body.data(), n, &m);
-  return m;
+  index::ConvertNpyRows(h, req.body.data(), n, out);
+  return Status::Ok();
 }
 
 }  // namespace
 
-Result<index::Matrix> ParseDescriptors(const HttpRequest& req, uint32_t dim, const char* key,
-                                       std::optional<uint64_t>* json_seq) {
+Status ParseDescriptorsInto(const HttpRequest& req, uint32_t dim, index::Matrix* out, const char* key,
+                            std::optional<uint64_t>* json_seq) {
   if (req.body.empty()) return Status::InvalidArgument("empty body: send .npy, JSON or raw float32 descriptors");
   if (index::LooksLikeNpy(req.body)) {
-    DELTAMAP_ASSIGN_OR_RETURN(index::Matrix m, index::ParseNpyMatrix(req.body, index::NpyLimits{}));
-    DELTAMAP_RETURN_IF_ERROR(CheckDim(dim, m.dim(), "the .npy"));
-    return m;
+    DELTAMAP_RETURN_IF_ERROR(index::ParseNpyMatrixInto(req.body, index::NpyLimits{}, out));
+    return CheckDim(dim, out->dim(), "the .npy");
   }
   const std::string shape = req.header("x-shape");
-  if (!shape.empty()) return ParseRaw(req, shape, dim);
+  if (!shape.empty()) return ParseRawInto(req, shape, dim, out);
   if (req.header("content-type").find("json") == std::string::npos && req.body[0] != '{') {
     return Status::Unsupported(
         "unsupported body: send .npy (application/x-npy or application/octet-stream), "
         "JSON (application/json) or raw float32 with an X-Shape header");
   }
-  return wire::DecodeDescriptorsJson(req.body, key, dim, json_seq);
+  DELTAMAP_ASSIGN_OR_RETURN(*out, wire::DecodeDescriptorsJson(req.body, key, dim, json_seq));
+  return Status::Ok();
+}
+
+Result<index::Matrix> ParseDescriptors(const HttpRequest& req, uint32_t dim, const char* key,
+                                       std::optional<uint64_t>* json_seq) {
+  index::Matrix m;
+  DELTAMAP_RETURN_IF_ERROR(ParseDescriptorsInto(req, dim, &m, key, json_seq));
+  return m;
 }
 
 Result<std::shared_ptr<const MapSnapshot>> ReadySnapshot(const MapStore& store, const std::string& map) {

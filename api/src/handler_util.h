@@ -31,6 +31,10 @@ Result<uint64_t> QueryInt(const HttpRequest& req, const std::string& name, bool 
 // kUnprocessable. *json_seq gets a JSON body's "seq" when present.
 Result<index::Matrix> ParseDescriptors(const HttpRequest& req, uint32_t dim, const char* key = "descriptors",
                                        std::optional<uint64_t>* json_seq = nullptr);
+// The same into *out, reusing its buffer when the size matches (.npy and
+// raw bodies; a JSON body is decoded and moved in).
+Status ParseDescriptorsInto(const HttpRequest& req, uint32_t dim, index::Matrix* out, const char* key = "descriptors",
+                            std::optional<uint64_t>* json_seq = nullptr);
 
 // The served generation of a map, or why there is none (unknown map: 404;
 // not ready: 409 naming its state).

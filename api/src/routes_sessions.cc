@@ -69,13 +69,21 @@ HttpResponse PostFrames(const Call& c) {
   auto info = c.svc.sessions.Get(id);
   if (!info.ok()) return Fail(c, info.status());
   std::optional<uint64_t> json_seq;
-  auto frames = ParseDescriptors(c.req, info->dim, "descriptors", &json_seq);
-  if (!frames.ok()) return Fail(c, frames.status());
+  // One descriptor buffer per worker thread, kept between batches of the
+  // same shape (a vehicle's batches have one): no allocation per batch.
+  // A buffer over 1 MiB (a batch of more than 64 frames of 4096-D) is freed.
+  thread_local index::Matrix frames;
+  struct Trim {
+    ~Trim() {
+      if (frames.rows() * frames.dim() > (size_t{1} << 18)) frames.Clear();
+    }
+  } trim;
+  if (Status s = ParseDescriptorsInto(c.req, info->dim, &frames, "descriptors", &json_seq); !s.ok()) return Fail(c, s);
   auto seq = BatchSeq(c.req, json_seq);
   if (!seq.ok()) return Fail(c, seq.status());
   uint64_t expected = 0;
   const auto t0 = std::chrono::steady_clock::now();
-  auto r = c.svc.sessions.Post(id, *seq, frames->view(), &expected);
+  auto r = c.svc.sessions.Post(id, *seq, frames.view(), &expected);
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (!r.ok()) return FailBatch(c, r.status(), expected);
   std::vector<wire::FrameAnswer> out;

@@ -1,6 +1,7 @@
 #include "deltamap/api/wire.h"
 
 #include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <limits>
 
@@ -454,10 +455,166 @@ FrameAnswer FromFrameResult(const FrameResult& f) {
   return a;
 }
 
-std::string EncodeFrames(const std::vector<FrameAnswer>& frames) {
+namespace {
+
+// The session path's answer written straight into one string: the same
+// bytes as Dump() of FrameJson (keys in the same sorted order, floats
+// through nlohmann's own shortest float32 formatting, non-finite as null),
+// without building a JSON tree per frame (test
+// WireTest.TheFramesWriterGivesTheBytesOfTheJsonTree).
+class FramesWriter {
+ public:
+  explicit FramesWriter(size_t frames) { out_.reserve(16 + frames * 320); }
+  void Key(std::string_view k) {
+    out_.push_back('"');
+    out_.append(k);
+    out_.append("\":");
+  }
+  void Str(std::string_view v) {
+    const bool plain = std::all_of(v.begin(), v.end(), [](char ch) {
+      return static_cast<unsigned char>(ch) >= 0x20 && static_cast<unsigned char>(ch) < 0x7f && ch != '"' && ch != '\\';
+    });
+    if (!plain) {
+      out_.append(Dump(OJson(std::string(v))));
+      return;
+    }
+    out_.push_back('"');
+    out_.append(v);
+    out_.push_back('"');
+  }
+  template <typename T>
+  void Int(T v) {
+    char buf[24];
+    out_.append(buf, std::to_chars(buf, buf + sizeof(buf), v).ptr);
+  }
+  void Float(double v) {
+    const float f = static_cast<float>(v);
+    if (!std::isfinite(f)) {
+      out_.append("null");
+      return;
+    }
+    char buf[64];
+    out_.append(buf, nlohmann::detail::to_chars(buf, buf + sizeof(buf), f));
+  }
+  void Bool(bool v) { out_.append(v ? "true" : "false"); }
+  void Raw(std::string_view v) { out_.append(v); }
+  std::string Take() { return std::move(out_); }
+
+ private:
+  std::string out_;
+};
+
+void WriteMatch(const FrameAnswer& f, FramesWriter& w) {
+  w.Raw("{");
+  w.Key("frame");
+  w.Int(f.frame);
+  w.Raw(",");
+  w.Key("position");
+  if (f.has_position) {
+    w.Raw("[");
+    w.Float(f.x);
+    w.Raw(",");
+    w.Float(f.y);
+    w.Raw("]");
+  } else {
+    w.Raw("null");
+  }
+  w.Raw(",");
+  w.Key("ratio");
+  w.Float(f.ratio);
+  w.Raw(",");
+  w.Key("score");
+  w.Float(f.score);
+  w.Raw(",");
+  w.Key("single_frame_score");
+  w.Float(f.single_frame_score);
+  w.Raw(",");
+  w.Key("traverse");
+  w.Str(f.traverse);
+  w.Raw("}");
+}
+
+// Keys in std::map order, as FrameJson's tree prints them.
+void WriteFrame(const FrameAnswer& f, FramesWriter& w) {
+  const bool seq = !f.method.empty();
+  w.Raw("{");
+  if (seq) {
+    w.Key("accepted");
+    w.Bool(f.accepted);
+    w.Raw(",");
+  }
+  w.Key("centre");
+  w.Int(f.centre);
+  w.Raw(",");
+  if (seq) {
+    w.Key("confidence");
+    w.Float(f.confidence);
+    w.Raw(",");
+  }
+  w.Key("current_frame_estimate");
+  if (f.has_match) {
+    w.Int(f.current_frame_estimate);
+  } else {
+    w.Raw("null");
+  }
+  w.Raw(",");
+  w.Key("match");
+  if (f.has_match) {
+    WriteMatch(f, w);
+  } else {
+    w.Raw("null");
+  }
+  if (seq) {
+    w.Raw(",");
+    w.Key("method");
+    w.Str(f.method);
+  }
+  if (f.ranked) {
+    w.Raw(",");
+    w.Key("ranked");
+    w.Raw("[");
+    for (size_t i = 0; i < f.ranked->size(); ++i) {
+      if (i) w.Raw(",");
+      w.Int((*f.ranked)[i]);
+    }
+    w.Raw("]");
+  }
+  if (seq && f.revised) {
+    w.Raw(",");
+    w.Key("revised");
+    w.Bool(true);
+  }
+  w.Raw(",");
+  w.Key("seq");
+  w.Int(f.seq);
+  w.Raw(",");
+  w.Key("status");
+  w.Str(f.status);
+  if (seq) {
+    w.Raw(",");
+    w.Key("velocity");
+    w.Float(f.velocity);
+  }
+  w.Raw("}");
+}
+
+}  // namespace
+
+std::string EncodeFramesTree(const std::vector<FrameAnswer>& frames) {
   OJson out = OJson::array();
   for (const auto& f : frames) out.push_back(FrameJson(f));
   return Dump(OJson{{"frames", out}});
+}
+
+std::string EncodeFrames(const std::vector<FrameAnswer>& frames) {
+  FramesWriter w(frames.size());
+  w.Raw("{\"frames\":[");
+  for (size_t i = 0; i < frames.size(); ++i) {
+    if (i) w.Raw(",");
+    WriteFrame(frames[i], w);
+  }
+  w.Raw("]}");
+  return w.Take();
 }
 
 Result<std::vector<FrameAnswer>> DecodeFrames(std::string_view body) {

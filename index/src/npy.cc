@@ -187,10 +187,15 @@ Result<NpyHeader> CheckMatrix(std::string_view b, const NpyLimits& limits) {
 }  // namespace
 
 Result<Matrix> ParseNpyMatrix(std::string_view b, const NpyLimits& limits) {
-  DELTAMAP_ASSIGN_OR_RETURN(NpyHeader h, CheckMatrix(b, limits));
   Matrix m;
-  ConvertNpyRows(h, b.data() + h.data_offset, h.shape[0], &m);
+  DELTAMAP_RETURN_IF_ERROR(ParseNpyMatrixInto(b, limits, &m));
   return m;
+}
+
+Status ParseNpyMatrixInto(std::string_view b, const NpyLimits& limits, Matrix* out) {
+  DELTAMAP_ASSIGN_OR_RETURN(NpyHeader h, CheckMatrix(b, limits));
+  ConvertNpyRows(h, b.data() + h.data_offset, h.shape[0], out);
+  return Status::Ok();
 }
 
 void ConvertNpyRows(const NpyHeader& h, const char* data, size_t rows, Matrix* out) {

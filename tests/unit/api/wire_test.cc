@@ -4,6 +4,9 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <limits>
+
 #include "../../testing/status_macros.h"
 
 namespace deltamap::api::wire {
@@ -152,6 +155,71 @@ TEST(WireTest, FramesRoundTripWithAndWithoutMatch) {
   EXPECT_FALSE(w.ranked);
   EXPECT_FALSE(DecodeFrames(R"({"frames": [{"seq": -1}]})").ok());
   EXPECT_FALSE(DecodeFrames(R"({"rows": []})").ok());
+}
+
+TEST(WireTest, TheFramesWriterGivesTheBytesOfTheJsonTree) {
+  std::vector<FrameAnswer> frames;
+  FrameAnswer warm;  // warming up: no match, no method
+  warm.seq = 0;
+  frames.push_back(warm);
+  const double values[] = {0.0,
+                           -0.0,
+                           1.0,
+                           0.5,
+                           1e-5,
+                           1e-4,
+                           0.000123456,
+                           123456.7,
+                           1e20,
+                           -3.25,
+                           0.1,
+                           std::nan(""),
+                           std::numeric_limits<double>::infinity()};
+  uint64_t seq = 1;
+  for (double v : values) {
+    FrameAnswer f;
+    f.seq = seq++;
+    f.status = "matched";
+    f.centre = static_cast<int64_t>(seq) + 10;
+    f.has_match = true;
+    f.traverse = "summer_2024.a-b";
+    f.frame = 1234567890123;
+    f.score = v;
+    f.single_frame_score = 1 - v;
+    f.ratio = v * 3;
+    f.has_position = seq % 2 == 0;
+    f.x = v * 1000;
+    f.y = -v;
+    f.current_frame_estimate = f.frame + 3;
+    f.method = seq % 3 ? "filter" : "seqmatch";
+    f.confidence = v / 2;
+    f.accepted = seq % 2 == 1;
+    f.velocity = 1 + v;
+    f.revised = seq % 4 == 0;
+    if (seq % 5 == 0) f.ranked = std::vector<int64_t>{5, -1, 70000000000};
+    if (seq % 7 == 0) f.ranked = std::vector<int64_t>{};
+    frames.push_back(f);
+  }
+  FrameAnswer odd = frames.back();  // a name that needs escaping, and invalid UTF-8
+  odd.traverse = "tab\there \"quoted\" back\\slash \xff\xfe";
+  odd.status = "no_match";
+  frames.push_back(odd);
+  FrameAnswer none;  // no match, a method
+  none.seq = 99;
+  none.status = "no_match";
+  none.method = "filter";
+  none.confidence = 0.25;
+  frames.push_back(none);
+  EXPECT_EQ(EncodeFrames(frames), EncodeFramesTree(frames));
+  EXPECT_EQ(EncodeFrames({}), EncodeFramesTree({}));
+  for (const auto& f : frames) EXPECT_EQ(EncodeFrames({f}), EncodeFramesTree({f})) << f.seq;
+  // And it decodes to what went in (the finite ones: a null score is refused).
+  const std::vector<FrameAnswer> finite(frames.begin(), frames.begin() + 12);
+  auto back = DecodeFrames(EncodeFrames(finite));
+  ASSERT_OK(back.status());
+  ASSERT_EQ(back->size(), finite.size());
+  EXPECT_EQ((*back)[5].frame, 1234567890123);
+  EXPECT_EQ((*back)[5].revised, frames[5].revised);
 }
 
 TEST(WireTest, SessionOptionsAreStrict) {

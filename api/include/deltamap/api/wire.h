@@ -108,6 +108,8 @@ struct FrameAnswer {
 };
 FrameAnswer FromFrameResult(const FrameResult& f);
 std::string EncodeFrames(const std::vector<FrameAnswer>& frames);
+// The same through a JSON tree (the reference the tests hold EncodeFrames to).
+std::string EncodeFramesTree(const std::vector<FrameAnswer>& frames);
 Result<std::vector<FrameAnswer>> DecodeFrames(std::string_view body);
 
 // A JSON descriptor body: {"<key>": [[...], ...], "seq": N}. `dim` 0 takes

@@ -46,6 +46,9 @@ Result<NpyHeader> RawArrayHeader(const std::string& descr, uint64_t rows, uint64
 Result<NpyHeader> ParseNpyHeader(std::string_view bytes, const NpyLimits& limits = {});
 // Parses a whole rank-2 array. A rank-1 array is rejected (wrong rank).
 Result<Matrix> ParseNpyMatrix(std::string_view bytes, const NpyLimits& limits = {});
+// The same into *out, whose buffer is reused when it has the array's size
+// (a stream of same-shaped batches allocates once).
+Status ParseNpyMatrixInto(std::string_view bytes, const NpyLimits& limits, Matrix* out);
 // Same, keeping double precision (for positions).
 Result<std::vector<double>> ParseNpyDoubles(std::string_view bytes, uint64_t expect_cols, uint64_t* rows);
 // Converts `rows` rows of raw array data (as laid out after the header) to
