@@ -6,7 +6,7 @@
 find_package(nlohmann_json 3.11 CONFIG REQUIRED)
 find_package(ZLIB REQUIRED)  # crc32_z: the traverse records' frames_crc32
 
-add_library(deltamap_api_wire STATIC src/map_types.cc src/session_types.cc src/wire.cc src/wire_sessions.cc)
+add_library(deltamap_api_wire STATIC src/map_types.cc src/session_types.cc src/wire.cc src/wire_frames.cc src/wire_sessions.cc)
 target_include_directories(deltamap_api_wire PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(deltamap_api_wire PUBLIC deltamap_index PRIVATE nlohmann_json::nlohmann_json)
 
