@@ -124,7 +124,18 @@ namespace {
 class FramesWriter {
  public:
   explicit FramesWriter(size_t frames) { out_.reserve(16 + frames * 320); }
+  // An object's braces; Key() writes the comma before every key but its first.
+  void Open() {
+    out_.push_back('{');
+    first_ = true;
+  }
+  void Close() {
+    out_.push_back('}');
+    first_ = false;  // an object is a key's value (or an array element, which writes its own comma)
+  }
   void Key(std::string_view k) {
+    if (!first_) out_.push_back(',');
+    first_ = false;
     out_.push_back('"');
     out_.append(k);
     out_.append("\":");
@@ -161,13 +172,13 @@ class FramesWriter {
 
  private:
   std::string out_;
+  bool first_ = true;
 };
 
 void WriteMatch(const FrameAnswer& f, FramesWriter& w) {
-  w.Raw("{");
+  w.Open();
   w.Key("frame");
   w.Int(f.frame);
-  w.Raw(",");
   w.Key("position");
   if (f.has_position) {
     w.Raw("[");
@@ -178,37 +189,30 @@ void WriteMatch(const FrameAnswer& f, FramesWriter& w) {
   } else {
     w.Raw("null");
   }
-  w.Raw(",");
   w.Key("ratio");
   w.Float(f.ratio);
-  w.Raw(",");
   w.Key("score");
   w.Float(f.score);
-  w.Raw(",");
   w.Key("single_frame_score");
   w.Float(f.single_frame_score);
-  w.Raw(",");
   w.Key("traverse");
   w.Str(f.traverse);
-  w.Raw("}");
+  w.Close();
 }
 
 // Keys in std::map order, as FrameJson's tree prints them.
 void WriteFrame(const FrameAnswer& f, FramesWriter& w) {
   const bool seq = !f.method.empty();
-  w.Raw("{");
+  w.Open();
   if (seq) {
     w.Key("accepted");
     w.Bool(f.accepted);
-    w.Raw(",");
   }
   w.Key("centre");
   w.Int(f.centre);
-  w.Raw(",");
   if (seq) {
     w.Key("confidence");
     w.Float(f.confidence);
-    w.Raw(",");
   }
   w.Key("current_frame_estimate");
   if (f.has_match) {
@@ -216,7 +220,6 @@ void WriteFrame(const FrameAnswer& f, FramesWriter& w) {
   } else {
     w.Raw("null");
   }
-  w.Raw(",");
   w.Key("match");
   if (f.has_match) {
     WriteMatch(f, w);
@@ -224,12 +227,10 @@ void WriteFrame(const FrameAnswer& f, FramesWriter& w) {
     w.Raw("null");
   }
   if (seq) {
-    w.Raw(",");
     w.Key("method");
     w.Str(f.method);
   }
   if (f.ranked) {
-    w.Raw(",");
     w.Key("ranked");
     w.Raw("[");
     for (size_t i = 0; i < f.ranked->size(); ++i) {
@@ -239,22 +240,18 @@ void WriteFrame(const FrameAnswer& f, FramesWriter& w) {
     w.Raw("]");
   }
   if (seq && f.revised) {
-    w.Raw(",");
     w.Key("revised");
     w.Bool(true);
   }
-  w.Raw(",");
   w.Key("seq");
   w.Int(f.seq);
-  w.Raw(",");
   w.Key("status");
   w.Str(f.status);
   if (seq) {
-    w.Raw(",");
     w.Key("velocity");
     w.Float(f.velocity);
   }
-  w.Raw("}");
+  w.Close();
 }
 
 }  // namespace
