@@ -47,9 +47,10 @@ Result<std::unique_ptr<Follower>> Follower::Open(Options opts) {
   std::error_code ec;
   fs::create_directories(replica, ec);
   if (ec) return Status::Internal("creating '" + replica + "': " + ec.message());
+  const auto copies = Copies(replica);
   uint64_t serve = 0;
-  for (const auto& [n, complete] : Copies(replica)) serve = complete && n > 0 ? n : serve;
-  for (const auto& [n, complete] : Copies(replica)) {
+  for (const auto& [n, complete] : copies) serve = complete && n > 0 ? n : serve;
+  for (const auto& [n, complete] : copies) {
     if (n != serve) fs::remove_all(replica + "/" + std::to_string(n), ec);
   }
   f->serving_dir_ = replica + "/" + std::to_string(serve);  // 0: an empty store until the first backup

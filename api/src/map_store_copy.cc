@@ -56,9 +56,4 @@ Status MapStore::Replace(std::unique_ptr<MapStore> fresh) {
   return fresh->Close();  // the old databases, now fresh's
 }
 
-std::string MapStore::path() const {
-  std::lock_guard<std::mutex> c(impl_->catalog_mu);
-  return impl_->opts.path;
-}
-
 }  // namespace deltamap::api

@@ -222,6 +222,13 @@ Serving OpenStore(const Config& cfg) {
   return s;
 }
 
+// Sleeps `seconds`, or less when *stop turns true (looked at every 50 ms):
+// the background loops' pace, without holding up the shutdown.
+void SleepUnless(const std::atomic<bool>& stop, double seconds) {
+  const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+  while (!stop && std::chrono::steady_clock::now() < until) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+}
+
 // A follower looks for a newer backup every --follow-interval seconds until
 // *stop, logging each swap and each new error once.
 void Follow(const std::atomic<bool>& stop, deltamap::api::Follower& f, double interval_s,
@@ -236,9 +243,7 @@ void Follow(const std::atomic<bool>& stop, deltamap::api::Follower& f, double in
     }
     if (!st.error.empty() && st.error != last_error) Log("error", "following backups failed", {{"detail", st.error}});
     last_error = st.error;
-    const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(interval_s);
-    while (!stop && std::chrono::steady_clock::now() < until)
-      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    SleepUnless(stop, interval_s);
   }
 }
 
@@ -280,7 +285,7 @@ void Housekeeping(const std::atomic<bool>& stop, deltamap::api::SessionManager& 
     if (errors && !metrics_reported_errors) Log("error", "storage error: writes stopped", {{"databases", errors}});
     metrics_reported_errors = errors > 0;
     metrics.SetStorageErrors(static_cast<double>(errors));
-    for (int i = 0; i < 10 && !stop; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    SleepUnless(stop, 1.0);
   }
 }
 
@@ -300,9 +305,7 @@ void AutoBackup(const std::atomic<bool>& stop, deltamap::api::MapStore& store, c
   std::string last = StoreSignature(store);  // what the store held at start is backed up at the first change
   bool first = true;
   while (!stop) {
-    const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(interval_s);
-    while (!stop && std::chrono::steady_clock::now() < until)
-      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    SleepUnless(stop, interval_s);
     if (stop) break;
     const std::string sig = StoreSignature(store);
     if ((sig == last && !first) || api.builds_running() > 0) continue;

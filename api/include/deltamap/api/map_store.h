@@ -134,8 +134,6 @@ class MapStore {
   // database). `fresh` must share this store's Engine and take no writes
   // meanwhile. Returns the old databases' close status.
   Status Replace(std::unique_ptr<MapStore> fresh);
-  // The directory this store's catalog and maps live under.
-  std::string path() const;
   Status Close();
   uint64_t staged_bytes() const;  // float32 payload of every staged chunk
   // Databases (maps and the catalog) whose writes are stopped by a storage
