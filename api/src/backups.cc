@@ -223,6 +223,16 @@ Result<BackupManifest> CreateBackup(MapStore& store, const BackupOptions& opts) 
   return m;
 }
 
+std::string BackupSignature(const MapStore& store) {
+  std::string sig;
+  for (const auto& m : store.List()) {
+    const auto id = store.MapId(m.name);
+    sig += m.name + ":" + (id.ok() ? std::to_string(*id) : "-") + ":" + std::to_string(m.generation) + ":" +
+           MapStateName(m.state) + ";";
+  }
+  return sig;
+}
+
 Result<std::vector<BackupManifest>> ListBackups(const std::string& dir) {
   std::vector<BackupManifest> out;
   for (uint64_t id : ManifestIds(dir)) {

@@ -289,25 +289,17 @@ void Housekeeping(const std::atomic<bool>& stop, deltamap::api::SessionManager& 
   }
 }
 
-// What a backup would capture: every map's name, id, generation and state.
-std::string StoreSignature(const deltamap::api::MapStore& store) {
-  std::string sig;
-  for (const auto& m : store.List()) {
-    sig += m.name + ":" + std::to_string(m.generation) + ":" + deltamap::api::MapStateName(m.state) + ";";
-  }
-  return sig;
-}
-
 // A writer with --backup-every backs up once every interval in which a map
 // changed (a commit, a deletion) and no build runs, until *stop.
 void AutoBackup(const std::atomic<bool>& stop, deltamap::api::MapStore& store, const deltamap::api::RestApi& api,
                 const deltamap::api::BackupOptions& opts, double interval_s) {
-  std::string last = StoreSignature(store);  // what the store held at start is backed up at the first change
+  std::string last =
+      deltamap::api::BackupSignature(store);  // what the store held at start is backed up at the first change
   bool first = true;
   while (!stop) {
     SleepUnless(stop, interval_s);
     if (stop) break;
-    const std::string sig = StoreSignature(store);
+    const std::string sig = deltamap::api::BackupSignature(store);
     if ((sig == last && !first) || api.builds_running() > 0) continue;
     auto m = deltamap::api::CreateBackup(store, opts);
     if (!m.ok()) {

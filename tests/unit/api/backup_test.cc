@@ -150,6 +150,23 @@ TEST(BackupTest, ABackupCopiesOnlyWhatChangedSinceTheLastOne) {
   EXPECT_LT(grown.bytes_added, first.bytes_added);
 }
 
+TEST(BackupTest, TheSignatureChangesWhenABackupWouldHoldSomethingElse) {
+  Writer w;
+  const std::string start = BackupSignature(*w.store);
+  EXPECT_EQ(BackupSignature(*w.store), start);  // nothing changed
+  ASSERT_OK(Upload(*w.store, "b", "second", w.b.query, 256));
+  const std::string committed = BackupSignature(*w.store);
+  EXPECT_NE(committed, start);
+  // Deleted and created again with the same traverse: the same name,
+  // generation and state, but another map (a new id) a backup must hold.
+  ASSERT_OK(w.store->DeleteMap("a"));
+  bool created = false;
+  ASSERT_OK(w.store->CreateMap("a", SmallConfig(32, IndexChoice::kFlann), &created));
+  ASSERT_OK(Upload(*w.store, "a", "ref", w.a.reference, 256));
+  EXPECT_EQ(w.store->GetStatus("a")->generation, 1u);
+  EXPECT_NE(BackupSignature(*w.store), committed);
+}
+
 TEST(BackupTest, StagedUploadsAreNotInABackupAndARestoredStoreShowsNoneStaged) {
   Writer w;
   const auto up = Pair(600, 32, 9);

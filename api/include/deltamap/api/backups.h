@@ -63,6 +63,12 @@ struct BackupOptions {
 // another); kInvalidArgument for keep < 2.
 Result<BackupManifest> CreateBackup(MapStore& store, const BackupOptions& opts);
 
+// What a backup of `store` would hold, in a few bytes: it changes whenever a
+// map is created, deleted (also deleted and created again under the same
+// name: a new id), committed or changes state, so a writer backs up only
+// when it differs from the last backup's.
+std::string BackupSignature(const MapStore& store);
+
 // The backups of `dir`, oldest first (a missing directory has none). A
 // manifest that does not parse is kCorruption naming its file.
 Result<std::vector<BackupManifest>> ListBackups(const std::string& dir);
