@@ -271,6 +271,16 @@ Status KvStore::Checkpoint(const std::string& dir) {
 
 namespace {
 
+// The BackupEngine of `backup_dir` (created if missing), its meta files fsynced.
+Result<std::unique_ptr<rocksdb::BackupEngine>> OpenBackupEngine(const std::string& backup_dir, rocksdb::Env* env) {
+  rocksdb::BackupEngineOptions bo(backup_dir);
+  bo.sync = true;
+  rocksdb::BackupEngine* raw = nullptr;
+  const rocksdb::IOStatus s = rocksdb::BackupEngine::Open(bo, env, &raw);
+  if (!s.ok()) return FromRocks(s, "open backup directory '" + backup_dir + "'");
+  return std::unique_ptr<rocksdb::BackupEngine>(raw);
+}
+
 Result<BackupInfo> LastBackup(rocksdb::BackupEngine& be, const std::string& dir) {
   std::vector<rocksdb::BackupInfo> all;
   be.GetBackupInfo(&all);
@@ -283,24 +293,15 @@ Result<BackupInfo> LastBackup(rocksdb::BackupEngine& be, const std::string& dir)
 
 Result<BackupInfo> KvStore::Backup(const std::string& backup_dir) {
   if (!impl_->db) return Status::Unavailable("store is closed");
-  rocksdb::BackupEngineOptions bo(backup_dir);
-  bo.sync = true;
-  rocksdb::BackupEngine* raw = nullptr;
-  rocksdb::IOStatus s = rocksdb::BackupEngine::Open(bo, impl_->db->GetEnv(), &raw);
-  if (!s.ok()) return FromRocks(s, "open backup directory '" + backup_dir + "'");
-  std::unique_ptr<rocksdb::BackupEngine> be(raw);
+  DELTAMAP_ASSIGN_OR_RETURN(auto be, OpenBackupEngine(backup_dir, impl_->db->GetEnv()));
   rocksdb::CreateBackupOptions co;
   co.flush_before_backup = true;  // the WAL is not copied; nothing acknowledged is left out
-  if (s = be->CreateNewBackup(co, impl_->db); !s.ok()) return FromRocks(s, "backup into '" + backup_dir + "'");
+  if (auto s = be->CreateNewBackup(co, impl_->db); !s.ok()) return FromRocks(s, "backup into '" + backup_dir + "'");
   return LastBackup(*be, backup_dir);
 }
 
 Status KvStore::PurgeBackups(const std::string& backup_dir, uint32_t keep) {
-  rocksdb::BackupEngine* raw = nullptr;
-  rocksdb::IOStatus s =
-      rocksdb::BackupEngine::Open(rocksdb::BackupEngineOptions(backup_dir), rocksdb::Env::Default(), &raw);
-  if (!s.ok()) return FromRocks(s, "open backup directory '" + backup_dir + "'");
-  std::unique_ptr<rocksdb::BackupEngine> be(raw);
+  DELTAMAP_ASSIGN_OR_RETURN(auto be, OpenBackupEngine(backup_dir, rocksdb::Env::Default()));
   return FromRocks(be->PurgeOldBackups(keep), "purge old backups in '" + backup_dir + "'");
 }
 
