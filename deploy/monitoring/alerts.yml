@@ -24,9 +24,14 @@ groups:
           description: "More than 1% of requests have answered 5xx for 5 minutes (503: shutting down or over the connection cap; 507: disk full; 500: a bug, see the log by request_id)."
 
       - alert: DeltamapSessionLatencyHigh
+        # Only on at least one batch per second over the 5 minutes (300
+        # batches): the p99 of a few dozen batches is their slowest one, and
+        # a lone short stream on a busy or instrumented build must not page.
         expr: |
           histogram_quantile(0.99, sum by (instance, le)
             (rate(deltamap_http_request_duration_seconds_bucket{route="/v1/sessions/{id}/frames"}[5m]))) > 0.1
+            and sum by (instance)
+            (rate(deltamap_http_request_duration_seconds_count{route="/v1/sessions/{id}/frames"}[5m])) >= 1
         for: 10m
         labels: {severity: warning}
         annotations:

@@ -63,6 +63,20 @@ tests:
         values: '0+100x30'
       - series: 'deltamap_http_request_duration_seconds_bucket{job="deltamapd", instance="b:8080", route="/v1/sessions/{id}/frames", le="+Inf"}'
         values: '0+100x30'
+      - series: 'deltamap_http_request_duration_seconds_count{job="deltamapd", instance="a:8080", route="/v1/sessions/{id}/frames"}'
+        values: '0+100x30'
+      - series: 'deltamap_http_request_duration_seconds_count{job="deltamapd", instance="b:8080", route="/v1/sessions/{id}/frames"}'
+        values: '0+100x30'
+      # c: every batch slow, but 10 a minute (one short stream): too few
+      # for a p99, so no alert.
+      - series: 'deltamap_http_request_duration_seconds_bucket{job="deltamapd", instance="c:8080", route="/v1/sessions/{id}/frames", le="0.1"}'
+        values: '0x30'
+      - series: 'deltamap_http_request_duration_seconds_bucket{job="deltamapd", instance="c:8080", route="/v1/sessions/{id}/frames", le="0.5"}'
+        values: '0+10x30'
+      - series: 'deltamap_http_request_duration_seconds_bucket{job="deltamapd", instance="c:8080", route="/v1/sessions/{id}/frames", le="+Inf"}'
+        values: '0+10x30'
+      - series: 'deltamap_http_request_duration_seconds_count{job="deltamapd", instance="c:8080", route="/v1/sessions/{id}/frames"}'
+        values: '0+10x30'
     alert_rule_test:
       - eval_time: 8m
         alertname: DeltamapSessionLatencyHigh
