@@ -53,37 +53,42 @@ Result<size_t> RemoveOrphanVectors(KvStore& kv, const MapRecord& record, bool sy
 namespace {
 
 // One traverse's vector records into rows [t.row_offset, + t.rows) of *out.
+// A record holds one or more whole rows from its key's row on; records must
+// tile the traverse exactly, in order, with finite values.
 Status LoadTraverseVectors(const KvStore& kv, uint32_t map_id, const TraverseInfo& t, size_t k, index::Matrix* out) {
   uint64_t expect = 0;
   Status bad = Status::Ok();
   const std::string p = keys::VectorsOfTraverse(map_id, t.id);
+  const std::string who = "traverse '" + t.name + "': ";
   DELTAMAP_RETURN_IF_ERROR(kv.Scan(Cf::kVectors, p, keys::PrefixEnd(p), [&](std::string_view key, std::string_view v) {
     const auto vk = keys::ParseVector(key);
     if (!vk || vk->row != expect || vk->row >= t.rows) {
-      bad = Status::Corruption("traverse '" + t.name + "': unexpected vector key at row " + std::to_string(expect));
+      bad = Status::Corruption(who + (vk ? "vector record " + std::to_string(vk->row) : std::string("a vector key")) +
+                               " is out of place (the next row is " + std::to_string(expect) + ")");
       return false;
     }
-    if (v.size() != k * 4) {
-      bad = Status::Corruption("traverse '" + t.name + "': vector record " + std::to_string(vk->row) + " has " +
-                               std::to_string(v.size()) + " bytes, expected " + std::to_string(k * 4));
+    const uint64_t n = k ? v.size() / (k * 4) : 0;
+    if (n == 0 || v.size() != n * k * 4 || n > t.rows - expect) {
+      bad = Status::Corruption(who + "vector record " + std::to_string(vk->row) + " has " + std::to_string(v.size()) +
+                               " bytes, not a whole number of rows of " + std::to_string(k * 4) + " bytes within the " +
+                               std::to_string(t.rows) + " rows");
       return false;
     }
-    float* dst = out->row(t.row_offset + vk->row);
+    float* dst = out->row(t.row_offset + expect);
     std::memcpy(dst, v.data(), v.size());
-    for (size_t c = 0; c < k; ++c) {
+    for (size_t c = 0; c < n * k; ++c) {
       if (!std::isfinite(dst[c])) {
-        bad = Status::Corruption("traverse '" + t.name + "': vector record " + std::to_string(vk->row) +
-                                 " is not finite");
+        bad = Status::Corruption(who + "vector record " + std::to_string(vk->row) + " is not finite at row " +
+                                 std::to_string(expect + c / k));
         return false;
       }
     }
-    ++expect;
+    expect += n;
     return true;
   }));
   DELTAMAP_RETURN_IF_ERROR(bad);
   if (expect != t.rows) {
-    return Status::Corruption("traverse '" + t.name + "': " + std::to_string(expect) + " of " + std::to_string(t.rows) +
-                              " vector records present");
+    return Status::Corruption(who + std::to_string(expect) + " of " + std::to_string(t.rows) + " vector rows present");
   }
   return Status::Ok();
 }

@@ -131,24 +131,29 @@ Status ProjectStaged(const ChunkReader& reader, const index::MapSpace& space, ui
 
 // Step 4: the new traverse's vectors, exactly as the index holds them, under
 // a traverse id no committed record references yet (invisible until the
-// publish). They skip the WAL and are flushed to SST files before it, so the
-// record can never be durable without its vectors.
+// publish), in records of VectorRecordRows(k) consecutive rows. They skip the
+// WAL and are flushed to SST files before it, so the record can never be
+// durable without its vectors.
 Status WriteNewVectors(KvStore& kv, const MapStoreOptions& opts, uint32_t map_id, uint32_t trav_id,
                        index::MatrixView vectors, uint64_t old_rows, const std::atomic<bool>* cancel,
                        const ProgressFn& progress) {
   progress("commit", 0.0);
   const uint64_t out_rows = vectors.rows() - old_rows;
   const size_t k = vectors.dim();
+  const uint64_t block = VectorRecordRows(k);
   KvStore::Batch batch;
-  for (uint64_t r = 0; r < out_rows; ++r) {
-    const float* v = vectors.row(old_rows + r);
-    batch.PutMoved(Cf::kVectors, keys::Vector(map_id, trav_id, r),
-                   std::string(reinterpret_cast<const char*>(v), k * 4));
-    if (batch.Count() >= opts.write_batch_rows) {
+  uint64_t batched = 0;
+  for (uint64_t r = 0; r < out_rows; r += block) {
+    const uint64_t n = std::min(block, out_rows - r);
+    const char* v = reinterpret_cast<const char*>(vectors.row(old_rows + r));
+    batch.PutMoved(Cf::kVectors, keys::Vector(map_id, trav_id, r), std::string(v, n * k * 4));
+    batched += n;
+    if (batched >= opts.write_batch_rows) {
       DELTAMAP_RETURN_IF_ERROR(Proceed(cancel));
       DELTAMAP_RETURN_IF_ERROR(kv.WriteNoWal(batch));
       batch.Clear();
-      progress("commit", static_cast<double>(r) / static_cast<double>(out_rows));
+      batched = 0;
+      progress("commit", static_cast<double>(r + n) / static_cast<double>(out_rows));
     }
   }
   if (batch.Count()) DELTAMAP_RETURN_IF_ERROR(kv.WriteNoWal(batch));

@@ -8,6 +8,7 @@
 // protocol".
 #pragma once
 
+#include <algorithm>
 #include <atomic>
 #include <cstdint>
 #include <functional>
@@ -31,6 +32,14 @@ std::vector<uint64_t> ChoosePcaSampleChunks(const Manifest& manifest, uint64_t o
 // Keeps at most `keep` of the first `filled` rows of *sample, evenly spaced,
 // in place; returns the rows kept.
 size_t ThinSample(index::Matrix* sample, size_t filled, size_t keep);
+
+// Rows per stored vector record for vectors of dimension k: as many as fit in
+// 256 KiB (512 at k = 128), at least one. One record per row cost 8.2 s of
+// writes and most of the 6.2 s open of a 1M-frame map (docs/performance.md);
+// readers accept any whole number of rows per record, so stores written one
+// row per record load unchanged.
+constexpr size_t kVectorRecordBytes = 256 * 1024;
+inline uint64_t VectorRecordRows(size_t k) { return k ? std::max<uint64_t>(1, kVectorRecordBytes / (k * 4)) : 1; }
 
 // What a commit starts from, read under the map's write lock.
 struct BuildInput {

@@ -57,7 +57,8 @@ struct ManifestKey {
 };
 std::optional<ManifestKey> ParseManifest(std::string_view key);
 
-// vectors: be32(map) be32(traverse) be64(row) -> float32[k].
+// vectors: be32(map) be32(traverse) be64(first row) -> float32[n][k], the
+// rows [first row, + n) of the traverse (n >= 1; n = 1 before blocked records).
 std::string Vector(uint32_t map, uint32_t traverse, uint64_t row);
 std::string VectorsOfTraverse(uint32_t map, uint32_t traverse);  // prefix
 std::string VectorsOfMap(uint32_t map);                          // prefix

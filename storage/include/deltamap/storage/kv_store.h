@@ -65,7 +65,7 @@ class Engine {
 
 enum class Cf : int {
   kMeta = 0,     // map records and counters (small, JSON values)
-  kVectors = 1,  // reduced, normalised vectors: one key per frame
+  kVectors = 1,  // reduced, normalised vectors: blocks of consecutive frames
   kBlobs = 2,    // PCA models, index blobs, positions (integrated BlobDB)
   kStaging = 3,  // raw chunks of traverses being uploaded
 };
