@@ -118,7 +118,7 @@ const char* IndexTypeName(IndexType t) {
 
 namespace {
 constexpr char kBlobMagic[8] = {'D', 'M', 'I', 'D', 'X', 0, 0, 1};
-constexpr uint32_t kBlobVersion = 1;
+constexpr uint32_t kMaxBlobVersion = 2;
 }  // namespace
 
 uint32_t VectorsFingerprint(MatrixView v) {
@@ -149,7 +149,7 @@ BlobHeader HeaderFor(const NnIndex& index, const IndexOptions& opts) {
 std::string EncodeBlob(const BlobHeader& h, std::string_view payload) {
   ByteWriter w;
   w.Raw(kBlobMagic, sizeof(kBlobMagic));
-  w.Put<uint32_t>(kBlobVersion);
+  w.Put<uint32_t>(h.version);
   char flann_version[16] = {0};
   std::snprintf(flann_version, sizeof(flann_version), "%s", FlannVersion());
   w.Raw(flann_version, sizeof(flann_version));
@@ -190,7 +190,11 @@ Result<std::string_view> DecodeBlob(std::string_view blob, BlobHeader* h) {
   const size_t crc_at = r.pos();
   r.Get(&header_crc);
   if (Crc32(blob.data(), crc_at) != header_crc) return Status::Corruption("index blob: header checksum mismatch");
-  if (version != kBlobVersion) return Status::Corruption("index blob: format version " + std::to_string(version));
+  if (version < 1 || version > kMaxBlobVersion ||
+      (version == 2 && h->type == static_cast<uint32_t>(IndexType::kExact))) {
+    return Status::Corruption("index blob: format version " + std::to_string(version));
+  }
+  h->version = version;
   flann_version[15] = 0;
   if (std::string(flann_version) != FlannVersion()) {
     return Status::Corruption(std::string("index blob written by FLANN ") + flann_version + ", this build has " +
@@ -221,7 +225,7 @@ Result<std::unique_ptr<NnIndex>> LoadIndex(Matrix&& normalised, const IndexOptio
     return Status::Corruption("index blob: built over different vectors");
   }
   if (opts.type == IndexType::kExact) return MakeExactIndex(std::move(normalised));
-  return LoadFlannIndex(std::move(normalised), opts, payload);
+  return LoadFlannIndex(std::move(normalised), opts, payload, h.version);
 }
 
 Result<std::unique_ptr<NnIndex>> BuildIndex(Matrix&& data, const IndexOptions& opts) {

@@ -1,13 +1,18 @@
 #include <gtest/gtest.h>
 
+#include <omp.h>
+
 #include <algorithm>
 #include <cmath>
+#include <cstring>
+#include <tuple>
 
 #include "../../testing/test_util.h"
 #include "deltamap/index/descriptors.h"
 #include "deltamap/index/nn_index.h"
 #include "deltamap/index/pca.h"
 #include "deltamap/index/synthetic.h"
+#include "index_internal.h"
 
 namespace deltamap::index {
 namespace {
@@ -111,6 +116,44 @@ TEST(FlannIndexTest, DefaultKMeansRecallAtLeast95PercentOfExact) {
   }
 }
 
+// Shards tile the rows; the split budget keeps recall, and every shard's
+// rows are found.
+TEST(FlannIndexTest, ShardedKMeansKeepsRecallAndFindsRowsOfEveryShard) {
+  const RouteData d = MakeRouteData(20000, 128, 64);
+  auto exact = BuildIndex(d.ref, IndexOptions{});
+  ASSERT_OK(exact.status());
+  IndexOptions fo;
+  fo.type = IndexType::kFlannKMeans;
+  fo.shards = 2;
+  auto flann = BuildIndex(d.ref, fo);
+  ASSERT_OK(flann.status());
+  EXPECT_NE((*flann)->Describe().find("shards=2"), std::string::npos) << (*flann)->Describe();
+  Neighbors e, a;
+  ASSERT_OK((*exact)->Search(d.qry, 3, &e));
+  ASSERT_OK((*flann)->Search(d.qry, 3, &a));
+  EXPECT_GE(RecallAt1(a, e), 0.95);
+  size_t low = 0, high = 0;
+  for (size_t i = 0; i < a.queries; ++i) {
+    ASSERT_GE(a.id(i, 0), 0);
+    (static_cast<size_t>(a.id(i, 0)) < d.ref.rows() / 2 ? low : high) += 1;
+    for (size_t j = 1; j < 3; ++j) EXPECT_LE(a.distance(i, j - 1), a.distance(i, j));
+  }
+  EXPECT_GT(low, a.queries / 4);
+  EXPECT_GT(high, a.queries / 4);
+}
+
+TEST(FlannIndexTest, AutoShardsAreOnePerMillionRowsAtMostOnePerThread) {
+  IndexOptions o;
+  o.type = IndexType::kFlannKMeans;
+  EXPECT_EQ(ResolveShards(o, 20000), 1u);
+  EXPECT_EQ(ResolveShards(o, kRowsPerAutoShard - 1), 1u);
+  const size_t threads = static_cast<size_t>(omp_get_max_threads());
+  EXPECT_EQ(ResolveShards(o, 10 * kRowsPerAutoShard), std::min<size_t>(10, threads));
+  o.shards = 5;
+  EXPECT_EQ(ResolveShards(o, 3), 3u);  // never more shards than rows
+  EXPECT_EQ(ResolveShards(o, 10 * kRowsPerAutoShard), 5u);
+}
+
 TEST(FlannIndexTest, LinearIndexIsExact) {
   const RouteData d = MakeRouteData(3000, 32, 16);
   IndexOptions lo;
@@ -146,19 +189,31 @@ TEST(DistanceMatrixTest, IsOneMinusDot) {
 namespace deltamap::index {
 namespace {
 
-class IndexBlobTest : public ::testing::TestWithParam<IndexType> {};
+// (type, shards): shards 0 is auto, one shard at these sizes.
+class IndexBlobTest : public ::testing::TestWithParam<std::tuple<IndexType, int>> {
+ protected:
+  IndexOptions Options() const {
+    IndexOptions o;
+    o.type = std::get<0>(GetParam());
+    o.shards = std::get<1>(GetParam());
+    return o;
+  }
+  IndexType type() const { return std::get<0>(GetParam()); }
+};
 
 TEST_P(IndexBlobTest, RoundTripGivesIdenticalResults) {
   const RouteData d = MakeRouteData(20000, 64, 32);
-  IndexOptions o;
-  o.type = GetParam();
+  const IndexOptions o = Options();
   auto built = BuildIndex(d.ref, o);
   ASSERT_OK(built.status());
   auto blob = (*built)->SerializeStructure();
   ASSERT_OK(blob.status());
-  if (GetParam() != IndexType::kExact) {
+  if (type() != IndexType::kExact) {
     EXPECT_GT(blob->size(), size_t{64} << 10);  // past FLANN's abort threshold
   }
+  BlobHeader h;
+  ASSERT_OK(DecodeBlob(*blob, &h).status());
+  EXPECT_EQ(h.version, o.shards > 1 ? 2u : 1u);
   auto loaded = LoadIndex(NormalizedCopy(d.ref), o, *blob);
   ASSERT_OK(loaded.status());
   Neighbors a, b;
@@ -170,8 +225,7 @@ TEST_P(IndexBlobTest, RoundTripGivesIdenticalResults) {
 
 TEST_P(IndexBlobTest, DamagedBlobsAreCorruptionNeverACrash) {
   const RouteData d = MakeRouteData(20000, 64, 32);
-  IndexOptions o;
-  o.type = GetParam();
+  const IndexOptions o = Options();
   auto built = BuildIndex(d.ref, o);
   ASSERT_OK(built.status());
   const std::string blob = *(*built)->SerializeStructure();
@@ -194,15 +248,62 @@ TEST_P(IndexBlobTest, DamagedBlobsAreCorruptionNeverACrash) {
   Matrix other = NormalizedCopy(d.ref);
   other.at(0, 0) += 0.5f;
   EXPECT_EQ(LoadIndex(std::move(other), o, blob).status().code(), StatusCode::kCorruption);
-  if (GetParam() == IndexType::kFlannKMeans) {
+  if (type() == IndexType::kFlannKMeans) {
     IndexOptions p = o;
     p.branching = 16;
     EXPECT_EQ(LoadIndex(NormalizedCopy(d.ref), p, blob).status().code(), StatusCode::kCorruption);
   }
 }
 
+// A shard table with valid checksums that does not tile the vectors: a
+// corruption, before FLANN sees a byte.
+TEST(IndexBlobShardsTest, AShardTableThatDoesNotTileTheVectorsIsCorruption) {
+  const RouteData d = MakeRouteData(6000, 32, 16);
+  IndexOptions o;
+  o.type = IndexType::kFlannKMeans;
+  o.shards = 3;
+  auto built = BuildIndex(d.ref, o);
+  ASSERT_OK(built.status());
+  const std::string blob = *(*built)->SerializeStructure();
+  BlobHeader h;
+  auto payload = DecodeBlob(blob, &h);
+  ASSERT_OK(payload.status());
+  ASSERT_EQ(h.version, 2u);
+  // Table: u32 count, then (first, rows, bytes) u64 triples.
+  const auto edit = [&](size_t at, uint64_t v) {
+    std::string p(*payload);
+    std::memcpy(&p[at], &v, 8);
+    return EncodeBlob(h, p);
+  };
+  uint64_t rows0 = 0;
+  std::memcpy(&rows0, payload->data() + 4 + 8, 8);
+  EXPECT_EQ(rows0, d.ref.rows() / 3);
+  const std::vector<std::string> bad = {
+      edit(4, 1),                       // the first shard does not start at row 0
+      edit(4 + 8, rows0 + 1),           // shards overlap
+      edit(4 + 8, 0),                   // an empty shard
+      edit(4 + 16, uint64_t{1} << 40),  // bytes beyond the payload
+  };
+  for (size_t i = 0; i < bad.size(); ++i) {
+    auto r = LoadIndex(NormalizedCopy(d.ref), o, bad[i]);
+    ASSERT_FALSE(r.ok()) << i;
+    EXPECT_EQ(r.status().code(), StatusCode::kCorruption) << i << ": " << r.status().ToString();
+  }
+  // A version-2 header on an exact index is refused too.
+  BlobHeader eh;
+  auto exact = BuildIndex(d.ref, IndexOptions{});
+  ASSERT_OK(DecodeBlob(*(*exact)->SerializeStructure(), &eh).status());
+  eh.version = 2;
+  EXPECT_EQ(LoadIndex(NormalizedCopy(d.ref), IndexOptions{}, EncodeBlob(eh, "")).status().code(),
+            StatusCode::kCorruption);
+}
+
 INSTANTIATE_TEST_SUITE_P(Types, IndexBlobTest,
-                         ::testing::Values(IndexType::kExact, IndexType::kFlannKMeans, IndexType::kFlannKdTree));
+                         ::testing::Values(std::make_tuple(IndexType::kExact, 0),
+                                           std::make_tuple(IndexType::kFlannKMeans, 0),
+                                           std::make_tuple(IndexType::kFlannKdTree, 0),
+                                           std::make_tuple(IndexType::kFlannKMeans, 3),
+                                           std::make_tuple(IndexType::kFlannKdTree, 2)));
 
 }  // namespace
 }  // namespace deltamap::index

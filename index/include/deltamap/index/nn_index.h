@@ -47,7 +47,17 @@ struct IndexOptions {
   int checks = 0;
   // Extra results FLANN retrieves before exact re-ranking. Default: 0.
   int rerank_extra = 0;
+  // FLANN shards: contiguous row ranges, each its own FLANN index, built in
+  // parallel (FLANN builds on one thread) and searched with `checks` split
+  // evenly between them. 0 = auto (ResolveShards). A built index keeps its
+  // shard count in its blob; loading ignores this field.
+  int shards = 0;
 };
+
+// Auto shards: one per kRowsPerAutoShard rows, at most one per OpenMP
+// thread, at least one (a 1M-row map on any machine: 1; 10M on 2 cores: 2).
+constexpr size_t kRowsPerAutoShard = 1000000;
+size_t ResolveShards(const IndexOptions& opts, size_t size);
 
 class NnIndex {
  public:
