@@ -8,6 +8,11 @@
 
 namespace deltamap::api {
 
+int SearchChecks(const MapSnapshot& map, const SessionOptions& opts) {
+  if (opts.search_checks > 0 || map.index_options.checks > 0) return opts.search_checks;  // 0: the map's own
+  return std::min(index::ResolveChecks(map.index_options, map.rows()), kSessionSearchChecks);
+}
+
 FrameStream::FrameStream(std::shared_ptr<const MapSnapshot> map, const SessionOptions& opts)
     : map_(std::move(map)),
       opts_(opts),
@@ -19,7 +24,8 @@ FrameStream::FrameStream(std::shared_ptr<const MapSnapshot> map, const SessionOp
       method_(ResolveMethod(*map_, opts)),
       min_confidence_(opts.min_confidence >= 0             ? opts.min_confidence
                       : method_ == SequenceMethod::kFilter ? 0.9f
-                                                           : 0.5f) {
+                                                           : 0.5f),
+      search_checks_(SearchChecks(*map_, opts)) {
   out_.resize(map_->stored_dim);
   if (method_ == SequenceMethod::kFilter) {
     index::FilterOptions fo;
@@ -125,7 +131,7 @@ Status FrameStream::FindCandidates() {
   if (mode_ != SearchMode::kTracking || !tracking()) {
     since_global_ = 0;
     ++global_searches_;
-    return map_->index->Search(q, K, &nn_, opts_.search_checks);
+    return map_->index->Search(q, K, &nn_, search_checks_);
   }
   ++local_searches_;
   SearchWindow(predicted_, K, &local_);

@@ -23,7 +23,7 @@ FrameResult FrameStream::FilterAnswer(const index::FilterEstimate& e, FrameResul
 
 // The sparse filter: seeds from a search of the whole map every frame
 // while the last answer's confidence is below one half (not localised, with
-// the index's full search budget), else every global_every frames (with
+// search_checks_), else every global_every frames (with
 // global_checks, as a tracking SeqMatch session).
 void FrameStream::SparseFrame(const FrameResult& r, float norm, std::vector<FrameResult>* out) {
   if (filter_first_centre_ < 0) filter_first_centre_ = r.centre;
@@ -34,7 +34,7 @@ void FrameStream::SparseFrame(const FrameResult& r, float norm, std::vector<Fram
     since_global_ = 0;
     ++global_searches_;
     const index::MatrixView q(out_.data(), 1, map_->stored_dim);
-    const int checks = localised ? opts_.global_checks : opts_.search_checks;
+    const int checks = localised ? opts_.global_checks : search_checks_;
     if (map_->index->Search(q, static_cast<size_t>(opts_.candidates), &nn_, checks).ok()) seeds = nn_.ids;
   }
   const index::FilterEstimate e = sparse_->Push(out_.data(), norm, seeds);

@@ -297,5 +297,29 @@ TEST(SessionTest, SessionsKeepTheirGenerationAcrossACommit) {
   EXPECT_EQ(fresh->generation, 3u);
 }
 
+// A session that is not tracking searches with the index's auto budget,
+// capped at kSessionSearchChecks; an explicit session or map budget wins.
+TEST(SessionTest, TheUnlocalisedSearchBudgetIsTheIndexsAutoBudgetCapped) {
+  const auto map_of = [](size_t rows) {
+    MapSnapshot m;
+    index::Matrix v(rows, 2);
+    for (float& x : v.storage()) x = 1.0f;
+    m.index = std::move(index::BuildIndex(std::move(v), index::IndexOptions{})).value();
+    m.index_options.type = index::IndexType::kFlannKMeans;
+    return m;
+  };
+  SessionOptions o;
+  MapSnapshot big = map_of(2000000);  // auto budget 2,000
+  ASSERT_EQ(index::ResolveChecks(big.index_options, big.rows()), 2000);
+  EXPECT_EQ(SearchChecks(big, o), kSessionSearchChecks);
+  MapSnapshot small = map_of(50000);  // auto budget 128
+  EXPECT_EQ(SearchChecks(small, o), 128);
+  o.search_checks = 3000;
+  EXPECT_EQ(SearchChecks(big, o), 3000);
+  o.search_checks = 0;
+  big.index_options.checks = 5000;  // the map's own budget: 0 asks the index for it
+  EXPECT_EQ(SearchChecks(big, o), 0);
+}
+
 }  // namespace
 }  // namespace deltamap::api
