@@ -313,9 +313,23 @@ void AutoBackup(const std::atomic<bool>& stop, deltamap::api::MapStore& store, c
   }
 }
 
+// FLANN's k-means search reserves a heap of one 16-byte entry per point of
+// the index it searches, on every query: 80 MB for a 5M-row shard. Above
+// glibc's largest dynamic mmap threshold (32 MiB) every such reserve was an
+// mmap and a munmap, whose page faults and TLB shootdowns cost about a tenth
+// of the server's CPU on a 10M-frame map (docs/performance.md, "Ten million
+// frames"). Below 256 MiB, allocations now come from the heap; the 5 GB
+// vector matrix of such a map is still mapped, and housekeeping's
+// malloc_trim gives idle pages back every minute.
+void TuneAllocator() {
+  mallopt(M_MMAP_THRESHOLD, 256 << 20);
+  mallopt(M_TRIM_THRESHOLD, 256 << 20);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
+  TuneAllocator();
   const Config cfg = ParseConfig(argc, argv);
   const deltamap::server::ServerOptions so = ServerOptionsOf(cfg);
   LogStart(cfg);
