@@ -156,11 +156,11 @@ int Open(int argc, char** argv) {
   for (const auto& s : (*store)->List()) {
     std::printf("map %s: %s, %llu frames, k=%u, %s\n", s.name.c_str(), api::MapStateName(s.state),
                 static_cast<unsigned long long>(s.frames), s.stored_dim, s.index_description.c_str());
-    const double bound = 1.5 * static_cast<double>(s.frames) * s.stored_dim * 4 / 1048576.0 + 100;
+    const double vectors = static_cast<double>(s.frames) * s.stored_dim * 4 / 1048576.0;
     std::printf("open to ready            %8.2f s\n", secs);
     std::printf(
-        "resident memory          %8.0f MB (process before open: %.0f MB; bound 1.5*N*k*4 + 100 MB = %.0f MB)\n",
-        RssMb(), rss0, bound);
+        "resident memory          %8.0f MB (process before open: %.0f MB; N*k*4 = %.0f MB, 1.5*N*k*4 = %.0f MB)\n",
+        RssMb(), rss0, vectors, 1.5 * vectors);
   }
   return 0;
 }
