@@ -16,23 +16,11 @@
 namespace deltamap::api {
 namespace {
 
+using testing::OpenStore;
 using testing::Pair;
 using testing::SmallConfig;
 using testing::TempDir;
 using testing::Upload;
-
-std::unique_ptr<MapStore> OpenStore(const std::string& path, std::vector<std::string>* events = nullptr) {
-  MapStoreOptions o;
-  o.path = path;
-  if (events) {
-    o.log = [events](const std::string& ev, const std::string& map, const std::string& detail) {
-      events->push_back(ev + " " + map + " " + detail);
-    };
-  }
-  auto s = MapStore::Open(o);
-  EXPECT_TRUE(s.ok()) << s.status().ToString();
-  return s.ok() ? std::move(s).value() : nullptr;
-}
 
 TEST(MapStoreTest, CreateIsIdempotentAndConflictsAreRejected) {
   TempDir d;

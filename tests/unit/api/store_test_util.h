@@ -6,7 +6,9 @@
 
 #include <atomic>
 #include <filesystem>
+#include <memory>
 #include <string>
+#include <vector>
 
 #include "../../testing/temp_dir.h"
 #include "../../testing/test_util.h"
@@ -27,6 +29,21 @@ inline Status Upload(MapStore& s, const std::string& map, const std::string& tra
   }
   if (!commit) return Status::Ok();
   return s.Commit(map, trav).status();
+}
+
+// A store on `path` with default options; its events ("event map detail")
+// are appended to *events when given. Null (and a test failure) on error.
+inline std::unique_ptr<MapStore> OpenStore(const std::string& path, std::vector<std::string>* events = nullptr) {
+  MapStoreOptions o;
+  o.path = path;
+  if (events) {
+    o.log = [events](const std::string& ev, const std::string& map, const std::string& detail) {
+      events->push_back(ev + " " + map + " " + detail);
+    };
+  }
+  auto s = MapStore::Open(o);
+  EXPECT_TRUE(s.ok()) << s.status().ToString();
+  return s.ok() ? std::move(s).value() : nullptr;
 }
 
 // The directory of map `id`'s own database under a store's root.
