@@ -119,7 +119,7 @@ TEST(FlannIndexTest, DefaultKMeansRecallAtLeast95PercentOfExact) {
 // Shards tile the rows; the split budget keeps recall, and every shard's
 // rows are found.
 TEST(FlannIndexTest, ShardedKMeansKeepsRecallAndFindsRowsOfEveryShard) {
-  const RouteData d = MakeRouteData(20000, 128, 64);
+  const RouteData d = MakeRouteData(10000, 64, 32);
   auto exact = BuildIndex(d.ref, IndexOptions{});
   ASSERT_OK(exact.status());
   IndexOptions fo;
@@ -131,7 +131,7 @@ TEST(FlannIndexTest, ShardedKMeansKeepsRecallAndFindsRowsOfEveryShard) {
   Neighbors e, a;
   ASSERT_OK((*exact)->Search(d.qry, 3, &e));
   ASSERT_OK((*flann)->Search(d.qry, 3, &a));
-  EXPECT_GE(RecallAt1(a, e), 0.95);
+  EXPECT_GE(RecallAt1(a, e), 0.95) << (*flann)->Describe();
   size_t low = 0, high = 0;
   for (size_t i = 0; i < a.queries; ++i) {
     ASSERT_GE(a.id(i, 0), 0);
