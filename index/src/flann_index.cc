@@ -106,7 +106,7 @@ class FlannIndex final : public NnIndex {
     for (size_t s = 0; s < shards_.size(); ++s) {
       DELTAMAP_RETURN_IF_ERROR(SearchShard(shards_[s], qv, kk, per_shard, idx.data() + s * q.rows() * kk));
     }
-    Rerank(qv, k, kk * shards_.size(), idx, out);
+    Rerank(qv, k, kk, idx, out);
     return Status::Ok();
   }
 
@@ -143,17 +143,17 @@ class FlannIndex final : public NnIndex {
     return Status::Ok();
   }
 
-  // Re-scores the `per_query` candidates of each query exactly (1 - dot) and
-  // keeps the best k, ordered by (distance, id) like the exact index.
-  void Rerank(MatrixView qv, size_t k, size_t per_query, const std::vector<size_t>& idx, Neighbors* out) const {
+  // Re-scores each query's candidates exactly (1 - dot) and keeps the best k,
+  // ordered by (distance, id) like the exact index. idx holds one block of
+  // queries x kk ids per shard (SearchShard).
+  void Rerank(MatrixView qv, size_t k, size_t kk, const std::vector<size_t>& idx, Neighbors* out) const {
     std::vector<std::pair<float, int64_t>> cand;
-    const size_t stride = per_query / shards_.size();  // one shard's block of a query
     for (size_t i = 0; i < qv.rows(); ++i) {
       cand.clear();
       const float* qr = qv.row(i);
       for (size_t s = 0; s < shards_.size(); ++s) {
-        for (size_t j = 0; j < stride; ++j) {
-          const size_t id = idx[(s * qv.rows() + i) * stride + j];
+        for (size_t j = 0; j < kk; ++j) {
+          const size_t id = idx[(s * qv.rows() + i) * kk + j];
           if (id >= size()) continue;
           const float* v = vectors_.row(id);
           double dot = 0.0;
