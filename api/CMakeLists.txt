@@ -13,8 +13,10 @@ target_link_libraries(deltamap_api_wire PUBLIC deltamap_index PRIVATE nlohmann_j
 add_library(deltamap_api STATIC
   src/backups.cc
   src/build_pool.cc
+  src/candidate_search.cc
   src/catalog.cc
   src/follower.cc
+  src/frame_stream.cc
   src/handler_util.cc
   src/map_record.cc
   src/map_store.cc
@@ -28,8 +30,13 @@ add_library(deltamap_api STATIC
   src/routes_probes.cc
   src/routes_sessions.cc
   src/routes_traverses.cc
+  src/place_match.cc
+  src/sequence_stage.cc
   src/session.cc
-  src/session_filter.cc
+  src/stage_dense_filter.cc
+  src/stage_raw.cc
+  src/stage_seqmatch.cc
+  src/stage_sparse_filter.cc
   src/snapshot_loader.cc
   src/staging.cc
   src/traverse_build.cc)

@@ -16,7 +16,8 @@ target_sources(deltamap_index PRIVATE
   src/sparse_filter.cc
   src/seqmatch.cc
   src/stress.cc
-  src/synthetic.cc)
+  src/synthetic.cc
+  src/velocity_model.cc)
 target_include_directories(deltamap_index PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                                           PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(deltamap_index PUBLIC deltamap_base

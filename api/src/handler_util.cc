@@ -127,9 +127,9 @@ void ObserveFrames(const RestOptions& opts, MatchKind kind, const FrameOutcomes&
   if (opts.observer) opts.observer->OnFrames(kind, frames, seconds);
 }
 
-FrameOutcomes CountOutcomes(const std::vector<FrameResult>& frames) {
+FrameOutcomes CountOutcomes(const std::vector<FrameAnswer>& frames) {
   FrameOutcomes o;
-  for (const FrameResult& f : frames) {
+  for (const FrameAnswer& f : frames) {
     if (f.revised) continue;
     switch (f.status) {
       case FrameStatus::kWarmingUp: ++o.warming_up; break;

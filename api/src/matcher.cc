@@ -1,6 +1,6 @@
 #include "deltamap/api/matcher.h"
 
-#include "deltamap/api/session.h"
+#include "deltamap/api/frame_stream.h"
 
 #include <algorithm>
 #include <limits>
@@ -43,10 +43,39 @@ Result<index::Matrix> DistanceMatrix(const MapSnapshot& map, index::MatrixView f
   return out;
 }
 
-// The filter: the frames through one session pipeline; the latest answer
-// for each centre stands (revisions overwrite the first answer).
-Result<std::vector<FrameMatch>> FilterQuery(const MapSnapshot& map, index::MatrixView frames,
-                                            const MatchParams& params) {
+namespace {
+
+// Query frame f before any match: its own seq, no centre, no match, and
+// infinite scores (what a CSV of matches shows for a boundary frame).
+FrameAnswer Unmatched(size_t f) {
+  FrameAnswer a;
+  a.seq = f;
+  a.status = FrameStatus::kNoMatch;
+  a.score = a.single_frame_score = std::numeric_limits<float>::infinity();
+  return a;
+}
+
+// Where the match of query frame a->seq is: stored row `row`, and its
+// position; the current frame is the match (a batch has no lag).
+void PlaceBatchMatch(const MapSnapshot& map, int64_t row, FrameAnswer* a) {
+  auto [t, fr] = map.Locate(static_cast<uint64_t>(row));
+  a->has_match = true;
+  a->centre = static_cast<int64_t>(a->seq);
+  a->traverse = static_cast<int64_t>(t);
+  a->traverse_name = map.traverses[t].name;
+  a->frame = a->current_frame_estimate = fr;
+  if (t < map.positions.size() && !map.positions[t].empty()) {
+    a->has_position = true;
+    a->x = map.positions[t][2 * static_cast<size_t>(fr)];
+    a->y = map.positions[t][2 * static_cast<size_t>(fr) + 1];
+  }
+}
+
+// A session method (the filter, raw): the frames through one session
+// stream; the latest answer for each centre stands (revisions overwrite the
+// first answer, but keep its single-frame score).
+Result<std::vector<FrameAnswer>> StreamQuery(const MapSnapshot& map, index::MatrixView frames, SequenceMethod method,
+                                             const MatchParams& params) {
   if (!map.index) return Status::FailedPrecondition("map '" + map.name + "' has no committed traverse");
   if (frames.dim() != map.config.dim) {
     return Status::Unprocessable("dimension mismatch: map '" + map.name + "' takes " + std::to_string(map.config.dim) +
@@ -58,28 +87,26 @@ Result<std::vector<FrameMatch>> FilterQuery(const MapSnapshot& map, index::Matri
   }
   if (params.lag < -1 || params.lag > 20) return Status::InvalidArgument("lag must be in [0, 20]");
   SessionOptions so;
-  so.sequence = SequenceMethod::kFilter;
+  so.sequence = method;
   so.lag = params.lag;
   // FrameStream holds a shared_ptr; this one does not own `map`, which
   // outlives the call.
   FrameStream stream(std::shared_ptr<const MapSnapshot>(std::shared_ptr<const MapSnapshot>(), &map), so);
-  std::vector<FrameResult> results;
+  std::vector<FrameAnswer> results;
   results.reserve(2 * frames.rows());
   stream.PushBatch(frames, 0, &results);
-  std::vector<FrameMatch> out(frames.rows());
-  for (size_t f = 0; f < out.size(); ++f) out[f].query_frame = static_cast<int64_t>(f);
-  for (const FrameResult& r : results) {
+  std::vector<FrameAnswer> out(frames.rows());
+  for (size_t f = 0; f < out.size(); ++f) out[f] = Unmatched(f);
+  for (const FrameAnswer& r : results) {
     if (r.centre < 0 || r.centre >= static_cast<int64_t>(out.size()) || !r.has_match) continue;
-    FrameMatch& m = out[static_cast<size_t>(r.centre)];
+    FrameAnswer& m = out[static_cast<size_t>(r.centre)];
     const TraverseInfo& ti = map.traverses[static_cast<size_t>(r.traverse)];
-    m.row = static_cast<int64_t>(ti.row_offset) + (r.frame - ti.first_centre);
-    m.traverse = r.traverse;
-    m.frame = r.frame;
+    PlaceBatchMatch(map, static_cast<int64_t>(ti.row_offset) + (r.frame - ti.first_centre), &m);
+    m.status = r.status;
     m.score = r.score;
     if (!r.revised) m.single_frame_score = r.single_frame_score;
     m.ratio = r.ratio;
-    m.filtered = true;
-    m.stationary = r.status == FrameStatus::kStationary;
+    m.method = r.method;
     m.accepted = r.accepted;
     m.confidence = r.confidence;
     m.velocity = r.velocity;
@@ -87,21 +114,23 @@ Result<std::vector<FrameMatch>> FilterQuery(const MapSnapshot& map, index::Matri
   return out;
 }
 
+}  // namespace
+
 Result<SequenceMethod> ResolveMatchMethod(const MapSnapshot& map, const MatchParams& params) {
   const bool seqmatch_fields =
       params.seqmatch_length > 0 || params.causal || !params.velocities.empty() || params.ranked;
   if (!params.sequence) return seqmatch_fields ? SequenceMethod::kSeqMatch : map.config.sequence;
-  if (*params.sequence == SequenceMethod::kFilter && seqmatch_fields) {
-    return Status::InvalidArgument(
-        "seqmatch_length, causal, velocities and ranked apply to sequence=seqmatch, not to the filter");
+  if (*params.sequence != SequenceMethod::kSeqMatch && seqmatch_fields) {
+    return Status::InvalidArgument("seqmatch_length, causal, velocities and ranked apply to sequence=seqmatch, not to " +
+                                   std::string(SequenceMethodName(*params.sequence)));
   }
   return *params.sequence;
 }
 
-Result<std::vector<FrameMatch>> MatchQuery(const MapSnapshot& map, index::MatrixView frames,
-                                           const MatchParams& params) {
+Result<std::vector<FrameAnswer>> MatchQuery(const MapSnapshot& map, index::MatrixView frames,
+                                            const MatchParams& params) {
   DELTAMAP_ASSIGN_OR_RETURN(const SequenceMethod method, ResolveMatchMethod(map, params));
-  if (method == SequenceMethod::kFilter) return FilterQuery(map, frames, params);
+  if (method != SequenceMethod::kSeqMatch) return StreamQuery(map, frames, method, params);
   if (params.candidates < 1 || params.candidates > 1000)
     return Status::InvalidArgument("candidates must be in [1, 1000]");
   DELTAMAP_ASSIGN_OR_RETURN(const index::Sequence seq, QueryVectors(map, frames));
@@ -127,21 +156,23 @@ Result<std::vector<FrameMatch>> MatchQuery(const MapSnapshot& map, index::Matrix
     for (size_t j = 0; j < q.rows(); ++j) matches[j] = index::SingleFrameMatch(nn, j, so.ratio_window);
     ranked = nn.ids;
   }
-  std::vector<FrameMatch> out(frames.rows());
-  for (size_t f = 0; f < out.size(); ++f) out[f].query_frame = static_cast<int64_t>(f);
+  std::vector<FrameAnswer> out(frames.rows());
+  for (size_t f = 0; f < out.size(); ++f) {
+    out[f] = Unmatched(f);
+    if (params.ranked) out[f].ranked.emplace();  // empty for frames without a match
+  }
   for (size_t j = 0; j < q.rows(); ++j) {
-    FrameMatch& m = out[static_cast<size_t>(seq.centre(j))];
+    FrameAnswer& m = out[static_cast<size_t>(seq.centre(j))];
     const index::SeqMatch& s = matches[j];
     if (s.ref < 0) continue;
-    m.row = s.ref;
-    auto [t, fr] = map.Locate(static_cast<uint64_t>(s.ref));
-    m.traverse = static_cast<int64_t>(t);
-    m.frame = fr;
+    PlaceBatchMatch(map, s.ref, &m);
+    m.status = FrameStatus::kMatched;
     m.score = s.score;
     m.single_frame_score = s.single_frame_score;
     m.ratio = s.ratio;
+    if (!params.ranked) continue;
     for (size_t r = 0; r < k; ++r) {
-      if (ranked[j * k + r] >= 0) m.ranked_rows.push_back(ranked[j * k + r]);
+      if (ranked[j * k + r] >= 0) m.ranked->push_back(map.Locate(static_cast<uint64_t>(ranked[j * k + r])).second);
     }
   }
   return out;

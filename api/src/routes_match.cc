@@ -47,13 +47,13 @@ Result<MatchParams> ParamsOf(const HttpRequest& req) {
 }
 
 // N x 6 float64: query frame, traverse (-1 none), frame, score, single-frame score, ratio.
-HttpResponse MatchesNpy(const std::vector<FrameMatch>& m) {
+HttpResponse MatchesNpy(const std::vector<FrameAnswer>& m) {
   std::vector<double> v;
   v.reserve(m.size() * 6);
   for (const auto& f : m) {
-    v.insert(v.end(),
-             {static_cast<double>(f.query_frame), static_cast<double>(f.traverse), static_cast<double>(f.frame),
-              f.row >= 0 ? f.score : NAN, f.row >= 0 ? f.single_frame_score : NAN, f.ratio});
+    v.insert(v.end(), {static_cast<double>(f.seq), static_cast<double>(f.traverse), static_cast<double>(f.frame),
+                       f.has_match ? f.score : NAN, f.has_match ? f.single_frame_score : NAN,
+                       f.has_match ? f.ratio : 1.0});
   }
   HttpResponse r;
   r.content_type = "application/x-npy";
@@ -61,54 +61,19 @@ HttpResponse MatchesNpy(const std::vector<FrameMatch>& m) {
   return r;
 }
 
-// A batch match as wire frames: centre = the query frame, no current-frame
-// lag; `ranked` (frame numbers in each candidate's traverse) on request.
-wire::FrameAnswer AnswerOf(const MapSnapshot& snap, const FrameMatch& f, bool with_ranked) {
-  wire::FrameAnswer a;
-  a.seq = static_cast<uint64_t>(f.query_frame);
-  a.has_match = f.row >= 0;
-  a.centre = a.has_match ? f.query_frame : -1;
-  a.status = FrameStatusName(!a.has_match   ? FrameStatus::kNoMatch
-                             : f.stationary ? FrameStatus::kStationary
-                                            : FrameStatus::kMatched);
-  if (f.filtered) {
-    a.method = SequenceMethodName(SequenceMethod::kFilter);
-    a.confidence = f.confidence;
-    a.accepted = f.accepted;
-    a.velocity = f.velocity;
-  }
-  if (a.has_match) {
-    const size_t t = static_cast<size_t>(f.traverse);
-    a.traverse = snap.traverses[t].name;
-    a.frame = a.current_frame_estimate = f.frame;
-    a.score = f.score;
-    a.single_frame_score = f.single_frame_score;
-    a.ratio = f.ratio;
-    if (!snap.positions[t].empty()) {
-      a.has_position = true;
-      a.x = snap.positions[t][2 * static_cast<size_t>(f.frame)];
-      a.y = snap.positions[t][2 * static_cast<size_t>(f.frame) + 1];
-    }
-  }
-  if (with_ranked) {
-    a.ranked.emplace();
-    for (int64_t row : f.ranked_rows) a.ranked->push_back(snap.Locate(static_cast<uint64_t>(row)).second);
-  }
-  return a;
-}
-
 // A batch match's frames by outcome: a SeqMatch match is always `matched`
-// (the batch path has no confidence threshold), a filter match below the
-// threshold `low_confidence`; frames without a descriptor count as no match.
-FrameOutcomes OutcomesOf(const std::vector<FrameMatch>& m) {
+// (the batch path has no confidence threshold), a session method's match
+// below its threshold `low_confidence`; frames without a descriptor count
+// as no match.
+FrameOutcomes OutcomesOf(const std::vector<FrameAnswer>& m) {
   FrameOutcomes o;
   for (const auto& f : m) {
-    if (f.row < 0) {
+    if (!f.has_match) {
       ++o.no_match;
-    } else if (f.stationary) {
+    } else if (f.status == FrameStatus::kStationary) {
       ++o.stationary;
     } else {
-      ++(f.filtered && !f.accepted ? o.low_confidence : o.matched);
+      ++(f.method && !f.accepted ? o.low_confidence : o.matched);
     }
   }
   return o;
@@ -137,11 +102,7 @@ HttpResponse Match(const Call& c) {
   ObserveFrames(c.svc.opts, MatchKind::kBatchMatch, OutcomesOf(*m),
                 std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   if (c.req.header("accept").find("application/x-npy") != std::string::npos) return MatchesNpy(*m);
-  const bool with_ranked = QueryFlag(c.req, "ranked");
-  std::vector<wire::FrameAnswer> out;
-  out.reserve(m->size());
-  for (const auto& f : *m) out.push_back(AnswerOf(*snap, f, with_ranked));
-  return JsonResponse(200, wire::EncodeFrames(out));
+  return JsonResponse(200, wire::EncodeFrames(*m));
 }
 
 HttpResponse Distances(const Call& c) {

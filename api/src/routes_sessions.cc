@@ -86,11 +86,8 @@ HttpResponse PostFrames(const Call& c) {
   auto r = c.svc.sessions.Post(id, *seq, frames.view(), &expected);
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (!r.ok()) return FailBatch(c, r.status(), expected);
-  std::vector<wire::FrameAnswer> out;
-  out.reserve(r->size());
-  for (const auto& f : *r) out.push_back(wire::FromFrameResult(f));
   ObserveFrames(c.svc.opts, MatchKind::kSessionBatch, CountOutcomes(*r), seconds);
-  return JsonResponse(200, wire::EncodeFrames(out));
+  return JsonResponse(200, wire::EncodeFrames(*r));
 }
 
 }  // namespace

@@ -14,6 +14,13 @@ const char* FrameStatusName(FrameStatus s) {
   return "?";
 }
 
+Result<FrameStatus> ParseFrameStatus(const std::string& s) {
+  for (FrameStatus f : {FrameStatus::kWarmingUp, FrameStatus::kMatched, FrameStatus::kNoMatch, FrameStatus::kStationary}) {
+    if (s == FrameStatusName(f)) return f;
+  }
+  return Status::InvalidArgument("unknown frame status \"" + s + "\"");
+}
+
 const char* SearchModeName(SearchMode m) {
   switch (m) {
     case SearchMode::kAuto: return "auto";
@@ -34,6 +41,7 @@ const char* SequenceMethodName(SequenceMethod m) {
   switch (m) {
     case SequenceMethod::kFilter: return "filter";
     case SequenceMethod::kSeqMatch: return "seqmatch";
+    case SequenceMethod::kRaw: return "raw";
   }
   return "?";
 }
@@ -41,7 +49,8 @@ const char* SequenceMethodName(SequenceMethod m) {
 Result<SequenceMethod> ParseSequenceMethod(const std::string& s) {
   if (s == "filter") return SequenceMethod::kFilter;
   if (s == "seqmatch") return SequenceMethod::kSeqMatch;
-  return Status::InvalidArgument("sequence must be \"filter\" or \"seqmatch\", got \"" + s + "\"");
+  if (s == "raw") return SequenceMethod::kRaw;
+  return Status::InvalidArgument("sequence must be \"filter\", \"seqmatch\" or \"raw\", got \"" + s + "\"");
 }
 
 Status CheckVelocities(const std::vector<double>& v) {

@@ -114,21 +114,6 @@ std::string EncodeSessionList(const std::vector<SessionInfo>& sessions) {
   return Dump(OJson{{"sessions", list}});
 }
 
-std::string EncodeTrace(const SessionInfo& s, const std::vector<TracePoint>& trace) {
-  OJson points = OJson::array();
-  for (const TracePoint& t : trace) {
-    points.push_back({{"seq", t.seq},
-                      {"centre", t.centre},
-                      {"traverse", t.traverse},
-                      {"frame", t.frame},
-                      {"status", FrameStatusName(t.status)},
-                      {"confidence", t.confidence},
-                      {"accepted", t.accepted},
-                      {"revised", t.revised}});
-  }
-  return Dump(OJson{{"session_id", s.id}, {"map", s.map}, {"next_seq", s.next_seq}, {"trace", points}});
-}
-
 std::string EncodePositions(std::string_view map, std::string_view traverse, const std::vector<double>& xy) {
   OJson rows = OJson::array();
   for (size_t i = 0; i + 1 < xy.size(); i += 2) rows.push_back({xy[i], xy[i + 1]});

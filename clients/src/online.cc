@@ -22,6 +22,9 @@ namespace deltamap::clients {
 namespace {
 
 namespace wire = api::wire;
+using api::FrameAnswer;
+using api::FrameStatus;
+using api::FrameStatusName;
 
 double Now() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
@@ -107,10 +110,10 @@ Result<HttpReply> PostIdempotent(HttpClient& c, const std::string& target, const
 // One tab-separated line: seq, status, centre[, traverse, frame, score, ratio,
 // current frame]; a revision (the filter's smoothed answer for an earlier
 // centre, which replaces that centre's line) ends with a "revised" field.
-void PrintFrame(const wire::FrameAnswer& f, std::ostream& out) {
-  out << f.seq << "\t" << f.status << "\t" << f.centre;
+void PrintFrame(const FrameAnswer& f, std::ostream& out) {
+  out << f.seq << "\t" << FrameStatusName(f.status) << "\t" << f.centre;
   if (f.has_match) {
-    out << "\t" << f.traverse << "\t" << f.frame << "\t" << f.score << "\t" << f.ratio << "\t"
+    out << "\t" << f.traverse_name << "\t" << f.frame << "\t" << f.score << "\t" << f.ratio << "\t"
         << f.current_frame_estimate;
   }
   if (f.revised) out << "\trevised";
@@ -280,7 +283,7 @@ struct LiveSession {
 // Posts frames [seq, seq + n) of the stream; reopens a lost session (then
 // the batch is the new session's seq 0). Answers come back in the stream's
 // numbering, and *body is their JSON in it.
-Result<std::vector<wire::FrameAnswer>> PostBatch(HttpClient& c, const std::string& map, const StreamOptions& opts,
+Result<std::vector<FrameAnswer>> PostBatch(HttpClient& c, const std::string& map, const StreamOptions& opts,
                                                  uint64_t seq, const std::string& raw, const HttpClient::Headers& h,
                                                  LiveSession* s, StreamResult* res, std::string* body) {
   auto target = [&] { return "/v1/sessions/" + s->id + "/frames?seq=" + std::to_string(seq - s->base); };
@@ -340,7 +343,7 @@ Result<StreamResult> Stream(HttpClient& c, const std::string& map, const std::st
     if (answers.is_open()) answers << body << "\n";
     if (opts.answers) opts.answers->append(body).push_back('\n');
     for (const auto& f : frames) {
-      res.matched += f.status == "matched" && !f.revised;  // a revision re-answers an earlier frame
+      res.matched += f.status == FrameStatus::kMatched && !f.revised;  // a revision re-answers an earlier frame
       if (opts.print) PrintFrame(f, out);
     }
     if (opts.print) out.flush();
@@ -384,16 +387,16 @@ Status TakeAnswer(std::string_view body, size_t line, Score score, std::map<int6
       r.ref = f.frame;
       r.distance = score == Score::kRatio ? f.ratio : f.score;
       if (score == Score::kConfidence) {
-        if (f.method.empty()) {
+        if (!f.method) {
           return Status::InvalidArgument("answer " + std::to_string(line) +
                                          ": frames carry no confidence (answers of a server before 0.3?)");
         }
         // A stationary frame is never accepted, whatever its confidence.
-        r.distance = f.status == "stationary" ? std::numeric_limits<double>::infinity() : 1.0 - f.confidence;
+        r.distance = f.status == FrameStatus::kStationary ? std::numeric_limits<double>::infinity() : 1.0 - f.confidence;
       }
     }
     if (f.ranked) r.ranked = *f.ranked;
-    if (!f.method.empty()) r.accepted = f.accepted;
+    if (f.method) r.accepted = f.accepted;
     (*by_query)[f.centre] = std::move(r);
   }
   return Status::Ok();

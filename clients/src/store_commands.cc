@@ -212,16 +212,20 @@ Status StoreMatch(const std::string& dir, const std::string& map, const std::str
                                       (s.message.empty() ? "" : ": " + s.message));
   }
   DELTAMAP_ASSIGN_OR_RETURN(index::Matrix q, ReadNpyFile(query_npy));
-  DELTAMAP_ASSIGN_OR_RETURN(auto matches, api::MatchQuery(*snap, q.view(), params));
+  // SeqMatch's CSV lists every frame's candidates.
+  api::MatchParams p = params;
+  DELTAMAP_ASSIGN_OR_RETURN(const api::SequenceMethod method, api::ResolveMatchMethod(*snap, p));
+  p.ranked = method == api::SequenceMethod::kSeqMatch;
+  DELTAMAP_ASSIGN_OR_RETURN(auto matches, api::MatchQuery(*snap, q.view(), p));
   std::vector<MatchRow> rows;
   for (const auto& m : matches) {
     MatchRow r;
-    r.query = m.query_frame;
+    r.query = static_cast<int64_t>(m.seq);
     r.match = m.frame;
     r.distance = m.score;
     r.single_frame_distance = m.single_frame_score;
     r.ratio = m.ratio;
-    for (int64_t row : m.ranked_rows) r.ranked.push_back(snap->Locate(static_cast<uint64_t>(row)).second);
+    if (m.ranked) r.ranked = *m.ranked;
     rows.push_back(std::move(r));
   }
   std::string csv = MatchesToCsv(rows);

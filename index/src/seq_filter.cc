@@ -6,6 +6,8 @@
 #include <limits>
 #include <numeric>
 
+#include "velocity_model.h"
+
 namespace deltamap::index {
 namespace {
 
@@ -67,65 +69,45 @@ Status ValidateFilterOptions(const FilterOptions& o) {
 
 SequenceFilter::SequenceFilter(size_t n_ref, FilterOptions opts, std::vector<int64_t> segment_starts,
                                double reference_norm)
-    : n_(n_ref), k_(opts.velocities.size()), opts_(std::move(opts)), gate_(opts_.tau * reference_norm) {
+    : n_(n_ref),
+      k_(opts.velocities.size()),
+      opts_(std::move(opts)),
+      segments_(velocity::MakeSegments(n_ref, segment_starts)),
+      gate_(opts_.tau * reference_norm) {
   assert(ValidateFilterOptions(opts_).ok() && n_ > 0);
-  std::vector<int64_t> starts{0};
-  for (int64_t s : segment_starts) {
-    const int64_t c = std::clamp<int64_t>(s, 0, static_cast<int64_t>(n_));
-    if (c > starts.back()) starts.push_back(c);
-  }
-  for (size_t s = 0; s < starts.size(); ++s) {
-    segments_.emplace_back(starts[s], s + 1 < starts.size() ? starts[s + 1] : static_cast<int64_t>(n_));
-  }
   alpha_.assign(k_ * n_, 1.0 / static_cast<double>(k_ * n_));
+  scratch_.resize(k_ * n_);
+  ring_.resize(static_cast<size_t>(opts_.proposal_length));
+  past_.resize(static_cast<size_t>(opts_.lag) + 1);
 }
 
-SequenceFilter::Seg SequenceFilter::SegmentOf(int64_t row) const {
-  auto it =
-      std::upper_bound(segments_.begin(), segments_.end(), row, [](int64_t r, const Seg& s) { return r < s.first; });
-  return *(it - 1);
+// The emission factors exp(l - max l) with l = -lambda z into *out; false
+// (no emission) when gated or the column has no spread.
+bool SequenceFilter::Emission(std::span<const float> dist, double query_norm, std::vector<double>* out) const {
+  if (query_norm < gate_) return false;
+  out->assign(dist.begin(), dist.end());
+  const auto [mean, sd] = MeanStd(*out);
+  if (!(sd > 0.0)) return false;
+  // The largest l belongs to the smallest d.
+  const double dmin = *std::min_element(out->begin(), out->end());
+  for (double& v : *out) v = velocity::EmissionFactor(v, dmin, sd, opts_.lambda);
+  return true;
 }
 
-// out[k] = (1 - 2 rho) in[k] + rho in[k-1] + rho in[k+1]; an end velocity
-// keeps the share that would go to its missing neighbour. Mass-preserving and
-// symmetric, so the backward pass uses it unchanged.
-void SequenceFilter::MixVelocities(const std::vector<double>& in, std::vector<double>* out) const {
-  const double rho = opts_.rho;
-  out->assign(in.size(), 0.0);
-  for (size_t k = 0; k < k_; ++k) {
-    const double* src = &in[k * n_];
-    const double keep = 1.0 - 2.0 * rho + (k == 0 ? rho : 0.0) + (k + 1 == k_ ? rho : 0.0);
-    double* self = &(*out)[k * n_];
-    for (size_t i = 0; i < n_; ++i) self[i] += keep * src[i];
-    if (k > 0) {
-      double* lo = &(*out)[(k - 1) * n_];
-      for (size_t i = 0; i < n_; ++i) lo[i] += rho * src[i];
-    }
-    if (k + 1 < k_) {
-      double* hi = &(*out)[(k + 1) * n_];
-      for (size_t i = 0; i < n_; ++i) hi[i] += rho * src[i];
-    }
-  }
+const float* SequenceFilter::Column(size_t age) const {
+  const size_t cap = ring_.size();
+  return ring_[(ring_next_ + cap - 1 - age) % cap].data();
 }
 
-std::vector<double> SequenceFilter::Emission(std::span<const float> dist, double query_norm) const {
-  if (query_norm < gate_) return {};
-  std::vector<double> d(dist.begin(), dist.end());
-  const auto [mean, sd] = MeanStd(d);
-  if (!(sd > 0.0)) return {};
-  // exp(l - max l) with l = -lambda z: the largest l belongs to the smallest d.
-  const double dmin = *std::min_element(d.begin(), d.end());
-  for (double& v : d) v = std::exp(-opts_.lambda * (v - dmin) / sd);
-  return d;
-}
-
-std::vector<double> SequenceFilter::Proposal(std::span<const float> dist) {
-  ring_.emplace_back(dist.begin(), dist.end());
-  while (ring_.size() > static_cast<size_t>(opts_.proposal_length)) ring_.pop_front();
-  if (!opts_.proposal) return {};
-  const int64_t have = static_cast<int64_t>(ring_.size());
+// The relocalisation proposal into *out; false = uniform.
+bool SequenceFilter::Proposal(std::span<const float> dist, std::vector<double>* out) {
+  ring_[ring_next_].assign(dist.begin(), dist.end());
+  ring_next_ = (ring_next_ + 1) % ring_.size();
+  ring_size_ = std::min(ring_size_ + 1, ring_.size());
+  if (!opts_.proposal) return false;
+  const int64_t have = static_cast<int64_t>(ring_size_);
   const int64_t need = (opts_.proposal_length + 1) / 2;
-  std::vector<double> score(n_, kInf);
+  out->assign(n_, kInf);
   for (const auto& [sb, se] : segments_) {
     for (int64_t i = sb; i < se; ++i) {
       double best = kInf;
@@ -135,142 +117,112 @@ std::vector<double> SequenceFilter::Proposal(std::span<const float> dist) {
         for (int64_t k = 0; k < have; ++k) {
           const int64_t r = i - static_cast<int64_t>(std::lround(static_cast<double>(k) * v));
           if (r < sb) break;
-          sum += ring_[static_cast<size_t>(have - 1 - k)][static_cast<size_t>(r)];
+          sum += Column(static_cast<size_t>(k))[r];
           ++pairs;
         }
         if (pairs >= std::min(need, have)) best = std::min(best, sum / static_cast<double>(pairs));
       }
-      score[static_cast<size_t>(i)] = best;
+      (*out)[static_cast<size_t>(i)] = best;
     }
   }
-  const auto [mean, sd] = MeanStd(score);
-  if (!(sd > 0.0)) return {};
-  const double smin = *std::min_element(score.begin(), score.end());
-  for (double& s : score) s = std::isfinite(s) ? std::exp(-opts_.kappa * (s - smin) / sd) : 0.0;
-  Normalise(&score);
-  return score;
+  const auto [mean, sd] = MeanStd(*out);
+  if (!(sd > 0.0)) return false;
+  const double smin = *std::min_element(out->begin(), out->end());
+  for (double& s : *out) s = std::isfinite(s) ? std::exp(-opts_.kappa * (s - smin) / sd) : 0.0;
+  Normalise(out);
+  return true;
 }
 
-void SequenceFilter::Predict(const std::vector<double>& proposal) {
-  scratch_.assign(k_ * n_, 0.0);
+void SequenceFilter::Predict(const Past& now) {
   for (size_t k = 0; k < k_; ++k) {
-    const double v = opts_.velocities[k];
-    const int64_t n = static_cast<int64_t>(std::floor(v));
-    const double f = v - static_cast<double>(n);
-    const double* a = &alpha_[k * n_];
-    double* b = &scratch_[k * n_];
     for (const auto& [sb, se] : segments_) {
-      for (int64_t i = sb + n; i < se; ++i) {
-        double x = (1.0 - f) * a[i - n];
-        if (i - n - 1 >= sb) x += f * a[i - n - 1];
-        b[i] = x;
-      }
+      const size_t len = static_cast<size_t>(se - sb);
+      velocity::Shift(&alpha_[k * n_ + static_cast<size_t>(sb)], len, opts_.velocities[k],
+                      &scratch_[k * n_ + static_cast<size_t>(sb)], len);
     }
   }
-  MixVelocities(scratch_, &alpha_);
+  velocity::MixVelocities(scratch_.data(), k_, n_, opts_.rho, alpha_.data());
   Normalise(&alpha_);
   const double eps = opts_.epsilon, uniform = 1.0 / static_cast<double>(n_);
   for (size_t k = 0; k < k_; ++k) {
     double* a = &alpha_[k * n_];
     for (size_t i = 0; i < n_; ++i) {
-      a[i] = (1.0 - eps) * a[i] + eps * (proposal.empty() ? uniform : proposal[i]) / static_cast<double>(k_);
+      a[i] = (1.0 - eps) * a[i] + eps * (now.has_proposal ? now.proposal[i] : uniform) / static_cast<double>(k_);
     }
   }
 }
 
-void SequenceFilter::Update(const std::vector<double>& emission) {
-  if (emission.empty()) return;
+void SequenceFilter::Update(const Past& now) {
+  if (!now.has_emission) return;
   for (size_t k = 0; k < k_; ++k) {
     double* a = &alpha_[k * n_];
-    for (size_t i = 0; i < n_; ++i) a[i] *= emission[i];
+    for (size_t i = 0; i < n_; ++i) a[i] *= now.emission[i];
   }
   Normalise(&alpha_);
 }
 
-FilterEstimate SequenceFilter::Estimate(const std::vector<double>& w, int64_t step, bool informative) const {
-  FilterEstimate e;
-  e.step = step;
-  e.informative = informative;
-  std::vector<double> p(n_, 0.0);
-  double total = 0.0, vel = 0.0;
-  for (size_t k = 0; k < k_; ++k) {
-    double mass = 0.0;
-    for (size_t i = 0; i < n_; ++i) {
-      p[i] += w[k * n_ + i];
-      mass += w[k * n_ + i];
-    }
-    vel += opts_.velocities[k] * mass;
-    total += mass;
-  }
-  if (!(total > 0.0)) return e;
-  e.ref = static_cast<int64_t>(std::max_element(p.begin(), p.end()) - p.begin());
-  e.velocity = vel / total;
-  const auto [sb, se] = SegmentOf(e.ref);
-  const int64_t lo = std::max(sb, e.ref - opts_.confidence_window);
-  const int64_t hi = std::min(se - 1, e.ref + opts_.confidence_window);
-  double near = 0.0;
-  for (int64_t i = lo; i <= hi; ++i) near += p[static_cast<size_t>(i)];
-  e.confidence = std::clamp(near / total, 0.0, 1.0);
-  return e;
+FilterEstimate SequenceFilter::Estimate(const std::vector<double>& w, int64_t step, bool informative) {
+  const velocity::Band all{0, n_, n_, w.data()};
+  return velocity::EstimateOf({&all, 1}, opts_.velocities, segments_, opts_.confidence_window, step, informative,
+                              &marginal_);
 }
 
-// The backward pass over past_[1..]: beta for step s = past_.front().
-FilterEstimate SequenceFilter::Smoothed() const {
-  std::vector<double> beta(k_ * n_, 1.0), g(k_ * n_), h;
+// The backward pass over the kept steps after the oldest: beta for the
+// oldest kept step s.
+FilterEstimate SequenceFilter::Smoothed() {
+  std::vector<double>& beta = beta_;
+  beta.assign(k_ * n_, 1.0);
+  g_.resize(k_ * n_);
+  h_.resize(k_ * n_);
   const double eps = opts_.epsilon;
-  for (size_t u = past_.size() - 1; u >= 1; --u) {
-    const Past& pu = past_[u];
+  for (size_t u = past_size_ - 1; u >= 1; --u) {
+    const Past& pu = PastAt(u);
     for (size_t k = 0; k < k_; ++k) {
-      for (size_t i = 0; i < n_; ++i) g[k * n_ + i] = beta[k * n_ + i] * (pu.emission.empty() ? 1.0 : pu.emission[i]);
+      for (size_t i = 0; i < n_; ++i) g_[k * n_ + i] = beta[k * n_ + i] * (pu.has_emission ? pu.emission[i] : 1.0);
     }
     double relocal = 0.0;  // sum over k', j of q_j g[k'][j], / K
     for (size_t k = 0; k < k_; ++k) {
       for (size_t i = 0; i < n_; ++i) {
-        relocal += (pu.proposal.empty() ? 1.0 / static_cast<double>(n_) : pu.proposal[i]) * g[k * n_ + i];
+        relocal += (pu.has_proposal ? pu.proposal[i] : 1.0 / static_cast<double>(n_)) * g_[k * n_ + i];
       }
     }
     relocal /= static_cast<double>(k_);
-    MixVelocities(g, &h);
+    velocity::MixVelocities(g_.data(), k_, n_, opts_.rho, h_.data());
     for (size_t k = 0; k < k_; ++k) {
-      const double v = opts_.velocities[k];
-      const int64_t n = static_cast<int64_t>(std::floor(v));
-      const double f = v - static_cast<double>(n);
-      const double* hk = &h[k * n_];
-      double* bk = &beta[k * n_];
       for (const auto& [sb, se] : segments_) {
-        for (int64_t i = sb; i < se; ++i) {
-          double x = 0.0;
-          if (i + n < se) x += (1.0 - f) * hk[i + n];
-          if (i + n + 1 < se) x += f * hk[i + n + 1];
-          bk[i] = (1.0 - eps) * x + eps * relocal;
-        }
+        const size_t at = k * n_ + static_cast<size_t>(sb);
+        velocity::ShiftBack(&h_[at], static_cast<size_t>(se - sb), opts_.velocities[k], &beta[at]);
       }
+      double* bk = &beta[k * n_];
+      for (size_t i = 0; i < n_; ++i) bk[i] = (1.0 - eps) * bk[i] + eps * relocal;
     }
     Normalise(&beta);
   }
-  const Past& ps = past_.front();
+  const Past& ps = PastAt(0);
   for (size_t i = 0; i < k_ * n_; ++i) beta[i] *= ps.alpha[i];
-  return Estimate(beta, step_ - static_cast<int64_t>(past_.size()), informative_.front());
+  return Estimate(beta, step_ - static_cast<int64_t>(past_size_), ps.has_emission);
 }
 
 FilterStep SequenceFilter::Push(std::span<const float> dist, double query_norm) {
   assert(dist.size() == n_);
-  std::vector<double> proposal = Proposal(dist);
-  std::vector<double> emission = Emission(dist, query_norm);
-  const bool informative = !emission.empty();
-  if (step_ > 0) Predict(proposal);
-  Update(emission);
+  // The slot of this step: the next free one, else the oldest kept.
+  const size_t cap = past_.size();
+  Past& now = past_[(past_head_ + past_size_) % cap];
+  if (past_size_ == cap) {
+    past_head_ = (past_head_ + 1) % cap;
+    --past_size_;
+  }
+  ++past_size_;
+  now.has_proposal = Proposal(dist, &now.proposal);
+  now.has_emission = Emission(dist, query_norm, &now.emission);
+  if (step_ > 0) Predict(now);
+  Update(now);
   FilterStep out;
-  out.now = Estimate(alpha_, step_, informative);
+  out.now = Estimate(alpha_, step_, now.has_emission);
   ++step_;
   if (opts_.lag > 0) {
-    past_.push_back({alpha_, std::move(emission), std::move(proposal)});
-    informative_.push_back(informative);
-    if (past_.size() > static_cast<size_t>(opts_.lag) + 1) {
-      past_.pop_front();
-      informative_.pop_front();
-    }
-    if (past_.size() == static_cast<size_t>(opts_.lag) + 1) out.revised = Smoothed();
+    now.alpha = alpha_;  // same size every step: no allocation after the first lag + 1
+    if (past_size_ == cap) out.revised = Smoothed();
   }
   return out;
 }

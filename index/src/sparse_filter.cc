@@ -7,6 +7,7 @@
 #include <numeric>
 
 #include "kernels/lanes.h"
+#include "velocity_model.h"
 
 namespace deltamap::index {
 namespace {
@@ -37,14 +38,7 @@ SparseSequenceFilter::SparseSequenceFilter(MatrixView ref, SparseFilterOptions o
                                            std::vector<int64_t> segment_starts, double reference_norm)
     : ref_(ref), opts_(std::move(opts)), k_(opts_.filter.velocities.size()), gate_(opts_.filter.tau * reference_norm) {
   assert(ValidateSparseFilterOptions(opts_).ok() && ref_.rows() > 0);
-  const int64_t n = static_cast<int64_t>(ref_.rows());
-  std::vector<int64_t> starts{0};
-  for (int64_t s : segment_starts) {
-    const int64_t c = std::clamp<int64_t>(s, 0, n);
-    if (c > starts.back()) starts.push_back(c);
-  }
-  for (size_t s = 0; s < starts.size(); ++s)
-    segments_.emplace_back(starts[s], s + 1 < starts.size() ? starts[s + 1] : n);
+  segments_ = velocity::MakeSegments(ref_.rows(), segment_starts);
   const size_t m = std::min(opts_.sample_rows, ref_.rows());
   // A contiguous copy: the sample's rows are spread over the whole map, and
   // read from it every step they cost a cache miss each.
@@ -56,9 +50,7 @@ SparseSequenceFilter::SparseSequenceFilter(MatrixView ref, SparseFilterOptions o
 }
 
 std::pair<int64_t, int64_t> SparseSequenceFilter::SegmentOf(int64_t row) const {
-  auto it = std::upper_bound(segments_.begin(), segments_.end(), row,
-                             [](int64_t r, const std::pair<int64_t, int64_t>& s) { return r < s.first; });
-  return *(it - 1);
+  return velocity::SegmentOf(segments_, row);
 }
 
 // The dense predict, band by band: shift by each velocity (the band grows
@@ -73,37 +65,14 @@ int64_t SparseSequenceFilter::GrowRows() const {
 
 void SparseSequenceFilter::PredictBand(Band* b) {
   const auto& v = opts_.filter.velocities;
-  const int64_t grow = GrowRows();
-  const double rho = opts_.filter.rho;
-  const int64_t se = SegmentOf(b->lo).second, hi = std::min(se, b->hi + grow);
+  const int64_t se = SegmentOf(b->lo).second, hi = std::min(se, b->hi + GrowRows());
   const size_t w_old = b->width(), w = static_cast<size_t>(hi - b->lo);
-  std::vector<double>& shifted = shifted_;
-  std::vector<double>& mixed = mixed_;
-  shifted.assign(k_ * w, 0.0);
-  mixed.assign(k_ * w, 0.0);
-  for (size_t k = 0; k < k_; ++k) {
-    const int64_t n = static_cast<int64_t>(std::floor(v[k]));
-    const double f = v[k] - static_cast<double>(n);
-    for (size_t i = 0; i < w; ++i) {
-      const int64_t src = static_cast<int64_t>(i) - n;
-      double x = 0.0;
-      if (src >= 0 && src < static_cast<int64_t>(w_old)) x += (1.0 - f) * b->a[k * w_old + static_cast<size_t>(src)];
-      if (src - 1 >= 0 && src - 1 < static_cast<int64_t>(w_old))
-        x += f * b->a[k * w_old + static_cast<size_t>(src - 1)];
-      shifted[k * w + i] = x;
-    }
-  }
-  for (size_t k = 0; k < k_; ++k) {
-    const double keep = 1.0 - 2.0 * rho + (k == 0 ? rho : 0.0) + (k + 1 == k_ ? rho : 0.0);
-    for (size_t i = 0; i < w; ++i) {
-      const double x = shifted[k * w + i];
-      mixed[k * w + i] += keep * x;
-      if (k > 0) mixed[(k - 1) * w + i] += rho * x;
-      if (k + 1 < k_) mixed[(k + 1) * w + i] += rho * x;
-    }
-  }
+  shifted_.resize(k_ * w);
+  mixed_.resize(k_ * w);
+  for (size_t k = 0; k < k_; ++k) velocity::Shift(b->a.data() + k * w_old, w_old, v[k], shifted_.data() + k * w, w);
+  velocity::MixVelocities(shifted_.data(), k_, w, opts_.filter.rho, mixed_.data());
   b->hi = hi;
-  b->a.swap(mixed);  // the band's old storage becomes the next scratch
+  b->a.swap(mixed_);  // the band's old storage becomes the next scratch
 }
 
 // A band that ends as [lo, hi) now, as it would be had it entered the
@@ -215,13 +184,14 @@ void SparseSequenceFilter::MaxInto(const Band& rep, Band* b) const {
 // Overlapping or touching bands of one segment become one (masses add).
 void SparseSequenceFilter::Merge() {
   std::sort(bands_.begin(), bands_.end(), [](const Band& a, const Band& b) { return a.lo < b.lo; });
-  std::vector<Band> out;
-  for (Band& b : bands_) {
-    if (out.empty() || b.lo > out.back().hi || SegmentOf(b.lo) != SegmentOf(out.back().lo)) {
-      out.push_back(std::move(b));
+  size_t last = 0;  // bands_[0..last] are the merged ones
+  for (size_t j = 1; j < bands_.size(); ++j) {
+    Band& b = bands_[j];
+    Band& m = bands_[last];
+    if (b.lo > m.hi || SegmentOf(b.lo) != SegmentOf(m.lo)) {
+      if (++last != j) bands_[last] = std::move(b);
       continue;
     }
-    Band& m = out.back();
     const int64_t lo = m.lo, hi = std::max(m.hi, b.hi);
     const size_t w = static_cast<size_t>(hi - lo);
     std::vector<double> a(k_ * w, 0.0);
@@ -235,7 +205,7 @@ void SparseSequenceFilter::Merge() {
     m.hi = hi;
     m.a = std::move(a);
   }
-  bands_ = std::move(out);
+  if (!bands_.empty()) bands_.resize(last + 1);
 }
 
 void SparseSequenceFilter::Normalise() {
@@ -272,7 +242,7 @@ void SparseSequenceFilter::EmitBand(const float* q, double mean, double sd, Band
   const double lambda = opts_.filter.lambda;
   for (size_t i = 0; i < b->width(); ++i) {
     const double d = 1.0 - Dot(ref_.row(static_cast<size_t>(b->lo) + i), q, ref_.dim());
-    const double e = std::exp(-lambda * (d - mean) / sd);
+    const double e = velocity::EmissionFactor(d, mean, sd, lambda);
     for (size_t k = 0; k < k_; ++k) b->a[k * b->width() + i] *= e;
   }
 }
@@ -324,18 +294,19 @@ void SparseSequenceFilter::Prune() {
     pmax = std::max(pmax, *std::max_element(p.begin(), p.end()));
   }
   const double edge = opts_.edge_floor * pmax;
-  std::vector<std::pair<double, size_t>> kept;  // (mass, band)
+  std::vector<std::pair<double, size_t>>& kept = kept_;  // (mass, band)
+  kept.clear();
   for (size_t j = 0; j < bands_.size(); ++j) {
     const double mass = Trim(marginals_[j], edge, &bands_[j]);
     if (mass >= opts_.band_floor) kept.emplace_back(mass, j);
   }
   std::sort(kept.begin(), kept.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
   if (kept.size() > static_cast<size_t>(opts_.max_bands)) kept.resize(static_cast<size_t>(opts_.max_bands));
-  std::vector<Band> out;
-  out.reserve(kept.size());
+  std::vector<Band>& out = spare_bands_;  // keeps its capacity between steps
+  out.clear();
   for (const auto& [m, j] : kept) out.push_back(std::move(bands_[j]));
   std::sort(out.begin(), out.end(), [](const Band& a, const Band& b) { return a.lo < b.lo; });
-  bands_ = std::move(out);
+  bands_.swap(out);
   Normalise();
 }
 
@@ -366,40 +337,18 @@ double SparseSequenceFilter::Trim(const std::vector<double>& p, double edge, Ban
   return mass;
 }
 
-FilterEstimate SparseSequenceFilter::Estimate(int64_t step, bool informative) const {
-  FilterEstimate e;
-  e.step = step;
-  e.informative = informative;
-  double best = -1.0, vel = 0.0;
-  for (const Band& b : bands_) {
-    for (size_t k = 0; k < k_; ++k) {
-      for (size_t i = 0; i < b.width(); ++i) vel += opts_.filter.velocities[k] * b.a[k * b.width() + i];
-    }
-    for (size_t i = 0; i < b.width(); ++i) {
-      double p = 0.0;
-      for (size_t k = 0; k < k_; ++k) p += b.a[k * b.width() + i];
-      if (p > best) best = p, e.ref = b.lo + static_cast<int64_t>(i);
-    }
-  }
-  if (e.ref < 0) return e;
-  e.velocity = vel;
-  const auto [sb, se] = SegmentOf(e.ref);
-  const int64_t lo = std::max(sb, e.ref - opts_.filter.confidence_window);
-  const int64_t hi = std::min(se - 1, e.ref + opts_.filter.confidence_window);
-  double near = 0.0;
-  for (const Band& b : bands_) {
-    for (int64_t r = std::max(lo, b.lo); r <= std::min(hi, b.hi - 1); ++r) {
-      for (size_t k = 0; k < k_; ++k) near += b.a[k * b.width() + static_cast<size_t>(r - b.lo)];
-    }
-  }
-  e.confidence = std::clamp(near, 0.0, 1.0);
-  return e;
+FilterEstimate SparseSequenceFilter::Estimate(int64_t step, bool informative) {
+  views_.clear();
+  for (const Band& b : bands_) views_.push_back({b.lo, b.width(), b.width(), b.a.data()});
+  return velocity::EstimateOf(views_, opts_.filter.velocities, segments_, opts_.filter.confidence_window, step,
+                              informative, &estimate_marginal_);
 }
 
 FilterEstimate SparseSequenceFilter::Push(const float* q, double query_norm, std::span<const int64_t> seeds) {
   const bool first = bands_.empty();
   if (!first) Predict();
-  std::vector<int64_t> seed_rows;
+  std::vector<int64_t>& seed_rows = seed_rows_;
+  seed_rows.clear();
   Seed(seeds, &seed_rows);
   if (first && past_.empty()) {
     for (Band& b : bands_) std::fill(b.a.begin(), b.a.end(), 1.0);  // uniform over the seeds' rows

@@ -347,6 +347,9 @@ int main(int argc, char** argv) {
   lim.max_sessions = static_cast<size_t>(Num(cfg, "max-sessions"));
   lim.max_batch_frames = static_cast<size_t>(Num(cfg, "max-batch-frames"));
   lim.node_id = NodeId(cfg);
+  lim.log = [](const std::string& ev, const std::string& map, const std::string& detail) {
+    Log("warn", ev, {{"map", map}, {"detail", detail}});
+  };
   deltamap::api::SessionManager sessions(*store, lim);
   deltamap::server::Metrics metrics(deltamap::server::Version());
   deltamap::api::RestOptions ro = RestOptionsOf(cfg, &metrics);

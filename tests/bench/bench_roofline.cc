@@ -115,20 +115,21 @@ void HotPaths(int reps) {
   });
   std::printf("window search, 1 x 512 rows of 128-D:             %6.2f us/frame, %6.1f GB/s of rows read\n",
               s / 2000 * 1e6, 512.0 * 128 * 4 / (s / 2000) / 1e9);
-  std::vector<deltamap::api::wire::FrameAnswer> answers(10);
+  std::vector<deltamap::api::FrameAnswer> answers(10);
   for (size_t i = 0; i < answers.size(); ++i) {
     auto& a = answers[i];
     a.seq = 1000 + i;
-    a.status = "matched";
+    a.status = deltamap::api::FrameStatus::kMatched;
     a.centre = static_cast<int64_t>(997 + i);
     a.has_match = true;
-    a.traverse = "bench";
+    a.traverse = 0;
+    a.traverse_name = "bench";
     a.frame = 123456 + static_cast<int64_t>(i);
     a.score = 0.123456;
     a.single_frame_score = 0.234567;
     a.ratio = 0.8765;
     a.current_frame_estimate = a.frame + 3;
-    a.method = "filter";
+    a.method = deltamap::api::SequenceMethod::kFilter;
     a.confidence = 0.97531;
     a.accepted = true;
     a.velocity = 1.0123;

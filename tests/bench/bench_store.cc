@@ -226,9 +226,9 @@ int SessionRecall(int argc, char** argv) {
     if (compare) dense = std::make_unique<api::FrameStream>(snap, dense_opts);
     int64_t back_at = -1;
     for (size_t f = 0; f < frames; ++f) {
-      const api::FrameResult r = fs.Push(route.row(place(v, f)), f);
+      const api::FrameAnswer r = fs.Push(route.row(place(v, f)), f);
       if (dense) {
-        const api::FrameResult d = dense->Push(route.row(place(v, f)), f);
+        const api::FrameAnswer d = dense->Push(route.row(place(v, f)), f);
         if (r.has_match && d.has_match) {
           ++compared;
           agreed += r.traverse == d.traverse && std::llabs(r.frame - d.frame) <= 1;

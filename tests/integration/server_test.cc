@@ -171,7 +171,7 @@ TEST(ServerTest, UploadStreamRestartOverRealHttp) {
   // frames match the in-process pipeline answer for answer, revisions included.
   api::FrameStream ref(s.store->Snapshot("m"), api::SessionOptions{});
   ASSERT_EQ(ref.method(), api::SequenceMethod::kFilter);
-  std::vector<api::FrameResult> want;
+  std::vector<api::FrameAnswer> want;
   for (size_t j = 0; j < 200; ++j) ref.PushBatch(index::MatrixView(pair.query.row(j), 1, pair.query.dim()), j, &want);
   ASSERT_GT(want.size(), size_t{300});  // a revision for most centres
   const index::Matrix q = index::Matrix::FromView(pair.query.view().Slice(0, 200));

@@ -200,7 +200,7 @@ TEST(RestTest, RawDtypesRankedMatchesAndDistances) {
   EXPECT_TRUE(std::isnan(m->at(0, 0)));  // boundary frames have no delta
   size_t argmin_ok = 0, compared = 0;
   for (size_t j = 0; j < 200; ++j) {
-    if ((*single)[j].row < 0) continue;
+    if (!(*single)[j].has_match) continue;
     ++compared;
     size_t best = 0;
     for (size_t r = 0; r < m->dim(); ++r) {

@@ -38,8 +38,8 @@ struct Fixture {
 
 // Every answer of a stream, and the final (latest) one per centre.
 struct Streamed {
-  std::vector<FrameResult> all;
-  std::map<int64_t, FrameResult> final;
+  std::vector<FrameAnswer> all;
+  std::map<int64_t, FrameAnswer> final;
 };
 
 Streamed Stream(SessionManager& sm, const std::string& id, const index::Matrix& q, size_t batch) {
@@ -48,7 +48,7 @@ Streamed Stream(SessionManager& sm, const std::string& id, const index::Matrix& 
     auto r = sm.Post(id, off, q.view().Slice(off, std::min(batch, q.rows() - off)));
     EXPECT_TRUE(r.ok()) << r.status().ToString();
     if (!r.ok()) break;
-    for (const FrameResult& f : *r) {
+    for (const FrameAnswer& f : *r) {
       s.all.push_back(f);
       if (f.centre >= 0) s.final[f.centre] = f;
     }
@@ -69,7 +69,7 @@ TEST(SessionFilterTest, AnswersAtOnceRevisesLagFramesLaterAndBatchingChangesNoth
   // One answer per posted frame, plus one revision per frame once `lag` (3)
   // frames followed it; a revision names the centre 3 frames back.
   size_t now = 0, revised = 0;
-  for (const FrameResult& r : a.all) {
+  for (const FrameAnswer& r : a.all) {
     if (r.status == FrameStatus::kWarmingUp) continue;
     EXPECT_EQ(r.method, SequenceMethod::kFilter);
     EXPECT_GE(r.confidence, 0.0f);
@@ -87,7 +87,7 @@ TEST(SessionFilterTest, AnswersAtOnceRevisesLagFramesLaterAndBatchingChangesNoth
   for (size_t r = 1; r < runs.size(); ++r) {
     ASSERT_EQ(runs[r].final.size(), a.final.size());
     for (const auto& [c, x] : a.final) {
-      const FrameResult& y = runs[r].final.at(c);
+      const FrameAnswer& y = runs[r].final.at(c);
       ASSERT_EQ(y.frame, x.frame) << "centre " << c;
       ASSERT_EQ(y.confidence, x.confidence) << "centre " << c;
     }
@@ -98,7 +98,7 @@ TEST(SessionFilterTest, AnswersAtOnceRevisesLagFramesLaterAndBatchingChangesNoth
   auto batch = MatchQuery(*f.store->Snapshot("m"), f.pair.query.view(), p);
   ASSERT_OK(batch.status());
   for (const auto& [c, x] : a.final) {
-    const FrameMatch& b = (*batch)[static_cast<size_t>(c)];
+    const FrameAnswer& b = (*batch)[static_cast<size_t>(c)];
     ASSERT_EQ(b.frame, x.frame) << "centre " << c;
     ASSERT_EQ(b.confidence, x.confidence) << "centre " << c;
   }
@@ -139,7 +139,7 @@ TEST(SessionFilterTest, AStopIsStationaryAndNeverAccepted) {
   ASSERT_OK(s.status());
   const Streamed st = Stream(sm, s->id, q, 10);
   size_t stationary = 0;
-  for (const FrameResult& r : st.all) {
+  for (const FrameAnswer& r : st.all) {
     if (r.status == FrameStatus::kWarmingUp) continue;
     // Stream frames stop_at .. stop_at + stop_len show one frame; an L = 8
     // delta (frames c-4 .. c+3) is exactly zero for these centres:
@@ -234,7 +234,7 @@ TEST(SessionFilterTest, BatchMatchesRunTheMapsMethodUnlessSeqMatchFieldsAskOther
   EXPECT_EQ(ResolveMatchMethod(*snap, p).value(), SequenceMethod::kFilter);
   auto plain = MatchQuery(*snap, f.pair.query.view().Slice(0, 200), p);
   ASSERT_OK(plain.status());
-  EXPECT_TRUE((*plain)[100].filtered);
+  EXPECT_EQ((*plain)[100].method, SequenceMethod::kFilter);
   for (auto set : std::vector<std::function<void(MatchParams*)>>{[](MatchParams* m) { m->seqmatch_length = 1; },
                                                                  [](MatchParams* m) { m->causal = true; },
                                                                  [](MatchParams* m) {

@@ -32,8 +32,8 @@ struct Fixture {
   }
 };
 
-std::vector<FrameResult> Stream(SessionManager& sm, const std::string& id, const index::Matrix& q, size_t batch) {
-  std::vector<FrameResult> all;
+std::vector<FrameAnswer> Stream(SessionManager& sm, const std::string& id, const index::Matrix& q, size_t batch) {
+  std::vector<FrameAnswer> all;
   for (size_t off = 0; off < q.rows(); off += batch) {
     auto r = sm.Post(id, off, q.view().Slice(off, std::min(batch, q.rows() - off)));
     EXPECT_TRUE(r.ok()) << r.status().ToString();
@@ -46,7 +46,7 @@ std::vector<FrameResult> Stream(SessionManager& sm, const std::string& id, const
 TEST(SessionTest, BatchSizesDoNotChangeMatchesAndAgreeWithTheBatchPath) {
   Fixture f;
   SessionManager sm(*f.store, SessionLimits{});
-  std::vector<std::vector<FrameResult>> runs;
+  std::vector<std::vector<FrameAnswer>> runs;
   for (size_t batch : {1, 7, 10}) {
     auto s = sm.Open("m", SessionOptions{});
     ASSERT_OK(s.status());
@@ -125,7 +125,7 @@ TEST(SessionTest, TrackingSearchMatchesGlobalSearchAndRelocalisesAfterAJump) {
   size_t n = 0, g_ok = 0, t_ok = 0, same_top1 = 0;
   int64_t relocalised = -1;
   for (size_t j = 0; j < q.rows(); ++j) {
-    const FrameResult a = g.Push(q.row(j), j), b = t.Push(q.row(j), j);
+    const FrameAnswer a = g.Push(q.row(j), j), b = t.Push(q.row(j), j);
     if (b.centre < 0) continue;
     same_top1 += g.last_candidates().ids[0] == t.last_candidates().ids[0];
     const int64_t c = b.centre;
@@ -176,18 +176,18 @@ TEST(SessionTest, TheTraceKeepsTheLastAnswersAndListsShowEverySession) {
   auto b = sm.Open("m", SessionOptions{});
   ASSERT_OK(a.status());
   ASSERT_OK(b.status());
-  const std::vector<FrameResult> all = Stream(sm, a->id, f.pair.query, 10);
+  const std::vector<FrameAnswer> all = Stream(sm, a->id, f.pair.query, 10);
   const uint64_t n = f.pair.query.rows();
   ASSERT_GT(n, 2 * kSessionTraceLength);
   auto trace = sm.Trace(a->id, 0);
   ASSERT_OK(trace.status());
   ASSERT_EQ(trace->size(), kSessionTraceLength);  // the newest 512 answers
   for (size_t i = 0; i < trace->size(); ++i) {
-    const FrameResult& r = all[all.size() - kSessionTraceLength + i];
-    const TracePoint& t = (*trace)[i];
+    const FrameAnswer& r = all[all.size() - kSessionTraceLength + i];
+    const FrameAnswer& t = (*trace)[i];
     EXPECT_EQ(t.seq, r.seq);
     EXPECT_EQ(t.centre, r.centre);
-    EXPECT_EQ(t.frame, r.has_match ? r.frame : -1);
+    EXPECT_EQ(t.frame, r.frame);
     EXPECT_EQ(t.status, r.status);
     EXPECT_EQ(t.accepted, r.accepted);
   }

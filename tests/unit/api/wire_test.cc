@@ -3,9 +3,11 @@
 #include "deltamap/api/wire.h"
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include <cmath>
 #include <limits>
+#include <map>
 
 #include "../../testing/status_macros.h"
 
@@ -116,10 +118,11 @@ TEST(WireTest, MapStatusRoundTrips) {
 TEST(WireTest, FramesRoundTripWithAndWithoutMatch) {
   FrameAnswer a;
   a.seq = 7;
-  a.status = "matched";
+  a.status = FrameStatus::kMatched;
   a.centre = 5;
   a.has_match = true;
-  a.traverse = "ref";
+  a.traverse = 0;
+  a.traverse_name = "ref";
   a.frame = 42;
   a.score = 0.125;
   a.single_frame_score = 0.25;
@@ -136,10 +139,12 @@ TEST(WireTest, FramesRoundTripWithAndWithoutMatch) {
   ASSERT_EQ(back->size(), 2u);
   const FrameAnswer& b = (*back)[0];
   EXPECT_EQ(b.seq, 7u);
-  EXPECT_EQ(b.status, "matched");
+  EXPECT_EQ(b.status, FrameStatus::kMatched);
   EXPECT_EQ(b.centre, 5);
   EXPECT_TRUE(b.has_match);
-  EXPECT_EQ(b.traverse, "ref");
+  EXPECT_EQ(b.traverse_name, "ref");
+  EXPECT_EQ(b.traverse, -1) << "the wire carries the name only";
+  EXPECT_FALSE(b.method);
   EXPECT_EQ(b.frame, 42);
   EXPECT_DOUBLE_EQ(b.score, 0.125);
   EXPECT_DOUBLE_EQ(b.ratio, 0.5);
@@ -150,11 +155,46 @@ TEST(WireTest, FramesRoundTripWithAndWithoutMatch) {
   EXPECT_EQ(*b.ranked, (std::vector<int64_t>{42, 43}));
   const FrameAnswer& w = (*back)[1];
   EXPECT_FALSE(w.has_match);
-  EXPECT_EQ(w.status, "warming_up");
+  EXPECT_EQ(w.status, FrameStatus::kWarmingUp);
   EXPECT_EQ(w.centre, -1);
   EXPECT_FALSE(w.ranked);
   EXPECT_FALSE(DecodeFrames(R"({"frames": [{"seq": -1}]})").ok());
+  EXPECT_FALSE(DecodeFrames(R"({"frames": [{"seq": 1, "status": "lost"}]})").ok()) << "an unknown status";
+  EXPECT_FALSE(DecodeFrames(R"({"frames": [{"seq": 1, "method": "guess"}]})").ok()) << "an unknown method";
   EXPECT_FALSE(DecodeFrames(R"({"rows": []})").ok());
+}
+
+// The frame answer as a JSON tree, built here by hand, independently of the
+// codec: what EncodeFrames must give byte for byte (nlohmann sorts the keys).
+std::string ReferenceFrames(const std::vector<FrameAnswer>& frames) {
+  using OJson = nlohmann::basic_json<std::map, std::vector, std::string, bool, std::int64_t, std::uint64_t, float>;
+  OJson all = OJson::array();
+  for (const FrameAnswer& f : frames) {
+    OJson j = {{"seq", f.seq}, {"status", FrameStatusName(f.status)}, {"centre", f.centre}};
+    j["match"] = nullptr;
+    j["current_frame_estimate"] = nullptr;
+    if (f.has_match) {
+      OJson m = {{"traverse", f.traverse_name},
+                 {"frame", f.frame},
+                 {"score", f.score},
+                 {"single_frame_score", f.single_frame_score},
+                 {"ratio", f.ratio}};
+      m["position"] = f.has_position ? OJson::array({static_cast<float>(f.x), static_cast<float>(f.y)}) : OJson();
+      j["match"] = m;
+      j["current_frame_estimate"] = f.current_frame_estimate;
+    }
+    if (f.method) {
+      j["method"] = SequenceMethodName(*f.method);
+      j["confidence"] = f.confidence;
+      j["accepted"] = f.accepted;
+      j["velocity"] = f.velocity;
+      if (f.revised) j["revised"] = true;
+    }
+    if (!f.reason.empty()) j["reason"] = f.reason;
+    if (f.ranked) j["ranked"] = *f.ranked;
+    all.push_back(j);
+  }
+  return OJson{{"frames", all}}.dump(-1, ' ', false, OJson::error_handler_t::replace);
 }
 
 TEST(WireTest, TheFramesWriterGivesTheBytesOfTheJsonTree) {
@@ -179,10 +219,11 @@ TEST(WireTest, TheFramesWriterGivesTheBytesOfTheJsonTree) {
   for (double v : values) {
     FrameAnswer f;
     f.seq = seq++;
-    f.status = "matched";
+    f.status = FrameStatus::kMatched;
     f.centre = static_cast<int64_t>(seq) + 10;
     f.has_match = true;
-    f.traverse = "summer_2024.a-b";
+    f.traverse = 3;
+    f.traverse_name = "summer_2024.a-b";
     f.frame = 1234567890123;
     f.score = v;
     f.single_frame_score = 1 - v;
@@ -191,7 +232,7 @@ TEST(WireTest, TheFramesWriterGivesTheBytesOfTheJsonTree) {
     f.x = v * 1000;
     f.y = -v;
     f.current_frame_estimate = f.frame + 3;
-    f.method = seq % 3 ? "filter" : "seqmatch";
+    f.method = seq % 3 == 0 ? SequenceMethod::kSeqMatch : seq % 3 == 1 ? SequenceMethod::kFilter : SequenceMethod::kRaw;
     f.confidence = v / 2;
     f.accepted = seq % 2 == 1;
     f.velocity = 1 + v;
@@ -201,18 +242,23 @@ TEST(WireTest, TheFramesWriterGivesTheBytesOfTheJsonTree) {
     frames.push_back(f);
   }
   FrameAnswer odd = frames.back();  // a name that needs escaping, and invalid UTF-8
-  odd.traverse = "tab\there \"quoted\" back\\slash \xff\xfe";
-  odd.status = "no_match";
+  odd.traverse_name = "tab\there \"quoted\" back\\slash \xff\xfe";
+  odd.status = FrameStatus::kNoMatch;
   frames.push_back(odd);
   FrameAnswer none;  // no match, a method
   none.seq = 99;
-  none.status = "no_match";
-  none.method = "filter";
+  none.status = FrameStatus::kNoMatch;
+  none.method = SequenceMethod::kFilter;
   none.confidence = 0.25;
   frames.push_back(none);
+  FrameAnswer failed = none;  // a failure's reason
+  failed.seq = 100;
+  failed.reason = "Internal: search failed";
+  frames.push_back(failed);
+  EXPECT_EQ(EncodeFrames(frames), ReferenceFrames(frames));
   EXPECT_EQ(EncodeFrames(frames), EncodeFramesTree(frames));
-  EXPECT_EQ(EncodeFrames({}), EncodeFramesTree({}));
-  for (const auto& f : frames) EXPECT_EQ(EncodeFrames({f}), EncodeFramesTree({f})) << f.seq;
+  EXPECT_EQ(EncodeFrames({}), ReferenceFrames({}));
+  for (const auto& f : frames) EXPECT_EQ(EncodeFrames({f}), ReferenceFrames({f})) << f.seq;
   // And it decodes to what went in (the finite ones: a null score is refused).
   const std::vector<FrameAnswer> finite(frames.begin(), frames.begin() + 12);
   auto back = DecodeFrames(EncodeFrames(finite));

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "deltamap/api/map_store.h"
+#include "deltamap/api/session_types.h"
 #include "deltamap/index/seqmatch.h"
 
 namespace deltamap::api {
@@ -19,13 +20,14 @@ struct MatchParams {
   int seqmatch_length = 0;  // 0 = the map's default; 1 = single frame
   int candidates = 10;      // top-K per frame voted onto diagonals
   bool causal = false;      // SeqMatch window ends at the query frame (as a session)
-  // kFilter: the frames go through a session's pipeline (FrameStream) with
-  // the filter, so a batch match equals a session's final answers frame for
-  // frame (the latest answer per centre); seqmatch_length, candidates and
-  // causal do not apply. kSeqMatch: SeqMatch as above. Unset: SeqMatch when
-  // any of SeqMatch's own fields (seqmatch_length, causal, velocities,
-  // ranked) is set, else the map's method (MapConfig::sequence); kFilter
-  // with one of them is kInvalidArgument (it would be ignored).
+  // kFilter, kRaw: the frames go through a session's pipeline (FrameStream)
+  // with that method, so a batch match equals a session's final answers
+  // frame for frame (the latest answer per centre); seqmatch_length,
+  // candidates and causal do not apply. kSeqMatch: SeqMatch as above.
+  // Unset: SeqMatch when any of SeqMatch's own fields (seqmatch_length,
+  // causal, velocities, ranked) is set, else the map's method
+  // (MapConfig::sequence); another method with one of them is
+  // kInvalidArgument (it would be ignored).
   std::optional<SequenceMethod> sequence;
   int lag = -1;                    // the filter's fixed lag (-1 = 3)
   std::vector<double> velocities;  // SeqMatch slopes; empty = the straight diagonal
@@ -36,23 +38,11 @@ struct MatchParams {
 // MatchParams::sequence); kInvalidArgument for the filter with SeqMatch fields.
 Result<SequenceMethod> ResolveMatchMethod(const MapSnapshot& map, const MatchParams& params);
 
-struct FrameMatch {
-  int64_t query_frame = 0;
-  int64_t row = -1;       // index row of the match, -1 = none (boundary frame)
-  int64_t traverse = -1;  // index into MapSnapshot::traverses
-  int64_t frame = -1;     // frame number within that traverse
-  float score = std::numeric_limits<float>::infinity();
-  float single_frame_score = std::numeric_limits<float>::infinity();
-  float ratio = 1.0f;
-  std::vector<int64_t> ranked_rows;  // top-K index rows, best first
-  // With MatchParams::sequence = kFilter: the session fields of the answer.
-  bool filtered = false, stationary = false, accepted = false;
-  float confidence = 0.0f, velocity = 1.0f;
-};
-
-// One FrameMatch per query frame, in order. Errors: dimension mismatch,
-// non-finite frames, fewer frames than L.
-Result<std::vector<FrameMatch>> MatchQuery(const MapSnapshot& map, index::MatrixView frames, const MatchParams& params);
+// One answer per query frame, in order: seq = the query frame; with a
+// match, centre = seq and current_frame_estimate = frame (no lag); the
+// sequence fields for a session method; `ranked` with params.ranked.
+// Errors: dimension mismatch, non-finite frames, fewer frames than L.
+Result<std::vector<FrameAnswer>> MatchQuery(const MapSnapshot& map, index::MatrixView frames, const MatchParams& params);
 
 // Cosine distances between the query's descriptors (as MatchQuery forms
 // them) and the stored vectors of traverse `traverse`: query frames x

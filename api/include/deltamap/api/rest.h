@@ -74,7 +74,7 @@ struct FrameOutcomes {
   size_t warming_up = 0;  // before the first delta descriptor
   size_t stationary = 0;  // the vehicle stands still (the filter)
 };
-FrameOutcomes CountOutcomes(const std::vector<FrameResult>& frames);
+FrameOutcomes CountOutcomes(const std::vector<FrameAnswer>& frames);
 
 enum class MatchKind { kSessionBatch, kBatchMatch };
 

@@ -28,9 +28,12 @@ enum class SearchMode { kAuto, kGlobal, kTracking };
 // The sequence method of a map (default for its sessions) or a session:
 //  kFilter:   the velocity-state filter (index/seq_filter.h): every frame's
 //             distances to the whole map (dense), a posterior over position
-//             and velocity, fixed-lag revisions;
-//  kSeqMatch: causal SeqMatch over each frame's top-K (index/seqmatch.h).
-enum class SequenceMethod { kFilter, kSeqMatch };
+//             and velocity, fixed-lag revisions; on large maps on a sparse
+//             support (index/sparse_filter.h);
+//  kSeqMatch: causal SeqMatch over each frame's top-K (index/seqmatch.h);
+//  kRaw:      each frame's best candidate alone, no sequence model (the
+//             "delta descriptors, no sequence" baseline).
+enum class SequenceMethod { kFilter, kSeqMatch, kRaw };
 const char* SequenceMethodName(SequenceMethod m);
 Result<SequenceMethod> ParseSequenceMethod(const std::string& s);
 const char* SearchModeName(SearchMode m);
@@ -48,7 +51,7 @@ struct SessionOptions {
   float track_max_ratio = 0.9f;  // a match must be at least this distinctive to keep the track
   std::optional<SequenceMethod> sequence;  // unset = the map's
   // A frame is "accepted" when its confidence reaches this; < 0 = the
-  // method's default (filter 0.9, seqmatch 0.5).
+  // method's default (filter 0.9, seqmatch and raw 0.5).
   float min_confidence = -1.0f;
   int lag = -1;  // the filter's fixed lag, frames (0-20); < 0 = default 3
   // SeqMatch slopes (reference frames per query frame), e.g. V5 = {0.8, 0.9,
@@ -67,13 +70,16 @@ Status CheckVelocities(const std::vector<double>& v);
 // stands still); the filter answers from its motion model and never accepts it.
 enum class FrameStatus { kWarmingUp, kMatched, kNoMatch, kStationary };
 const char* FrameStatusName(FrameStatus s);
+Result<FrameStatus> ParseFrameStatus(const std::string& s);
 
-struct FrameResult {
+// One frame's answer, the one type from a session's stream (and a batch
+// match) to the wire (wire.h) and a session's trace.
+struct FrameAnswer {
   uint64_t seq = 0;
   FrameStatus status = FrameStatus::kWarmingUp;
   int64_t centre = -1;  // query frame the delta stands for (seq - (l - 1)), -1 while warming up
   bool has_match = false;
-  int64_t traverse = -1;  // index into the map's traverses
+  int64_t traverse = -1;  // index into the map's traverses; -1 without a match (and when decoded from the wire)
   std::string traverse_name;
   int64_t frame = -1;  // reference frame matched to `centre`
   bool has_position = false;
@@ -82,25 +88,23 @@ struct FrameResult {
   // Where the vehicle is now: the matched frame advanced by the lag between
   // the centre and the newest frame, scaled by the winning slope.
   int64_t current_frame_estimate = -1;
-  SequenceMethod method = SequenceMethod::kSeqMatch;
-  float confidence = 0;   // 0-1: the filter's posterior mass near the match; seqmatch: 1 - ratio
+  // Unset: the frame carries no sequence fields (warming-up frames, SeqMatch
+  // batch matches); then confidence, accepted, velocity and revised are not sent.
+  std::optional<SequenceMethod> method;
+  float confidence = 0;   // 0-1: the filter's posterior mass near the match; seqmatch and raw: 1 - ratio
   bool accepted = false;  // confidence >= the session's min_confidence (never for kStationary)
   float velocity = 1;     // reference frames per query frame
   // A fixed-lag revision of an earlier centre (the filter): sent after the
   // frame that caused it; the latest answer for a centre stands.
   bool revised = false;
+  // Why a frame past warm-up has no match when something failed (e.g. the
+  // map's search); empty otherwise, and then not sent.
+  std::string reason;
+  // Batch matches asked with ranked=true: frame numbers of the top-K candidates, best first.
+  std::optional<std::vector<int64_t>> ranked;
 };
 
-// One answer as a session's trace keeps it (GET /v1/sessions/{id}/trace):
-// what a console draws, query frame against matched frame.
-struct TracePoint {
-  uint64_t seq = 0;
-  int64_t centre = -1, traverse = -1, frame = -1;
-  FrameStatus status = FrameStatus::kWarmingUp;
-  float confidence = 0;
-  bool accepted = false, revised = false;
-};
-// The answers a session's trace keeps, newest last (about 40 B each).
+// The answers a session's trace keeps, newest last (about 200 B each).
 inline constexpr size_t kSessionTraceLength = 512;
 
 // The fields of a session id "{map}~{node}~{random}"; false when `id` is not

@@ -77,36 +77,18 @@ std::string EncodeSessionList(const std::vector<SessionInfo>& sessions);
 // {"session_id", "next_seq", "trace": [{seq, centre, traverse, frame, status,
 // confidence, accepted, revised}...]}; traverse: an index into the map's
 // traverses, -1 (and frame -1) without a match.
-std::string EncodeTrace(const SessionInfo& s, const std::vector<TracePoint>& trace);
+std::string EncodeTrace(const SessionInfo& s, const std::vector<FrameAnswer>& trace);
 // {"map", "traverse", "positions": [[x, y]...]} of frames x 2 values.
 std::string EncodePositions(std::string_view map, std::string_view traverse, const std::vector<double>& xy);
 
 // ---- Frame answers: {"frames": [frame, ...]} of a session batch and of a
-// batch match. A frame: seq, status, centre, match (null or {traverse,
-// frame, score, single_frame_score, ratio, position}), current_frame_estimate
-// (null without a match) and, for ranked batch matches, "ranked" (frame
-// numbers of the top-K candidates, best first).
-struct FrameAnswer {
-  uint64_t seq = 0;
-  std::string status = "warming_up";  // FrameStatusName()
-  int64_t centre = -1;
-  bool has_match = false;
-  std::string traverse;
-  int64_t frame = -1;
-  // Sent as float32 values; decoded as the doubles their text denotes.
-  double score = 0, single_frame_score = 0, ratio = 1;
-  bool has_position = false;
-  double x = 0, y = 0;
-  int64_t current_frame_estimate = -1;
-  // Sessions (and batch matches with a sequence method): method, 0-1
-  // confidence, accepted, velocity, and revised (a fixed-lag revision of
-  // an earlier centre). Empty method = not sent (warming-up frames).
-  std::string method;
-  double confidence = 0, velocity = 1;
-  bool accepted = false, revised = false;
-  std::optional<std::vector<int64_t>> ranked;
-};
-FrameAnswer FromFrameResult(const FrameResult& f);
+// batch match, one FrameAnswer (session_types.h) each. A frame: seq, status,
+// centre, match (null or {traverse: its name, frame, score,
+// single_frame_score, ratio, position}), current_frame_estimate (null
+// without a match); with a method: method, confidence, accepted, velocity
+// and (a revision) revised; "reason" when a failure left it without a
+// match; "ranked" for ranked batch matches. Decoded answers have traverse
+// -1 (the wire carries the traverse's name).
 std::string EncodeFrames(const std::vector<FrameAnswer>& frames);
 // The same through a JSON tree (the reference the tests hold EncodeFrames to).
 std::string EncodeFramesTree(const std::vector<FrameAnswer>& frames);

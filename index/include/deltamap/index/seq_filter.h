@@ -30,9 +30,9 @@
 #pragma once
 
 #include <cstdint>
-#include <deque>
 #include <optional>
 #include <span>
+#include <utility>
 #include <vector>
 
 #include "deltamap/base/status.h"
@@ -64,6 +64,14 @@ struct FilterEstimate {
   bool informative = false;  // the step's query delta gave an emission (not gated, std > 0)
 };
 
+// A stretch of a filter's posterior: rows [lo, lo + width) of one traverse,
+// the state of velocity k at row lo + i at a[k * stride + i].
+struct PosteriorSpan {
+  int64_t lo = 0;
+  size_t width = 0, stride = 0;
+  const double* a = nullptr;
+};
+
 struct FilterStep {
   FilterEstimate now;                     // this step, filtered
   std::optional<FilterEstimate> revised;  // step - lag, smoothed (lag > 0, once step >= lag)
@@ -78,7 +86,8 @@ class SequenceFilter {
   SequenceFilter(size_t n_ref, FilterOptions opts, std::vector<int64_t> segment_starts, double reference_norm);
 
   // dist: n_ref cosine distances of the next query delta to every reference
-  // row; query_norm: that delta's norm before normalisation.
+  // row; query_norm: that delta's norm before normalisation. Allocates
+  // nothing once the first lag + 1 and proposal_length steps are behind it.
   FilterStep Push(std::span<const float> dist, double query_norm);
 
   int64_t steps() const { return step_; }
@@ -86,30 +95,36 @@ class SequenceFilter {
   std::vector<double> Marginal() const;
 
  private:
+  // One step as the smoothing pass needs it; a ring of lag + 1 of them is
+  // kept, their buffers reused.
   struct Past {
     std::vector<double> alpha;     // K x N after the update
-    std::vector<double> emission;  // N factors exp(l - max l); empty = none
-    std::vector<double> proposal;  // N, sums to 1; empty = uniform
+    std::vector<double> emission;  // N factors exp(l - max l), when has_emission
+    std::vector<double> proposal;  // N, sums to 1, when has_proposal (else uniform)
+    bool has_emission = false, has_proposal = false;
   };
-  using Seg = std::pair<int64_t, int64_t>;
 
-  void Predict(const std::vector<double>& proposal);
-  void Update(const std::vector<double>& emission);
-  std::vector<double> Emission(std::span<const float> dist, double query_norm) const;
-  std::vector<double> Proposal(std::span<const float> dist);
-  FilterEstimate Estimate(const std::vector<double>& weights, int64_t step, bool informative) const;
-  Seg SegmentOf(int64_t row) const;
-  FilterEstimate Smoothed() const;
-  void MixVelocities(const std::vector<double>& in, std::vector<double>* out) const;
+  void Predict(const Past& now);
+  void Update(const Past& now);
+  bool Emission(std::span<const float> dist, double query_norm, std::vector<double>* out) const;
+  bool Proposal(std::span<const float> dist, std::vector<double>* out);
+  const float* Column(size_t age) const;  // the distance column `age` steps back (0 = newest)
+  FilterEstimate Estimate(const std::vector<double>& weights, int64_t step, bool informative);
+  FilterEstimate Smoothed();
+  Past& PastAt(size_t i) { return past_[(past_head_ + i) % past_.size()]; }  // 0 = oldest kept
 
   size_t n_ = 0, k_ = 0;
   FilterOptions opts_;
-  std::vector<Seg> segments_;  // [begin, end) rows of each traverse
+  std::vector<std::pair<int64_t, int64_t>> segments_;  // [begin, end) rows of each traverse
   double gate_ = 0.0;
   std::vector<double> alpha_, scratch_;
-  std::deque<std::vector<float>> ring_;  // the last proposal_length distance columns, newest last
-  std::deque<Past> past_;                // the last lag + 1 steps, newest last
-  std::deque<bool> informative_;         // per step in past_
+  // The last proposal_length distance columns: a ring, ring_next_ the slot the next one goes to.
+  std::vector<std::vector<float>> ring_;
+  size_t ring_next_ = 0, ring_size_ = 0;
+  std::vector<Past> past_;  // lag + 1 slots
+  size_t past_head_ = 0, past_size_ = 0;
+  // Scratch of the estimate and the smoothing pass.
+  std::vector<double> marginal_, beta_, g_, h_, score_;
   int64_t step_ = 0;
 };
 

@@ -112,7 +112,7 @@ class SparseSequenceFilter {
   void Prune();
   double Trim(const std::vector<double>& p, double edge, Band* b) const;
   void Normalise();
-  FilterEstimate Estimate(int64_t step, bool informative) const;
+  FilterEstimate Estimate(int64_t step, bool informative);
   void Merge();
 
   MatrixView ref_;
@@ -124,8 +124,12 @@ class SparseSequenceFilter {
   std::vector<Band> bands_;
   std::deque<Past> past_;  // the last `replay` steps, newest last
   // Scratch, kept between steps so a step allocates nothing in the steady state.
-  std::vector<double> shifted_, mixed_;
+  std::vector<double> shifted_, mixed_, estimate_marginal_;
   std::vector<std::vector<double>> marginals_;
+  std::vector<int64_t> seed_rows_;
+  std::vector<std::pair<double, size_t>> kept_;
+  std::vector<Band> spare_bands_;
+  std::vector<PosteriorSpan> views_;
   int64_t step_ = 0;
   int64_t last_ref_ = -1;  // the last answer's row
 };
