@@ -1,6 +1,7 @@
 #include "deltamap/index/seqmatch.h"
 
 #include <algorithm>
+#include <cassert>
 #include <cmath>
 
 #include "kernels/lanes.h"
@@ -20,8 +21,8 @@ struct Geometry {
   // alignment. A causal diagonal is a centred one scored at its end, so it
   // may not be cut shorter at the reference's start than a centred one can.
   int max_cut_lo = 0, max_cut_hi = 0;
-  std::vector<double> velocities;
-  std::vector<int64_t> starts;  // sorted segment starts, starts[0] == 0
+  std::span<const double> velocities;
+  std::span<const int64_t> starts;  // sorted segment starts, starts[0] == 0
 
   // [begin, end) of the segment holding reference row i. Maps hold a handful
   // of traverses, so a binary search beats a per-row table (which would cost
@@ -54,7 +55,8 @@ std::vector<double> Velocities(const SeqMatchOptions& o) {
   return v;
 }
 
-Geometry MakeGeometry(int64_t n_ref, int64_t n_q, const SeqMatchOptions& o, SegmentStarts segs) {
+// The scalars of a match's geometry (velocities and starts left empty).
+Geometry MakeShape(int64_t n_ref, int64_t n_q, const SeqMatchOptions& o) {
   Geometry g;
   g.n_ref = n_ref;
   g.n_q = n_q;
@@ -68,12 +70,22 @@ Geometry MakeGeometry(int64_t n_ref, int64_t n_q, const SeqMatchOptions& o, Segm
   g.min_pairs = std::max(1, o.min_pairs);
   g.max_cut_lo = o.length / 2;
   g.max_cut_hi = o.length - o.length / 2 - 1;
-  g.velocities = Velocities(o);
-  g.starts.push_back(0);
+  return g;
+}
+
+// The geometry of a match; its velocities and segment starts live in
+// *velocities and *starts.
+Geometry MakeGeometry(int64_t n_ref, int64_t n_q, const SeqMatchOptions& o, SegmentStarts segs,
+                      std::vector<double>* velocities, std::vector<int64_t>* starts) {
+  Geometry g = MakeShape(n_ref, n_q, o);
+  *velocities = Velocities(o);
+  starts->assign(1, 0);
   for (int64_t s : segs) {
     const int64_t c = std::clamp<int64_t>(s, 0, n_ref);
-    if (c > g.starts.back()) g.starts.push_back(c);
+    if (c > starts->back()) starts->push_back(c);
   }
+  g.velocities = *velocities;
+  g.starts = *starts;
   return g;
 }
 
@@ -103,9 +115,9 @@ float ScoreDiagonal(const Geometry& g, int64_t i, int64_t j, double v, DistFn&& 
 
 // Picks best, top-K and ratio from (reference, score) pairs.
 void Finish(const std::vector<std::pair<float, int64_t>>& scored, const SeqMatchOptions& o, SeqMatch* m,
-            int64_t* ranked) {
-  std::vector<std::pair<float, int64_t>> finite;
-  finite.reserve(scored.size());
+            int64_t* ranked, std::vector<std::pair<float, int64_t>>* finite_scratch) {
+  std::vector<std::pair<float, int64_t>>& finite = *finite_scratch;
+  finite.clear();
   for (const auto& p : scored)
     if (std::isfinite(p.first)) finite.push_back(p);
   const size_t k = static_cast<size_t>(std::max(1, o.top_k));
@@ -164,7 +176,9 @@ Status ValidateSeqMatchOptions(const SeqMatchOptions& o) {
 Result<SeqMatchResult> SeqMatchFull(const Matrix& dist, const SeqMatchOptions& opts, SegmentStarts segments) {
   DELTAMAP_RETURN_IF_ERROR(ValidateSeqMatchOptions(opts));
   const int64_t n_ref = static_cast<int64_t>(dist.rows()), n_q = static_cast<int64_t>(dist.dim());
-  const Geometry g = MakeGeometry(n_ref, n_q, opts, segments);
+  std::vector<double> velocities;
+  std::vector<int64_t> starts;
+  const Geometry g = MakeGeometry(n_ref, n_q, opts, segments, &velocities, &starts);
   SeqMatchResult res;
   res.top_k = static_cast<size_t>(opts.top_k);
   res.matches.resize(static_cast<size_t>(n_q));
@@ -191,7 +205,8 @@ Result<SeqMatchResult> SeqMatchFull(const Matrix& dist, const SeqMatchOptions& o
       scored[static_cast<size_t>(i)] = {best, i};
     }
     SeqMatch& m = res.matches[static_cast<size_t>(j)];
-    Finish(scored, opts, &m, &res.ranked[static_cast<size_t>(j) * res.top_k]);
+    std::vector<std::pair<float, int64_t>> finite;
+    Finish(scored, opts, &m, &res.ranked[static_cast<size_t>(j) * res.top_k], &finite);
     if (m.ref >= 0) m.velocity = best_v[static_cast<size_t>(m.ref)];
     m.single_frame_score = single;
   }
@@ -204,9 +219,10 @@ namespace {
 // scored exactly; shared by the batch and streaming forms.
 template <typename DistFn, typename HasQuery, typename IdsAt>
 void ScoreCandidates(const Geometry& g, int64_t j, DistFn&& d, HasQuery&& has_q, IdsAt&& ids_at,
-                     const SeqMatchOptions& opts, SeqMatch* m, int64_t* ranked) {
+                     const SeqMatchOptions& opts, SeqMatch* m, int64_t* ranked, SeqMatchScratch* scratch) {
   // Every (diagonal start, slope) that some frame's candidate lies on, once.
-  std::vector<std::pair<int64_t, float>> starts;
+  std::vector<std::pair<int64_t, float>>& starts = scratch->starts;
+  starts.clear();
   for (int k = g.klo; k <= g.khi; ++k) {
     const int64_t jj = j + k;
     if (!has_q(jj)) continue;
@@ -222,9 +238,10 @@ void ScoreCandidates(const Geometry& g, int64_t j, DistFn&& d, HasQuery&& has_q,
   starts.erase(std::unique(starts.begin(), starts.end()), starts.end());
   // Best slope per start (sorted by start, so a start's slopes are adjacent;
   // ties keep the smaller slope).
-  std::vector<std::pair<float, int64_t>> scored;
-  std::vector<float> slope;
-  scored.reserve(starts.size());
+  std::vector<std::pair<float, int64_t>>& scored = scratch->scored;
+  std::vector<float>& slope = scratch->slope;
+  scored.clear();
+  slope.clear();
   for (const auto& [i, v] : starts) {
     const float s = ScoreDiagonal(g, i, j, v, d, has_q);
     if (!scored.empty() && scored.back().second == i) {
@@ -237,7 +254,7 @@ void ScoreCandidates(const Geometry& g, int64_t j, DistFn&& d, HasQuery&& has_q,
       slope.push_back(v);
     }
   }
-  Finish(scored, opts, m, ranked);
+  Finish(scored, opts, m, ranked, &scratch->finite);
   if (m->ref >= 0) {
     const auto it = std::lower_bound(scored.begin(), scored.end(), m->ref,
                                      [](const auto& p, int64_t ref) { return p.second < ref; });
@@ -258,7 +275,9 @@ Result<SeqMatchResult> SeqMatchCandidates(MatrixView ref, MatrixView qry, const 
   if (ref.dim() != qry.dim()) return Status::InvalidArgument("reference and query dimensions differ");
   if (knn.queries != qry.rows()) return Status::InvalidArgument("need one top-K list per query row");
   const int64_t n_q = static_cast<int64_t>(qry.rows());
-  const Geometry g = MakeGeometry(static_cast<int64_t>(ref.rows()), n_q, opts, segments);
+  std::vector<double> velocities;
+  std::vector<int64_t> starts;
+  const Geometry g = MakeGeometry(static_cast<int64_t>(ref.rows()), n_q, opts, segments, &velocities, &starts);
   SeqMatchResult res;
   res.top_k = static_cast<size_t>(opts.top_k);
   res.matches.resize(static_cast<size_t>(n_q));
@@ -271,7 +290,8 @@ Result<SeqMatchResult> SeqMatchCandidates(MatrixView ref, MatrixView qry, const 
 #pragma omp parallel for schedule(dynamic, 64)
   for (int64_t j = 0; j < n_q; ++j) {
     SeqMatch& m = res.matches[static_cast<size_t>(j)];
-    ScoreCandidates(g, j, d, has_q, ids_at, opts, &m, &res.ranked[static_cast<size_t>(j) * res.top_k]);
+    SeqMatchScratch scratch;
+    ScoreCandidates(g, j, d, has_q, ids_at, opts, &m, &res.ranked[static_cast<size_t>(j) * res.top_k], &scratch);
     m.single_frame_score = knn.distance(static_cast<size_t>(j), 0);
   }
   return res;
@@ -281,27 +301,36 @@ CausalSeqMatcher::CausalSeqMatcher(MatrixView ref, const SeqMatchOptions& opts, 
     : ref_(ref), opts_(opts), segments_(std::move(segments)) {
   opts_.alignment = SeqAlignment::kCausal;
   assert(ValidateSeqMatchOptions(opts_).ok());
+  (void)MakeGeometry(static_cast<int64_t>(ref_.rows()), opts_.length, opts_, segments_, &velocities_, &starts_);
+  ring_.resize(static_cast<size_t>(opts_.length));
+  ranked_.resize(static_cast<size_t>(std::max(1, opts_.top_k)));
+}
+
+CausalSeqMatcher::Frame& CausalSeqMatcher::At(int64_t jj) {
+  return ring_[(head_ + static_cast<size_t>(jj)) % ring_.size()];
 }
 
 SeqMatch CausalSeqMatcher::Push(const float* q, std::span<const int64_t> ids, std::span<const float> dists) {
-  Frame f;
+  // The newest frame takes the oldest's slot once the window is full.
+  if (size_ == ring_.size()) {
+    head_ = (head_ + 1) % ring_.size();
+    --size_;
+  }
+  Frame& f = At(static_cast<int64_t>(size_++));
   f.q.assign(q, q + ref_.dim());
   f.ids.assign(ids.begin(), ids.end());
   f.best = dists.empty() ? kInf : dists[0];
-  frames_.push_back(std::move(f));
-  while (frames_.size() > static_cast<size_t>(opts_.length)) frames_.pop_front();
   // Local query coordinates: the newest frame is j = history-1, the oldest 0.
-  const int64_t n_local = static_cast<int64_t>(frames_.size());
-  const Geometry g = MakeGeometry(static_cast<int64_t>(ref_.rows()), n_local, opts_, segments_);
-  auto d = [&](int64_t i, int64_t jj) {
-    return CosDist(ref_.row(static_cast<size_t>(i)), frames_[static_cast<size_t>(jj)].q.data(), ref_.dim());
-  };
+  const int64_t n_local = static_cast<int64_t>(size_);
+  Geometry g = MakeShape(static_cast<int64_t>(ref_.rows()), n_local, opts_);
+  g.velocities = velocities_;
+  g.starts = starts_;
+  auto d = [&](int64_t i, int64_t jj) { return CosDist(ref_.row(static_cast<size_t>(i)), At(jj).q.data(), ref_.dim()); };
   auto has_q = [&](int64_t jj) { return jj >= 0 && jj < n_local; };
-  auto ids_at = [&](int64_t jj) { return std::span<const int64_t>(frames_[static_cast<size_t>(jj)].ids); };
+  auto ids_at = [&](int64_t jj) { return std::span<const int64_t>(At(jj).ids); };
   SeqMatch m;
-  std::vector<int64_t> ranked(static_cast<size_t>(std::max(1, opts_.top_k)));
-  ScoreCandidates(g, n_local - 1, d, has_q, ids_at, opts_, &m, ranked.data());
-  m.single_frame_score = frames_.back().best;
+  ScoreCandidates(g, n_local - 1, d, has_q, ids_at, opts_, &m, ranked_.data(), &scratch_);
+  m.single_frame_score = At(n_local - 1).best;
   return m;
 }
 

@@ -39,6 +39,7 @@ SparseSequenceFilter::SparseSequenceFilter(MatrixView ref, SparseFilterOptions o
     : ref_(ref), opts_(std::move(opts)), k_(opts_.filter.velocities.size()), gate_(opts_.filter.tau * reference_norm) {
   assert(ValidateSparseFilterOptions(opts_).ok() && ref_.rows() > 0);
   segments_ = velocity::MakeSegments(ref_.rows(), segment_starts);
+  past_.resize(static_cast<size_t>(opts_.replay));
   const size_t m = std::min(opts_.sample_rows, ref_.rows());
   // A contiguous copy: the sample's rows are spread over the whole map, and
   // read from it every step they cost a cache miss each.
@@ -47,6 +48,14 @@ SparseSequenceFilter::SparseSequenceFilter(MatrixView ref, SparseFilterOptions o
     const float* row = ref_.row(i * ref_.rows() / m);
     std::copy(row, row + ref_.dim(), sample_.begin() + static_cast<long>(i * ref_.dim()));
   }
+}
+
+SparseSequenceFilter::Past& SparseSequenceFilter::NextPast() {
+  const size_t cap = past_.size();
+  if (past_size_ < cap) return past_[(past_head_ + past_size_++) % cap];
+  Past& oldest = past_[past_head_];
+  past_head_ = (past_head_ + 1) % cap;
+  return oldest;
 }
 
 std::pair<int64_t, int64_t> SparseSequenceFilter::SegmentOf(int64_t row) const {
@@ -76,7 +85,7 @@ void SparseSequenceFilter::PredictBand(Band* b) {
 }
 
 // A band that ends as [lo, hi) now, as it would be had it entered the
-// support `past_.size()` steps ago with eps over its rows: it starts
+// support `past_size_` steps ago with eps over its rows: it starts
 // further back (the vehicle drove up to max V rows per step since), and
 // every stored step's predict, relocalisation share, emission and
 // normaliser is applied to it.
@@ -84,7 +93,7 @@ SparseSequenceFilter::Band SparseSequenceFilter::Replayed(int64_t seed, int64_t 
   Band b;
   b.lo = lo;
   b.hi = hi;
-  const int64_t m = static_cast<int64_t>(past_.size());
+  const int64_t m = static_cast<int64_t>(past_size_);
   if (m > 0) {
     const double v_max = opts_.filter.velocities.back();
     const int64_t sb = SegmentOf(seed).first;
@@ -92,9 +101,9 @@ SparseSequenceFilter::Band SparseSequenceFilter::Replayed(int64_t seed, int64_t 
     b.hi = std::max(b.lo + 1, hi - m * GrowRows());
   }
   b.a.assign(k_ * b.width(), opts_.filter.epsilon / static_cast<double>(k_ * b.width()));
-  for (size_t j = 0; j < past_.size(); ++j) {
+  for (size_t j = 0; j < past_size_; ++j) {
     if (j > 0) PredictBand(&b);
-    const Past& p = past_[j];
+    const Past& p = PastAt(j);
     for (double& x : b.a) x *= p.kept / p.normaliser;
     if (p.informative) EmitBand(p.q.data(), p.mean, p.sd, &b);
   }
@@ -121,7 +130,7 @@ void SparseSequenceFilter::Seed(std::span<const int64_t> seeds, std::vector<int6
     // that band opened: a replay would only repeat them.
     if (cover != bands_.end() && last_ref_ >= cover->lo && last_ref_ < cover->hi && std::llabs(r - last_ref_) <= W)
       continue;
-    const bool supported = past_.empty() || DiagonalEvidence(r) >= opts_.replay_min_evidence;
+    const bool supported = (past_size_ == 0) || DiagonalEvidence(r) >= opts_.replay_min_evidence;
     if (!supported && !bands_.empty()) continue;
     replayed.push_back(r);
     Band rep = supported ? Replayed(r, lo, hi) : Fresh(lo, hi);
@@ -141,13 +150,13 @@ void SparseSequenceFilter::Seed(std::span<const int64_t> seeds, std::vector<int6
 // (0 without history). A seed from a search of one frame that nothing
 // before supports (most of a top-K list) is not worth a replay.
 double SparseSequenceFilter::DiagonalEvidence(int64_t r) const {
-  const int64_t sb = SegmentOf(r).first, m = static_cast<int64_t>(past_.size());
+  const int64_t sb = SegmentOf(r).first, m = static_cast<int64_t>(past_size_);
   double best = 0.0;
   for (double v : opts_.filter.proposal_velocities) {
     double sum = 0.0;
     int used = 0;
     for (int64_t j = 1; j <= m; ++j) {
-      const Past& p = past_[static_cast<size_t>(m - j)];
+      const Past& p = PastAt(static_cast<size_t>(m - j));
       const int64_t row = r - static_cast<int64_t>(std::lround(static_cast<double>(j) * v));
       if (row < sb) break;
       if (!p.informative) continue;
@@ -250,12 +259,12 @@ void SparseSequenceFilter::EmitBand(const float* q, double mean, double sd, Band
 // The emission on the support, z-scored with the sample's statistics;
 // false when gated (no emission). The step goes into the replay history.
 bool SparseSequenceFilter::Update(const float* q, double query_norm, double kept) {
-  Past p;
+  Past scratch;  // the step when no history is kept (replay 0)
+  Past& p = opts_.replay > 0 ? NextPast() : scratch;
+  std::vector<float> q_buffer = std::move(p.q);  // the oldest step's buffer, reused
+  p = Past{};
+  p.q = std::move(q_buffer);
   p.kept = kept;
-  if (opts_.replay > 0 && past_.size() >= static_cast<size_t>(opts_.replay)) {
-    p.q = std::move(past_.front().q);  // the oldest step's buffer, reused
-    past_.pop_front();
-  }
   if (opts_.replay > 0) p.q.assign(q, q + ref_.dim());
   if (query_norm >= gate_) {
     double s = 0.0, s2 = 0.0;
@@ -278,7 +287,6 @@ bool SparseSequenceFilter::Update(const float* q, double query_norm, double kept
     if (total > 0.0 && std::isfinite(total)) p.normaliser = total;
     Normalise();
   }
-  if (opts_.replay > 0) past_.push_back(std::move(p));  // the oldest went above
   return informative;
 }
 
@@ -350,7 +358,7 @@ FilterEstimate SparseSequenceFilter::Push(const float* q, double query_norm, std
   std::vector<int64_t>& seed_rows = seed_rows_;
   seed_rows.clear();
   Seed(seeds, &seed_rows);
-  if (first && past_.empty()) {
+  if (first && (past_size_ == 0)) {
     for (Band& b : bands_) std::fill(b.a.begin(), b.a.end(), 1.0);  // uniform over the seeds' rows
   }
   Normalise();

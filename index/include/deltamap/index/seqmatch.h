@@ -23,7 +23,7 @@
 #pragma once
 
 #include <cstdint>
-#include <deque>
+#include <utility>
 #include <limits>
 #include <span>
 #include <vector>
@@ -88,24 +88,39 @@ Result<SeqMatchResult> SeqMatchCandidates(MatrixView ref, MatrixView qry, const 
 // sequence ending at that frame, scored exactly against `ref`. Memory:
 // Ls query vectors and Ls top-K lists. Equal, frame for frame, to
 // SeqMatchCandidates with kCausal over the same rows. Not thread-safe.
+// Buffers of one SeqMatch scoring, reused from frame to frame.
+struct SeqMatchScratch {
+  std::vector<std::pair<int64_t, float>> starts;          // (diagonal start, slope)
+  std::vector<std::pair<float, int64_t>> scored, finite;  // (score, start)
+  std::vector<float> slope;
+};
+
 class CausalSeqMatcher {
  public:
   // REQUIRES: opts valid; ref outlives the matcher.
   CausalSeqMatcher(MatrixView ref, const SeqMatchOptions& opts, std::vector<int64_t> segments = {});
-  // q: dim floats (normalised); ids/dists: this frame's top-K (ids may hold -1).
+  // q: dim floats (normalised); ids/dists: this frame's top-K (ids may hold
+  // -1). Allocates nothing once the window is full and its buffers have grown.
   SeqMatch Push(const float* q, std::span<const int64_t> ids, std::span<const float> dists);
-  size_t history() const { return frames_.size(); }
+  size_t history() const { return size_; }
 
  private:
-  MatrixView ref_;
-  SeqMatchOptions opts_;
-  std::vector<int64_t> segments_;
   struct Frame {
     std::vector<float> q;
     std::vector<int64_t> ids;
     float best = std::numeric_limits<float>::infinity();
   };
-  std::deque<Frame> frames_;
+  Frame& At(int64_t jj);  // jj = 0 the oldest frame kept
+
+  MatrixView ref_;
+  SeqMatchOptions opts_;
+  std::vector<int64_t> segments_;
+  std::vector<double> velocities_;  // the slopes, sorted
+  std::vector<int64_t> starts_;     // the segments' first rows
+  std::vector<Frame> ring_;         // the last `length` frames, from head_
+  size_t head_ = 0, size_ = 0;
+  std::vector<int64_t> ranked_;
+  SeqMatchScratch scratch_;
 };
 
 }  // namespace deltamap::index

@@ -38,7 +38,6 @@
 #pragma once
 
 #include <cstdint>
-#include <deque>
 #include <span>
 #include <vector>
 
@@ -122,7 +121,11 @@ class SparseSequenceFilter {
   std::vector<float> sample_;  // the z-score statistics' rows, contiguous (sample_rows x dim)
   double gate_ = 0.0;
   std::vector<Band> bands_;
-  std::deque<Past> past_;  // the last `replay` steps, newest last
+  // The last `replay` steps: a ring of replay slots from past_head_, buffers reused.
+  std::vector<Past> past_;
+  size_t past_head_ = 0, past_size_ = 0;
+  const Past& PastAt(size_t j) const { return past_[(past_head_ + j) % past_.size()]; }  // 0 = oldest
+  Past& NextPast();  // the slot of a new step: a free one, else the oldest's
   // Scratch, kept between steps so a step allocates nothing in the steady state.
   std::vector<double> shifted_, mixed_, estimate_marginal_;
   std::vector<std::vector<double>> marginals_;
