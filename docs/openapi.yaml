@@ -54,7 +54,7 @@ components:
         pca_components: {type: integer}
         seqmatch_length: {type: integer}
         index: {type: string, enum: [auto, exact, flann]}
-        sequence: {type: string, enum: [seqmatch, filter], description: "sessions' and batch matches' default sequence method (default filter; records from before maps had one: seqmatch)"}
+        sequence: {type: string, enum: [seqmatch, filter, raw], description: "sessions' and batch matches' default sequence method (default filter; records from before maps had one: seqmatch)"}
         whiten: {type: boolean, description: "shrinkage-whiten the PCA components (a = 3); needs pca_components > 0 (default false)"}
         flann: {$ref: "#/components/schemas/FlannParams"}
     Traverse:
@@ -192,8 +192,8 @@ components:
         global_checks: {type: integer}
         search_checks: {type: integer}
         track_max_ratio: {type: number}
-        sequence: {type: string, enum: [seqmatch, filter], nullable: true, description: "null = the map's"}
-        min_confidence: {type: number, description: "accepted when confidence >= this; -1 = the method's default (filter 0.9, seqmatch 0.5)"}
+        sequence: {type: string, enum: [seqmatch, filter, raw], nullable: true, description: "null = the map's"}
+        min_confidence: {type: number, description: "accepted when confidence >= this; -1 = the method's default (filter 0.9, seqmatch and raw 0.5)"}
         lag: {type: integer, description: "the filter's fixed lag in frames, 0-20; -1 = 3"}
         velocities: {type: array, items: {type: number}, description: "SeqMatch slopes, at most 16, each in (0, 4]; empty = the straight diagonal"}
     SessionOpened:
@@ -249,12 +249,13 @@ components:
           nullable: true
           allOf: [{$ref: "#/components/schemas/Match"}]
         current_frame_estimate: {type: integer, nullable: true}
-        method: {type: string, enum: [seqmatch, filter], description: "sessions: the sequence method that answered"}
-        confidence: {type: number, description: "0-1; filter: posterior mass near the match; seqmatch: 1 - ratio"}
+        method: {type: string, enum: [seqmatch, filter, raw], description: "sessions: the sequence method that answered"}
+        confidence: {type: number, description: "0-1; filter: posterior mass near the match; seqmatch and raw: 1 - ratio"}
         accepted: {type: boolean, description: "confidence >= the session's min_confidence (never when stationary)"}
         velocity: {type: number, description: "reference frames per query frame"}
         revised: {type: boolean, description: "a fixed-lag revision of an earlier centre; the latest answer for a centre stands"}
         ranked: {type: array, items: {type: integer}, description: "with ?ranked=1 on a batch match"}
+        reason: {type: string, description: "why the frame has no match when something failed (e.g. the map's search); absent otherwise"}
     Frames:
       type: object
       additionalProperties: false
@@ -476,7 +477,7 @@ paths:
       - {name: candidates, in: query, schema: {type: integer}}
       - {name: causal, in: query, schema: {type: boolean}}
       - {name: ranked, in: query, schema: {type: boolean}, description: "add each frame's top-K candidate frames, best first"}
-      - {name: sequence, in: query, schema: {type: string, enum: [seqmatch, filter]}, description: "filter: a session's pipeline, its final answer per frame. Default: the map's method, or seqmatch when seqmatch_length, causal, velocities or ranked is given (400 with filter)"}
+      - {name: sequence, in: query, schema: {type: string, enum: [seqmatch, filter, raw]}, description: "filter, raw: a session's pipeline with that method, its final answer per frame. Default: the map's method, or seqmatch when seqmatch_length, causal, velocities or ranked is given (400 with filter or raw)"}
       - {name: lag, in: query, schema: {type: integer}, description: "the filter's fixed lag, 0-20 (default 3)"}
       - {name: velocities, in: query, schema: {type: string}, description: "SeqMatch slopes, comma-separated (e.g. 0.8,0.9,1,1.1,1.25)"}
     post:

@@ -145,7 +145,7 @@ Result<std::unique_ptr<KvStore>> KvStore::Open(const StoreOptions& opts) {
   // otherwise pin every WAL file since its last flush, and a restart after a
   // large upload would replay gigabytes. Bound the WAL: older logs force a flush.
   dbo.max_total_wal_size = uint64_t{256} << 20;
-  // WriteNoWal batches span CFs (chunk + manifest): flush all CFs together.
+  // A batch may span CFs (a commit's records and its manifest changes): flush all CFs together.
   dbo.atomic_flush = true;
   // No periodic stats dumps into LOG or a stats column family: /metrics is
   // the place for figures, and every open registers these tasks in

@@ -201,6 +201,12 @@ void DriveEveryRoute(SpecDriver& d) {
   d.Call("GET", "/v1/sessions/" + id);
   d.Call("GET", "/v1/sessions");
   d.Call("GET", "/v1/sessions/" + id + "/trace", "", {{"since", "5"}});
+  // The raw stage's answers and a raw batch match are in the spec too.
+  const json raw = d.Call("POST", "/v1/maps/m/sessions", R"({"sequence": "raw"})");
+  const json raw_frames = d.Call("POST", "/v1/sessions/" + raw.value("session_id", "") + "/frames",
+                                 index::EncodeNpy(pair.query.view().Slice(0, 10)), {{"seq", "0"}});
+  EXPECT_EQ(raw_frames["frames"][9].value("method", ""), "raw") << raw_frames.dump();
+  d.Call("POST", "/v1/maps/m/match", index::EncodeNpy(pair.query.view()), {{"sequence", "raw"}});
   d.Call("POST", "/v1/admin/backups");
   d.Call("GET", "/v1/admin/backups");
   d.Call("PUT", "/v1/admin/drain");

@@ -67,7 +67,7 @@ enum class Cf : int {
   kMeta = 0,     // map records and counters (small, JSON values)
   kVectors = 1,  // reduced, normalised vectors: blocks of consecutive frames
   kBlobs = 2,    // PCA models, index blobs, positions (integrated BlobDB)
-  kStaging = 3,  // raw chunks of traverses being uploaded
+  kStaging = 3,  // empty since format 2 (chunk payloads live in staging files); kept so every database has the same set
 };
 
 struct StoreOptions {
@@ -119,12 +119,14 @@ class KvStore {
   KvStore& operator=(const KvStore&) = delete;
 
   Status Write(Batch& batch, bool sync);
-  // Write without the WAL: faster for bulk data that may be lost in a crash
-  // (staging). Column families are flushed atomically (atomic_flush), so a
-  // batch spanning several of them survives or is lost as a whole.
+  // Write without the WAL: faster for bulk data that a crash may lose and
+  // the caller writes again (a commit's vector records, flushed before the
+  // commit publishes them). Column families are flushed atomically
+  // (atomic_flush), so a batch spanning several of them survives or is lost
+  // as a whole.
   Status WriteNoWal(Batch& batch);
   // nullopt when the key does not exist. RocksDB verifies block checksums on
-  // every column family but staging, whose chunks carry their own hash.
+  // every column family but staging (empty since format 2).
   Result<std::optional<std::string>> Get(Cf cf, std::string_view key) const;
   // Same into a caller-owned buffer (its capacity is reused); false = not found.
   Result<bool> GetInto(Cf cf, std::string_view key, std::string* value) const;
