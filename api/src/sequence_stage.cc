@@ -1,5 +1,9 @@
 #include "sequence_stage.h"
 
+#include <algorithm>
+
+#include "place_match.h"
+
 namespace deltamap::api {
 
 StageOptions ResolveStageOptions(const MapSnapshot& map, const SessionOptions& opts) {
@@ -35,6 +39,21 @@ FrameAnswer FailedAnswer(const StageFrame& f, SequenceMethod m, const Status& wh
   FrameAnswer a = StageAnswer(f, m);
   a.status = FrameStatus::kNoMatch;
   a.reason = why.ToString();
+  return a;
+}
+
+FrameAnswer CandidateAnswer(const MapSnapshot& map, const StageOptions& o, const StageFrame& f, SequenceMethod method,
+                            const index::SeqMatch& m) {
+  FrameAnswer a = StageAnswer(f, method);
+  a.status = FrameStatus::kNoMatch;
+  if (m.ref < 0) return a;
+  PlaceMatch(map, m.ref, m.velocity, &a);
+  a.score = m.score;
+  a.single_frame_score = m.single_frame_score;
+  a.ratio = m.ratio;
+  a.status = m.ratio <= o.session.max_ratio ? FrameStatus::kMatched : FrameStatus::kNoMatch;
+  a.confidence = std::clamp(1.0f - m.ratio, 0.0f, 1.0f);
+  a.accepted = a.status == FrameStatus::kMatched && a.confidence >= o.min_confidence;
   return a;
 }
 

@@ -58,5 +58,10 @@ std::unique_ptr<SequenceStage> MakeRawStage(const MapSnapshot& map, const StageO
 FrameAnswer StageAnswer(const StageFrame& f, SequenceMethod m);
 // The answer to a frame whose stage failed: no match, with the reason.
 FrameAnswer FailedAnswer(const StageFrame& f, SequenceMethod m, const Status& why);
+// The answer of a stage that scores candidates (seqmatch, raw) for match m
+// (ref < 0: none): its place, score and ratio; no_match above the session's
+// max_ratio; confidence 1 - ratio, accepted from min_confidence.
+FrameAnswer CandidateAnswer(const MapSnapshot& map, const StageOptions& o, const StageFrame& f, SequenceMethod method,
+                            const index::SeqMatch& m);
 
 }  // namespace deltamap::api

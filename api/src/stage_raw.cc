@@ -2,10 +2,7 @@
 // "delta descriptors, no sequence" baseline). Its confidence is 1 - the
 // distinctiveness ratio, as SeqMatch's; it searches as SeqMatch does, so a
 // tracking session searches its window.
-#include <algorithm>
-
 #include "deltamap/index/seqmatch.h"
-#include "place_match.h"
 #include "sequence_stage.h"
 
 namespace deltamap::api {
@@ -21,19 +18,10 @@ class RawStage final : public SequenceStage {
       out->push_back(FailedAnswer(f, SequenceMethod::kRaw, s));
       return;
     }
+    // No motion model: velocity 1, so the current frame is the match advanced at unit speed.
     const index::SeqMatch m = index::SingleFrameMatch(search.candidates(), 0, index::SeqMatchOptions{}.ratio_window);
     search.Track(m);
-    FrameAnswer a = StageAnswer(f, SequenceMethod::kRaw);
-    a.status = FrameStatus::kNoMatch;
-    if (m.ref >= 0) {
-      PlaceMatch(map_, m.ref, 1.0f, &a);
-      a.score = a.single_frame_score = m.score;
-      a.ratio = m.ratio;
-      a.status = m.ratio <= o_.session.max_ratio ? FrameStatus::kMatched : FrameStatus::kNoMatch;
-      a.confidence = std::clamp(1.0f - m.ratio, 0.0f, 1.0f);
-      a.accepted = a.status == FrameStatus::kMatched && a.confidence >= o_.min_confidence;
-    }
-    out->push_back(std::move(a));
+    out->push_back(CandidateAnswer(map_, o_, f, SequenceMethod::kRaw, m));
   }
 
  private:

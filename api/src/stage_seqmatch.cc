@@ -1,10 +1,7 @@
 // The SeqMatch stage: each frame's top-K (the session's candidate search)
 // fed to a causal SeqMatch whose window ends at the newest delta
 // (index/seqmatch.h). Memory: Ls query vectors and Ls top-K lists.
-#include <algorithm>
-
 #include "deltamap/index/seqmatch.h"
-#include "place_match.h"
 #include "sequence_stage.h"
 
 namespace deltamap::api {
@@ -30,18 +27,7 @@ class SeqMatchStage final : public SequenceStage {
     const index::Neighbors& nn = search.candidates();
     const index::SeqMatch m = matcher_->Push(f.query, nn.ids, nn.distances);
     search.Track(m);
-    FrameAnswer a = StageAnswer(f, SequenceMethod::kSeqMatch);
-    a.status = FrameStatus::kNoMatch;
-    if (m.ref >= 0) {
-      PlaceMatch(map_, m.ref, m.velocity, &a);
-      a.score = m.score;
-      a.single_frame_score = m.single_frame_score;
-      a.ratio = m.ratio;
-      a.status = m.ratio <= o_.session.max_ratio ? FrameStatus::kMatched : FrameStatus::kNoMatch;
-      a.confidence = std::clamp(1.0f - m.ratio, 0.0f, 1.0f);
-      a.accepted = a.status == FrameStatus::kMatched && a.confidence >= o_.min_confidence;
-    }
-    out->push_back(std::move(a));
+    out->push_back(CandidateAnswer(map_, o_, f, SequenceMethod::kSeqMatch, m));
   }
 
  private:
