@@ -104,7 +104,7 @@ struct FrameAnswer {
   std::optional<std::vector<int64_t>> ranked;
 };
 
-// The answers a session's trace keeps, newest last (about 200 B each).
+// The answers a session's trace keeps, newest last (216 B each: 110 KB a session).
 inline constexpr size_t kSessionTraceLength = 512;
 
 // The fields of a session id "{map}~{node}~{random}"; false when `id` is not
