@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Keeps the product code in rooms a reader can enter: no function over
 MAX_FUNCTION lines in index/, storage/, api/, server/ and clients/, and no
-source file over MAX_FILE lines in api/src, server/src and storage/src.
+source or header file over MAX_FILE lines in index/, storage/, api/ and
+server/ (clients/ is not held to the file limit yet).
 
 Function extents come from Universal Ctags (its `end:` field), so lambdas
 count towards the function that holds them. Usage: check_sizes.py REPO_ROOT
@@ -14,7 +15,7 @@ import sys
 MAX_FUNCTION = 100
 MAX_FILE = 600
 PRODUCT = ["index", "storage", "api", "server", "clients"]
-FILE_LIMITED = ["api/src", "server/src", "storage/src"]
+FILE_LIMITED = ["index", "storage", "api", "server"]
 
 
 def functions(root):
@@ -40,7 +41,9 @@ def main():
         if n > MAX_FUNCTION:
             bad.append(f"{pathlib.Path(path).relative_to(root)}:{start}: {name} has {n} lines (limit {MAX_FUNCTION})")
     for d in FILE_LIMITED:
-        for p in sorted((root / d).glob("*")):
+        for p in sorted((root / d).rglob("*")):
+            if p.suffix not in (".cc", ".h", ".inc"):
+                continue
             n = sum(1 for _ in p.open(encoding="utf-8"))
             if n > MAX_FILE:
                 bad.append(f"{p.relative_to(root)}: {n} lines (limit {MAX_FILE})")
