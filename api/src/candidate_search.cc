@@ -5,7 +5,6 @@
 #include <cstdlib>
 #include <limits>
 
-#include "deltamap/api/frame_stream.h"
 
 namespace deltamap::api {
 

@@ -23,6 +23,16 @@
 
 namespace deltamap::api {
 
+// A session that is not tracking searches the whole map at every frame; its
+// sequence method gathers the evidence over frames, so one search needs less
+// budget than a one-shot query. SessionOptions::search_checks when set; the
+// map's configured FLANN checks when set; else the index's auto budget
+// capped at kSessionSearchChecks (maps up to about 1M rows are unaffected).
+// On a 10M-row map the index's 4,096 made 64 vehicles starting at once queue
+// for over 2 s (docs/performance.md, "Ten million frames").
+constexpr int kSessionSearchChecks = 1024;
+int SearchChecks(const MapSnapshot& map, const SessionOptions& opts);
+
 class CandidateSearch {
  public:
   // Frames tracked on one diagonal before the window search takes over.

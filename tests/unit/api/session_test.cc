@@ -5,6 +5,7 @@
 #include <cmath>
 #include <set>
 
+#include "candidate_search.h"
 #include "deltamap/api/matcher.h"
 #include "store_test_util.h"
 
