@@ -244,17 +244,37 @@ Result<std::vector<BackupManifest>> ListBackups(const std::string& dir) {
   return out;
 }
 
+namespace {
+
+// Every database of backup m into `to` (which must not exist).
+Status RestoreInto(const std::string& dir, const BackupManifest& m, const std::string& to) {
+  std::error_code ec;
+  fs::create_directories(to + "/maps", ec);
+  if (ec) return Status::Internal("creating '" + to + "': " + ec.message());
+  DELTAMAP_RETURN_IF_ERROR(storage::KvStore::RestoreBackup(dir + "/catalog", m.catalog_backup, to + "/catalog"));
+  for (const auto& e : m.maps) {
+    DELTAMAP_RETURN_IF_ERROR(
+        storage::KvStore::RestoreBackup(MapBackupDir(dir, e.id), e.backup, to + "/maps/" + std::to_string(e.id)));
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
 Status RestoreBackup(const std::string& dir, const BackupManifest& m, const std::string& target) {
   std::error_code ec;
   if (fs::exists(target, ec)) return Status::AlreadyExists("restore target '" + target + "' exists");
-  fs::create_directories(target + "/maps", ec);
-  if (ec) return Status::Internal("creating '" + target + "': " + ec.message());
-  DELTAMAP_RETURN_IF_ERROR(storage::KvStore::RestoreBackup(dir + "/catalog", m.catalog_backup, target + "/catalog"));
-  for (const auto& e : m.maps) {
-    DELTAMAP_RETURN_IF_ERROR(
-        storage::KvStore::RestoreBackup(MapBackupDir(dir, e.id), e.backup, target + "/maps/" + std::to_string(e.id)));
+  // Into a temporary directory beside it, renamed into place at the end: a
+  // restore that fails leaves nothing behind, so it can simply be retried.
+  const std::string tmp = target + kRestoringSuffix;
+  fs::remove_all(tmp, ec);  // an earlier attempt that did not finish
+  Status s = RestoreInto(dir, m, tmp);
+  if (s.ok()) {
+    fs::rename(tmp, target, ec);
+    if (ec) s = Status::Internal("renaming '" + tmp + "' to '" + target + "': " + ec.message());
   }
-  return Status::Ok();
+  if (!s.ok()) fs::remove_all(tmp, ec);
+  return s;
 }
 
 }  // namespace deltamap::api

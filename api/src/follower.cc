@@ -47,6 +47,11 @@ Result<std::unique_ptr<Follower>> Follower::Open(Options opts) {
   std::error_code ec;
   fs::create_directories(replica, ec);
   if (ec) return Status::Internal("creating '" + replica + "': " + ec.message());
+  for (fs::directory_iterator it(replica, ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string n = it->path().filename().string();
+    std::error_code rec;
+    if (n.size() > std::string(kRestoringSuffix).size() && n.ends_with(kRestoringSuffix)) fs::remove_all(it->path(), rec);
+  }
   const auto copies = Copies(replica);
   uint64_t serve = 0;
   for (const auto& [n, complete] : copies) serve = complete && n > 0 ? n : serve;

@@ -25,8 +25,17 @@ FrameAnswer FrameStream::Push(const float* frame, uint64_t seq) {
 void FrameStream::PushBatch(index::MatrixView frames, uint64_t seq, std::vector<FrameAnswer>* out) {
   // Row-stable projection: a frame's projection never depends on how the
   // vehicle batched it.
-  const index::MatrixView projected =
-      encoder_.Project(frames, index::MapSpace::Stream::Projection::kRowStable, &projected_);
+  auto projection = encoder_.Project(frames, index::MapSpace::Stream::Projection::kRowStable, &projected_);
+  if (!projection.ok()) {  // never for frames of dim() floats: each frame says why it has no answer
+    for (size_t r = 0; r < frames.rows(); ++r) {
+      StageFrame f;
+      f.seq = seq + r;
+      out->push_back(FailedAnswer(f, method_, projection.status()));
+    }
+    if (first_failure_.empty()) first_failure_ = projection.status().ToString();
+    return;
+  }
+  const index::MatrixView projected = *projection;
   for (size_t r = 0; r < projected.rows(); ++r) {
     StageFrame f;
     f.seq = seq + r;

@@ -130,8 +130,7 @@ size_t RestApi::builds_running() const { return builds_->running() + builds_->qu
 
 void RestApi::WaitForBuilds() { builds_->WaitIdle(); }
 
-HttpResponse RestApi::Handle(const HttpRequest& req) {
-  const RouteMatch m = FindRoute(req.method, req.path);
+std::optional<HttpResponse> RestApi::Refusal(const HttpRequest& req, const RouteMatch& m) const {
   if (!m.route) {
     return ErrorResponse(Status::NotFound(m.path_known ? req.method + " is not allowed on " + req.path
                                                        : "no route for " + req.method + " " + req.path),
@@ -141,6 +140,16 @@ HttpResponse RestApi::Handle(const HttpRequest& req) {
   if (opts_.follower && IsMapWrite(*m.route)) {
     return ErrorResponse(Status::FailedPrecondition(ReadOnlyReason(*opts_.follower)), req.request_id);
   }
+  return std::nullopt;
+}
+
+std::optional<HttpResponse> RestApi::Admit(const HttpRequest& head) const {
+  return Refusal(head, FindRoute(head.method, head.path));
+}
+
+HttpResponse RestApi::Handle(const HttpRequest& req) {
+  const RouteMatch m = FindRoute(req.method, req.path);
+  if (auto refused = Refusal(req, m)) return std::move(*refused);
   Services svc{store_, sessions_, *builds_, opts_, shutting_down_, draining_};
   return Guarded(*m.route, Call{req, m.params, svc}, opts_);
 }

@@ -59,16 +59,34 @@ HttpResponse QueueCommit(const Call& c, wire::BuildAccepted accepted) {
   return JsonResponse(202, wire::EncodeBuildAccepted(accepted));
 }
 
+// Whether any frame of `trav` is staged.
+bool HasStaged(const MapStore& store, const std::string& map, const std::string& trav) {
+  auto st = store.GetStatus(map);
+  if (!st.ok()) return false;
+  return std::any_of(st->staging.begin(), st->staging.end(), [&](const auto& s) { return s.first == trav; });
+}
+
+// A whole upload refused part-way (the staging quota, a full disk) takes
+// back what it staged, so it holds no quota; `why` gains a note when that fails.
+Status DropPartialUpload(MapStore& store, const std::string& map, const std::string& trav, Status why) {
+  const Status dropped = store.DeleteTraverse(map, trav);
+  if (dropped.ok()) return why;
+  return Status(why.code(), why.message() + "; the frames this upload staged could not be removed (" +
+                                dropped.message() + "): DELETE /v1/maps/" + map + "/traverses/" + trav);
+}
+
 HttpResponse PutTraverse(const Call& c) {
   const std::string &map = c.param("map"), &trav = c.param("traverse");
   auto dim = DimOf(c.svc.store, map);
   if (!dim.ok()) return Fail(c, dim.status());
   auto frames = ParseDescriptors(c.req, *dim);
   if (!frames.ok()) return Fail(c, frames.status());
+  const bool fresh = !HasStaged(c.svc.store, map, trav);  // nothing of it staged before this request
   for (size_t off = 0; off < frames->rows(); off += kStageRows) {
     const size_t n = std::min(kStageRows, frames->rows() - off);
     auto r = c.svc.store.PutChunk(map, trav, off, frames->view().Slice(off, n));
-    if (!r.ok()) return Fail(c, r.status());
+    if (r.ok()) continue;
+    return Fail(c, fresh && off > 0 ? DropPartialUpload(c.svc.store, map, trav, r.status()) : r.status());
   }
   if (Status s = c.svc.store.CheckCommit(map, trav); !s.ok()) {
     // Too few frames to commit: a whole upload leaves nothing staged behind.

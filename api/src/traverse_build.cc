@@ -111,8 +111,8 @@ Status ProjectStaged(const ChunkReader& reader, const index::MapSpace& space, ui
   DELTAMAP_RETURN_IF_ERROR(reader.ForEach([&](uint64_t, const index::Matrix& c) -> Status {
     DELTAMAP_RETURN_IF_ERROR(Proceed(cancel));
     running = crc32_z(running, reinterpret_cast<const Bytef*>(c.data()), c.rows() * c.dim() * sizeof(float));
-    const index::MatrixView projected =
-        stream.Project(c.view(), index::MapSpace::Stream::Projection::kBatched, &scratch);
+    DELTAMAP_ASSIGN_OR_RETURN(const index::MatrixView projected,
+                              stream.Project(c.view(), index::MapSpace::Stream::Projection::kBatched, &scratch));
     for (size_t r = 0; r < projected.rows(); ++r) {
       if (produced < out_rows && stream.Next(projected.row(r), all->row(old_rows + produced), &norms[produced])) {
         ++produced;

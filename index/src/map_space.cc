@@ -41,14 +41,15 @@ Status MapSpace::ToMapSpace(Sequence* seq, bool normalise) const {
 
 MapSpace::Stream::Stream(const MapSpace& space) : space_(space), stream_(space.op_, space.dim(), space.length_) {}
 
-MatrixView MapSpace::Stream::Project(MatrixView frames, Projection p, Matrix* scratch) const {
+Result<MatrixView> MapSpace::Stream::Project(MatrixView frames, Projection p, Matrix* scratch) const {
+  if (frames.dim() != space_.input_dim()) {
+    return Status::InvalidArgument("frames of " + std::to_string(frames.dim()) + "-D, the map space takes " +
+                                   std::to_string(space_.input_dim()) + "-D");
+  }
   const Pca* pca = space_.pca_.get();
   if (!pca) return frames;
-  // Both projections only fail on a dimension mismatch, excluded by REQUIRES.
-  if (p == Projection::kRowStable)
-    (void)pca->ProjectNoCentreRowStable(frames, scratch);
-  else
-    (void)pca->ProjectNoCentre(frames, scratch);
+  DELTAMAP_RETURN_IF_ERROR(p == Projection::kRowStable ? pca->ProjectNoCentreRowStable(frames, scratch)
+                                                       : pca->ProjectNoCentre(frames, scratch));
   return scratch->view();
 }
 

@@ -39,7 +39,8 @@ std::string Lower(std::string s) {
   return s;
 }
 
-std::string PercentDecode(const std::string& s) {
+// A query key or value with its %XX escapes and '+' decoded.
+std::string QueryDecode(const std::string& s) {
   std::string out;
   for (size_t i = 0; i < s.size(); ++i) {
     if (s[i] == '%' && i + 2 < s.size() && std::isxdigit(static_cast<unsigned char>(s[i + 1])) &&
@@ -55,7 +56,9 @@ std::string PercentDecode(const std::string& s) {
 
 void SplitTarget(const std::string& target, std::string* path, std::map<std::string, std::string>* query) {
   const size_t q = target.find('?');
-  *path = PercentDecode(target.substr(0, q));
+  // The path stays raw: the router splits it, then decodes each segment once,
+  // so an escaped '/' (%2F) stays inside its segment.
+  *path = target.substr(0, q);
   if (q == std::string::npos) return;
   const std::string qs = target.substr(q + 1);
   size_t i = 0;
@@ -65,7 +68,7 @@ void SplitTarget(const std::string& target, std::string* path, std::map<std::str
     const std::string kv = qs.substr(i, e - i);
     if (!kv.empty()) {
       const size_t eq = kv.find('=');
-      (*query)[PercentDecode(kv.substr(0, eq))] = eq == std::string::npos ? "" : PercentDecode(kv.substr(eq + 1));
+      (*query)[QueryDecode(kv.substr(0, eq))] = eq == std::string::npos ? "" : QueryDecode(kv.substr(eq + 1));
     }
     i = e + 1;
   }
@@ -170,6 +173,7 @@ class Conn : public std::enable_shared_from_this<Conn> {
   }
 
   void ReadHeader() {
+    head_ = false;
     header_.emplace();
     header_->header_limit(static_cast<std::uint32_t>(srv_.opts.max_header_bytes));
     // The route's own limit is applied in OnHeader; Beast's default (1 MiB)
@@ -200,6 +204,7 @@ class Conn : public std::enable_shared_from_this<Conn> {
     start_ = NowS();
     const auto& h = header_->get();
     method_ = std::string(h.method_string());
+    head_ = method_ == "HEAD";  // answered as GET without the body
     target_ = std::string(h.target());
     request_id_ = std::string(h["X-Request-Id"]);
     if (!IsPrintableId(request_id_)) request_id_ = NewRequestId();
@@ -207,6 +212,14 @@ class Conn : public std::enable_shared_from_this<Conn> {
     path_.clear();
     query_.clear();
     SplitTarget(target_, &path_, &query_);
+    // Route, key and follower checks on the header: a request that will be
+    // refused never has its body read (nor gets 100 Continue). With a body
+    // still to come the connection closes after the answer; without one it
+    // stays open.
+    if (auto refused = Admit(h)) {
+      keep_alive_ = keep_alive_ && header_->is_done();
+      return Reply(std::move(*refused));
+    }
     const std::string& path = path_;
     const size_t limit = srv_.api.BodyLimit(method_, path);
     const auto cl = header_->content_length();
@@ -267,7 +280,7 @@ class Conn : public std::enable_shared_from_this<Conn> {
     }
     auto msg = body_->release();
     api::HttpRequest req;
-    req.method = method_;
+    req.method = head_ ? "GET" : method_;
     req.path = std::move(path_);
     req.query = std::move(query_);
     for (const auto& f : msg) req.headers[Lower(std::string(f.name_string()))] = std::string(f.value());
@@ -298,6 +311,24 @@ class Conn : public std::enable_shared_from_this<Conn> {
     });
   }
 
+  // What the API would refuse from this header alone; the server's own
+  // routes (/metrics, the console) are answered after the body as before.
+  std::optional<api::HttpResponse> Admit(const http::request_header<>& h) {
+    const std::string method = head_ ? "GET" : method_;
+    if (method == "GET" && (path_ == "/metrics" || IsUiPath(path_))) return std::nullopt;
+    api::HttpRequest head;
+    head.method = method;
+    head.path = path_;
+    head.request_id = request_id_;
+    for (const auto& f : h) head.headers[Lower(std::string(f.name_string()))] = std::string(f.value());
+    auto refused = srv_.api.Admit(head);
+    if (refused) {
+      route_ = api::RestApi::RouteOf(method, path_);
+      ++srv_.in_flight;
+    }
+    return refused;
+  }
+
   // Framing errors and limits answered before the API sees the request.
   api::HttpResponse Error(int status, const Status& s) {
     ++srv_.in_flight;
@@ -305,17 +336,33 @@ class Conn : public std::enable_shared_from_this<Conn> {
   }
 
   void Reply(api::HttpResponse res) {
-    auto msg = std::make_shared<http::response<http::string_body>>(static_cast<http::status>(res.status), 11);
+    const bool keep = keep_alive_ && !srv_.closing;
+    const int status = res.status;
+    if (head_) {  // the GET's headers, Content-Length included, and no body (RFC 9110, 9.3.2)
+      auto msg = std::make_shared<http::response<http::empty_body>>(static_cast<http::status>(status), 11);
+      SetHeaders(res, keep, msg.get());
+      msg->content_length(res.body.size());
+      return Write(msg, keep, status, 0);
+    }
+    auto msg = std::make_shared<http::response<http::string_body>>(static_cast<http::status>(status), 11);
+    SetHeaders(res, keep, msg.get());
+    msg->body() = std::move(res.body);
+    msg->prepare_payload();
+    const size_t out = msg->body().size();
+    Write(msg, keep, status, out);
+  }
+
+  template <typename Message>
+  void SetHeaders(const api::HttpResponse& res, bool keep, Message* msg) const {
     msg->set(http::field::server, "deltamapd");
     msg->set(http::field::content_type, res.content_type);
     msg->set("X-Request-Id", request_id_);
     for (const auto& [k, v] : res.headers) msg->set(k, v);
-    const bool keep = keep_alive_ && !srv_.closing;
     msg->keep_alive(keep);
-    msg->body() = std::move(res.body);
-    msg->prepare_payload();
-    const int status = res.status;
-    const size_t out = msg->body().size();
+  }
+
+  template <typename Message>
+  void Write(std::shared_ptr<Message> msg, bool keep, int status, size_t out) {
     stream_.expires_after(
         std::chrono::duration_cast<std::chrono::steady_clock::duration>(Clock(srv_.opts.write_timeout_s)));
     http::async_write(stream_, *msg,
@@ -357,6 +404,7 @@ class Conn : public std::enable_shared_from_this<Conn> {
   std::optional<http::request_parser<http::empty_body>> header_;
   std::optional<http::request_parser<http::string_body>> body_;
   std::string method_, target_, request_id_, route_;
+  bool head_ = false;  // a HEAD request: routed as GET, answered without the body
   std::string path_;  // target_ split once, in OnHeader
   std::map<std::string, std::string> query_;
   bool keep_alive_ = true;

@@ -466,6 +466,7 @@ class RawConn {
   }
   ~RawConn() { close(fd_); }
   bool connected() const { return connected_; }
+  int fd() const { return fd_; }
   void Send(const std::string& s) {
     ASSERT_EQ(::send(fd_, s.data(), s.size(), MSG_NOSIGNAL), static_cast<ssize_t>(s.size()));
   }
@@ -493,7 +494,8 @@ TEST(ServerHardeningTest, MalformedFramingGetsA400BeforeTheClose) {
   s.Start(s.dir.path());
   for (const std::string& bad :
        {std::string("GARBAGE\r\n\r\n"), std::string("GET /livez HTTP/1.1\r\nContent-Length: x\r\n\r\n"),
-        std::string("POST /v1/maps HTTP/1.1\r\nTransfer-Encoding: chunked\r\n\r\nzz\r\n")}) {
+        // (a route that takes a body: a request refused on its header is answered before its body)
+        std::string("POST /v1/maps/m/match HTTP/1.1\r\nTransfer-Encoding: chunked\r\n\r\nzz\r\n")}) {
     RawConn c(s.port());
     ASSERT_TRUE(c.connected());
     c.Send(bad);
@@ -565,6 +567,90 @@ TEST(ServerHardeningTest, ASlowButSteadyBodyIsNotCut) {
   const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   EXPECT_EQ(cut.find("201"), std::string::npos) << cut;
   EXPECT_LT(waited, 4.0);
+  s.Stop();
+}
+
+// Reliability III: HEAD was answered 405 with a JSON body, which a
+// keep-alive client reads as the start of its next response. HEAD is now GET
+// without the body: the same status and headers, Content-Length included.
+TEST(ServerHardeningTest, HeadIsAGetWithoutItsBodyAndTheNextResponseIsIntact) {
+  Server s;
+  s.Start(s.dir.path());
+  for (const std::string target : {"/livez", "/v1/maps", "/v1/maps/none"}) {
+    const Reply get = Send(s.port(), "GET", target);
+    RawConn c(s.port());
+    ASSERT_TRUE(c.connected());
+    // The same request id as Send()'s GET, so an error body has the same length.
+    c.Send("HEAD " + target + " HTTP/1.1\r\nHost: x\r\nX-Request-Id: test-GET\r\n\r\n" +
+           "GET /livez HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+    const std::string r = c.ReadAll();
+    EXPECT_EQ(r.rfind("HTTP/1.1 " + std::to_string(get.status), 0), 0u) << target << ": " << r;
+    const size_t end = r.find("\r\n\r\n");
+    ASSERT_NE(end, std::string::npos) << r;
+    const std::string head = r.substr(0, end);
+    EXPECT_NE(head.find("Content-Length: " + std::to_string(get.body.size())), std::string::npos) << head;
+    EXPECT_EQ(r.compare(end + 4, 12, "HTTP/1.1 200"), 0) << target << ": the next response must follow at once: " << r;
+    EXPECT_NE(r.find("{\"status\":\"ok\"}", end), std::string::npos) << r;
+  }
+  s.Stop();
+}
+
+// Reliability III: paths were percent-decoded twice (the server, then the
+// router), so "small%2Fsessions" became two segments and opened a session on
+// map "small". Now only the router decodes, one segment at a time.
+TEST(ServerHardeningTest, AnEscapedSlashStaysInsideItsSegment) {
+  Server s;
+  s.Start(s.dir.path());
+  const index::SyntheticPair pair = api::testing::Pair(300, 32, 5);
+  CreateMapWithTraverse(s.port(), pair.reference);
+  const Reply escaped = Send(s.port(), "POST", "/v1/maps/m%2Fsessions", "{}", "application/json");
+  EXPECT_EQ(escaped.status, 405) << escaped.body << ": map 'm/sessions' takes no POST";
+  EXPECT_EQ(Send(s.port(), "GET", "/v1/sessions").Json()["sessions"].size(), 0u) << "no session was opened";
+  EXPECT_EQ(Send(s.port(), "POST", "/v1/maps/m/sessions", "{}", "application/json").status, 201);
+  EXPECT_EQ(Send(s.port(), "GET", "/v1/maps/%6D").status, 200) << "an escaped letter still names map 'm'";
+  s.Stop();
+}
+
+// Reliability III: an upload body (up to 256 MiB) was read before its key was
+// checked, and "Expect: 100-continue" got "100 Continue" from anyone. The
+// route and key are now checked on the header: a refused upload gets its 401
+// at once, never 100 Continue, and its body is not waited for.
+TEST(ServerHardeningTest, AnUploadWithoutTheKeyIsRefusedBeforeItsBody) {
+  Server s;
+  api::RestOptions ro;
+  ro.admin_key = "admin-secret";
+  s.Start(s.dir.path(), ro);
+  const std::string head =
+      "PUT /v1/maps/m/traverses/ref HTTP/1.1\r\nHost: x\r\nContent-Type: application/x-npy\r\n"
+      "Content-Length: 100000000\r\n";
+  for (const bool expect : {true, false}) {
+    RawConn c(s.port());
+    ASSERT_TRUE(c.connected());
+    c.Send(head + (expect ? "Expect: 100-continue\r\n" : "") + "\r\n" + std::string(expect ? 0 : 4096, 'x'));
+    const auto t0 = std::chrono::steady_clock::now();
+    const std::string r = c.ReadAll();
+    const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    EXPECT_EQ(r.rfind("HTTP/1.1 401", 0), 0u) << "expect " << expect << ": " << r;
+    EXPECT_EQ(r.find("100 Continue"), std::string::npos) << r;
+    EXPECT_LT(waited, 2.0) << "the answer waited for the body";
+  }
+  // With the key the same upload is let in (100 Continue, then the body).
+  RawConn ok(s.port());
+  ok.Send(head + "Authorization: Bearer admin-secret\r\nExpect: 100-continue\r\n\r\n");
+  char buf[64] = {};
+  ASSERT_GT(recv(ok.fd(), buf, sizeof(buf) - 1, 0), 0);
+  EXPECT_EQ(std::string(buf).rfind("HTTP/1.1 100", 0), 0u) << buf;
+  // A refused request without a body keeps its connection: the next one is served.
+  RawConn keep(s.port());
+  keep.Send("GET /v1/sessions HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer wrong\r\n\r\n"
+            "GET /livez HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+  std::string two;
+  for (ssize_t n = 1; n > 0 && two.find("{\"status\":\"ok\"}") == std::string::npos;) {
+    n = recv(keep.fd(), buf, sizeof(buf), 0);
+    if (n > 0) two.append(buf, static_cast<size_t>(n));
+  }
+  EXPECT_EQ(two.rfind("HTTP/1.1 401", 0), 0u) << two;
+  EXPECT_NE(two.find("{\"status\":\"ok\"}"), std::string::npos) << two;
   s.Stop();
 }
 

@@ -124,6 +124,27 @@ TEST(BackupTest, ABackupRestoresEveryMapAtItsGenerationAndLoadsItsIndexWithoutAR
   EXPECT_FALSE(w.store->GetStatus("c").ok());
 }
 
+// Reliability III: a restore that failed half-way left a partial target, so
+// a retry was refused as "exists". It now restores beside the target and
+// renames at the end.
+TEST(BackupTest, AFailedRestoreLeavesNothingBehindAndARetrySucceeds) {
+  Writer w;
+  const BackupManifest m = w.Backup();
+  const std::string map_backup = w.dir.path("backups") + "/maps/" + std::to_string(m.maps[1].id);
+  const std::string moved = w.dir.path("moved-away");
+  fs::rename(map_backup, moved);  // the second map's backup files are missing: the restore fails after the first
+  const std::string target = w.dir.path("copy");
+  EXPECT_FALSE(RestoreBackup(w.dir.path("backups"), m, target).ok());
+  EXPECT_FALSE(fs::exists(target)) << "a failed restore left its target";
+  EXPECT_FALSE(fs::exists(target + kRestoringSuffix));
+  fs::rename(moved, map_backup);
+  ASSERT_OK(RestoreBackup(w.dir.path("backups"), m, target));
+  EXPECT_FALSE(fs::exists(target + kRestoringSuffix));
+  EventLog log;
+  auto copy = OpenAt(target, &log);
+  EXPECT_EQ(copy->GetStatus("b")->state, MapState::kReady);
+}
+
 TEST(BackupTest, ABackupCopiesOnlyWhatChangedSinceTheLastOne) {
   Writer w;
   const BackupManifest first = w.Backup();

@@ -43,6 +43,33 @@ TEST(RestTest, MapLifecycleAndIdempotentCreate) {
   EXPECT_EQ(f.Call(Req("GET", "/v1/maps/m")).status, 404);
 }
 
+// Reliability III: a whole-traverse PUT refused for the staging quota
+// part-way left its first chunks staged, holding quota. It now leaves
+// nothing staged and the quota free.
+TEST(RestTest, AWholeUploadRefusedForTheStagingQuotaLeavesNothingStaged) {
+  TempDir dir;
+  MapStoreOptions so;
+  so.path = dir.path();
+  so.max_staging_bytes = 200000;  // one staged chunk of a whole upload (4,096 rows x 8-D floats), not two
+  auto store = std::move(MapStore::Open(so)).value();
+  SessionManager sessions(*store, SessionLimits{});
+  RestApi api(*store, sessions, RestOptions{});
+  ASSERT_EQ(api.Handle(Req("PUT", "/v1/maps/q", R"({"dim": 8, "delta_length": 4, "pca_components": 4})")).status,
+            201);
+  const index::Matrix frames = Pair(12000, 8, 3).reference;  // staged as chunks of 4,096 rows: the second is refused
+  const std::map<std::string, std::string> npy = {{"content-type", "application/x-npy"}};
+  auto big = api.Handle(Req("PUT", "/v1/maps/q/traverses/big", index::EncodeNpy(frames.view()), {}, npy));
+  EXPECT_EQ(big.status, 507) << big.body;
+  const json st = Body(api.Handle(Req("GET", "/v1/maps/q")));
+  EXPECT_TRUE(st["staging"].empty()) << st.dump();
+  auto fits =
+      api.Handle(Req("PUT", "/v1/maps/q/traverses/small", index::EncodeNpy(frames.view().Slice(0, 4000)), {}, npy));
+  EXPECT_EQ(fits.status, 202) << fits.body << ": the quota is free again";
+  for (int i = 0; i < 600 && store->GetStatus("q")->state != MapState::kReady; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+}
+
 TEST(RestTest, ChunkedUploadWithRetryThenCommit) {
   Fixture f;
   ASSERT_EQ(f.Call(Req("PUT", "/v1/maps/m", R"({"dim": 32, "delta_length": 8, "pca_components": 16})")).status, 201);

@@ -49,7 +49,9 @@ TEST_P(MapSpaceTest, StreamEqualsBatch) {
     size_t produced = 0;
     for (size_t off = 0; off < frames.rows(); off += 37) {  // odd batches: the window crosses them
       const size_t n = std::min<size_t>(37, frames.rows() - off);
-      const MatrixView p = stream.Project(frames.view().Slice(off, n), proj, &scratch);
+      auto projected = stream.Project(frames.view().Slice(off, n), proj, &scratch);
+      ASSERT_OK(projected.status());
+      const MatrixView p = *projected;
       for (size_t r = 0; r < p.rows(); ++r) {
         if (stream.Next(p.row(r), streamed.row(produced))) {
           EXPECT_EQ(static_cast<int64_t>(off + r) - stream.lag(), batch->centre(produced));
@@ -122,6 +124,17 @@ TEST(MapSpaceErrorsTest, WrongWidthAndShortTraversesAreUnprocessable) {
   const MapSpace space(DescriptorOp::kDelta, 4, 8, nullptr);
   EXPECT_EQ(space.Encode(deltamap::testing::Gaussian(10, 7, 1).view()).status().code(), StatusCode::kUnprocessable);
   EXPECT_EQ(space.Encode(deltamap::testing::Gaussian(3, 8, 1).view()).status().code(), StatusCode::kUnprocessable);
+  // The streaming encoder says so too (it used to drop the projection's Status).
+  MapSpace::Stream stream(space);
+  Matrix scratch;
+  EXPECT_EQ(stream.Project(deltamap::testing::Gaussian(10, 7, 1).view(), MapSpace::Stream::Projection::kRowStable,
+                           &scratch)
+                .status()
+                .code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_TRUE(stream.Project(deltamap::testing::Gaussian(10, 8, 1).view(), MapSpace::Stream::Projection::kRowStable,
+                             &scratch)
+                  .ok());
 }
 
 }  // namespace

@@ -76,7 +76,9 @@ Result<std::vector<BackupManifest>> ListBackups(const std::string& dir);
 // Restores backup `m` of `dir` into `target`, which must not exist yet: a
 // data directory MapStore::Open() opens, with every file's checksum verified
 // on the way. The index blobs come with it, so opening it loads indexes and
-// never rebuilds them.
+// never rebuilds them. The restore goes into `target` + kRestoringSuffix and
+// is renamed into place at the end: when it fails, neither exists after it.
+inline constexpr const char* kRestoringSuffix = ".restoring";
 Status RestoreBackup(const std::string& dir, const BackupManifest& m, const std::string& target);
 
 // The manifest's JSON (the file, and the answers of /v1/admin/backups).

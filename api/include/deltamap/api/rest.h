@@ -17,6 +17,7 @@
 #include <functional>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <utility>
@@ -112,6 +113,7 @@ struct RestOptions {
 };
 
 class BuildPool;
+struct RouteMatch;
 
 class RestApi {
  public:
@@ -119,6 +121,11 @@ class RestApi {
   ~RestApi();  // waits for queued and running builds
 
   HttpResponse Handle(const HttpRequest& req);
+  // What Handle would refuse from the request line and headers alone (no
+  // route, a missing or wrong key, a write to a follower), or nullopt. The
+  // server asks before it reads a body, so a request that will be refused
+  // never has its body read or gets "100 Continue".
+  std::optional<HttpResponse> Admit(const HttpRequest& head) const;
 
   // Body limit of a route (for answering 413 before reading an oversized body).
   size_t BodyLimit(const std::string& method, const std::string& path) const;
@@ -134,6 +141,8 @@ class RestApi {
   void WaitForBuilds();
 
  private:
+  std::optional<HttpResponse> Refusal(const HttpRequest& req, const RouteMatch& m) const;
+
   MapStore& store_;
   SessionManager& sessions_;
   RestOptions opts_;

@@ -67,8 +67,9 @@ class MapSpace {
     explicit Stream(const MapSpace& space);
     // The frames projected without centring (frames.rows() x dim()), into
     // *scratch; without a PCA the frames themselves. The view lives as long
-    // as `frames` and *scratch. REQUIRES frames.dim() == input_dim().
-    MatrixView Project(MatrixView frames, Projection p, Matrix* scratch) const;
+    // as `frames` and *scratch. kInvalidArgument when frames.dim() is not
+    // input_dim().
+    Result<MatrixView> Project(MatrixView frames, Projection p, Matrix* scratch) const;
     // Pushes one projected frame (dim() floats). When a descriptor is ready
     // writes its map-space vector (dim() floats, normalised) into `out` and
     // returns true; it stands for the frame pushed lag() frames ago. *norm,
