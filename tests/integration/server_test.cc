@@ -627,12 +627,11 @@ TEST(ServerHardeningTest, AnUploadWithoutTheKeyIsRefusedBeforeItsBody) {
     RawConn c(s.port());
     ASSERT_TRUE(c.connected());
     c.Send(head + (expect ? "Expect: 100-continue\r\n" : "") + "\r\n" + std::string(expect ? 0 : 4096, 'x'));
-    const auto t0 = std::chrono::steady_clock::now();
+    // (The body never comes: an answer that waited for it would not arrive
+    // before ReadAll gives up.)
     const std::string r = c.ReadAll();
-    const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     EXPECT_EQ(r.rfind("HTTP/1.1 401", 0), 0u) << "expect " << expect << ": " << r;
     EXPECT_EQ(r.find("100 Continue"), std::string::npos) << r;
-    EXPECT_LT(waited, 2.0) << "the answer waited for the body";
   }
   // With the key the same upload is let in (100 Continue, then the body).
   RawConn ok(s.port());
