@@ -201,8 +201,21 @@ def ring_stage(ref, query):
         holders = [n for n in nodes if n.has(m)]
         check(len(holders) == 1, "map %s is on exactly one node (%s)" % (m, ",".join(h.name for h in holders)))
         owners[m] = holders[0]
-    check(len(set(o.name for o in owners.values())) >= 2, "the ring spreads 6 maps over %d nodes"
-          % len(set(o.name for o in owners.values())))
+    # The ring's points come from the nodes' addresses, whose ports are random:
+    # six maps can all land on one node (it happened once in a few hundred
+    # runs). Then more maps, up to 18, until a second node holds one.
+    extra = 6
+    while len(set(o.name for o in owners.values())) < 2 and extra < 18:
+        m = "route%d" % extra
+        upload(proxy, m, ref)
+        holders = [n for n in nodes if n.has(m)]
+        if len(holders) != 1:
+            check(False, "map %s is on exactly one node (%s)" % (m, ",".join(h.name for h in holders)))
+        owners[m] = holders[0]
+        names.append(m)
+        extra += 1
+    check(len(set(o.name for o in owners.values())) >= 2, "the ring spreads %d maps over %d nodes"
+          % (len(owners), len(set(o.name for o in owners.values()))))
 
     via = stream(Client(proxy), "route0", query)
     direct = stream(Client(owners["route0"].url), "route0", query)
