@@ -1,7 +1,7 @@
 // A session stream's steady-state steps allocate nothing: every stage's
 // frames after warm-up, between the map index's own global searches (which
 // allocate inside the index). Its own binary: it replaces the global
-// operator new with one that counts.
+// operator new with one that counts the calls of the thread that streams.
 #include <gtest/gtest.h>
 
 #include <atomic>
@@ -12,12 +12,14 @@
 #include "store_test_util.h"
 
 namespace {
-std::atomic<bool> g_counting{false};
+// Counted on the measuring thread only: RocksDB's own threads (its info log's
+// timer) allocate whenever they like.
+thread_local bool t_counting = false;
 std::atomic<size_t> g_allocations{0};
 }  // namespace
 
 void* operator new(size_t n) {
-  if (g_counting.load(std::memory_order_relaxed)) g_allocations.fetch_add(1, std::memory_order_relaxed);
+  if (t_counting) g_allocations.fetch_add(1, std::memory_order_relaxed);
   if (void* p = std::malloc(n ? n : 1)) return p;
   throw std::bad_alloc();
 }
@@ -43,9 +45,9 @@ size_t AllocationsOver(FrameStream& fs, const index::Matrix& q, size_t from, siz
   g_allocations = 0;
   for (size_t off = from; off < from + frames; off += 10) {
     out.clear();
-    g_counting = true;
+    t_counting = true;
     fs.PushBatch(q.view().Slice(off, 10), off, &out);
-    g_counting = false;
+    t_counting = false;
   }
   return g_allocations.load();
 }
