@@ -209,18 +209,22 @@ class Conn : public std::enable_shared_from_this<Conn> {
     request_id_ = std::string(h["X-Request-Id"]);
     if (!IsPrintableId(request_id_)) request_id_ = NewRequestId();
     keep_alive_ = h.keep_alive();
-    path_.clear();
-    query_.clear();
-    SplitTarget(target_, &path_, &query_);
+    // The request as the API sees it, built once from the header (the body
+    // joins it in OnBody). HEAD is routed as GET.
+    req_ = api::HttpRequest{};
+    req_.method = head_ ? "GET" : method_;
+    SplitTarget(target_, &req_.path, &req_.query);
+    for (const auto& f : h) req_.headers[Lower(std::string(f.name_string()))] = std::string(f.value());
+    req_.request_id = request_id_;
     // Route, key and follower checks on the header: a request that will be
     // refused never has its body read (nor gets 100 Continue). With a body
     // still to come the connection closes after the answer; without one it
     // stays open.
-    if (auto refused = Admit(h)) {
+    if (auto refused = Admit()) {
       keep_alive_ = keep_alive_ && header_->is_done();
       return Reply(std::move(*refused));
     }
-    const std::string& path = path_;
+    const std::string& path = req_.path;
     const size_t limit = srv_.api.BodyLimit(method_, path);
     const auto cl = header_->content_length();
     if (cl && *cl > limit) {  // refuse before reading a byte of the body
@@ -279,13 +283,8 @@ class Conn : public std::enable_shared_from_this<Conn> {
       return Reply(Error(400, Status::InvalidArgument("malformed HTTP request body: " + ec.message())));
     }
     auto msg = body_->release();
-    api::HttpRequest req;
-    req.method = head_ ? "GET" : method_;
-    req.path = std::move(path_);
-    req.query = std::move(query_);
-    for (const auto& f : msg) req.headers[Lower(std::string(f.name_string()))] = std::string(f.value());
+    api::HttpRequest req = std::move(req_);
     req.body = std::move(msg.body());
-    req.request_id = request_id_;
     bytes_in_ = req.body.size();
     route_ = api::RestApi::RouteOf(req.method, req.path);
     ++srv_.in_flight;
@@ -313,17 +312,11 @@ class Conn : public std::enable_shared_from_this<Conn> {
 
   // What the API would refuse from this header alone; the server's own
   // routes (/metrics, the console) are answered after the body as before.
-  std::optional<api::HttpResponse> Admit(const http::request_header<>& h) {
-    const std::string method = head_ ? "GET" : method_;
-    if (method == "GET" && (path_ == "/metrics" || IsUiPath(path_))) return std::nullopt;
-    api::HttpRequest head;
-    head.method = method;
-    head.path = path_;
-    head.request_id = request_id_;
-    for (const auto& f : h) head.headers[Lower(std::string(f.name_string()))] = std::string(f.value());
-    auto refused = srv_.api.Admit(head);
+  std::optional<api::HttpResponse> Admit() {
+    if (req_.method == "GET" && (req_.path == "/metrics" || IsUiPath(req_.path))) return std::nullopt;
+    auto refused = srv_.api.Admit(req_);
     if (refused) {
-      route_ = api::RestApi::RouteOf(method, path_);
+      route_ = api::RestApi::RouteOf(req_.method, req_.path);
       ++srv_.in_flight;
     }
     return refused;
@@ -405,8 +398,7 @@ class Conn : public std::enable_shared_from_this<Conn> {
   std::optional<http::request_parser<http::string_body>> body_;
   std::string method_, target_, request_id_, route_;
   bool head_ = false;  // a HEAD request: routed as GET, answered without the body
-  std::string path_;  // target_ split once, in OnHeader
-  std::map<std::string, std::string> query_;
+  api::HttpRequest req_;  // built from the header in OnHeader; OnBody adds the body
   bool keep_alive_ = true;
   double start_ = 0;
   size_t bytes_in_ = 0;
