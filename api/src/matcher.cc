@@ -1,6 +1,7 @@
 #include "deltamap/api/matcher.h"
 
 #include "deltamap/api/frame_stream.h"
+#include "place_match.h"
 
 #include <algorithm>
 #include <limits>
@@ -55,20 +56,12 @@ FrameAnswer Unmatched(size_t f) {
   return a;
 }
 
-// Where the match of query frame a->seq is: stored row `row`, and its
-// position; the current frame is the match (a batch has no lag).
+// Where the match of query frame a->seq is: stored row `row` (PlaceMatch
+// with the centre at the frame itself, so the current frame is the match: a
+// batch has no lag).
 void PlaceBatchMatch(const MapSnapshot& map, int64_t row, FrameAnswer* a) {
-  auto [t, fr] = map.Locate(static_cast<uint64_t>(row));
-  a->has_match = true;
   a->centre = static_cast<int64_t>(a->seq);
-  a->traverse = static_cast<int64_t>(t);
-  a->traverse_name = map.traverses[t].name;
-  a->frame = a->current_frame_estimate = fr;
-  if (t < map.positions.size() && !map.positions[t].empty()) {
-    a->has_position = true;
-    a->x = map.positions[t][2 * static_cast<size_t>(fr)];
-    a->y = map.positions[t][2 * static_cast<size_t>(fr) + 1];
-  }
+  PlaceMatch(map, row, 1.0f, a);
 }
 
 // A session method (the filter, raw): the frames through one session
