@@ -298,10 +298,10 @@ Result<SeqMatchResult> SeqMatchCandidates(MatrixView ref, MatrixView qry, const 
 }
 
 CausalSeqMatcher::CausalSeqMatcher(MatrixView ref, const SeqMatchOptions& opts, std::vector<int64_t> segments)
-    : ref_(ref), opts_(opts), segments_(std::move(segments)) {
+    : ref_(ref), opts_(opts) {
   opts_.alignment = SeqAlignment::kCausal;
   assert(ValidateSeqMatchOptions(opts_).ok());
-  (void)MakeGeometry(static_cast<int64_t>(ref_.rows()), opts_.length, opts_, segments_, &velocities_, &starts_);
+  (void)MakeGeometry(static_cast<int64_t>(ref_.rows()), opts_.length, opts_, segments, &velocities_, &starts_);
   ring_.resize(static_cast<size_t>(opts_.length));
   ranked_.resize(static_cast<size_t>(std::max(1, opts_.top_k)));
 }

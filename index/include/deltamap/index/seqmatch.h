@@ -114,7 +114,6 @@ class CausalSeqMatcher {
 
   MatrixView ref_;
   SeqMatchOptions opts_;
-  std::vector<int64_t> segments_;
   std::vector<double> velocities_;  // the slopes, sorted
   std::vector<int64_t> starts_;     // the segments' first rows
   std::vector<Frame> ring_;         // the last `length` frames, from head_
