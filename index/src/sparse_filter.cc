@@ -81,9 +81,7 @@ void SparseSequenceFilter::PredictBand(Band* b) {
   for (size_t k = 0; k < k_; ++k) velocity::Shift(b->a.data() + k * w_old, w_old, v[k], shifted_.data() + k * w, w);
   velocity::MixVelocities(shifted_.data(), k_, w, opts_.filter.rho, mixed_.data());
   b->hi = hi;
-  // Copied, not swapped: each band keeps its own storage and the scratch its
-  // own, so neither changes hands (and capacity) between bands of different widths.
-  b->a.assign(mixed_.begin(), mixed_.end());
+  b->a.swap(mixed_);  // the band's old storage becomes the next scratch
 }
 
 // A band that ends as [lo, hi) now, as it would be had it entered the
