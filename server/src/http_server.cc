@@ -9,6 +9,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <functional>
 #include <future>
 #include <limits>
 #include <optional>
@@ -20,6 +21,7 @@
 
 #include "deltamap/server/metrics.h"
 #include "deltamap/server/ui.h"
+#include "address_ledger.h"
 
 namespace deltamap::server {
 
@@ -128,11 +130,17 @@ struct ServerCore {
   std::atomic<size_t> connections{0};
   std::optional<net::steady_timer> accept_backoff;
   std::atomic<bool> closing{false};
+  AddressLedger preauth;  // unfinished headers per client address
   uint16_t port = 0;
   bool started = false;
 
   ServerCore(api::RestApi& a, Metrics* m, ServerOptions o)
-      : api(a), metrics(m), opts(std::move(o)), ioc(std::max(1, opts.io_threads)), acceptor(net::make_strand(ioc)) {}
+      : api(a),
+        metrics(m),
+        opts(std::move(o)),
+        ioc(std::max(1, opts.io_threads)),
+        acceptor(net::make_strand(ioc)),
+        preauth(opts.max_preauth_bytes_per_address) {}
 
   void Log(const std::string& line) {
     if (opts.log_line)
@@ -145,8 +153,17 @@ struct ServerCore {
 
 class Conn : public std::enable_shared_from_this<Conn> {
  public:
-  Conn(tcp::socket s, ServerCore& srv) : stream_(std::move(s)), srv_(srv) { ++srv_.connections; }
-  ~Conn() { --srv_.connections; }
+  Conn(tcp::socket s, ServerCore& srv)
+      : stream_(std::move(s)), buf_(srv.opts.max_header_bytes + kBodyReadBytes), srv_(srv) {
+    ++srv_.connections;
+    beast::error_code ec;
+    const auto peer = stream_.socket().remote_endpoint(ec);
+    if (!ec) address_ = peer.address().to_string();
+  }
+  ~Conn() {
+    srv_.preauth.Release(address_, &preauth_held_);
+    --srv_.connections;
+  }
   // Over the connection cap: a 503 at once, then close.
   void Reject() {
     keep_alive_ = false;
@@ -164,6 +181,12 @@ class Conn : public std::enable_shared_from_this<Conn> {
 
  private:
   using Clock = std::chrono::duration<double>;
+  using TimePoint = std::chrono::steady_clock::time_point;
+
+  static TimePoint After(double seconds) {
+    return std::chrono::steady_clock::now() +
+           std::chrono::duration_cast<std::chrono::steady_clock::duration>(Clock(seconds));
+  }
 
   // The peer closed, reset, or sent nothing in time: nobody to answer.
   static bool PeerLeft(const beast::error_code& ec) {
@@ -181,9 +204,52 @@ class Conn : public std::enable_shared_from_this<Conn> {
     // (Not boost::none: Beast 1.74 compares `len > optional`, which is true
     // for an empty optional.)
     header_->body_limit(std::numeric_limits<std::uint64_t>::max());
+    // One deadline for the whole header, however it trickles in.
     stream_.expires_after(
         std::chrono::duration_cast<std::chrono::steady_clock::duration>(Clock(srv_.opts.read_timeout_s)));
-    http::async_read_header(stream_, buf_, *header_, beast::bind_front_handler(&Conn::OnHeader, shared_from_this()));
+    if (buf_.size()) return OnHeaderPiece({});  // a pipelined request is already in the buffer
+    ReadHeaderPiece();
+  }
+
+  // The header is read one recv at a time and parsed here (Beast's own
+  // reads loop until a whole header is in), so that what an unfinished
+  // header holds is charged to its client address after every piece.
+  void ReadHeaderPiece() {
+    if (!buf_.size()) buf_.shrink_to_fit();  // an idle kept-alive connection holds no buffer
+    const size_t room = std::min<size_t>(buf_.max_size() - buf_.size(), 8192);
+    stream_.async_read_some(buf_.prepare(room), [self = shared_from_this()](beast::error_code ec, std::size_t n) {
+      self->buf_.commit(n);
+      self->OnHeaderPiece(ec);
+    });
+  }
+
+  void OnHeaderPiece(beast::error_code read_ec) {
+    beast::error_code ec;
+    if (buf_.size()) {
+      buf_.consume(header_->put(buf_.data(), ec));
+    } else {
+      ec = http::error::need_more;
+    }
+    if (ec == http::error::need_more) {
+      if (read_ec) {  // closed, reset or timed out before the header was whole
+        srv_.preauth.Release(address_, &preauth_held_);
+        return Close();
+      }
+      if (!srv_.preauth.Hold(address_, &preauth_held_, buf_.size())) {
+        srv_.preauth.Release(address_, &preauth_held_);
+        keep_alive_ = false;
+        start_ = NowS();
+        request_id_ = NewRequestId();
+        api::HttpResponse r = Error(429, Status::ResourceExhausted(
+                                             "unfinished request headers from " + address_ + " exceed " +
+                                             std::to_string(srv_.preauth.cap()) + " bytes; finish or close them"));
+        r.headers.emplace_back("Retry-After", "1");
+        return Reply(std::move(r));
+      }
+      return ReadHeaderPiece();
+    }
+    srv_.preauth.Release(address_, &preauth_held_);
+    OnHeader(ec, 0);
   }
 
   void OnHeader(beast::error_code ec, std::size_t) {
@@ -202,6 +268,7 @@ class Conn : public std::enable_shared_from_this<Conn> {
       return Reply(Error(400, Status::InvalidArgument("malformed HTTP request: " + ec.message())));
     }
     start_ = NowS();
+    request_deadline_ = After(srv_.opts.request_timeout_s);
     const auto& h = header_->get();
     method_ = std::string(h.method_string());
     head_ = method_ == "HEAD";  // answered as GET without the body
@@ -235,6 +302,9 @@ class Conn : public std::enable_shared_from_this<Conn> {
     }
     body_.emplace(std::move(*header_));
     body_->body_limit(limit);
+    extension_bytes_ = 0;
+    body_->on_chunk_header(on_chunk_);
+    ArmDeadline();
     if (beast::iequals(body_->get()[http::field::expect], "100-continue")) {
       auto cont = std::make_shared<http::response<http::empty_body>>(http::status::continue_, 11);
       stream_.expires_after(
@@ -248,8 +318,8 @@ class Conn : public std::enable_shared_from_this<Conn> {
     ReadBody();
   }
 
-  // The body is read piece by piece and the read timeout restarts with every
-  // piece: it bounds a stall, not the length of a slow but steady upload.
+  // The body is read piece by piece; each piece must come within the read
+  // timeout (a stall) and all of it before the request's deadline.
   void ReadBody() {
     if (body_->is_done()) {  // no body (or all of it came with the header)
       return net::dispatch(stream_.get_executor(), [self = shared_from_this()] { self->OnBody({}, 0); });
@@ -270,10 +340,43 @@ class Conn : public std::enable_shared_from_this<Conn> {
     OnBody(ec, n);
   }
 
+  // The request's deadline: at it, the body's read is cancelled (the stream's
+  // own timer would close the socket, leaving no way to say 408).
+  void ArmDeadline() {
+    deadline_hit_ = false;
+    reading_body_ = true;
+    deadline_.expires_at(request_deadline_);
+    deadline_.async_wait([self = shared_from_this()](beast::error_code ec) {
+      if (ec || !self->reading_body_) return;  // the body came in time
+      self->deadline_hit_ = true;
+      beast::error_code ignored;
+      self->stream_.socket().cancel(ignored);
+    });
+  }
+
   void OnBody(beast::error_code ec, std::size_t) {
+    reading_body_ = false;
+    deadline_.cancel();
     if (ec == http::error::body_limit) {
       keep_alive_ = false;
       return Reply(Error(413, Status::ResourceExhausted("body exceeds the limit for " + method_ + " " + target_)));
+    }
+    if (ec == http::error::buffer_overflow) {  // a chunk-size line or trailer longer than the buffer
+      keep_alive_ = false;
+      return Reply(Error(400, Status::InvalidArgument("a chunk line or trailer exceeds " +
+                                                      std::to_string(buf_.max_size()) + " bytes")));
+    }
+    if (ec == http::error::bad_chunk_extension && extension_bytes_ > srv_.opts.max_chunk_extension_bytes) {
+      keep_alive_ = false;
+      return Reply(Error(400, Status::InvalidArgument("chunk extensions of more than " +
+                                                      std::to_string(srv_.opts.max_chunk_extension_bytes) +
+                                                      " bytes per request are refused")));
+    }
+    if (deadline_hit_ && ec == net::error::operation_aborted) {
+      keep_alive_ = false;
+      return Reply(Error(408, Status::InvalidArgument("the request did not arrive within " +
+                                                      std::to_string(static_cast<int>(srv_.opts.request_timeout_s)) +
+                                                      " s (--request-timeout)")));
     }
     if (ec) {
       srv_.Log(nlohmann::json{{"level", "warn"}, {"msg", "bad request body"}, {"detail", ec.message()}}.dump(
@@ -392,8 +495,20 @@ class Conn : public std::enable_shared_from_this<Conn> {
   }
 
   beast::tcp_stream stream_;
-  beast::flat_buffer buf_;
+  beast::flat_buffer buf_;  // at most max_header_bytes + kBodyReadBytes
   ServerCore& srv_;
+  std::string address_;      // the client's address (the pre-authentication ledger's key)
+  size_t preauth_held_ = 0;  // what this connection's unfinished header holds in the ledger
+  TimePoint request_deadline_{};
+  net::steady_timer deadline_{stream_.get_executor()};
+  bool deadline_hit_ = false;
+  bool reading_body_ = false;  // between the header and the end of the body
+  size_t extension_bytes_ = 0;  // chunk extensions of this request so far
+  std::function<void(std::uint64_t, beast::string_view, beast::error_code&)> on_chunk_ =
+      [this](std::uint64_t, beast::string_view ext, beast::error_code& ec) {
+        extension_bytes_ += ext.size();
+        if (extension_bytes_ > srv_.opts.max_chunk_extension_bytes) ec = http::error::bad_chunk_extension;
+      };
   std::optional<http::request_parser<http::empty_body>> header_;
   std::optional<http::request_parser<http::string_body>> body_;
   std::string method_, target_, request_id_, route_;

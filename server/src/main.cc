@@ -54,6 +54,10 @@ const Flag kFlags[] = {
     {"shutdown-grace", "25", "seconds to drain requests on SIGTERM", false},
     {"max-staging-bytes", "0", "bytes of uploads in progress over all maps at most (507 beyond; 0 = no quota)", false},
     {"max-connections", "4096", "open connections at most (503 beyond; keep the fd limit above it)", false},
+    {"request-timeout", "600", "seconds a request's header and body may take to arrive in all (408 beyond)", false},
+    {"max-preauth-bytes", "1048576",
+     "bytes of unfinished request headers one client address may hold over its connections (429 beyond; 0 = no cap)",
+     false},
     {"node-id", "", "this node's name in session ids {map}~{node}~{random} (default: the host name)", false},
     {"backup-dir", "", "directory POST /v1/admin/backups writes backups into (empty = backups off)", false},
     {"backup-keep", "4", "newest backups kept in --backup-dir (at least 2)", false},
@@ -168,6 +172,9 @@ deltamap::server::ServerOptions ServerOptionsOf(const Config& cfg) {
   so.workers = static_cast<int>(Num(cfg, "workers"));
   so.metrics_key = cfg.at("metrics-key");
   so.max_connections = static_cast<size_t>(Num(cfg, "max-connections"));
+  so.request_timeout_s = Num(cfg, "request-timeout");
+  if (so.request_timeout_s < 1) Die("--request-timeout must be at least 1 second");
+  so.max_preauth_bytes_per_address = static_cast<size_t>(Num(cfg, "max-preauth-bytes"));
   return so;
 }
 

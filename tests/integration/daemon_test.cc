@@ -224,4 +224,48 @@ TEST(DaemonTest, AcknowledgedChunksSurviveAServerKill) {
   EXPECT_NE(st->body.find("\"contiguous_frames\":300"), std::string::npos) << st->body;
 }
 
+long RssKb(pid_t pid) {
+  std::ifstream f("/proc/" + std::to_string(pid) + "/status");
+  for (std::string line; std::getline(f, line);) {
+    if (line.rfind("VmRSS:", 0) == 0) return std::atol(line.c_str() + 6);
+  }
+  return -1;
+}
+
+// Reliability III, finding 1: 64 MiB of a chunk extension with no CRLF, sent
+// to GET /livez with no key, grew the server's RSS by about 100 MiB and got no
+// answer. It now gets a 400 once the connection's buffer (80 KiB) is full.
+TEST(DaemonTest, AHugeChunkExtensionGetsA400AndDoesNotGrowTheServer) {
+  TempDir d("deltamap_daemon");
+  ServerProcess s(DELTAMAP_SERVER_BIN, d.root().string(), {"--admin-key", "a", "--vehicle-key", "v"});
+  ASSERT_GT(s.port(), 0) << Slurp(s.log_path());
+  const long before = RssKb(s.pid());
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_port = htons(static_cast<uint16_t>(s.port()));
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof(a)), 0);
+  timeval tv{5, 0};
+  setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
+  setsockopt(fd, SOL_SOCKET, SO_SNDTIMEO, &tv, sizeof(tv));
+  const std::string head = "GET /livez HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n\r\n1;e=";
+  ::send(fd, head.data(), head.size(), MSG_NOSIGNAL);
+  const std::string piece(1 << 20, 'a');
+  size_t sent = 0;
+  while (sent < (size_t{64} << 20) && ::send(fd, piece.data(), piece.size(), MSG_NOSIGNAL) > 0) sent += piece.size();
+  std::string reply;
+  char buf[4096];
+  for (ssize_t n; (n = recv(fd, buf, sizeof(buf), 0)) > 0;) reply.append(buf, static_cast<size_t>(n));
+  close(fd);
+  const long after = RssKb(s.pid());
+  EXPECT_EQ(reply.rfind("HTTP/1.1 400", 0), 0u) << reply.substr(0, 300);
+  EXPECT_NE(reply.find("a chunk line or trailer exceeds"), std::string::npos) << reply.substr(0, 300);
+  EXPECT_LT(sent, size_t{64} << 20) << "the server closed the connection before 64 MiB";
+  EXPECT_LT(after - before, 8 * 1024) << "RSS grew from " << before << " to " << after << " kB";
+  auto live = Client(s)->Request("GET", "/livez");
+  ASSERT_TRUE(live.ok());
+  EXPECT_EQ(live->status, 200);
+}
+
 }  // namespace

@@ -653,5 +653,107 @@ TEST(ServerHardeningTest, AnUploadWithoutTheKeyIsRefusedBeforeItsBody) {
   s.Stop();
 }
 
+
+// Sends `prefix`, then up to `n` bytes of `fill` in 64 KiB pieces, stopping
+// when the server closes (a bounded server reads a little and answers).
+void Flood(const RawConn& c, const std::string& prefix, char fill, size_t n) {
+  ::send(c.fd(), prefix.data(), prefix.size(), MSG_NOSIGNAL);
+  const std::string piece(64 * 1024, fill);
+  for (size_t sent = 0; sent < n; sent += piece.size()) {
+    if (::send(c.fd(), piece.data(), piece.size(), MSG_NOSIGNAL) <= 0) break;
+  }
+}
+
+// Reliability III, finding 1: a chunk line (size and extensions) or a
+// trailer without its CRLF grew the connection's buffer without bound, on
+// any route and with no key; the connection stayed open with no answer.
+// The buffer is now capped and chunk extensions are refused above 1 KiB.
+TEST(ServerHardeningTest, AChunkLineOrTrailerCannotGrowTheBuffer) {
+  Server s;
+  s.Start(s.dir.path());
+  const std::string head = "GET /livez HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n\r\n";
+  for (const std::string& prefix : {head + "1;e=", head + "1\r\nx\r\n0\r\nX-Trailer: "}) {
+    RawConn c(s.port());
+    ASSERT_TRUE(c.connected());
+    Flood(c, prefix, 'a', size_t{8} << 20);  // no CRLF, ever
+    const std::string r = c.ReadAll();
+    EXPECT_EQ(r.rfind("HTTP/1.1 400", 0), 0u) << r.substr(0, 300);
+    EXPECT_NE(r.find("a chunk line or trailer exceeds"), std::string::npos) << r.substr(0, 300);
+  }
+  // An extension that fits the buffer is still refused above 1 KiB.
+  RawConn ext(s.port());
+  ext.Send(head + "1;e=" + std::string(2000, 'a') + "\r\nx\r\n0\r\n\r\n");
+  const std::string r = ext.ReadAll();
+  EXPECT_EQ(r.rfind("HTTP/1.1 400", 0), 0u) << r;
+  EXPECT_NE(r.find("chunk extensions of more than 1024 bytes"), std::string::npos) << r;
+  // A short extension is allowed (RFC 9112 says to ignore what is not understood).
+  RawConn small(s.port());
+  small.Send(head + "1;e=1\r\nx\r\n0\r\n\r\n");
+  EXPECT_EQ(small.ReadAll().rfind("HTTP/1.1 200", 0), 0u);
+  s.Stop();
+}
+
+// Reliability III, finding 1: the read timer restarted with every piece, so
+// a body trickling in forever held its connection forever. The whole request
+// now has a deadline (408), while a body that merely keeps coming within it
+// is still served (ASlowButSteadyBodyIsNotCut).
+TEST(ServerHardeningTest, ARequestHasOneDeadlineNotATimerResetByEachByte) {
+  Server s;
+  ServerOptions so;
+  so.read_timeout_s = 1;
+  so.request_timeout_s = 2;
+  s.Start(s.dir.path(), {}, so);
+  RawConn c(s.port());
+  c.Send("PUT /v1/maps/drip HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: 1000\r\n\r\n");
+  const auto t0 = std::chrono::steady_clock::now();
+  std::string r;
+  std::thread drip([&c] {
+    for (int i = 0; i < 12; ++i) {  // a byte every 0.4 s: never a stall
+      if (::send(c.fd(), " ", 1, MSG_NOSIGNAL) <= 0) return;
+      std::this_thread::sleep_for(std::chrono::milliseconds(400));
+    }
+  });
+  r = c.ReadAll();
+  const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  drip.join();
+  EXPECT_EQ(r.rfind("HTTP/1.1 408", 0), 0u) << r;
+  EXPECT_NE(r.find("did not arrive within 2 s"), std::string::npos) << r;
+  EXPECT_LT(waited, 3.5);
+  s.Stop();
+}
+
+// Reliability III: one address could hold any number of unfinished headers
+// (each up to the header limit) on as many connections. What they hold is
+// now capped per address; a complete request from it is still served.
+TEST(ServerHardeningTest, UnfinishedHeadersAreCappedPerAddress) {
+  Server s;
+  ServerOptions so;
+  so.max_preauth_bytes_per_address = 64 * 1024;
+  s.Start(s.dir.path(), {}, so);
+  std::vector<std::unique_ptr<RawConn>> conns;
+  const std::string partial = "GET /livez HTTP/1.1\r\nHost: x\r\nX-Pad: " + std::string(12000, 'p');
+  int refused = 0;
+  for (int i = 0; i < 8; ++i) {
+    conns.push_back(std::make_unique<RawConn>(s.port()));
+    conns.back()->Send(partial);
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  for (auto& c : conns) {
+    timeval tv{0, 300000};
+    setsockopt(c->fd(), SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
+    const std::string r = c->ReadAll();
+    if (r.rfind("HTTP/1.1 429", 0) == 0) {
+      ++refused;
+      EXPECT_NE(r.find("unfinished request headers from 127.0.0.1 exceed 65536 bytes"), std::string::npos) << r;
+    } else {
+      EXPECT_EQ(r, "") << "the others wait for the rest of their header";
+    }
+  }
+  EXPECT_EQ(refused, 3) << "5 x 12000 bytes fit in 64 KiB, the 6th does not";
+  EXPECT_EQ(Send(s.port(), "GET", "/livez").status, 200);
+  conns.clear();
+  s.Stop();
+}
+
 }  // namespace
 }  // namespace deltamap::server

@@ -28,11 +28,23 @@ struct ServerOptions {
   uint16_t port = 8080;  // 0 = any free port (see port())
   int io_threads = 1;
   int workers = 2;
-  // A request's header must arrive within read_timeout_s; its body may take
-  // as long as it needs but may not stall for more than read_timeout_s.
+  // A request's header must arrive within read_timeout_s of its first
+  // byte being awaited; its body may not stall for more than read_timeout_s,
+  // and the whole request (header and body) must arrive within
+  // request_timeout_s (408 and close otherwise). Neither timer is reset by
+  // a byte that arrives.
   double read_timeout_s = 30;
+  double request_timeout_s = 600;
   double write_timeout_s = 30;
   size_t max_header_bytes = 16384;
+  // A connection's read buffer holds at most max_header_bytes + 64 KiB: a
+  // chunk-size line or a trailer that does not fit is answered 400 and the
+  // connection closed. Chunk extensions (which no client of deltamapd
+  // sends) are refused above this many bytes per request.
+  size_t max_chunk_extension_bytes = 1024;
+  // Bytes of unfinished headers one client address may hold over all its
+  // connections (429 and close beyond). 0 = no cap.
+  size_t max_preauth_bytes_per_address = size_t{1} << 20;
   // Open connections at most; one more gets a 503 and is closed. 0 = no cap.
   size_t max_connections = 4096;
   // Bearer key /metrics requires; empty = /metrics is open.
