@@ -23,6 +23,7 @@ add_library(deltamap_api STATIC
   src/map_store_copy.cc
   src/matcher.cc
   src/rest.cc
+  src/work_estimate.cc
   src/routes_admin.cc
   src/router.cc
   src/routes_maps.cc

@@ -20,10 +20,13 @@ Result<index::Sequence> QueryVectors(const MapSnapshot& map, index::MatrixView f
   return map.space().Encode(frames);
 }
 
+// Query rows per step of a stoppable computation.
+constexpr size_t kStopStride = 256;
+
 }  // namespace
 
 Result<index::Matrix> DistanceMatrix(const MapSnapshot& map, index::MatrixView frames, size_t traverse,
-                                     size_t max_entries) {
+                                     size_t max_entries, StopToken* stop) {
   if (traverse >= map.traverses.size()) return Status::NotFound("no such traverse");
   const TraverseInfo& ti = map.traverses[traverse];
   if (frames.rows() * ti.frames > max_entries) {
@@ -33,13 +36,17 @@ Result<index::Matrix> DistanceMatrix(const MapSnapshot& map, index::MatrixView f
   DELTAMAP_ASSIGN_OR_RETURN(const index::Sequence seq, QueryVectors(map, frames));
   const index::Matrix& q = seq.vectors;
   const index::MatrixView ref = map.index->vectors().Slice(ti.row_offset, ti.rows);
-  index::Matrix d;
-  DELTAMAP_RETURN_IF_ERROR(index::CosineDistanceMatrix(q.view(), ref, &d));
   index::Matrix out(frames.rows(), ti.frames);
   std::fill(out.data(), out.data() + out.rows() * out.dim(), std::numeric_limits<float>::quiet_NaN());
-  for (size_t j = 0; j < q.rows(); ++j) {
-    float* row = out.row(static_cast<size_t>(seq.centre(j)));
-    for (size_t r = 0; r < ti.rows; ++r) row[static_cast<size_t>(ti.first_centre) + r] = d.at(j, r);
+  index::Matrix d;
+  for (size_t j0 = 0; j0 < q.rows(); j0 += kStopStride) {
+    if (Stopped(stop)) return stop->status();
+    const size_t n = std::min(kStopStride, q.rows() - j0);
+    DELTAMAP_RETURN_IF_ERROR(index::CosineDistanceMatrix(q.view().Slice(j0, n), ref, &d));
+    for (size_t j = 0; j < n; ++j) {
+      float* row = out.row(static_cast<size_t>(seq.centre(j0 + j)));
+      for (size_t r = 0; r < ti.rows; ++r) row[static_cast<size_t>(ti.first_centre) + r] = d.at(j, r);
+    }
   }
   return out;
 }
@@ -87,7 +94,11 @@ Result<std::vector<FrameAnswer>> StreamQuery(const MapSnapshot& map, index::Matr
   FrameStream stream(std::shared_ptr<const MapSnapshot>(std::shared_ptr<const MapSnapshot>(), &map), so);
   std::vector<FrameAnswer> results;
   results.reserve(2 * frames.rows());
-  stream.PushBatch(frames, 0, &results);
+  for (size_t f0 = 0; f0 < frames.rows(); f0 += kStopStride / 8) {  // the filter costs more per frame
+    if (Stopped(params.stop)) return params.stop->status();
+    const size_t n = std::min(kStopStride / 8, frames.rows() - f0);
+    stream.PushBatch(frames.Slice(f0, n), f0, &results);
+  }
   std::vector<FrameAnswer> out(frames.rows());
   for (size_t f = 0; f < out.size(); ++f) out[f] = Unmatched(f);
   for (const FrameAnswer& r : results) {
@@ -105,6 +116,24 @@ Result<std::vector<FrameAnswer>> StreamQuery(const MapSnapshot& map, index::Matr
     m.velocity = r.velocity;
   }
   return out;
+}
+
+// The map's top-k of every query row, kStopStride rows per search, looking
+// at `stop` between them.
+Status SearchStoppable(const MapSnapshot& map, index::MatrixView q, size_t k, StopToken* stop, index::Neighbors* nn) {
+  if (!stop) return map.index->Search(q, k, nn);
+  nn->queries = q.rows();
+  nn->k = k;
+  nn->ids.clear();
+  nn->distances.clear();
+  index::Neighbors part;
+  for (size_t j0 = 0; j0 < q.rows(); j0 += kStopStride) {
+    if (stop->stopped()) return stop->status();
+    DELTAMAP_RETURN_IF_ERROR(map.index->Search(q.Slice(j0, std::min(kStopStride, q.rows() - j0)), k, &part));
+    nn->ids.insert(nn->ids.end(), part.ids.begin(), part.ids.end());
+    nn->distances.insert(nn->distances.end(), part.distances.begin(), part.distances.end());
+  }
+  return Status::Ok();
 }
 
 }  // namespace
@@ -130,11 +159,12 @@ Result<std::vector<FrameAnswer>> MatchQuery(const MapSnapshot& map, index::Matri
   const index::Matrix& q = seq.vectors;
   index::Neighbors nn;
   const size_t k = static_cast<size_t>(params.candidates);
-  DELTAMAP_RETURN_IF_ERROR(map.index->Search(q.view(), k, &nn));
+  DELTAMAP_RETURN_IF_ERROR(SearchStoppable(map, q.view(), k, params.stop, &nn));
   index::SeqMatchOptions so;
   so.length = params.seqmatch_length > 0 ? params.seqmatch_length : map.config.seqmatch_length;
   so.alignment = params.causal ? index::SeqAlignment::kCausal : index::SeqAlignment::kCentred;
   so.top_k = params.candidates;
+  so.stop = params.stop;
   DELTAMAP_RETURN_IF_ERROR(CheckVelocities(params.velocities));
   so.velocities = params.velocities;
   std::vector<index::SeqMatch> matches;

@@ -59,8 +59,8 @@ bool Fits(const Route& r, const std::vector<std::string>& parts, std::map<std::s
 
 }  // namespace
 
-Route::Route(const char* m, const char* t, Role r, BodySize b, HttpResponse (&h)(const Call&))
-    : method(m), tmpl(t), role(r), body(b), handler(&h), parts(Split(t)) {}
+Route::Route(const char* m, const char* t, Role r, BodySize b, HttpResponse (&h)(const Call&), Lane l)
+    : method(m), tmpl(t), role(r), body(b), handler(&h), lane(l), parts(Split(t)) {}
 
 const std::vector<Route>& RouteTable() {
   static const std::vector<Route> table = [] {

@@ -44,11 +44,13 @@ struct Call {
 using Handler = HttpResponse (*)(const Call&);
 
 struct Route {
-  Route(const char* method, const char* tmpl, Role role, BodySize body, HttpResponse (&handler)(const Call&));
+  Route(const char* method, const char* tmpl, Role role, BodySize body, HttpResponse (&handler)(const Call&),
+        Lane lane = Lane::kInteractive);
   std::string method, tmpl;
   Role role;
   BodySize body;
-  Handler handler;                 // never null
+  Handler handler;  // never null
+  Lane lane;
   std::vector<std::string> parts;  // template segments, "{name}" for parameters
 };
 

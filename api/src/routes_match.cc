@@ -87,6 +87,7 @@ HttpResponse Match(const Call& c) {
   if (!frames.ok()) return Fail(c, frames.status());
   auto params = ParamsOf(c.req);
   if (!params.ok()) return Fail(c, params.status());
+  params->stop = c.req.stop;
   const size_t entries = frames->rows() * static_cast<size_t>(params->candidates);
   if (entries > c.svc.opts.max_match_entries) {
     return Fail(c,
@@ -122,7 +123,7 @@ HttpResponse Distances(const Call& c) {
     if (ti == snap->traverses.size())
       return Fail(c, Status::NotFound("map '" + map + "' has no traverse '" + name + "'"));
   }
-  auto d = DistanceMatrix(*snap, frames->view(), ti, c.svc.opts.max_distance_entries);
+  auto d = DistanceMatrix(*snap, frames->view(), ti, c.svc.opts.max_distance_entries, c.req.stop);
   if (!d.ok()) return Fail(c, d.status());
   HttpResponse r;
   r.content_type = "application/x-npy";
@@ -134,8 +135,8 @@ HttpResponse Distances(const Call& c) {
 
 std::vector<Route> MatchRoutes() {
   return {
-      {"POST", "/v1/maps/{map}/match", Role::kVehicle, BodySize::kLarge, Match},
-      {"POST", "/v1/maps/{map}/distances", Role::kVehicle, BodySize::kLarge, Distances},
+      {"POST", "/v1/maps/{map}/match", Role::kVehicle, BodySize::kLarge, Match, Lane::kHeavy},
+      {"POST", "/v1/maps/{map}/distances", Role::kVehicle, BodySize::kLarge, Distances, Lane::kHeavy},
   };
 }
 

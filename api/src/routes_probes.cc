@@ -38,10 +38,10 @@ HttpResponse Metrics(const Call& c) { return Fail(c, Status::NotFound("metrics a
 
 std::vector<Route> ProbeRoutes() {
   return {
-      {"GET", "/livez", Role::kOpen, BodySize::kSmall, Livez},
-      {"GET", "/readyz", Role::kOpen, BodySize::kSmall, Readyz},
-      {"GET", "/metrics", Role::kOpen, BodySize::kSmall, Metrics},
-      {"GET", "/version", Role::kOpen, BodySize::kSmall, Version},
+      {"GET", "/livez", Role::kOpen, BodySize::kSmall, Livez, Lane::kProbe},
+      {"GET", "/readyz", Role::kOpen, BodySize::kSmall, Readyz, Lane::kProbe},
+      {"GET", "/metrics", Role::kOpen, BodySize::kSmall, Metrics, Lane::kProbe},
+      {"GET", "/version", Role::kOpen, BodySize::kSmall, Version, Lane::kProbe},
   };
 }
 

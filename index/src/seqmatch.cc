@@ -289,11 +289,13 @@ Result<SeqMatchResult> SeqMatchCandidates(MatrixView ref, MatrixView qry, const 
   auto ids_at = [&](int64_t jj) { return std::span<const int64_t>(&knn.ids[static_cast<size_t>(jj) * knn.k], knn.k); };
 #pragma omp parallel for schedule(dynamic, 64)
   for (int64_t j = 0; j < n_q; ++j) {
+    if (Stopped(opts.stop)) continue;  // (an OpenMP loop cannot break)
     SeqMatch& m = res.matches[static_cast<size_t>(j)];
     SeqMatchScratch scratch;
     ScoreCandidates(g, j, d, has_q, ids_at, opts, &m, &res.ranked[static_cast<size_t>(j) * res.top_k], &scratch);
     m.single_frame_score = knn.distance(static_cast<size_t>(j), 0);
   }
+  if (Stopped(opts.stop)) return opts.stop->status();
   return res;
 }
 

@@ -5,15 +5,17 @@
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 
+#include <sys/socket.h>
+
 #include <algorithm>
 #include <atomic>
+#include <cerrno>
+#include <cmath>
 #include <chrono>
-#include <cstdio>
 #include <functional>
 #include <future>
 #include <limits>
 #include <optional>
-#include <random>
 #include <thread>
 #include <vector>
 
@@ -22,6 +24,8 @@
 #include "deltamap/server/metrics.h"
 #include "deltamap/server/ui.h"
 #include "address_ledger.h"
+#include "request_parts.h"
+#include "work_pool.h"
 
 namespace deltamap::server {
 
@@ -36,86 +40,6 @@ namespace {
 // to this once it receives a body at least this large).
 constexpr std::uint64_t kBodyReadBytes = 64 * 1024;
 
-std::string Lower(std::string s) {
-  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return s;
-}
-
-// A query key or value with its %XX escapes and '+' decoded.
-std::string QueryDecode(const std::string& s) {
-  std::string out;
-  for (size_t i = 0; i < s.size(); ++i) {
-    if (s[i] == '%' && i + 2 < s.size() && std::isxdigit(static_cast<unsigned char>(s[i + 1])) &&
-        std::isxdigit(static_cast<unsigned char>(s[i + 2]))) {
-      out.push_back(static_cast<char>(std::stoi(s.substr(i + 1, 2), nullptr, 16)));
-      i += 2;
-    } else {
-      out.push_back(s[i] == '+' ? ' ' : s[i]);
-    }
-  }
-  return out;
-}
-
-void SplitTarget(const std::string& target, std::string* path, std::map<std::string, std::string>* query) {
-  const size_t q = target.find('?');
-  // The path stays raw: the router splits it, then decodes each segment once,
-  // so an escaped '/' (%2F) stays inside its segment.
-  *path = target.substr(0, q);
-  if (q == std::string::npos) return;
-  const std::string qs = target.substr(q + 1);
-  size_t i = 0;
-  while (i <= qs.size()) {
-    size_t e = qs.find('&', i);
-    if (e == std::string::npos) e = qs.size();
-    const std::string kv = qs.substr(i, e - i);
-    if (!kv.empty()) {
-      const size_t eq = kv.find('=');
-      (*query)[QueryDecode(kv.substr(0, eq))] = eq == std::string::npos ? "" : QueryDecode(kv.substr(eq + 1));
-    }
-    i = e + 1;
-  }
-}
-
-std::string NewRequestId() {
-  static thread_local std::mt19937_64 rng(std::random_device{}());
-  char buf[33];
-  std::snprintf(buf, sizeof(buf), "%016llx%016llx", static_cast<unsigned long long>(rng()),
-                static_cast<unsigned long long>(rng()));
-  return buf;
-}
-
-// A client's X-Request-Id is echoed in logs and error bodies only when it is
-// 1-128 printable ASCII characters (no spaces, quotes or bytes >= 0x80).
-bool IsPrintableId(const std::string& id) {
-  return !id.empty() && id.size() <= 128 &&
-         std::all_of(id.begin(), id.end(), [](char ch) { return ch > ' ' && ch < 0x7f && ch != '"'; });
-}
-
-double NowS() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
-
-// A file of the web console, with headers that keep it to its own origin;
-// /ui redirects to /ui/, an unknown file is the API's JSON 404.
-api::HttpResponse UiResponse(const std::string& path, const std::string& request_id) {
-  api::HttpResponse r;
-  if (path == "/ui") {
-    r.status = 308;
-    r.content_type = "text/plain";
-    r.headers = {{"Location", "/ui/"}};
-    return r;
-  }
-  const UiAsset* a = FindUiAsset(path);
-  if (!a) return api::ErrorResponse(Status::NotFound("the console has no file '" + path + "'"), request_id);
-  r.content_type = std::string(a->content_type);
-  r.body = std::string(a->body);
-  r.headers = {{"Cache-Control", "no-cache"},
-               {"X-Content-Type-Options", "nosniff"},
-               {"Referrer-Policy", "no-referrer"},
-               {"Content-Security-Policy",
-                "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data:; connect-src 'self'; "
-                "frame-ancestors 'none'"}};
-  return r;
-}
-
 // The server's shared state, seen by every connection.
 struct ServerCore {
   api::RestApi& api;
@@ -124,6 +48,8 @@ struct ServerCore {
   net::io_context ioc;
   std::optional<net::executor_work_guard<net::io_context::executor_type>> guard;
   std::unique_ptr<net::thread_pool> workers;
+  std::unique_ptr<WorkPool> heavy;
+  StopRegistry stops;  // of heavy work admitted and not yet answered
   tcp::acceptor acceptor;
   std::vector<std::thread> threads;
   std::atomic<size_t> in_flight{0};
@@ -407,9 +333,58 @@ class Conn : public std::enable_shared_from_this<Conn> {
       route_ = "/ui";
       return Reply(UiResponse(req.path, request_id_));
     }
+    const api::Lane lane = api::RestApi::LaneOf(req.method, req.path);
+    if (lane == api::Lane::kProbe) return Reply(srv_.api.Handle(req));  // never queued
+    if (lane == api::Lane::kHeavy) return RunHeavy(std::move(req));
     net::post(*srv_.workers, [self = shared_from_this(), req = std::move(req)]() mutable {
       api::HttpResponse res = self->srv_.api.Handle(req);
       net::post(self->stream_.get_executor(), [self, res = std::move(res)]() mutable { self->Reply(std::move(res)); });
+    });
+  }
+
+  // A batch match or distance matrix: admitted to the heavy pool by its
+  // estimate, or refused (429 with Retry-After, 413 when it can never fit);
+  // once admitted, stopped by its deadline, its client leaving or shutdown.
+  void RunHeavy(api::HttpRequest req) {
+    const api::WorkEstimate est = srv_.api.Estimate(req);
+    auto stop = std::make_shared<StopToken>(After(srv_.opts.work_deadline_s), srv_.opts.work_deadline_s);
+    srv_.stops.Track(stop);
+    auto job = [self = shared_from_this(), stop, req = std::move(req)]() mutable {
+      req.stop = stop.get();
+      api::HttpResponse res = stop->stopped() ? api::ErrorResponse(stop->status(), self->request_id_)
+                                              : self->srv_.api.Handle(req);
+      self->srv_.stops.Untrack(stop);
+      net::post(self->stream_.get_executor(), [self, res = std::move(res)]() mutable {
+        self->heavy_running_ = false;
+        beast::error_code ignored;
+        self->stream_.socket().cancel(ignored);  // the watch for the client leaving
+        self->Reply(std::move(res));
+      });
+    };
+    const WorkPool::Admission a = srv_.heavy->Submit(est.peak_bytes, std::move(job));
+    if (a == WorkPool::Admission::kAdmitted) {
+      heavy_running_ = true;
+      return WatchPeer(stop);
+    }
+    srv_.stops.Untrack(stop);
+    Reply(HeavyRefusal(a, est, srv_.opts, srv_.heavy->admitted_bytes(), srv_.heavy->ExpectedWaitS(), request_id_));
+  }
+
+  // While heavy work runs for this connection: a close or reset from the
+  // client stops it. (Bytes from the client, a pipelined request, end the
+  // watch: the client is there.) HTTP/1.1 clients do not half-close while
+  // they wait for an answer; one that does is taken as gone.
+  void WatchPeer(std::shared_ptr<StopToken> stop) {
+    stream_.socket().async_wait(tcp::socket::wait_read, [self = shared_from_this(), stop](beast::error_code ec) {
+      if (ec || !self->heavy_running_) return;
+      char c;
+      const ssize_t n = ::recv(self->stream_.socket().native_handle(), &c, 1, MSG_PEEK | MSG_DONTWAIT);
+      if (n == 0 || (n < 0 && errno != EAGAIN && errno != EWOULDBLOCK)) {
+        stop->Cancel(StopToken::Reason::kClientGone);
+        self->keep_alive_ = false;
+      } else if (n < 0) {
+        self->WatchPeer(stop);  // a spurious wake-up
+      }
     });
   }
 
@@ -503,6 +478,7 @@ class Conn : public std::enable_shared_from_this<Conn> {
   net::steady_timer deadline_{stream_.get_executor()};
   bool deadline_hit_ = false;
   bool reading_body_ = false;  // between the header and the end of the body
+  bool heavy_running_ = false;  // heavy work for this connection is admitted and unanswered
   size_t extension_bytes_ = 0;  // chunk extensions of this request so far
   std::function<void(std::uint64_t, beast::string_view, beast::error_code&)> on_chunk_ =
       [this](std::uint64_t, beast::string_view ext, beast::error_code& ec) {
@@ -571,6 +547,8 @@ Status HttpServer::Start() {
                                ec.message());
   I.port = I.acceptor.local_endpoint().port();
   I.workers = std::make_unique<net::thread_pool>(static_cast<size_t>(std::max(1, I.opts.workers)));
+  I.heavy = std::make_unique<WorkPool>(
+      WorkPool::Options{std::max(1, I.opts.heavy_workers), I.opts.heavy_queue, I.opts.heavy_memory_bytes});
   I.guard.emplace(net::make_work_guard(I.ioc));
   I.Accept();
   for (int i = 0; i < std::max(1, I.opts.io_threads); ++i) I.threads.emplace_back([&I] { I.ioc.run(); });
@@ -599,6 +577,10 @@ void HttpServer::Shutdown(double grace_s) {
   closed.get_future().wait_for(std::chrono::seconds(5));
   const double deadline = NowS() + grace_s;
   while (I.in_flight > 0 && NowS() < deadline) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  // The grace is over: heavy work still queued or running stops at its next
+  // checkpoint and is answered 503 (the I/O threads still run).
+  I.stops.StopAll(StopToken::Reason::kShutdown);
+  I.heavy->Join();
   I.workers->join();
   I.guard.reset();
   I.ioc.stop();

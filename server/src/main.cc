@@ -39,7 +39,13 @@ const Flag kFlags[] = {
     {"data-dir", "data", "map store directory (embedded RocksDB)", false},
     {"listen", "127.0.0.1:8080", "HOST:PORT to serve on (port 0 = any)", false},
     {"io-threads", "1", "Beast I/O threads", false},
-    {"workers", "2", "worker threads for FLANN, Eigen and RocksDB work", false},
+    {"workers", "2", "worker threads for sessions, map reads and writes", false},
+    {"work-threads", "1", "threads for batch matches and distance matrices (apart from --workers)", false},
+    {"work-queue", "16", "batch matches and distance matrices waiting at most (429 with Retry-After beyond)", false},
+    {"work-memory", "1073741824",
+     "estimated peak bytes of the batch matches and distance matrices admitted at once (429 beyond; 413 above it alone)",
+     false},
+    {"work-deadline", "120", "seconds a batch match or distance matrix may run (503 beyond)", false},
     {"admin-key", "", "bearer key for map writes and deletes (with only a vehicle key set, admin routes are closed)",
      true},
     {"vehicle-key", "", "bearer key for sessions and matching (empty = vehicle routes open)", true},
@@ -170,6 +176,11 @@ deltamap::server::ServerOptions ServerOptionsOf(const Config& cfg) {
   so.port = static_cast<uint16_t>(std::stoi(listen.substr(colon + 1)));
   so.io_threads = static_cast<int>(Num(cfg, "io-threads"));
   so.workers = static_cast<int>(Num(cfg, "workers"));
+  so.heavy_workers = static_cast<int>(Num(cfg, "work-threads"));
+  so.heavy_queue = static_cast<size_t>(Num(cfg, "work-queue"));
+  so.heavy_memory_bytes = static_cast<uint64_t>(Num(cfg, "work-memory"));
+  so.work_deadline_s = Num(cfg, "work-deadline");
+  if (so.work_deadline_s < 1) Die("--work-deadline must be at least 1 second");
   so.metrics_key = cfg.at("metrics-key");
   so.max_connections = static_cast<size_t>(Num(cfg, "max-connections"));
   so.request_timeout_s = Num(cfg, "request-timeout");

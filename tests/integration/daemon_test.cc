@@ -268,4 +268,104 @@ TEST(DaemonTest, AHugeChunkExtensionGetsA400AndDoesNotGrowTheServer) {
   EXPECT_EQ(live->status, 200);
 }
 
+// A raw connection to the server that sent one request and waits for its
+// answer (so the test can close it early, as a vehicle that gave up).
+int SendRaw(int port, const std::string& method, const std::string& target, const std::string& body) {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_port = htons(static_cast<uint16_t>(port));
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  if (connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof(a)) != 0) return -1;
+  timeval tv{30, 0};
+  setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
+  const std::string req = method + " " + target + " HTTP/1.1\r\nHost: x\r\nContent-Type: application/x-npy\r\n" +
+                          "Content-Length: " + std::to_string(body.size()) + "\r\nConnection: close\r\n\r\n" + body;
+  ::send(fd, req.data(), req.size(), MSG_NOSIGNAL);
+  return fd;
+}
+
+std::string ReadToClose(int fd) {
+  std::string out;
+  char buf[4096];
+  for (ssize_t n; (n = recv(fd, buf, sizeof(buf), 0)) > 0;) out.append(buf, static_cast<size_t>(n));
+  close(fd);
+  return out;
+}
+
+// Reliability III, finding 3: two 9.6 KB batch matches blocked every route,
+// /livez included, for their whole run (here about 66 s each on the base
+// build); a match whose client had gone ran to its end; SIGTERM waited for
+// them past --shutdown-grace. Heavy work now runs on its own pool: probes
+// and session batches are answered meanwhile, a match stops when its client
+// closes, and the shutdown stops what still runs when the grace is over.
+TEST(DaemonTest, HeavyMatchesRunApartAndStopForTheirClientAndTheShutdown) {
+  TempDir d("deltamap_daemon");
+  ServerProcess s(DELTAMAP_SERVER_BIN, d.root().string(), {"--shutdown-grace", "2"});
+  ASSERT_GT(s.port(), 0) << Slurp(s.log_path());
+  auto c = Client(s);
+  ASSERT_EQ(c->Request("PUT", "/v1/maps/m", R"({"dim": 16, "pca_components": 8})", "application/json")->status, 201);
+  const auto ref = deltamap::testing::Gaussian(3000, 16, 1);
+  ASSERT_EQ(c->Request("PUT", "/v1/maps/m/traverses/ref", deltamap::index::EncodeNpy(ref.view()), "application/x-npy")
+                ->status,
+            202);
+  for (int i = 0; i < 600 && c->Request("GET", "/v1/maps/m")->body.find("\"ready\"") == std::string::npos; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  // The heaviest kind of batch match: 150 frames (9.7 KB), 1000 candidates,
+  // Ls 1000 and 16 slopes.
+  std::string vel;
+  for (int i = 0; i < 16; ++i) vel += (i ? "," : "") + std::to_string(0.25 + 0.25 * i);
+  const std::string heavy = "/v1/maps/m/match?seqmatch_length=1000&candidates=1000&velocities=" + vel;
+  const std::string q = deltamap::index::EncodeNpy(deltamap::testing::Gaussian(150, 16, 2).view());
+  const int a = SendRaw(s.port(), "POST", heavy, q), b = SendRaw(s.port(), "POST", heavy, q);
+  ASSERT_GE(a, 0);
+  ASSERT_GE(b, 0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  for (int i = 0; i < 10; ++i) {
+    const auto t0 = std::chrono::steady_clock::now();
+    auto live = c->Request("GET", "/livez");
+    const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    ASSERT_TRUE(live.ok());
+    EXPECT_EQ(live->status, 200);
+    EXPECT_LT(took, 1.0) << "/livez waited behind the matches";
+  }
+  auto opened = c->Request("POST", "/v1/maps/m/sessions", "{}", "application/json");
+  ASSERT_EQ(opened->status, 201) << opened->body;
+  const size_t at = opened->body.find("\"session_id\":\"") + 14;
+  const std::string id = opened->body.substr(at, opened->body.find('"', at) - at);
+  const auto t0 = std::chrono::steady_clock::now();
+  auto batch = c->Request("POST", "/v1/sessions/" + id + "/frames?seq=0",
+                          deltamap::index::EncodeNpy(deltamap::testing::Gaussian(20, 16, 3).view()), "application/x-npy");
+  EXPECT_EQ(batch->status, 200) << batch->body << " " << id;
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 2.0)
+      << "a session batch waited behind the matches";
+  // Both clients give up: their matches stop, and a small one runs at once.
+  close(a);
+  close(b);
+  const auto t1 = std::chrono::steady_clock::now();
+  auto small = c->Request("POST", "/v1/maps/m/match?seqmatch_length=1", q, "application/x-npy");
+  ASSERT_TRUE(small.ok());
+  EXPECT_EQ(small->status, 200) << small->body;
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count(), 10.0)
+      << "the abandoned matches ran on";
+  // SIGTERM with a match running: it stops at the end of the 2 s grace, is
+  // answered 503, and the process exits.
+  const int running = SendRaw(s.port(), "POST", heavy, q);
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  const auto t2 = std::chrono::steady_clock::now();
+  const int status = s.Stop(SIGTERM);
+  const double exit_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t2).count();
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << status;
+  EXPECT_LT(exit_s, 6.0) << "the shutdown waited for the match";
+  const std::string answer = ReadToClose(running);
+  EXPECT_EQ(answer.rfind("HTTP/1.1 503", 0), 0u) << answer.substr(0, 300);
+  EXPECT_NE(answer.find("the server is shutting down"), std::string::npos) << answer.substr(0, 300);
+  const std::string log = Slurp(s.log_path());
+  size_t stopped = 0;
+  for (size_t p = log.find("\"route\":\"/v1/maps/{map}/match\",\"status\":503"); p != std::string::npos;
+       p = log.find("\"route\":\"/v1/maps/{map}/match\",\"status\":503", p + 1))
+    ++stopped;
+  EXPECT_EQ(stopped, 3u) << "the two abandoned matches and the one at shutdown end as 503: " << log;
+}
+
 }  // namespace

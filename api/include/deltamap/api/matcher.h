@@ -32,6 +32,9 @@ struct MatchParams {
   int lag = -1;                    // the filter's fixed lag (-1 = 3)
   std::vector<double> velocities;  // SeqMatch slopes; empty = the straight diagonal
   bool ranked = false;             // the caller lists each frame's top-K (SeqMatch's candidates)
+  // Looked at every few dozen frames; once stopped, MatchQuery returns
+  // stop->status(). Null: runs to the end.
+  StopToken* stop = nullptr;
 };
 
 // The method MatchQuery runs for these parameters on this map (see
@@ -48,8 +51,9 @@ Result<std::vector<FrameAnswer>> MatchQuery(const MapSnapshot& map, index::Matri
 // them) and the stored vectors of traverse `traverse`: query frames x
 // reference frames, float32, NaN where either side has no descriptor (the
 // boundary frames). For looking at, not for matching.
-// kUnprocessable when the matrix would exceed max_entries.
+// kUnprocessable when the matrix would exceed max_entries; stop->status()
+// once `stop` is stopped (looked at every 256 query frames).
 Result<index::Matrix> DistanceMatrix(const MapSnapshot& map, index::MatrixView frames, size_t traverse,
-                                     size_t max_entries);
+                                     size_t max_entries, StopToken* stop = nullptr);
 
 }  // namespace deltamap::api

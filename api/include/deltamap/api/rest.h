@@ -26,6 +26,7 @@
 #include "deltamap/api/map_store.h"
 #include "deltamap/api/session.h"
 #include "deltamap/base/status.h"
+#include "deltamap/base/stop.h"
 
 namespace deltamap::api {
 
@@ -38,6 +39,9 @@ struct HttpRequest {
   std::map<std::string, std::string> headers;  // lower-case names
   std::string body;
   std::string request_id;
+  // Set by the server for work it may stop (kHeavy routes): the client
+  // went away, the server shuts down, or the deadline passed. Not owned.
+  StopToken* stop = nullptr;
   std::string header(const std::string& name) const {
     auto it = headers.find(name);
     return it == headers.end() ? std::string() : it->second;
@@ -112,6 +116,25 @@ struct RestOptions {
   std::function<void(const std::string& what, const std::string& detail)> log_error;
 };
 
+// Where the server runs a route's handler. kProbe: at once, where the
+// connection is served (probes answer while everything else is busy);
+// kInteractive: the worker pool (sessions, map reads and writes); kHeavy:
+// the bounded work pool with admission, a deadline and cancellation
+// (batch matches, distance matrices).
+enum class Lane { kProbe, kInteractive, kHeavy };
+
+// What a kHeavy request will cost, from its header and body before any of
+// it is parsed: frames (exact for .npy and raw bodies, an upper bound for
+// JSON), candidates per frame, the map's stored rows, the estimated memory
+// peak and the work (frames x candidates x rows, a relative figure).
+struct WorkEstimate {
+  uint64_t frames = 0;
+  uint64_t candidates = 0;
+  uint64_t map_rows = 0;
+  uint64_t peak_bytes = 0;
+  double work = 0;
+};
+
 class BuildPool;
 struct RouteMatch;
 
@@ -126,6 +149,11 @@ class RestApi {
   // server asks before it reads a body, so a request that will be refused
   // never has its body read or gets "100 Continue".
   std::optional<HttpResponse> Admit(const HttpRequest& head) const;
+
+  static Lane LaneOf(const std::string& method, const std::string& path);
+  // The estimate of a kHeavy request (its body read); zeros for an unknown
+  // map or a body that cannot be sized (the handler will refuse it).
+  WorkEstimate Estimate(const HttpRequest& req) const;
 
   // Body limit of a route (for answering 413 before reading an oversized body).
   size_t BodyLimit(const std::string& method, const std::string& path) const;

@@ -29,6 +29,7 @@
 #include <vector>
 
 #include "deltamap/base/status.h"
+#include "deltamap/base/stop.h"
 #include "deltamap/index/matrix.h"
 #include "deltamap/index/nn_index.h"
 
@@ -49,6 +50,9 @@ struct SeqMatchOptions {
   // than ratio_window/2 frames from the match. Default: 10 (OpenSeqSLAM's Rwindow).
   int ratio_window = 10;
   int top_k = 1;  // ranked references kept per query (for recall@K). Default: 1.
+  // SeqMatchCandidates looks at it before each query row; once stopped it
+  // scores no more rows and returns stop->status(). Null: never stops.
+  StopToken* stop = nullptr;
 };
 
 struct SeqMatch {

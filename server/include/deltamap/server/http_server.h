@@ -27,7 +27,17 @@ struct ServerOptions {
   std::string host = "127.0.0.1";
   uint16_t port = 8080;  // 0 = any free port (see port())
   int io_threads = 1;
-  int workers = 2;
+  int workers = 2;  // sessions, map reads and writes (api::Lane::kInteractive)
+  // Batch matches and distance matrices (api::Lane::kHeavy) run on their own
+  // threads. At most heavy_queue wait (429 with Retry-After beyond), their
+  // estimated peaks (api::WorkEstimate) together within heavy_memory_bytes
+  // (429, or 413 for one that can never fit), each stopped with 503 after
+  // work_deadline_s, when its client closes the connection, or at the end of
+  // the shutdown grace.
+  int heavy_workers = 1;
+  size_t heavy_queue = 16;
+  uint64_t heavy_memory_bytes = uint64_t{1} << 30;
+  double work_deadline_s = 120;
   // A request's header must arrive within read_timeout_s of its first
   // byte being awaited; its body may not stall for more than read_timeout_s,
   // and the whole request (header and body) must arrive within
