@@ -42,7 +42,8 @@ Status MapStore::Impl::CheckCommittable(const std::string& map, const Entry& e, 
     *manifest = it->second;
     cfg = e.record.config;
   }
-  return CheckStagedFrames(cfg, traverse, *manifest);
+  DELTAMAP_RETURN_IF_ERROR(CheckStagedFrames(cfg, traverse, *manifest));
+  return AdmitWrite(BuildBytes(StagedRows(*manifest), cfg), "committing traverse '" + traverse + "' of map '" + map + "'");
 }
 
 // Staging manifests whose staging file does not exist (a store restored
@@ -113,8 +114,20 @@ Result<std::unique_ptr<MapStore>> MapStore::Open(const MapStoreOptions& opts) {
   I.opts = opts;
   storage::StoreOptions so;
   so.sync_commits = opts.sync;
-  so.engine = opts.engine ? opts.engine : storage::Engine::Create();
+  storage::Engine::Options eo;
+  eo.compaction_buffer_bytes = opts.disk_reserve_bytes / 2;
+  so.engine = opts.engine ? opts.engine : storage::Engine::Create(eo);
   I.engine = so.engine;
+  if (opts.disk_reserve_bytes > 0) {
+    storage::DiskSpace::Options dso{opts.path, opts.disk_reserve_bytes, opts.disk_reserve_bytes / 2};
+    DELTAMAP_ASSIGN_OR_RETURN(I.disk, storage::DiskSpace::Open(dso));
+    if (const auto st = I.disk->state(); !st.writable) {
+      I.Log("disk_full_at_start", "",
+            std::to_string(st.free_bytes >> 20) + " MiB free, below the reserve of " +
+                std::to_string(st.floor_bytes >> 20) +
+                " MiB: serving read-only (reads, sessions, deletions) until space returns");
+    }
+  }
   DELTAMAP_ASSIGN_OR_RETURN(I.catalog,
                             Catalog::Open(opts.path, so, [&I](const std::string& d) { I.Log("cleaned", "", d); }));
   DELTAMAP_RETURN_IF_ERROR(I.LoadAll());
@@ -126,6 +139,7 @@ Status MapStore::CreateMap(const std::string& name, const MapConfig& config, boo
   Impl& I = *impl_;
   DELTAMAP_RETURN_IF_ERROR(CheckName("map", name));
   DELTAMAP_RETURN_IF_ERROR(ValidateMapConfig(config));
+  DELTAMAP_RETURN_IF_ERROR(I.AdmitWrite(uint64_t{4} << 20, "creating map '" + name + "'"));
   std::lock_guard<std::mutex> c(I.catalog_mu);
   if (!I.catalog) return Status::Unavailable("store is closed");
   {
@@ -175,6 +189,7 @@ Status MapStore::DeleteMap(const std::string& name) {
   DELTAMAP_ASSIGN_OR_RETURN(auto e, I.Require(name));
   std::lock_guard<std::mutex> w(e->write_mu);
   if (Status st = I.Writable(name, *e); !st.ok() && e->state != MapState::kFailed) return st;
+  I.BeforeDelete();  // on a full disk the catalog's write needs the ballast's room
   if (e->kv) DELTAMAP_RETURN_IF_ERROR(e->kv->Close());
   DELTAMAP_RETURN_IF_ERROR(
       I.catalog->Remove(name, e->record.id, [&I, &name](const std::string& d) { I.Log("delete_pending", name, d); }));
@@ -209,6 +224,9 @@ Result<ChunkResult> MapStore::PutChunk(const std::string& map, const std::string
   if (FindTraverse(e->record, traverse) >= 0) {
     return Status::AlreadyExists("traverse '" + traverse + "' is already committed; delete it first");
   }
+  DELTAMAP_RETURN_IF_ERROR(
+      I.AdmitWrite(frames.rows() * frames.dim() * sizeof(float) * 2 + (uint64_t{1} << 20),
+                   "staging " + std::to_string(frames.rows()) + " frames of traverse '" + traverse + "'"));
   const uint64_t hash = ChunkHash(frames);
   Manifest current;
   {
@@ -265,7 +283,7 @@ Status MapStore::CheckCommit(const std::string& map, const std::string& traverse
   DELTAMAP_RETURN_IF_ERROR(CheckName("traverse", traverse));
   DELTAMAP_ASSIGN_OR_RETURN(auto e, impl_->Require(map));
   Manifest manifest;
-  return impl_->CheckCommittable(map, *e, traverse, &manifest);
+  return impl_->CheckCommittable(map, *e, traverse, &manifest);  // (the disk too)
 }
 
 Result<MapStatus> MapStore::Commit(const std::string& map, const std::string& traverse, const ProgressFn& progress) {
@@ -309,7 +327,10 @@ Result<MapStatus> MapStore::Commit(const std::string& map, const std::string& tr
 Result<bool> MapStore::DeleteNeedsRebuild(const std::string& map, const std::string& traverse) const {
   DELTAMAP_ASSIGN_OR_RETURN(auto e, impl_->Require(map));
   std::lock_guard<std::mutex> l(impl_->mu);
-  if (FindTraverse(e->record, traverse) >= 0) return true;
+  if (const int64_t pos = FindTraverse(e->record, traverse); pos >= 0) {
+    DELTAMAP_RETURN_IF_ERROR(impl_->AdmitRebuild(map, *e, static_cast<size_t>(pos)));
+    return true;
+  }
   if (e->staging.count(traverse)) return false;
   return Status::NotFound("traverse '" + traverse + "' does not exist in map '" + map + "'");
 }
@@ -326,6 +347,11 @@ Status MapStore::DeleteTraverse(const std::string& map, const std::string& trave
     std::lock_guard<std::mutex> l(I.mu);
     const bool staged = e->staging.count(traverse) > 0;
     if (pos < 0 && !staged) return Status::NotFound("traverse '" + traverse + "' does not exist in map '" + map + "'");
+    if (pos >= 0) {
+      DELTAMAP_RETURN_IF_ERROR(I.AdmitRebuild(map, *e, static_cast<size_t>(pos)));
+    } else {
+      I.BeforeDelete();
+    }
     old = e->snapshot;
     if (pos >= 0) I.Claim(*e, "index");
   }
@@ -369,6 +395,8 @@ Status MapStore::PutFrameAttribute(const std::string& map, const std::string& tr
   if (!std::all_of(values.begin(), values.end(), [](double v) { return std::isfinite(v); })) {
     return Status::Unprocessable(std::string(what) + " contain NaN or Inf");
   }
+  DELTAMAP_RETURN_IF_ERROR(I.AdmitWrite(values.size() * sizeof(double) * 2 + (uint64_t{1} << 20),
+                                        std::string("storing the ") + what + " of traverse '" + traverse + "'"));
   MapRecord rec = e->record;
   (attr == Attribute::kPositions ? rec.traverses[t].has_positions : rec.traverses[t].has_frame_ids) = true;
   rec.generation += 1;
@@ -427,6 +455,16 @@ std::vector<MapStatus> MapStore::List() const {
 }
 
 uint64_t MapStore::staged_bytes() const { return impl_->staged_bytes; }
+
+storage::DiskSpace::State MapStore::disk_state() const {
+  return impl_->disk ? impl_->disk->state() : storage::DiskSpace::State{};
+}
+
+uint64_t MapStore::table_bytes() const { return impl_->engine ? impl_->engine->table_bytes() : 0; }
+
+void MapStore::RefreshDiskSpace() {
+  if (impl_->disk) impl_->disk->Refresh();
+}
 
 void MapStore::CancelBuilds() { impl_->cancel_builds = true; }
 

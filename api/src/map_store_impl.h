@@ -50,6 +50,7 @@ struct MapStore::Impl {
   std::shared_ptr<storage::Engine> engine;  // shared by the catalog and every map's store
   std::mutex catalog_mu;
   std::unique_ptr<Catalog> catalog;
+  std::unique_ptr<storage::DiskSpace> disk;  // null without a reserve
   mutable std::mutex mu;
   std::map<std::string, std::shared_ptr<Entry>> maps;
   std::atomic<uint64_t> staged_bytes{0};   // counted against opts.max_staging_bytes
@@ -62,6 +63,28 @@ struct MapStore::Impl {
     if (it == e.staging.end()) return;
     staged_bytes -= PayloadBytes(it->second, e.record.config.dim);
     e.staging.erase(it);
+  }
+
+  // Ok when `bytes` more fit above the disk reserve (always without one).
+  Status AdmitWrite(uint64_t bytes, const std::string& what) const {
+    return disk ? disk->Admit(bytes, what) : Status::Ok();
+  }
+  // REQUIRES: mu held. A rebuild without committed traverse `pos` writes
+  // the other traverses' rows again.
+  Status AdmitRebuild(const std::string& map, const Entry& e, size_t pos) const {
+    const uint64_t rest = e.snapshot->rows() - e.record.traverses[pos].rows;
+    return AdmitWrite(BuildBytes(rest, e.record.config),
+                      "rebuilding map '" + map + "' without traverse '" + e.record.traverses[pos].name + "'");
+  }
+  void BeforeDelete() {
+    if (disk) disk->BeforeDelete();
+  }
+  // What a build of `rows` more rows writes: its vectors (as stored: k or D
+  // floats), the index blob, each written to the WAL and then a table, and
+  // RocksDB's new files.
+  static uint64_t BuildBytes(uint64_t rows, const MapConfig& c) {
+    const uint64_t width = c.pca_components > 0 ? std::min<uint64_t>(c.pca_components, c.dim) : c.dim;
+    return rows * (width * sizeof(float) * 2 + 32) + (uint64_t{4} << 20);
   }
 
   void Log(const std::string& ev, const std::string& map, const std::string& detail) const {

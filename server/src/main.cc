@@ -58,6 +58,10 @@ const Flag kFlags[] = {
     {"max-batch-frames", "1000", "frames per session batch at most", false},
     {"max-body-bytes", "268435456", "upload body limit (traverses, chunks, match)", false},
     {"shutdown-grace", "25", "seconds to drain requests on SIGTERM", false},
+    {"disk-reserve", "268435456",
+     "bytes kept free on --data-dir's file system: writes that would leave less get 507 (deletions go on); half of "
+     "it is held in a ballast file for deletions on a disk that fills anyway (0 = no checks)",
+     false},
     {"max-staging-bytes", "0", "bytes of uploads in progress over all maps at most (507 beyond; 0 = no quota)", false},
     {"max-connections", "4096", "open connections at most (503 beyond; keep the fd limit above it)", false},
     {"request-timeout", "600", "seconds a request's header and body may take to arrive in all (408 beyond)", false},
@@ -211,6 +215,7 @@ deltamap::api::MapStoreOptions StoreOptionsOf(const Config& cfg) {
   deltamap::api::MapStoreOptions mo;
   mo.path = cfg.at("data-dir");
   mo.max_staging_bytes = static_cast<uint64_t>(Num(cfg, "max-staging-bytes"));
+  mo.disk_reserve_bytes = static_cast<uint64_t>(Num(cfg, "disk-reserve"));
   mo.log = [](const std::string& ev, const std::string& map, const std::string& detail) {
     Log("warn", ev, {{"map", map}, {"detail", detail}});
   };
@@ -282,9 +287,10 @@ deltamap::api::RestOptions RestOptionsOf(const Config& cfg, deltamap::api::ApiOb
 
 // Expires idle sessions and refreshes the gauges once a second until *stop.
 void Housekeeping(const std::atomic<bool>& stop, deltamap::api::SessionManager& sessions,
-                  const deltamap::api::MapStore& store, const std::string& data_dir,
+                  deltamap::api::MapStore& store, const std::string& data_dir,
                   deltamap::server::Metrics& metrics) {
   bool metrics_reported_errors = false;  // log a storage error once, when it starts
+  bool was_writable = true;              // log a full disk once, when it starts
   for (int tick = 0; !stop; ++tick) {
     // Freed memory back to the kernel once a minute: sessions, uploads and
     // builds churn through glibc's per-thread arenas, which otherwise keep
@@ -299,6 +305,17 @@ void Housekeeping(const std::atomic<bool>& stop, deltamap::api::SessionManager& 
       metrics.SetDataDirSpace(static_cast<double>(fs.f_bavail) * static_cast<double>(fs.f_frsize),
                               static_cast<double>(fs.f_blocks) * static_cast<double>(fs.f_frsize));
     }
+    store.RefreshDiskSpace();
+    const auto disk = store.disk_state();
+    metrics.SetDiskReserve(static_cast<double>(disk.floor_bytes), static_cast<double>(disk.ballast_bytes),
+                           static_cast<double>(store.table_bytes()), disk.writable);
+    if (!disk.writable && was_writable) {
+      Log("error", "disk full: writes refused until space returns",
+          {{"free_bytes", disk.free_bytes}, {"reserve_bytes", disk.floor_bytes}});
+    } else if (disk.writable && !was_writable) {
+      Log("info", "disk space is back: writes admitted", {{"free_bytes", disk.free_bytes}});
+    }
+    was_writable = disk.writable;
     const size_t errors = store.storage_errors();
     if (errors && !metrics_reported_errors) Log("error", "storage error: writes stopped", {{"databases", errors}});
     metrics_reported_errors = errors > 0;

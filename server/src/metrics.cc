@@ -99,7 +99,8 @@ struct Metrics::Impl {
                               .Add({});
   Family<Gauge>& data_dir = prometheus::BuildGauge()
                                 .Name("deltamap_data_dir_bytes")
-                                .Help("The data directory's file system: free (to unprivileged users) and total")
+                                .Help("The data directory's file system: free (to unprivileged users), total, the reserve kept free for "
+                                      "deletions (writes below it get 507), the ballast file held and RocksDB's table files")
                                 .Register(*reg);
   Family<Gauge>& follower = prometheus::BuildGauge()
                                 .Name("deltamap_follower_backup")
@@ -114,6 +115,15 @@ struct Metrics::Impl {
                               .Add({});
   Gauge& data_free = data_dir.Add({{"kind", "free"}});
   Gauge& data_total = data_dir.Add({{"kind", "total"}});
+  Gauge& data_floor = data_dir.Add({{"kind", "reserve"}});
+  Gauge& data_ballast = data_dir.Add({{"kind", "ballast"}});
+  Gauge& data_tables = data_dir.Add({{"kind", "tables"}});
+  Gauge& writable = prometheus::BuildGauge()
+                        .Name("deltamap_writes_admitted")
+                        .Help("Whether writes are admitted: the data directory has room above its reserve (1), or is "
+                              "full (0; reads, sessions and deletions go on)")
+                        .Register(*reg)
+                        .Add({});
   Family<Gauge>& points =
       prometheus::BuildGauge().Name("deltamap_index_points").Help("Vectors in each map's index").Register(*reg);
   Family<Gauge>& progress = prometheus::BuildGauge()
@@ -242,6 +252,13 @@ void Metrics::SetMaps(const std::vector<api::MapStatus>& maps) {
 void Metrics::SetDataDirSpace(double free_bytes, double total_bytes) {
   impl_->data_free.Set(free_bytes);
   impl_->data_total.Set(total_bytes);
+}
+
+void Metrics::SetDiskReserve(double floor_bytes, double ballast_bytes, double table_bytes, bool writable) {
+  impl_->data_tables.Set(table_bytes);
+  impl_->data_floor.Set(floor_bytes);
+  impl_->data_ballast.Set(ballast_bytes);
+  impl_->writable.Set(writable ? 1 : 0);
 }
 
 void Metrics::SetFollower(double serving, double newest, bool failing) {

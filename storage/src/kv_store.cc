@@ -5,6 +5,7 @@
 #include <rocksdb/db.h>
 #include <rocksdb/options.h>
 #include <rocksdb/slice_transform.h>
+#include <rocksdb/sst_file_manager.h>
 #include <rocksdb/table.h>
 #include <rocksdb/utilities/backup_engine.h>
 #include <rocksdb/utilities/checkpoint.h>
@@ -12,6 +13,8 @@
 #include <rocksdb/write_buffer_manager.h>
 
 #include <atomic>
+#include <cstdarg>
+#include <cstdio>
 #include <mutex>
 #include <tuple>
 #include <vector>
@@ -37,11 +40,31 @@ Status FromRocks(const rocksdb::Status& s, const std::string& what) {
   return Status::Internal(msg);
 }
 
+// RocksDB's info log, to stderr (warnings and errors only) instead of a LOG
+// file in the data directory: on a full disk Debian's RocksDB asserts on
+// the LOG file's next append after a failed one (writable_file_writer.h,
+// sync_without_flush_called_), even during DB::Close.
+class StderrLogger : public rocksdb::Logger {
+ public:
+  StderrLogger() : rocksdb::Logger(rocksdb::InfoLogLevel::WARN_LEVEL) {}
+  using rocksdb::Logger::Logv;
+  void Logv(const char* format, va_list ap) override {
+    char line[1024];
+    std::vsnprintf(line, sizeof(line), format, ap);
+    std::fprintf(stderr, "rocksdb: %s\n", line);
+  }
+};
+
 }  // namespace
 
 struct Engine::Impl {
   std::shared_ptr<rocksdb::Cache> cache;
   std::shared_ptr<rocksdb::WriteBufferManager> write_buffers;
+  // Every store's table files, so that RocksDB's compactions (which check
+  // free space against their size plus this buffer before they start) and
+  // the metrics see one figure.
+  std::shared_ptr<rocksdb::SstFileManager> sst;
+  std::shared_ptr<rocksdb::Logger> log = std::make_shared<StderrLogger>();
   rocksdb::Env* env = nullptr;
 };
 
@@ -53,10 +76,13 @@ std::shared_ptr<Engine> Engine::Create(const Options& opts) {
   e->impl_->cache = rocksdb::NewLRUCache(opts.block_cache_bytes);
   e->impl_->write_buffers = std::make_shared<rocksdb::WriteBufferManager>(opts.write_buffer_bytes);
   e->impl_->env = opts.env;
+  e->impl_->sst.reset(rocksdb::NewSstFileManager(opts.env ? opts.env : rocksdb::Env::Default()));
+  if (opts.compaction_buffer_bytes) e->impl_->sst->SetCompactionBufferSize(opts.compaction_buffer_bytes);
   return e;
 }
 
 size_t Engine::cache_usage() const { return impl_->cache->GetUsage(); }
+uint64_t Engine::table_bytes() const { return impl_->sst->GetTotalSize(); }
 void Engine::ReleaseUnusedCache() { impl_->cache->EraseUnRefEntries(); }
 
 // Operations are recorded with a column family index and bound to handles at
@@ -156,6 +182,8 @@ Result<std::unique_ptr<KvStore>> KvStore::Open(const StoreOptions& opts) {
   dbo.stats_persist_period_sec = 0;
   const std::shared_ptr<Engine> engine = opts.engine ? opts.engine : Engine::Create();
   dbo.write_buffer_manager = engine->impl().write_buffers;
+  dbo.sst_file_manager = engine->impl().sst;
+  dbo.info_log = engine->impl().log;
   if (engine->impl().env) dbo.env = engine->impl().env;
   rocksdb::BlockBasedTableOptions table;
   table.block_cache = engine->impl().cache;

@@ -3,6 +3,7 @@
 // and the resident memory of the served map.
 //
 //   bench_store ingest --dir DIR [--n 1000000] [--dim 4096] [--k 128] [--chunk 1000] [--index auto|exact|flann]
+//                      [--disk-reserve 268435456]
 //   bench_store open --dir DIR
 //   bench_store session-recall --dir DIR [--vehicles 16] [--frames 1000] [--noise 0.3] [--sequence filter|seqmatch]
 //                              [--compare-dense 1] [--oracle 0]
@@ -43,9 +44,12 @@ double RssMb() {
   return 0;
 }
 
-std::unique_ptr<api::MapStore> OpenStore(const std::string& dir) {
+// --disk-reserve BYTES: the free-space accounting deltamapd runs with
+// (its default, 256 MiB); 0 turns it off, as the library's default.
+std::unique_ptr<api::MapStore> OpenStore(const std::string& dir, uint64_t disk_reserve = 0) {
   api::MapStoreOptions o;
   o.path = dir;
+  o.disk_reserve_bytes = disk_reserve;
   auto store = api::MapStore::Open(o);
   if (!store.ok()) {
     std::fprintf(stderr, "%s\n", store.status().ToString().c_str());
@@ -65,7 +69,7 @@ int Ingest(int argc, char** argv) {
     std::fprintf(stderr, "usage: bench_store ingest --dir DIR [...]\n");
     return 2;
   }
-  auto store = OpenStore(dir);
+  auto store = OpenStore(dir, std::stoull(bench::Flag(argc, argv, "--disk-reserve", "268435456")));
   if (!store) return 1;
   api::MapConfig cfg;
   cfg.dim = static_cast<uint32_t>(dim);

@@ -18,3 +18,10 @@ target_link_libraries(deltamap_kill_tests PRIVATE deltamap_clients_online deltam
 target_compile_definitions(deltamap_kill_tests PRIVATE DELTAMAP_SERVER_BIN="$<TARGET_FILE:deltamapd>")
 add_dependencies(deltamap_kill_tests deltamapd)
 gtest_discover_tests(deltamap_kill_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
+
+# A full disk for real: a tmpfs as --data-dir (needs root to mount).
+add_executable(deltamap_disk_full_tests disk_full_test.cc)
+target_link_libraries(deltamap_disk_full_tests PRIVATE deltamap_clients_online deltamap_index GTest::gtest_main)
+target_compile_definitions(deltamap_disk_full_tests PRIVATE DELTAMAP_SERVER_BIN="$<TARGET_FILE:deltamapd>")
+add_dependencies(deltamap_disk_full_tests deltamapd)
+gtest_discover_tests(deltamap_disk_full_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)

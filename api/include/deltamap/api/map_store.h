@@ -29,6 +29,7 @@
 #include "deltamap/api/map_types.h"
 #include "deltamap/base/status.h"
 #include "deltamap/index/matrix.h"
+#include "deltamap/storage/disk_space.h"
 #include "deltamap/storage/kv_store.h"
 
 namespace deltamap::api {
@@ -50,6 +51,12 @@ struct MapStoreOptions {
   // (float32 payload). A chunk beyond it is kInsufficientStorage (507).
   // Default: 0 = no quota.
   uint64_t max_staging_bytes = 0;
+  // Free space kept on the data directory's file system (storage::DiskSpace):
+  // a write that would leave less is kInsufficientStorage naming what to
+  // free, and a ballast file of half of it is held for deletions on a disk
+  // that fills anyway. 0 = no checks (the library's default; deltamapd's
+  // --disk-reserve is 256 MiB).
+  uint64_t disk_reserve_bytes = 0;
 };
 
 using ProgressFn = std::function<void(const std::string& phase, double fraction)>;
@@ -107,6 +114,13 @@ class MapStore {
   // Makes every running and later build stop at its next step (shutdown).
   // Cannot be undone; the store still reads and takes short writes.
   void CancelBuilds();
+  // The data directory's free space and whether writes are admitted; zeros
+  // (writable) without a reserve.
+  storage::DiskSpace::State disk_state() const;
+  // Once a second: makes the ballast again once it fits.
+  void RefreshDiskSpace();
+  // Bytes of RocksDB table files over the catalog and every map.
+  uint64_t table_bytes() const;
 
   // Consistent copy of the whole store into `dir` (RocksDB checkpoints, hard
   // links on the same filesystem); MapStore::Open(dir) opens it as it is.

@@ -29,6 +29,10 @@ class Metrics : public api::ApiObserver {
   // series of maps no longer listed are removed.
   void SetMaps(const std::vector<api::MapStatus>& maps);
   void SetDataDirSpace(double free_bytes, double total_bytes);  // the file system of --data-dir
+  // The disk reserve: the free space below which writes are refused (with
+  // a released ballast, that too), the ballast held, and whether writes
+  // are admitted now.
+  void SetDiskReserve(double floor_bytes, double ballast_bytes, double table_bytes, bool writable);
   // A follower's backup ids (serving, newest seen) and whether its last poll failed.
   void SetFollower(double serving, double newest, bool failing);
   // api::ApiObserver

@@ -42,12 +42,17 @@ class Engine {
     // Memtables of every store together; beyond it they flush early.
     size_t write_buffer_bytes = size_t{256} << 20;
     rocksdb::Env* env = nullptr;  // not owned; null = the default Env (tests inject faults here)
+    // Free space a compaction leaves untouched: RocksDB does not start one
+    // that would not fit with this much to spare. 0 = RocksDB's default.
+    uint64_t compaction_buffer_bytes = 0;
   };
   static std::shared_ptr<Engine> Create(const Options& opts);
   static std::shared_ptr<Engine> Create() { return Create(Options{}); }
   ~Engine();
   // Bytes the shared block cache holds.
   size_t cache_usage() const;
+  // Bytes of table files of every store (RocksDB's SstFileManager).
+  uint64_t table_bytes() const;
   // Drops every cache entry no reader holds. A closed store's blocks stay in
   // the shared cache until evicted (nothing tells its keys apart), so a
   // caller that closes a store for good (a deleted map) calls this, or
