@@ -34,6 +34,7 @@ add_library(deltamap_api STATIC
   src/place_match.cc
   src/sequence_stage.cc
   src/session.cc
+  src/session_memory.cc
   src/stage_dense_filter.cc
   src/stage_raw.cc
   src/stage_seqmatch.cc

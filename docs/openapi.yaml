@@ -199,17 +199,18 @@ components:
     SessionOpened:
       type: object
       additionalProperties: false
-      required: [session_id, expires_in_s, map, generation, search]
+      required: [session_id, expires_in_s, map, generation, search, memory_bytes]
       properties:
         session_id: {type: string}
         expires_in_s: {type: number}
         map: {type: string}
         generation: {type: integer}
         search: {type: string, enum: [global, tracking]}
+        memory_bytes: {type: integer, description: "the session's estimated memory, charged to the node's (--session-memory) and its key's (--session-memory-per-key) budgets"}
     SessionState:
       type: object
       additionalProperties: false
-      required: [session_id, map, generation, next_seq, expires_in_s, search, tracking, global_searches, local_searches]
+      required: [session_id, map, generation, next_seq, expires_in_s, search, tracking, global_searches, local_searches, memory_bytes]
       properties:
         session_id: {type: string}
         map: {type: string}
@@ -220,6 +221,7 @@ components:
         tracking: {type: boolean}
         global_searches: {type: integer}
         local_searches: {type: integer}
+        memory_bytes: {type: integer}
     Closed:
       type: object
       additionalProperties: false

@@ -14,7 +14,12 @@ HttpResponse OpenSession(const Call& c) {
   auto opts = wire::DecodeSessionOptions(c.req.body);
   if (!opts.ok()) return Fail(c, opts.status());
   double retry = 0;
-  auto s = c.svc.sessions.Open(map, *opts, &retry);
+  // The owner whose session budget it is charged to: the key presented.
+  const std::string key = BearerKey(c.req);
+  const std::string owner = !c.svc.opts.admin_key.empty() && KeyEquals(key, c.svc.opts.admin_key)       ? "admin"
+                            : !c.svc.opts.vehicle_key.empty() && KeyEquals(key, c.svc.opts.vehicle_key) ? "vehicle"
+                                                                                                          : "";
+  auto s = c.svc.sessions.Open(map, *opts, &retry, owner);
   if (!s.ok()) {
     HttpResponse r = Fail(c, s.status());
     if (s.status().code() == StatusCode::kResourceExhausted) {

@@ -30,7 +30,23 @@ std::string SessionManager::NewSessionId(const std::string& map) const {
   return id;
 }
 
-Result<SessionInfo> SessionManager::Open(const std::string& map, const SessionOptions& opts, double* retry_after_s) {
+void SessionManager::Charge(const Session& s, bool add) {
+  if (add) {
+    bytes_ += s.bytes;
+    owner_bytes_[s.owner] += s.bytes;
+    return;
+  }
+  bytes_ -= s.bytes;
+  auto it = owner_bytes_.find(s.owner);
+  if (it != owner_bytes_.end() && (it->second -= s.bytes) == 0) owner_bytes_.erase(it);
+}
+
+namespace {
+std::string MiB(uint64_t b) { return std::to_string((b + (1 << 20) - 1) >> 20) + " MiB"; }
+}  // namespace
+
+Result<SessionInfo> SessionManager::Open(const std::string& map, const SessionOptions& opts, double* retry_after_s,
+                                         const std::string& owner) {
   if (opts.seqmatch_length < 0 || opts.seqmatch_length > 1000)
     return Status::InvalidArgument("seqmatch_length must be in [0, 1000]");
   if (opts.candidates < 1 || opts.candidates > 1000) return Status::InvalidArgument("candidates must be in [1, 1000]");
@@ -57,13 +73,29 @@ Result<SessionInfo> SessionManager::Open(const std::string& map, const SessionOp
   }
   if (opts.lag < -1 || opts.lag > 20) return Status::InvalidArgument("lag must be in [0, 20] (or -1 for 3)");
   DELTAMAP_RETURN_IF_ERROR(CheckVelocities(opts.velocities));
+  const uint64_t bytes = EstimateSessionBytes(*snap, opts, limits_.max_batch_frames);
   Expire();
   std::lock_guard<std::mutex> l(mu_);
   if (sessions_.size() >= limits_.max_sessions) {
     if (retry_after_s) *retry_after_s = std::max(1.0, limits_.idle_ttl_s / 10);
     return Status::ResourceExhausted("too many sessions (" + std::to_string(limits_.max_sessions) + ")");
   }
+  const std::string who = owner.empty() ? "sessions" : "the " + owner + " key's sessions";
+  if (limits_.memory_bytes_per_owner && owner_bytes_[owner] + bytes > limits_.memory_bytes_per_owner) {
+    return Status::FailedPrecondition(
+        "this session would hold about " + MiB(bytes) + ", and " + who + " hold " + MiB(owner_bytes_[owner]) +
+        " of their budget of " + MiB(limits_.memory_bytes_per_owner) +
+        " (--session-memory-per-key); close sessions, or ask for less (a smaller lag, seqmatch)");
+  }
+  if (limits_.memory_bytes && bytes_ + bytes > limits_.memory_bytes) {
+    if (retry_after_s) *retry_after_s = std::max(1.0, limits_.idle_ttl_s / 10);
+    return Status::ResourceExhausted("this session would hold about " + MiB(bytes) + ", and the open sessions hold " +
+                                     MiB(bytes_) + " of the node's session memory budget of " +
+                                     MiB(limits_.memory_bytes) + " (--session-memory); retry later");
+  }
   auto s = std::make_shared<Session>();
+  s->owner = owner;
+  s->bytes = bytes;
   s->id = NewSessionId(map);
   s->map = map;
   s->opts = opts;
@@ -72,6 +104,7 @@ Result<SessionInfo> SessionManager::Open(const std::string& map, const SessionOp
   s->stream = std::make_unique<FrameStream>(snap, opts);
   s->last_used = Now();
   sessions_[s->id] = s;
+  Charge(*s, true);
   SessionInfo info;
   info.id = s->id;
   info.map = map;
@@ -80,6 +113,7 @@ Result<SessionInfo> SessionManager::Open(const std::string& map, const SessionOp
   info.expires_in_s = limits_.idle_ttl_s;
   info.options = opts;
   info.search = s->stream->search_mode();
+  info.memory_bytes = bytes;
   return info;
 }
 
@@ -156,6 +190,7 @@ SessionInfo SessionManager::InfoOf(const Session& s) const {
   info.tracking = s.stream->tracking();
   info.global_searches = s.stream->global_searches();
   info.local_searches = s.stream->local_searches();
+  info.memory_bytes = s.bytes;
   return info;
 }
 
@@ -194,7 +229,10 @@ Result<std::vector<FrameAnswer>> SessionManager::Trace(const std::string& id, ui
 
 Status SessionManager::Close(const std::string& id) {
   std::lock_guard<std::mutex> l(mu_);
-  if (sessions_.erase(id) == 0) return Status::NotFound("session '" + id + "' does not exist (or expired)");
+  auto it = sessions_.find(id);
+  if (it == sessions_.end()) return Status::NotFound("session '" + id + "' does not exist (or expired)");
+  Charge(*it->second, false);
+  sessions_.erase(it);
   return Status::Ok();
 }
 
@@ -204,6 +242,7 @@ size_t SessionManager::Expire() {
   size_t n = 0;
   for (auto it = sessions_.begin(); it != sessions_.end();) {
     if (now - it->second->last_used > limits_.idle_ttl_s) {
+      Charge(*it->second, false);
       it = sessions_.erase(it);
       ++n;
     } else {

@@ -71,7 +71,8 @@ std::string EncodeSessionOpened(const SessionInfo& s) {
                     {"expires_in_s", static_cast<float>(s.expires_in_s)},
                     {"map", s.map},
                     {"generation", s.generation},
-                    {"search", SearchModeName(s.search)}});
+                    {"search", SearchModeName(s.search)},
+                    {"memory_bytes", s.memory_bytes}});
 }
 
 Result<SessionInfo> DecodeSessionOpened(std::string_view body) {
@@ -86,6 +87,7 @@ Result<SessionInfo> DecodeSessionOpened(std::string_view body) {
   DELTAMAP_RETURN_IF_ERROR(ReadUint(j, "generation", &s.generation));
   DELTAMAP_RETURN_IF_ERROR(ReadString(j, "search", &search));
   DELTAMAP_ASSIGN_OR_RETURN(s.search, ParseSearchMode(search));
+  DELTAMAP_RETURN_IF_ERROR(ReadUint(j, "memory_bytes", &s.memory_bytes));
   s.expires_in_s = expires;
   return s;
 }
@@ -101,7 +103,8 @@ OJson SessionStateJson(const SessionInfo& s) {
                {"search", SearchModeName(s.search)},
                {"tracking", s.tracking},
                {"global_searches", s.global_searches},
-               {"local_searches", s.local_searches}};
+               {"local_searches", s.local_searches},
+               {"memory_bytes", s.memory_bytes}};
 }
 
 }  // namespace

@@ -56,6 +56,10 @@ const Flag kFlags[] = {
     {"session-ttl", "300", "seconds before an idle session expires", false},
     {"max-sessions", "1024", "open sessions at most (429 with Retry-After beyond)", false},
     {"max-batch-frames", "1000", "frames per session batch at most", false},
+    {"session-memory", "8589934592", "bytes the open sessions may hold, by their estimates (429 beyond; 0 = no budget)",
+     false},
+    {"session-memory-per-key", "6442450944",
+     "bytes the sessions one key opened may hold (409 beyond: close some first; 0 = no budget)", false},
     {"max-body-bytes", "268435456", "upload body limit (traverses, chunks, match)", false},
     {"shutdown-grace", "25", "seconds to drain requests on SIGTERM", false},
     {"disk-reserve", "268435456",
@@ -381,6 +385,8 @@ int main(int argc, char** argv) {
   lim.idle_ttl_s = Num(cfg, "session-ttl");
   lim.max_sessions = static_cast<size_t>(Num(cfg, "max-sessions"));
   lim.max_batch_frames = static_cast<size_t>(Num(cfg, "max-batch-frames"));
+  lim.memory_bytes = static_cast<uint64_t>(Num(cfg, "session-memory"));
+  lim.memory_bytes_per_owner = static_cast<uint64_t>(Num(cfg, "session-memory-per-key"));
   lim.node_id = NodeId(cfg);
   lim.log = [](const std::string& ev, const std::string& map, const std::string& detail) {
     Log("warn", ev, {{"map", map}, {"detail", detail}});

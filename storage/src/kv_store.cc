@@ -15,6 +15,7 @@
 #include <atomic>
 #include <cstdarg>
 #include <cstdio>
+#include <cstring>
 #include <mutex>
 #include <tuple>
 #include <vector>
@@ -51,6 +52,8 @@ class StderrLogger : public rocksdb::Logger {
   void Logv(const char* format, va_list ap) override {
     char line[1024];
     std::vsnprintf(line, sizeof(line), format, ap);
+    // Every new database logs that its directory did not exist yet.
+    if (std::strstr(line, "Error when reading") && std::strstr(line, " dir NotFound")) return;
     std::fprintf(stderr, "rocksdb: %s\n", line);
   }
 };

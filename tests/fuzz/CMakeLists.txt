@@ -26,3 +26,5 @@ target_include_directories(fuzz_body PRIVATE ${PROJECT_SOURCE_DIR}/api/src)
 # The REST world (a store, build threads) lives for the whole run, so
 # per-input leak checks would only see it; ASan still checks every access.
 deltamap_fuzz_target(fuzz_rest LIBS deltamap_api deltamap_storage FLAGS -detect_leaks=0)
+# The connection layer: raw bytes into a real HttpServer on loopback.
+deltamap_fuzz_target(fuzz_http LIBS deltamap_server deltamap_api deltamap_storage FLAGS -detect_leaks=0)

@@ -145,7 +145,7 @@ void ExpectWritesRefused(dc::HttpClient& c, const char* when) {
 // Reliability III, finding 2: the first write to reach RocksDB on a full
 // disk aborted the process (Debian's RocksDB assertion), and a restart on
 // the still-full disk aborted again.
-TEST(DiskFullTest, AFullDiskIsAnAnswerNotAnAbort) {
+TEST(DaemonDiskFullTest, AFullDiskIsAnAnswerNotAnAbort) {
   TempDir d("deltamap_diskfull");
   const std::string mnt = d.root().string() + "/mnt";
   Tmpfs fs(mnt, 256);

@@ -16,6 +16,7 @@
 #include <cstring>
 #include <thread>
 
+#include "../testing/test_util.h"
 #include "../unit/api/store_test_util.h"
 #include "deltamap/api/rest.h"
 #include "deltamap/api/session.h"
@@ -753,6 +754,52 @@ TEST(ServerHardeningTest, UnfinishedHeadersAreCappedPerAddress) {
   EXPECT_EQ(Send(s.port(), "GET", "/livez").status, 200);
   conns.clear();
   s.Stop();
+}
+
+// Reliability III: heavy work had no admission; now a batch match that can
+// never fit the work memory budget is 413 naming its estimate, and one that
+// finds the queue full is 429 with Retry-After.
+TEST(ServerHardeningTest, HeavyWorkIsAdmittedByItsEstimate) {
+  Server s;
+  ServerOptions so;
+  so.heavy_memory_bytes = 64 * 1024;
+  s.Start(s.dir.path(), {}, so);
+  const index::SyntheticPair pair = api::testing::Pair(300, 32, 5);
+  CreateMapWithTraverse(s.port(), pair.reference);
+  const std::string q = index::EncodeNpy(pair.query.view().Slice(0, 200));
+  const Reply big = Send(s.port(), "POST", "/v1/maps/m/match", q);
+  EXPECT_EQ(big.status, 413) << big.body;
+  EXPECT_NE(big.body.find("200 frames x 10 candidates on 293 rows"), std::string::npos) << big.body;
+  EXPECT_NE(big.body.find("--work-memory"), std::string::npos) << big.body;
+  const Reply small = Send(s.port(), "POST", "/v1/maps/m/match", index::EncodeNpy(pair.query.view().Slice(0, 8)));
+  EXPECT_EQ(small.status, 200) << small.body << ": a small one fits";
+  s.Stop();
+}
+
+TEST(ServerHardeningTest, AFullWorkQueueIsA429WithRetryAfter) {
+  Server s;
+  ServerOptions so;
+  so.heavy_queue = 1;
+  s.Start(s.dir.path(), {}, so);
+  const index::Matrix ref = ::deltamap::testing::Gaussian(3000, 16, 1);
+  CreateMapWithTraverse(s.port(), ref);
+  std::string vel;
+  for (int i = 0; i < 16; ++i) vel += (i ? "," : "") + std::to_string(0.25 + 0.25 * i);
+  const std::string heavy = "/v1/maps/m/match?seqmatch_length=1000&candidates=1000&velocities=" + vel;
+  const std::string q = index::EncodeNpy(::deltamap::testing::Gaussian(150, 16, 2).view());
+  const std::string req = "POST " + heavy + " HTTP/1.1\r\nHost: x\r\nContent-Type: application/x-npy\r\nContent-Length: " +
+                          std::to_string(q.size()) + "\r\n\r\n" + q;
+  RawConn running(s.port()), queued(s.port());
+  running.Send(req);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  queued.Send(req);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  const Reply full = Send(s.port(), "POST", heavy, q);
+  EXPECT_EQ(full.status, 429) << full.body;
+  EXPECT_NE(full.body.find("the work queue is full (1 waiting, --work-queue)"), std::string::npos) << full.body;
+  EXPECT_TRUE(full.headers.count("Retry-After")) << full.body;
+  EXPECT_EQ(Send(s.port(), "GET", "/livez").status, 200);
+  s.Stop();  // the two still admitted stop at the end of the grace (5 s)
 }
 
 }  // namespace

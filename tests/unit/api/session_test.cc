@@ -322,5 +322,50 @@ TEST(SessionTest, TheUnlocalisedSearchBudgetIsTheIndexsAutoBudgetCapped) {
   EXPECT_EQ(SearchChecks(big, o), 0);
 }
 
+// Reliability III: a session opened with the allowed lag 20 on a 20,000-row
+// map costs about 40 MiB, so the 1,024-session cap let one vehicle key hold
+// about 41 GiB. Each session's memory is now estimated at open and charged
+// to the node's budget and to its key's.
+TEST(SessionTest, SessionsAreChargedToTheNodeAndTheirKeysMemoryBudgets) {
+  Fixture f;
+  const auto snap = f.store->Snapshot("m");
+  SessionOptions filter;
+  filter.sequence = SequenceMethod::kFilter;
+  filter.lag = 20;
+  const uint64_t one = EstimateSessionBytes(*snap, filter, 1000);
+  const uint64_t light = EstimateSessionBytes(*snap, SessionOptions{}, 1000);
+  // The dense filter's state over the 1,497 rows dominates, and grows with the lag.
+  EXPECT_GT(one, 1497u * 8 * 11 * 23);
+  SessionOptions lag3 = filter;
+  lag3.lag = 3;
+  EXPECT_LT(EstimateSessionBytes(*snap, lag3, 1000), one);
+  EXPECT_LT(light, one);
+
+  SessionLimits lim;
+  lim.memory_bytes_per_owner = 2 * one + one / 2;  // two fit, a third does not
+  lim.memory_bytes = 3 * one + one / 2;            // three fit over all owners
+  SessionManager sm(*f.store, lim);
+  auto a = sm.Open("m", filter, nullptr, "vehicle");
+  auto b = sm.Open("m", filter, nullptr, "vehicle");
+  ASSERT_OK(a.status());
+  ASSERT_OK(b.status());
+  EXPECT_EQ(a->memory_bytes, one);
+  auto c = sm.Open("m", filter, nullptr, "vehicle");
+  ASSERT_EQ(c.status().code(), StatusCode::kFailedPrecondition) << c.status().ToString();
+  EXPECT_NE(c.status().message().find("the vehicle key's sessions hold"), std::string::npos) << c.status().ToString();
+  EXPECT_NE(c.status().message().find("--session-memory-per-key"), std::string::npos);
+  // Another key has its own budget, up to the node's.
+  ASSERT_OK(sm.Open("m", filter, nullptr, "admin").status());
+  double retry = 0;
+  auto d = sm.Open("m", filter, &retry, "admin");
+  ASSERT_EQ(d.status().code(), StatusCode::kResourceExhausted) << d.status().ToString();
+  EXPECT_NE(d.status().message().find("--session-memory"), std::string::npos);
+  EXPECT_GT(retry, 0);
+  // A closed session gives its bytes back.
+  ASSERT_OK(sm.Close(a->id));
+  ASSERT_OK(sm.Open("m", filter, nullptr, "vehicle").status());
+  EXPECT_EQ(sm.Get(b->id)->memory_bytes, one);
+}
+
 }  // namespace
 }  // namespace deltamap::api

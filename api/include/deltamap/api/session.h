@@ -38,10 +38,25 @@ struct SessionLimits {
   size_t max_sessions = 1024;
   double idle_ttl_s = 300;
   size_t max_batch_frames = 1000;
+  // Bytes the open sessions may hold (EstimateSessionBytes at open), over
+  // all and per owner (the key that opened them: "admin", "vehicle", or ""
+  // with no keys). Beyond the total: kResourceExhausted with a retry time
+  // (429); beyond an owner's: kFailedPrecondition (409), its own sessions
+  // must close first. 0 = no budget.
+  uint64_t memory_bytes = 0;
+  uint64_t memory_bytes_per_owner = 0;
   // Events with a detail line ("session_stage_failed": a session's first
   // failed frame, once per session).
   std::function<void(const std::string& event, const std::string& map, const std::string& detail)> log;
 };
+
+// What a session with `opts` on `map` holds once warm: its encoder window,
+// candidate lists, the sequence method's state (the dense filter's
+// posteriors over every row and the lag's past ones dominate: about
+// 8 x 11 x (lag + 3) x N bytes on an N-row map), its last batch and its
+// trace ring. An estimate made before the session exists, for budgets;
+// docs/reliability.md compares it with measured memory.
+uint64_t EstimateSessionBytes(const MapSnapshot& map, const SessionOptions& opts, size_t max_batch_frames);
 
 class SessionManager {
  public:
@@ -50,7 +65,8 @@ class SessionManager {
 
   // kNotFound (unknown map), kFailedPrecondition (map not ready),
   // kResourceExhausted (session cap: retry after *retry_after_s).
-  Result<SessionInfo> Open(const std::string& map, const SessionOptions& opts, double* retry_after_s = nullptr);
+  Result<SessionInfo> Open(const std::string& map, const SessionOptions& opts, double* retry_after_s = nullptr,
+                           const std::string& owner = "");
   // Frames [seq, seq + rows). See the header comment for retries and gaps;
   // *expected_seq is set on a gap. kGone (and the session is closed) when
   // its map was deleted since it opened, even if a map of the same name
@@ -83,6 +99,8 @@ class SessionManager {
     std::vector<FrameAnswer> last_results;
     std::deque<FrameAnswer> trace;  // at most kSessionTraceLength
     bool failure_logged = false;
+    std::string owner;      // the key that opened it (its memory budget)
+    uint64_t bytes = 0;     // EstimateSessionBytes, charged to the budgets
     double last_used = 0;
     mutable std::mutex mu;
   };
@@ -96,6 +114,9 @@ class SessionManager {
   mutable std::mutex mu_;
   std::map<std::string, std::shared_ptr<Session>> sessions_;
   uint64_t evictions_ = 0;
+  uint64_t bytes_ = 0;                          // of every open session (under mu_)
+  std::map<std::string, uint64_t> owner_bytes_;  // per owner (under mu_)
+  void Charge(const Session& s, bool add);       // REQUIRES: mu_ held
 };
 
 }  // namespace deltamap::api

@@ -126,6 +126,7 @@ struct SessionInfo {
   SearchMode search = SearchMode::kGlobal;  // resolved (never kAuto)
   bool tracking = false;
   uint64_t global_searches = 0, local_searches = 0;
+  uint64_t memory_bytes = 0;  // its estimate, charged to the session budgets
 };
 
 }  // namespace deltamap::api
