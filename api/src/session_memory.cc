@@ -10,11 +10,12 @@ namespace {
 // One answer as a session keeps it (its last batch, its trace ring):
 // FrameAnswer and the strings and vectors it owns.
 constexpr uint64_t kAnswerBytes = 320;
-// Doubles per stored row and lag step of the dense filter: 9 velocity
-// states in the posterior, its scratch and the smoother's buffers, the
-// lag's past posteriors, emissions and proposals (measured: 40 MiB at lag 20
-// on 20,000 rows).
-constexpr uint64_t kDenseDoubles = 11;
+// Doubles per stored row of the dense filter: 11 per lag step (9 velocity
+// states of the posterior and the smoother's buffers, the lag's past
+// posteriors, emissions and proposals), and 24 besides (the proposal's ring
+// of 10 distance columns, its scratch). Fitted to the RSS of 30 sessions at
+// lags 3 and 20 on 20,000 rows (docs/reliability.md).
+constexpr uint64_t kDenseDoublesPerLag = 11, kDenseDoubles = 24;
 // The sparse filter's support at most: 8 bands of 2,048 rows, 9 velocities.
 constexpr uint64_t kSparseRows = 8 * 2048, kVelocities = 9;
 
@@ -33,7 +34,7 @@ uint64_t EstimateSessionBytes(const MapSnapshot& map, const SessionOptions& opts
                    2 * static_cast<uint64_t>(max_batch_frames) * kAnswerBytes + kSessionTraceLength * kAnswerBytes;
   const uint64_t n = map.rows();
   if (o.method == SequenceMethod::kFilter && n <= opts.dense_filter_max_rows) {
-    bytes += n * (8 * kDenseDoubles * (lag + 3) + sizeof(float));  // and one distance per row
+    bytes += n * (8 * (kDenseDoublesPerLag * (lag + 3) + kDenseDoubles) + sizeof(float));  // and a distance
   } else if (o.method == SequenceMethod::kFilter) {
     // The support's posterior and scratch, and the lag's past emissions.
     bytes += kSparseRows * 8 * (2 * kVelocities + lag + 1);

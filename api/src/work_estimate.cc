@@ -15,8 +15,9 @@ namespace {
 // docs/reliability.md ("Memory you can count").
 constexpr uint64_t kAnswerBytes = 640;
 
-// Frames of a descriptor body: exact for .npy and X-Shape bodies, an upper
-// bound for JSON (a number and its separator take at least 2 bytes).
+// Frames of a descriptor body: exact for .npy and X-Shape bodies; for JSON
+// the '[' that open rows (all but the outer one), at most one row per two
+// bytes per value (a number and its separator).
 uint64_t FramesOf(const HttpRequest& req, uint32_t dim, bool* json) {
   *json = false;
   if (index::LooksLikeNpy(req.body)) {
@@ -26,7 +27,8 @@ uint64_t FramesOf(const HttpRequest& req, uint32_t dim, bool* json) {
   const std::string shape = req.header("x-shape");
   if (!shape.empty()) return std::strtoull(shape.c_str(), nullptr, 10);
   *json = true;
-  return req.body.size() / (2 * std::max<uint64_t>(dim, 1)) + 1;
+  const uint64_t brackets = static_cast<uint64_t>(std::count(req.body.begin(), req.body.end(), '['));
+  return std::min<uint64_t>(brackets > 0 ? brackets - 1 : 0, req.body.size() / (2 * std::max<uint64_t>(dim, 1)) + 1);
 }
 
 uint64_t QueryU64(const HttpRequest& req, const char* name, uint64_t fallback) {
@@ -57,7 +59,7 @@ WorkEstimate RestApi::Estimate(const HttpRequest& req) const {
   // the encoded query (vectors and deltas), the candidate lists (or the
   // distance matrix and its .npy), and each frame's answer.
   uint64_t per_frame = dim * 4 + stored * 8 + kAnswerBytes + (json ? dim * 16 : 0);
-  per_frame += distances ? e.map_rows * 8 : e.candidates * 16;
+  per_frame += distances ? e.map_rows * 8 : e.candidates * (req.query.count("ranked") ? 24 : 16);
   e.peak_bytes = req.body.size() + e.frames * per_frame + e.map_rows * 64;
   e.work = static_cast<double>(e.frames) * static_cast<double>(e.candidates) * static_cast<double>(e.map_rows);
   return e;

@@ -14,6 +14,10 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <cstdio>
+#include <cstring>
+#include <deque>
+#include <mutex>
 #include <cstdlib>
 #include <memory>
 #include <string>
@@ -33,6 +37,11 @@ struct World {
   std::unique_ptr<api::RestApi> rest;
   std::unique_ptr<server::HttpServer> http;
 };
+
+std::deque<std::string>& Recent() {
+  static std::deque<std::string> lines;
+  return lines;
+}
 
 World* MakeWorld() {
   char tmpl[] = "/tmp/deltamap-fuzz-http-XXXXXX";
@@ -56,7 +65,12 @@ World* MakeWorld() {
   hs.request_timeout_s = 3;
   hs.write_timeout_s = 2;
   hs.max_header_bytes = 4096;
-  hs.log_line = [](const std::string&) {};
+  hs.log_line = [](const std::string& l) {
+    static std::mutex mu;
+    std::lock_guard<std::mutex> g(mu);
+    Recent().push_back(l);
+    if (Recent().size() > 12) Recent().pop_front();
+  };
   w->http = std::make_unique<server::HttpServer>(*w->rest, nullptr, hs);
   if (!w->http->Start().ok()) std::abort();
   return w;
@@ -68,23 +82,41 @@ int Connect(uint16_t port) {
   a.sin_family = AF_INET;
   a.sin_port = htons(port);
   a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  if (connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof(a)) != 0) std::abort();
+  int rc;
+  while ((rc = connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof(a))) != 0 && errno == EINTR) {
+  }
+  if (rc != 0) {
+    std::perror("connect");
+    std::abort();
+  }
   timeval tv{5, 0};  // beyond the server's timeouts: a read that waits this long is a hang
   setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
   setsockopt(fd, SOL_SOCKET, SO_SNDTIMEO, &tv, sizeof(tv));
+  // Closed with a reset, so that hundreds of connections a second leave no
+  // TIME_WAIT behind to exhaust loopback's ephemeral ports.
+  linger lg{1, 0};
+  setsockopt(fd, SOL_SOCKET, SO_LINGER, &lg, sizeof(lg));
   return fd;
 }
 
 // Everything until the server closes; aborts when it neither answers nor closes.
+int& LastError() {
+  static int e = 0;
+  return e;
+}
+
 std::string ReadAll(int fd) {
+  LastError() = 0;
   std::string out;
   char buf[8192];
   for (;;) {
     const ssize_t n = recv(fd, buf, sizeof(buf), 0);
     if (n == 0) break;
     if (n < 0) {
+      if (errno == EINTR) continue;  // libFuzzer's SIGALRM (its -timeout)
       if (errno == EAGAIN || errno == EWOULDBLOCK) std::abort();  // a hang
-      break;                                                      // reset: closed
+      LastError() = errno;
+      break;  // reset: closed
     }
     out.append(buf, static_cast<size_t>(n));
   }
@@ -105,6 +137,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   size_t off = 0;
   while (off < size) {
     const ssize_t n = send(fd, data + off, size - off, MSG_NOSIGNAL);
+    if (n < 0 && errno == EINTR) continue;
     if (n <= 0) break;  // the server closed: it refused what it read
     off += static_cast<size_t>(n);
   }
@@ -114,9 +147,15 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (!reply.empty() && !StartsWithStatusLine(reply)) std::abort();
   const int probe = Connect(world->http->port());
   const std::string livez = "GET /livez HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n";
-  send(probe, livez.data(), livez.size(), MSG_NOSIGNAL);
+  while (send(probe, livez.data(), livez.size(), MSG_NOSIGNAL) < 0 && errno == EINTR) {
+  }
   const std::string ok = ReadAll(probe);
   close(probe);
-  if (ok.compare(0, 12, "HTTP/1.1 200") != 0) std::abort();
+  if (ok.compare(0, 12, "HTTP/1.1 200") != 0) {
+    std::fprintf(stderr, "/livez after the input got: '%s' (%s)\n", ok.substr(0, 400).c_str(),
+                 LastError() ? std::strerror(LastError()) : "closed");
+    for (const auto& l : Recent()) std::fprintf(stderr, "server: %s\n", l.c_str());
+    std::abort();
+  }
   return 0;
 }

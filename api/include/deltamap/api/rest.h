@@ -124,8 +124,8 @@ struct RestOptions {
 enum class Lane { kProbe, kInteractive, kHeavy };
 
 // What a kHeavy request will cost, from its header and body before any of
-// it is parsed: frames (exact for .npy and raw bodies, an upper bound for
-// JSON), candidates per frame, the map's stored rows, the estimated memory
+// it is parsed: frames (exact for .npy and raw bodies, counted by the rows'
+// brackets for JSON), candidates per frame, the map's stored rows, the estimated memory
 // peak and the work (frames x candidates x rows, a relative figure).
 struct WorkEstimate {
   uint64_t frames = 0;

@@ -53,7 +53,7 @@ struct SessionLimits {
 // What a session with `opts` on `map` holds once warm: its encoder window,
 // candidate lists, the sequence method's state (the dense filter's
 // posteriors over every row and the lag's past ones dominate: about
-// 8 x 11 x (lag + 3) x N bytes on an N-row map), its last batch and its
+// 8 x (11 x (lag + 3) + 24) x N bytes on an N-row map), its last batch and its
 // trace ring. An estimate made before the session exists, for budgets;
 // docs/reliability.md compares it with measured memory.
 uint64_t EstimateSessionBytes(const MapSnapshot& map, const SessionOptions& opts, size_t max_batch_frames);
