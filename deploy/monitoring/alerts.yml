@@ -64,6 +64,14 @@ groups:
           summary: "deltamapd {{ $labels.instance }}: writes stopped on {{ $value }} database(s)"
           description: "A storage error (usually a full disk) stopped writes: uploads and builds answer 507, matching goes on. Free space, then the server resumes (docs/reliability.md)."
 
+      - alert: DeltamapWritesRefused
+        expr: deltamap_writes_admitted == 0
+        for: 1m
+        labels: {severity: critical}
+        annotations:
+          summary: "deltamapd {{ $labels.instance }}: writes refused, the data directory is below its reserve"
+          description: "Uploads, commits and map creations answer 507 naming what to free; reads, sessions and deletions go on. Delete maps or free the disk; writes resume by themselves (docs/reliability.md, A full disk)."
+
       - alert: DeltamapDiskAlmostFull
         expr: |
           deltamap_data_dir_bytes{kind="free"} / ignoring(kind) deltamap_data_dir_bytes{kind="total"} < 0.05

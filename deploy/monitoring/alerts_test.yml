@@ -108,7 +108,21 @@ tests:
         values: '60x10'
       - series: 'deltamap_data_dir_bytes{job="deltamapd", instance="b:8080", kind="total"}'
         values: '100x10'
+      - series: 'deltamap_writes_admitted{job="deltamapd", instance="a:8080"}'
+        values: '1 1 0x10'
+      - series: 'deltamap_writes_admitted{job="deltamapd", instance="b:8080"}'
+        values: '1x10'
     alert_rule_test:
+      - eval_time: 2m
+        alertname: DeltamapWritesRefused
+        exp_alerts: []
+      - eval_time: 4m
+        alertname: DeltamapWritesRefused
+        exp_alerts:
+          - exp_labels: {severity: critical, job: deltamapd, instance: "a:8080"}
+            exp_annotations:
+              summary: "deltamapd a:8080: writes refused, the data directory is below its reserve"
+              description: "Uploads, commits and map creations answer 507 naming what to free; reads, sessions and deletions go on. Delete maps or free the disk; writes resume by themselves (docs/reliability.md, A full disk)."
       - eval_time: 1m
         alertname: DeltamapMapFailed
         exp_alerts: []
