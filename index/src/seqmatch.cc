@@ -242,7 +242,11 @@ void ScoreCandidates(const Geometry& g, int64_t j, DistFn&& d, HasQuery&& has_q,
   std::vector<float>& slope = scratch->slope;
   scored.clear();
   slope.clear();
+  size_t n = 0;
   for (const auto& [i, v] : starts) {
+    // One row can score tens of thousands of diagonals of up to 1,000
+    // frames: a stopped caller looks again every 1,024 (the result is dropped).
+    if ((++n & 1023) == 0 && Stopped(opts.stop)) return;
     const float s = ScoreDiagonal(g, i, j, v, d, has_q);
     if (!scored.empty() && scored.back().second == i) {
       if (s < scored.back().first) {

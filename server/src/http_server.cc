@@ -582,6 +582,10 @@ void HttpServer::Shutdown(double grace_s) {
   I.stops.StopAll(StopToken::Reason::kShutdown);
   I.heavy->Join();
   I.workers->join();
+  // What they answered is still being written (and logged) on the I/O
+  // threads: a moment for it before they stop.
+  const double written = NowS() + 2.0;
+  while (I.in_flight > 0 && NowS() < written) std::this_thread::sleep_for(std::chrono::milliseconds(5));
   I.guard.reset();
   I.ioc.stop();
   for (auto& t : I.threads) t.join();
