@@ -4,10 +4,16 @@
 // header is parsed first, so a route's body limit (RestApi::BodyLimit) is
 // applied before any body byte is read: an oversized Content-Length gets 413
 // at once, and `Expect: 100-continue` (curl sends it above ~1 MB) gets its
-// interim 100 only when the body will be accepted. Handlers run on a worker
-// pool, never on I/O threads. Shutdown(): stop accepting, answer the
-// requests in flight (new ones on kept-alive connections get
-// `Connection: close`), wait up to the grace period, then stop.
+// interim 100 only when the body will be accepted; route, key and
+// follower checks (RestApi::Admit) run on the header too, so a refused
+// request's body is never read. Every buffer a connection grows is capped,
+// and a request has one deadline. Handlers run by lane (api::Lane): probes
+// at once on the I/O thread, sessions and map routes on the worker pool,
+// batch matches and distance matrices on the heavy WorkPool (admitted by
+// RestApi::Estimate, stopped by their deadline, their client leaving or the
+// shutdown). Shutdown(): stop accepting, answer the requests in flight (new
+// ones on kept-alive connections get `Connection: close`), wait up to the
+// grace period, stop the heavy work still running, then stop.
 // Beast stays inside http_server.cc; this header includes none of it.
 #pragma once
 
