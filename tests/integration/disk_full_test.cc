@@ -226,4 +226,33 @@ TEST(DaemonDiskFullTest, AFullDiskIsAnAnswerNotAnAbort) {
   EXPECT_EQ(again.Stop(SIGTERM), 0);
 }
 
+// With the disk full and no reserve file left to give back, RocksDB could
+// not open its databases: the start says what to free and exits 2 instead
+// of aborting, and starts once space is back.
+TEST(DaemonDiskFullTest, AStartWithNoRoomAndNoReserveSaysWhatToFree) {
+  TempDir d("deltamap_diskfull");
+  const std::string mnt = d.root().string() + "/mnt";
+  Tmpfs fs(mnt, 256);
+  ASSERT_TRUE(fs.mounted()) << "mounting a tmpfs at " << mnt << " failed (" << fs.error() << "): this test needs root";
+  const std::vector<std::string> flags = {"--data-dir", mnt + "/data", "--disk-reserve", std::to_string(32 * kMiB)};
+  {
+    ServerProcess s(DELTAMAP_SERVER_BIN, d.root().string(), flags);
+    ASSERT_GT(s.port(), 0) << Slurp(s.log_path());
+    EXPECT_EQ(s.Stop(SIGTERM), 0);
+  }
+  ASSERT_EQ(std::remove((mnt + "/data/.deltamap-reserve").c_str()), 0) << "the first start made the reserve file";
+  fs.FillTo(0);
+  {
+    ServerProcess s(DELTAMAP_SERVER_BIN, d.root().string(), flags);
+    EXPECT_EQ(s.port(), 0) << "it served on a disk with no room:\n" << Slurp(s.log_path());
+    const int st = s.Stop(SIGTERM);
+    EXPECT_TRUE(WIFEXITED(st) && WEXITSTATUS(st) == 2) << "wait status " << st << "\n" << Slurp(s.log_path());
+    EXPECT_NE(Slurp(s.log_path()).find("free at least 8 MiB"), std::string::npos) << Slurp(s.log_path());
+  }
+  fs.Unfill();
+  ServerProcess again(DELTAMAP_SERVER_BIN, d.root().string(), flags);
+  ASSERT_GT(again.port(), 0) << Slurp(again.log_path());
+  EXPECT_EQ(again.Stop(SIGTERM), 0);
+}
+
 }  // namespace
