@@ -165,8 +165,9 @@ std::vector<std::pair<std::string, std::string>> RestApi::Routes() {
   return out;
 }
 
-std::string RestApi::RouteOf(const std::string& method, const std::string& path) {
+std::string RestApi::RouteOf(const std::string& method, const std::string& path, Lane* lane) {
   const RouteMatch m = FindRoute(method, path);
+  if (lane) *lane = m.route ? m.route->lane : Lane::kInteractive;
   return m.route ? m.route->tmpl : "unmatched";
 }
 

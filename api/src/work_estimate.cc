@@ -1,5 +1,5 @@
-// RestApi::LaneOf and RestApi::Estimate: where a request runs and what a
-// heavy one will cost, decided before its body is parsed.
+// RestApi::Estimate: what a heavy request will cost, decided before its
+// body is parsed.
 #include <algorithm>
 #include <cstdlib>
 
@@ -37,11 +37,6 @@ uint64_t QueryU64(const HttpRequest& req, const char* name, uint64_t fallback) {
 }
 
 }  // namespace
-
-Lane RestApi::LaneOf(const std::string& method, const std::string& path) {
-  const RouteMatch m = FindRoute(method, path);
-  return m.route ? m.route->lane : Lane::kInteractive;
-}
 
 WorkEstimate RestApi::Estimate(const HttpRequest& req) const {
   WorkEstimate e;

@@ -315,7 +315,8 @@ class Conn : public std::enable_shared_from_this<Conn> {
     api::HttpRequest req = std::move(req_);
     req.body = std::move(msg.body());
     bytes_in_ = req.body.size();
-    route_ = api::RestApi::RouteOf(req.method, req.path);
+    api::Lane lane = api::Lane::kInteractive;
+    route_ = api::RestApi::RouteOf(req.method, req.path, &lane);
     ++srv_.in_flight;
     if (req.method == "GET" && req.path == "/metrics" && srv_.metrics) {
       if (!srv_.opts.metrics_key.empty()) {
@@ -333,7 +334,6 @@ class Conn : public std::enable_shared_from_this<Conn> {
       route_ = "/ui";
       return Reply(UiResponse(req.path, request_id_));
     }
-    const api::Lane lane = api::RestApi::LaneOf(req.method, req.path);
     if (lane == api::Lane::kProbe) return Reply(srv_.api.Handle(req));  // never queued
     if (lane == api::Lane::kHeavy) return RunHeavy(std::move(req));
     net::post(*srv_.workers, [self = shared_from_this(), req = std::move(req)]() mutable {

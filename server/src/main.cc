@@ -68,7 +68,7 @@ const Flag kFlags[] = {
      false},
     {"max-staging-bytes", "0", "bytes of uploads in progress over all maps at most (507 beyond; 0 = no quota)", false},
     {"max-connections", "4096", "open connections at most (503 beyond; keep the fd limit above it)", false},
-    {"request-timeout", "600", "seconds a request's header and body may take to arrive in all (408 beyond)", false},
+    {"request-timeout", "600", "seconds a request's body may take to arrive after its header (408 beyond)", false},
     {"max-preauth-bytes", "1048576",
      "bytes of unfinished request headers one client address may hold over its connections (429 beyond; 0 = no cap)",
      false},

@@ -150,7 +150,6 @@ class RestApi {
   // never has its body read or gets "100 Continue".
   std::optional<HttpResponse> Admit(const HttpRequest& head) const;
 
-  static Lane LaneOf(const std::string& method, const std::string& path);
   // The estimate of a kHeavy request (its body read); zeros for an unknown
   // map or a body that cannot be sized (the handler will refuse it).
   WorkEstimate Estimate(const HttpRequest& req) const;
@@ -159,8 +158,10 @@ class RestApi {
   size_t BodyLimit(const std::string& method, const std::string& path) const;
   // Every (method, path template) the router serves, e.g. ("PUT", "/v1/maps/{map}").
   static std::vector<std::pair<std::string, std::string>> Routes();
-  // Route template of a concrete path (for metrics labels), or "unmatched".
-  static std::string RouteOf(const std::string& method, const std::string& path);
+  // Route template of a concrete path (for metrics labels), or "unmatched";
+  // *lane (when given) gets where its handler runs (kInteractive unmatched).
+  // One route lookup for both.
+  static std::string RouteOf(const std::string& method, const std::string& path, Lane* lane = nullptr);
 
   void SetShuttingDown() { shutting_down_ = true; }
   size_t builds_running() const;  // running or queued

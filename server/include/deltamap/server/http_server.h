@@ -46,9 +46,8 @@ struct ServerOptions {
   double work_deadline_s = 120;
   // A request's header must arrive within read_timeout_s of its first
   // byte being awaited; its body may not stall for more than read_timeout_s,
-  // and the whole request (header and body) must arrive within
-  // request_timeout_s (408 and close otherwise). Neither timer is reset by
-  // a byte that arrives.
+  // and all of it must arrive within request_timeout_s of the header (408
+  // and close otherwise). Neither timer is reset by a byte that arrives.
   double read_timeout_s = 30;
   double request_timeout_s = 600;
   double write_timeout_s = 30;
