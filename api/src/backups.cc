@@ -11,6 +11,7 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <set>
 #include <sstream>
 
@@ -105,29 +106,32 @@ Result<BackupManifest> ReadManifest(const std::string& path) {
   return m;
 }
 
-// Keeps the newest `keep` manifests, then only the BackupEngine backups and
-// map directories they can need. Manifests go first, so no reader picks a
-// backup whose files are being removed.
+// Keeps the newest `keep` manifests that parse, then only the BackupEngine
+// backups and map directories they name: a backup a kept manifest names is
+// never deleted, however many others a failed backup left behind.
+// Manifests go first, so no reader picks a backup whose files are being
+// removed. A damaged manifest is left where it is (ListBackups reports it).
 Status Retain(const std::string& dir, uint32_t keep) {
-  std::vector<uint64_t> ids = ManifestIds(dir);
-  if (ids.size() > keep) {
-    for (size_t i = 0; i + keep < ids.size(); ++i) std::remove(ManifestPath(dir, ids[i]).c_str());
-    ids.erase(ids.begin(), ids.end() - keep);
+  DELTAMAP_ASSIGN_OR_RETURN(std::vector<BackupManifest> all, ListBackups(dir));
+  if (all.size() > keep) {
+    for (size_t i = 0; i + keep < all.size(); ++i) std::remove(ManifestPath(dir, all[i].id).c_str());
+    all.erase(all.begin(), all.end() - keep);
   }
-  std::set<std::string> wanted;
-  for (uint64_t id : ids) {
-    DELTAMAP_ASSIGN_OR_RETURN(BackupManifest m, ReadManifest(ManifestPath(dir, id)));
-    for (const auto& e : m.maps) wanted.insert(std::to_string(e.id));
+  std::set<uint32_t> catalogs;
+  std::map<std::string, std::set<uint32_t>> maps;
+  for (const auto& m : all) {
+    catalogs.insert(m.catalog_backup);
+    for (const auto& e : m.maps) maps[std::to_string(e.id)].insert(e.backup);
   }
-  DELTAMAP_RETURN_IF_ERROR(storage::KvStore::PurgeBackups(dir + "/catalog", keep));
+  DELTAMAP_RETURN_IF_ERROR(storage::KvStore::KeepBackups(dir + "/catalog", catalogs));
   std::error_code ec;
   for (fs::directory_iterator it(dir + "/maps", ec), end; !ec && it != end; it.increment(ec)) {
-    const std::string name = it->path().filename().string();
-    if (!wanted.count(name)) {
+    const auto wanted = maps.find(it->path().filename().string());
+    if (wanted == maps.end()) {
       std::error_code rec;
       fs::remove_all(it->path(), rec);  // a deleted map: no kept backup names it
     } else {
-      DELTAMAP_RETURN_IF_ERROR(storage::KvStore::PurgeBackups(it->path().string(), keep));
+      DELTAMAP_RETURN_IF_ERROR(storage::KvStore::KeepBackups(it->path().string(), wanted->second));
     }
   }
   return Status::Ok();
@@ -149,6 +153,8 @@ std::string BackupManifestJson(const BackupManifest& m) {
              {"id", m.id},
              {"created", m.created},
              {"node", m.node},
+             {"term", m.term},
+             {"deleted", m.deleted},
              {"catalog_backup", m.catalog_backup},
              {"maps", maps},
              {"size", m.size},
@@ -166,6 +172,15 @@ Result<BackupManifest> ParseBackupManifest(std::string_view text) {
   DELTAMAP_RETURN_IF_ERROR(wire::ReadUint(j, "id", &m.id));
   DELTAMAP_RETURN_IF_ERROR(wire::ReadInt(j, "created", 0, INT64_MAX, &m.created));
   DELTAMAP_RETURN_IF_ERROR(wire::ReadString(j, "node", &m.node));
+  if (j.contains("term")) DELTAMAP_RETURN_IF_ERROR(wire::ReadUint(j, "term", &m.term));
+  if (j.contains("deleted")) {
+    if (!j["deleted"].is_array()) return Status::InvalidArgument("'deleted' is not an array");
+    for (const Json& d : j["deleted"]) {
+      if (!d.is_number_unsigned() || d.get<uint64_t>() == 0 || d.get<uint64_t>() > UINT32_MAX)
+        return Status::InvalidArgument("a 'deleted' entry is not a map id");
+      m.deleted.push_back(d.get<uint32_t>());
+    }
+  }
   DELTAMAP_RETURN_IF_ERROR(wire::ReadIntAs(j, "catalog_backup", 1, UINT32_MAX, &m.catalog_backup));
   DELTAMAP_RETURN_IF_ERROR(wire::ReadUint(j, "size", &m.size));
   DELTAMAP_RETURN_IF_ERROR(wire::ReadUint(j, "bytes_added", &m.bytes_added));
@@ -188,7 +203,33 @@ Result<BackupManifest> ParseBackupManifest(std::string_view text) {
   return m;
 }
 
-Result<BackupManifest> CreateBackup(MapStore& store, const BackupOptions& opts) {
+Status CheckSuccession(const BackupManifest& prev, const BackupManifest& next) {
+  const std::string what = "backup " + std::to_string(next.id) + " (term " + std::to_string(next.term) + ")";
+  if (next.id <= prev.id)
+    return Status::FailedPrecondition(what + " is not newer than backup " + std::to_string(prev.id));
+  if (next.term < prev.term) {
+    return Status::FailedPrecondition(what + " is of an older term than backup " + std::to_string(prev.id) +
+                                      " (term " + std::to_string(prev.term) + "): its writer was deposed");
+  }
+  const std::set<uint32_t> deleted(next.deleted.begin(), next.deleted.end());
+  std::map<uint32_t, const BackupManifest::Map*> by_id;
+  for (const auto& e : next.maps) by_id[e.id] = &e;
+  for (const auto& e : prev.maps) {
+    const auto it = by_id.find(e.id);
+    if (it == by_id.end() && !deleted.count(e.id)) {
+      return Status::FailedPrecondition(what + " lacks map '" + e.name + "' (id " + std::to_string(e.id) +
+                                        ") of backup " + std::to_string(prev.id) + " and records no delete of it");
+    }
+    if (it != by_id.end() && it->second->generation < e.generation) {
+      return Status::FailedPrecondition(what + " holds map '" + e.name + "' at generation " +
+                                        std::to_string(it->second->generation) + ", older than the " +
+                                        std::to_string(e.generation) + " of backup " + std::to_string(prev.id));
+    }
+  }
+  return Status::Ok();
+}
+
+Result<BackupManifest> CreateBackup(MapStore& store, const BackupOptions& opts, std::string* retention_error) {
   if (opts.keep < 2) return Status::InvalidArgument("keep must be at least 2 (the newest stays restorable)");
   std::error_code ec;
   fs::create_directories(opts.dir + "/manifests", ec);
@@ -202,6 +243,7 @@ Result<BackupManifest> CreateBackup(MapStore& store, const BackupOptions& opts) 
   const std::vector<uint64_t> ids = ManifestIds(opts.dir);
   m.id = ids.empty() ? 1 : ids.back() + 1;
   m.node = opts.node;
+  m.term = opts.term;
   m.created =
       std::chrono::duration_cast<std::chrono::seconds>(std::chrono::system_clock::now().time_since_epoch()).count();
   DELTAMAP_RETURN_IF_ERROR(store.VisitDatabases([&](const MapStore::DatabaseRef& db) -> Status {
@@ -210,6 +252,7 @@ Result<BackupManifest> CreateBackup(MapStore& store, const BackupOptions& opts) 
     m.size += info.size;
     if (db.id == 0) {
       m.catalog_backup = info.id;
+      m.deleted = db.deleted;
     } else {
       m.maps.push_back({db.map, db.id, db.generation, db.frames, info.id, info.size});
     }
@@ -218,8 +261,16 @@ Result<BackupManifest> CreateBackup(MapStore& store, const BackupOptions& opts) 
   const uint64_t after = DirectoryBytes(opts.dir);
   m.bytes_added = after > before ? after - before : 0;
   m.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  DELTAMAP_ASSIGN_OR_RETURN(std::vector<BackupManifest> listed, ListBackups(opts.dir));
+  if (!listed.empty()) {
+    if (Status s = CheckSuccession(listed.back(), m); !s.ok()) {
+      return Status::FailedPrecondition(
+          "not backing up into '" + opts.dir + "': " + s.message() +
+          "; restore the newest backup first (deltamap store restore), or delete the map on purpose");
+    }
+  }
   DELTAMAP_RETURN_IF_ERROR(WriteFileAtomically(ManifestPath(opts.dir, m.id), BackupManifestJson(m)));
-  DELTAMAP_RETURN_IF_ERROR(Retain(opts.dir, opts.keep));
+  if (Status s = Retain(opts.dir, opts.keep); !s.ok() && retention_error) *retention_error = s.ToString();
   return m;
 }
 
@@ -233,12 +284,18 @@ std::string BackupSignature(const MapStore& store) {
   return sig;
 }
 
-Result<std::vector<BackupManifest>> ListBackups(const std::string& dir) {
+Result<std::vector<BackupManifest>> ListBackups(const std::string& dir, std::vector<std::string>* damaged) {
   std::vector<BackupManifest> out;
   for (uint64_t id : ManifestIds(dir)) {
     auto m = ReadManifest(ManifestPath(dir, id));
     if (!m.ok() && m.status().code() == StatusCode::kNotFound) continue;  // removed by retention meanwhile
-    if (!m.ok()) return m.status();
+    if (!m.ok() || m->id != id) {
+      if (damaged) {
+        damaged->push_back(m.ok() ? "'" + ManifestPath(dir, id) + "' names backup " + std::to_string(m->id)
+                                  : m.status().message());
+      }
+      continue;
+    }
     out.push_back(std::move(m).value());
   }
   return out;

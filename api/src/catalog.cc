@@ -65,6 +65,11 @@ Result<std::unique_ptr<Catalog>> Catalog::Open(const std::string& root, const st
                                             c->maps_[std::string(*name)] = storage::ReadBe32(v.data());
                                           return true;
                                         }));
+  DELTAMAP_RETURN_IF_ERROR(c->kv_->Scan(Cf::kMeta, keys::TombstoneBegin(), keys::TombstoneEnd(),
+                                        [&](std::string_view k, std::string_view) {
+                                          if (const auto id = keys::ParseTombstone(k)) c->deleted_.insert(*id);
+                                          return true;
+                                        }));
   DELTAMAP_RETURN_IF_ERROR(c->Clean(log));
   return c;
 }
@@ -86,7 +91,9 @@ Status Catalog::Clean(const std::function<void(const std::string&)>& log) {
         }
         KvStore::Batch b;
         b.Delete(Cf::kMeta, keys::MapRecord(it->first));
+        b.Put(Cf::kMeta, keys::Tombstone(*id), it->first);
         DELTAMAP_RETURN_IF_ERROR(kv_->Write(b, true));
+        deleted_.insert(*id);
         if (log) log("finished deleting map '" + it->first + "'");
         it = maps_.erase(it);
       }
@@ -137,10 +144,12 @@ Status Catalog::Remove(const std::string& name, uint32_t id, const std::function
   maps_.erase(name);
   KvStore::Batch b;
   b.Delete(Cf::kMeta, keys::MapRecord(name));
+  b.Put(Cf::kMeta, keys::Tombstone(id), name);
   if (Status s = kv_->Write(b, true); !s.ok()) {
     if (log) log("map '" + name + "' deleted; its catalog entry goes at the next start: " + s.message());
     return Status::Ok();
   }
+  deleted_.insert(id);
   fs::remove(gone, ec);
   return Status::Ok();
 }

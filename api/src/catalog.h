@@ -1,7 +1,8 @@
 // The catalog of a data directory: which maps exist, by name and id, and
 // where each one's own database lives. Layout (docs/storage_format.md):
 //
-//   <data>/catalog/     a KvStore: 'M' name -> be32(id), 'C' next_map_id
+//   <data>/catalog/     a KvStore: 'M' name -> be32(id), 'C' next_map_id,
+//                       'D' be32(id) -> name of each deleted map (tombstones)
 //   <data>/maps/<id>/   a KvStore per map: its record, staging, vectors, blobs
 //   <data>/maps/<id>.gone/  a deletion in progress (finished at the next open)
 //
@@ -17,6 +18,7 @@
 #include <functional>
 #include <map>
 #include <memory>
+#include <set>
 #include <string>
 
 #include "deltamap/base/status.h"
@@ -35,6 +37,9 @@ class Catalog {
 
   const std::map<std::string, uint32_t>& maps() const { return maps_; }
   uint32_t next_id() const { return next_id_; }
+  // Ids of the maps deleted from this catalog (or from the one it was
+  // restored from): a backup that lacks one of them lacks it on purpose.
+  const std::set<uint32_t>& deleted() const { return deleted_; }
   std::string MapDir(uint32_t id) const;
 
   // Opens the database of map `id`; create = a new map (its directory must not exist).
@@ -58,6 +63,7 @@ class Catalog {
   storage::StoreOptions base_;
   std::unique_ptr<storage::KvStore> kv_;
   std::map<std::string, uint32_t> maps_;
+  std::set<uint32_t> deleted_;
   uint32_t next_id_ = 1;
 };
 

@@ -7,6 +7,8 @@
 #include <fstream>
 #include <vector>
 
+#include <sstream>
+
 #include "deltamap/api/backups.h"
 
 namespace deltamap::api {
@@ -32,6 +34,31 @@ std::vector<std::pair<uint64_t, bool>> Copies(const std::string& replica) {
   }
   std::sort(out.begin(), out.end());
   return out;
+}
+
+// What copy `dir` holds, from its marker: the manifest (a bare id from
+// older versions gives a manifest of that id and no maps).
+BackupManifest MarkerManifest(const std::string& dir, uint64_t id) {
+  std::ifstream in(dir + "/" + kMarker, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  auto m = ParseBackupManifest(ss.str());
+  if (m.ok()) return *m;
+  BackupManifest bare;
+  bare.id = id;
+  return bare;
+}
+
+Status WriteMarker(const std::string& dir, const BackupManifest& m) {
+  const std::string tmp = dir + "/" + kMarker + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    out << BackupManifestJson(m);
+    if (!out.flush()) return Status::Internal("cannot write '" + tmp + "'");
+  }
+  std::error_code ec;
+  fs::rename(tmp, dir + "/" + kMarker, ec);
+  return ec ? Status::Internal("cannot write the marker of '" + dir + "': " + ec.message()) : Status::Ok();
 }
 
 }  // namespace
@@ -62,7 +89,9 @@ Result<std::unique_ptr<Follower>> Follower::Open(Options opts) {
   MapStoreOptions mo = f->opts_.store;
   mo.path = f->serving_dir_;
   DELTAMAP_ASSIGN_OR_RETURN(f->store_, MapStore::Open(mo));
-  f->state_.serving = serve;
+  if (fs::exists(f->serving_dir_ + "/" + kMarker, ec)) f->served_ = MarkerManifest(f->serving_dir_, serve);
+  f->state_.serving = f->served_.id;
+  f->state_.serving_term = f->served_.term;
   return f;
 }
 
@@ -76,12 +105,34 @@ Result<bool> Follower::Poll() {
   return swapped;
 }
 
+const BackupManifest* Follower::Choose(const std::vector<BackupManifest>& backups, const BackupManifest& served,
+                                       State* st) {
+  if (served.id > 0 && backups.back().id < served.id && refused_ids_.insert(backups.back().id).second) {
+    ++st->refused;
+    st->refusal = "the newest backup in '" + opts_.backup_dir + "' is " + std::to_string(backups.back().id) +
+                  ", older than the " + std::to_string(served.id) + " served: the directory went backwards";
+  }
+  for (auto it = backups.rbegin(); it != backups.rend() && it->id > served.id; ++it) {
+    const Status s = served.id == 0 ? Status::Ok() : CheckSuccession(served, *it);
+    if (s.ok()) return &*it;
+    if (refused_ids_.insert(it->id).second) {
+      ++st->refused;
+      st->refusal = s.message();
+      if (opts_.store.log) opts_.store.log("backup_refused", "", s.message());
+    }
+  }
+  return nullptr;
+}
+
 Result<bool> Follower::PollLocked(State* st) {
-  DELTAMAP_ASSIGN_OR_RETURN(std::vector<BackupManifest> backups, ListBackups(opts_.backup_dir));
+  st->damaged.clear();
+  DELTAMAP_ASSIGN_OR_RETURN(std::vector<BackupManifest> backups, ListBackups(opts_.backup_dir, &st->damaged));
   if (backups.empty()) return false;
-  const BackupManifest& newest = backups.back();
-  st->newest = newest.id;
-  if (newest.id == st->serving) return false;
+  st->newest = backups.back().id;
+  const BackupManifest served = serving_manifest();
+  const BackupManifest* pick = Choose(backups, served, st);
+  if (!pick) return false;
+  const BackupManifest newest = *pick;
   const auto t0 = std::chrono::steady_clock::now();
   const std::string target = opts_.data_dir + "/replica/" + std::to_string(newest.id);
   std::error_code ec;
@@ -90,7 +141,10 @@ Result<bool> Follower::PollLocked(State* st) {
     fs::remove_all(target, ec);
     return s;
   }
-  std::ofstream(target + "/" + kMarker) << newest.id << "\n";
+  if (Status s = WriteMarker(target, newest); !s.ok()) {
+    fs::remove_all(target, ec);
+    return s;
+  }
   MapStoreOptions mo = opts_.store;
   mo.path = target;
   auto fresh = MapStore::Open(mo);
@@ -101,10 +155,30 @@ Result<bool> Follower::PollLocked(State* st) {
   const Status closed = store_->Replace(std::move(fresh).value());
   fs::remove_all(serving_dir_, ec);  // closed now; sessions on it hold snapshots, not files
   serving_dir_ = target;
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    served_ = newest;
+  }
   st->serving = newest.id;
+  st->serving_term = newest.term;
   st->last_restore_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (!closed.ok() && opts_.store.log) opts_.store.log("replica_close_failed", "", closed.message());
   return true;
+}
+
+BackupManifest Follower::serving_manifest() const {
+  std::lock_guard<std::mutex> l(mu_);
+  return served_;
+}
+
+void Follower::Published(const BackupManifest& m) {
+  if (Status s = WriteMarker(serving_dir_, m); !s.ok() && opts_.store.log)
+    opts_.store.log("replica_marker_failed", "", s.message());
+  std::lock_guard<std::mutex> l(mu_);
+  served_ = m;
+  state_.serving = m.id;
+  state_.serving_term = m.term;
+  state_.newest = std::max(state_.newest, m.id);
 }
 
 Follower::State Follower::state() const {

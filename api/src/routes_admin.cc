@@ -17,8 +17,15 @@ Json ManifestJson(const BackupManifest& m) { return Json::parse(BackupManifestJs
 
 Json FollowerJson(const Follower& f) {
   const Follower::State s = f.state();
-  return {{"backup_dir", f.backup_dir()}, {"serving", s.serving}, {"newest", s.newest},
-          {"last_poll", s.last_poll},     {"error", s.error},     {"last_restore_seconds", s.last_restore_s}};
+  return {{"backup_dir", f.backup_dir()},
+          {"serving", s.serving},
+          {"serving_term", s.serving_term},
+          {"newest", s.newest},
+          {"refused", s.refused},
+          {"refusal", s.refusal},
+          {"last_poll", s.last_poll},
+          {"error", s.error},
+          {"last_restore_seconds", s.last_restore_s}};
 }
 
 HttpResponse CreateBackupRoute(const Call& c) {
@@ -27,19 +34,23 @@ HttpResponse CreateBackupRoute(const Call& c) {
     return Fail(c, Status::FailedPrecondition("backups are off: start deltamapd with --backup-dir DIR"));
   }
   if (c.svc.shutting_down) return Fail(c, Status::Unavailable("the server is shutting down"));
-  auto m = CreateBackup(c.svc.store, BackupOptions{o.backup_dir, o.backup_keep, o.node_id});
+  std::string retention_error;
+  auto m = CreateBackup(c.svc.store, BackupOptions{o.backup_dir, o.backup_keep, o.node_id, 0}, &retention_error);
   if (!m.ok()) return Fail(c, m.status());
+  if (!retention_error.empty() && o.log_error) o.log_error("backup retention failed", retention_error);
   return JsonResponse(201, BackupManifestJson(*m));
 }
 
 HttpResponse ListBackupsRoute(const Call& c) {
   const RestOptions& o = c.svc.opts;
   const std::string dir = o.follower ? o.follower->backup_dir() : o.backup_dir;
-  Json j = {{"backup_dir", dir}, {"backups", Json::array()}};
+  Json j = {{"backup_dir", dir}, {"backups", Json::array()}, {"damaged", Json::array()}};
   if (o.follower) j["follower"] = FollowerJson(*o.follower);
   if (dir.empty()) return JsonResponse(200, j.dump());
-  auto all = ListBackups(dir);
+  std::vector<std::string> damaged;
+  auto all = ListBackups(dir, &damaged);
   if (!all.ok()) return Fail(c, all.status());
+  for (const auto& d : damaged) j["damaged"].push_back(d);
   for (const auto& m : *all) j["backups"].push_back(ManifestJson(m));
   return JsonResponse(200, j.dump(-1, ' ', false, Json::error_handler_t::replace));
 }

@@ -178,7 +178,9 @@ Status StoreBackup(const std::string& dir, const std::string& to, std::ostream& 
 }
 
 Status StoreRestore(const std::string& backup_dir, uint64_t id, const std::string& to, std::ostream& out) {
-  DELTAMAP_ASSIGN_OR_RETURN(std::vector<api::BackupManifest> all, api::ListBackups(backup_dir));
+  std::vector<std::string> damaged;
+  DELTAMAP_ASSIGN_OR_RETURN(std::vector<api::BackupManifest> all, api::ListBackups(backup_dir, &damaged));
+  for (const auto& d : damaged) out << "skipped a damaged manifest: " << d << "\n";
   if (all.empty()) return Status::NotFound("no backup in '" + backup_dir + "'");
   const api::BackupManifest* m = &all.back();
   if (id != 0) {

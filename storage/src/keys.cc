@@ -28,6 +28,7 @@ namespace {
 constexpr char kMapRecordTag = 'M';
 constexpr char kCounterTag = 'C';
 constexpr char kManifestTag = 'S';
+constexpr char kTombstoneTag = 'D';
 
 std::string Be32(uint32_t v) {
   std::string k;
@@ -53,6 +54,18 @@ std::string MapRecordEnd() { return std::string(1, kMapRecordTag + 1); }
 std::optional<std::string_view> ParseMapRecord(std::string_view key) {
   if (key.size() < 2 || key[0] != kMapRecordTag) return std::nullopt;
   return key.substr(1);
+}
+
+std::string Tombstone(uint32_t map_id) {
+  std::string k(1, kTombstoneTag);
+  AppendBe32(&k, map_id);
+  return k;
+}
+std::string TombstoneBegin() { return std::string(1, kTombstoneTag); }
+std::string TombstoneEnd() { return std::string(1, kTombstoneTag + 1); }
+std::optional<uint32_t> ParseTombstone(std::string_view key) {
+  if (key.size() != 5 || key[0] != kTombstoneTag) return std::nullopt;
+  return ReadBe32(key.data() + 1);
 }
 
 std::string Counter(std::string_view name) {

@@ -331,9 +331,16 @@ Result<BackupInfo> KvStore::Backup(const std::string& backup_dir) {
   return LastBackup(*be, backup_dir);
 }
 
-Status KvStore::PurgeBackups(const std::string& backup_dir, uint32_t keep) {
+Status KvStore::KeepBackups(const std::string& backup_dir, const std::set<uint32_t>& keep) {
   DELTAMAP_ASSIGN_OR_RETURN(auto be, OpenBackupEngine(backup_dir, rocksdb::Env::Default()));
-  return FromRocks(be->PurgeOldBackups(keep), "purge old backups in '" + backup_dir + "'");
+  std::vector<rocksdb::BackupInfo> all;
+  be->GetBackupInfo(&all);
+  for (const auto& b : all) {
+    if (keep.count(b.backup_id)) continue;
+    if (auto s = be->DeleteBackup(b.backup_id); !s.ok())
+      return FromRocks(s, "delete backup " + std::to_string(b.backup_id) + " in '" + backup_dir + "'");
+  }
+  return FromRocks(be->GarbageCollect(), "collect unneeded files in '" + backup_dir + "'");
 }
 
 Status KvStore::RestoreBackup(const std::string& backup_dir, uint32_t id, const std::string& db_dir) {

@@ -246,16 +246,6 @@ TEST(BackupTest, OneBackupAtATimePerDirectoryAndKeepAtLeastTwo) {
   EXPECT_OK(CreateBackup(*w.store, BackupOptions{w.dir.path("backups"), 4, "n"}).status());
 }
 
-TEST(BackupTest, AManifestThatDoesNotParseIsCorruptionNamingItsFile) {
-  Writer w;
-  w.Backup();
-  { std::ofstream(w.dir.path("backups") + "/manifests/7.json") << "{\"format\": 1, \"id\": 7}"; }
-  auto list = ListBackups(w.dir.path("backups"));
-  EXPECT_EQ(list.status().code(), StatusCode::kCorruption);
-  EXPECT_NE(list.status().message().find("7.json"), std::string::npos);
-  EXPECT_TRUE(ListBackups(w.dir.path("nothing-here"))->empty());
-}
-
 Follower::Options FollowOpts(const Writer& w, const std::string& data) {
   Follower::Options o;
   o.backup_dir = w.dir.path("backups");

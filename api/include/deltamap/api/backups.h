@@ -40,6 +40,12 @@ struct BackupManifest {
   uint64_t id = 0;
   int64_t created = 0;  // seconds since the epoch
   std::string node;     // the writer's --node-id
+  // The writer's election term in a replica group (0 outside one): a
+  // manifest of an older term than one already taken is refused.
+  uint64_t term = 0;
+  // Ids of the maps deleted on purpose (the catalog's tombstones): a map a
+  // later backup lacks must be one of them.
+  std::vector<uint32_t> deleted;
   uint32_t catalog_backup = 0;
   std::vector<Map> maps;
   uint64_t size = 0;         // bytes every file of this backup holds, shared with others or not
@@ -54,14 +60,27 @@ struct BackupOptions {
   // while the next one is written. Default: 4.
   uint32_t keep = 4;
   std::string node;  // recorded in the manifest
+  uint64_t term = 0;  // recorded in the manifest; a directory whose newest manifest has a larger one refuses
 };
+
+// Whether `next` may follow `prev` (a backup taken or served before it): its
+// id and term do not go backwards, and it keeps every map of `prev` at the
+// same or a newer generation unless the map's id is in next.deleted. Ok, or
+// kFailedPrecondition saying what `next` would lose.
+Status CheckSuccession(const BackupManifest& prev, const BackupManifest& next);
 
 // Adds a consistent backup of `store` to opts.dir (created if missing):
 // the catalog and each map as of the moment its turn comes, each map under
 // its write lock (MapStore::VisitDatabases). kFailedPrecondition when
 // another backup into the directory is being written (by this process or
-// another); kInvalidArgument for keep < 2.
-Result<BackupManifest> CreateBackup(MapStore& store, const BackupOptions& opts);
+// another), and when the backup would not succeed the directory's newest
+// (CheckSuccession: a store started empty, or a writer of an older term):
+// then no manifest is written and the directory's backups stay as they
+// were. kInvalidArgument for keep < 2. Retention (the `keep` newest, and
+// only the files they need) runs after the manifest is written; when it
+// fails the backup still stands and *retention_error says why.
+Result<BackupManifest> CreateBackup(MapStore& store, const BackupOptions& opts,
+                                    std::string* retention_error = nullptr);
 
 // What a backup of `store` would hold, in a few bytes: it changes whenever a
 // map is created, deleted (also deleted and created again under the same
@@ -70,8 +89,9 @@ Result<BackupManifest> CreateBackup(MapStore& store, const BackupOptions& opts);
 std::string BackupSignature(const MapStore& store);
 
 // The backups of `dir`, oldest first (a missing directory has none). A
-// manifest that does not parse is kCorruption naming its file.
-Result<std::vector<BackupManifest>> ListBackups(const std::string& dir);
+// manifest that cannot be read or parsed is skipped; *damaged (when given)
+// gets one line per such file, naming it and what is wrong.
+Result<std::vector<BackupManifest>> ListBackups(const std::string& dir, std::vector<std::string>* damaged = nullptr);
 
 // Restores backup `m` of `dir` into `target`, which must not exist yet: a
 // data directory MapStore::Open() opens, with every file's checksum verified

@@ -126,13 +126,15 @@ class MapStore {
   // links on the same filesystem); MapStore::Open(dir) opens it as it is.
   Status Backup(const std::string& dir);
   // One database of the store, as VisitDatabases passes it: the catalog
-  // (map empty, id 0) or a map's, with the generation and rows it serves.
+  // (map empty, id 0, with the ids of every deleted map) or a map's, with
+  // the generation and rows it serves.
   struct DatabaseRef {
     std::string map;
     uint32_t id = 0;
     uint64_t generation = 0;
     uint64_t frames = 0;
     storage::KvStore* kv = nullptr;
+    std::vector<uint32_t> deleted;
   };
   // Calls `fn` with the catalog's database, then with each map's, in id
   // order, for consistent copies (checkpoints, backups): the catalog lock is

@@ -40,6 +40,13 @@ std::string MapRecordEnd();    // end of the 'M' range
 // The map name of a map record key; nullopt for any other key.
 std::optional<std::string_view> ParseMapRecord(std::string_view key);
 
+// meta (the catalog's database): 'D' be32(id) -> the name of a deleted map:
+// its tombstone, so a backup can say which maps it lacks on purpose.
+std::string Tombstone(uint32_t map_id);
+std::string TombstoneBegin();
+std::string TombstoneEnd();
+std::optional<uint32_t> ParseTombstone(std::string_view key);
+
 // meta: 'C' name -> a counter (be32).
 std::string Counter(std::string_view name);
 inline constexpr std::string_view kNextMapId = "next_map_id";

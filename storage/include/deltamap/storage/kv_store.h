@@ -22,6 +22,7 @@
 #include <functional>
 #include <memory>
 #include <optional>
+#include <set>
 #include <string>
 #include <string_view>
 
@@ -150,9 +151,10 @@ class KvStore {
   // Consistent as of the call; writes may go on meanwhile. Staging files
   // live outside the database and are not part of it.
   Result<BackupInfo> Backup(const std::string& backup_dir);
-  // Keeps only the newest `keep` backups of `backup_dir`, deleting the files
-  // no kept backup needs.
-  static Status PurgeBackups(const std::string& backup_dir, uint32_t keep);
+  // Keeps only the backups of `backup_dir` whose ids are in `keep`, deleting
+  // the files no kept backup needs (a backup a caller still lists is never
+  // touched, however many others there are).
+  static Status KeepBackups(const std::string& backup_dir, const std::set<uint32_t>& keep);
   // Restores backup `id` of `backup_dir` into `db_dir` (created; any
   // database files there are replaced), verifying each file's checksum.
   // Another process may be adding backups to `backup_dir` meanwhile;
