@@ -127,11 +127,21 @@ const BackupManifest* Follower::Choose(const std::vector<BackupManifest>& backup
 Result<bool> Follower::PollLocked(State* st) {
   st->damaged.clear();
   DELTAMAP_ASSIGN_OR_RETURN(std::vector<BackupManifest> backups, ListBackups(opts_.backup_dir, &st->damaged));
-  if (backups.empty()) return false;
+  st->current = false;
+  if (backups.empty()) {
+    // A directory that lost every manifest while this node serves one is
+    // unmounted or wiped: nothing to take, and no ground to campaign on.
+    st->current = serving_manifest().id == 0;
+    if (!st->current) st->refusal = "'" + opts_.backup_dir + "' holds no backup, yet this node serves one: is it mounted?";
+    return false;
+  }
   st->newest = backups.back().id;
   const BackupManifest served = serving_manifest();
   const BackupManifest* pick = Choose(backups, served, st);
-  if (!pick) return false;
+  if (!pick) {
+    st->current = true;
+    return false;
+  }
   const BackupManifest newest = *pick;
   const auto t0 = std::chrono::steady_clock::now();
   const std::string target = opts_.data_dir + "/replica/" + std::to_string(newest.id);
@@ -161,6 +171,7 @@ Result<bool> Follower::PollLocked(State* st) {
   }
   st->serving = newest.id;
   st->serving_term = newest.term;
+  st->current = Choose(backups, newest, st) == nullptr;
   st->last_restore_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (!closed.ok() && opts_.store.log) opts_.store.log("replica_close_failed", "", closed.message());
   return true;

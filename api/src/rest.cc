@@ -7,6 +7,7 @@
 
 #include "deltamap/api/build_pool.h"
 #include "deltamap/api/follower.h"
+#include "deltamap/api/group.h"
 #include "deltamap/api/wire.h"
 #include "router.h"
 
@@ -36,7 +37,8 @@ int HttpStatusFor(StatusCode code) {
 HttpResponse ErrorResponse(const Status& s, const std::string& request_id, int http_status) {
   HttpResponse r;
   r.status = http_status ? http_status : HttpStatusFor(s.code());
-  r.body = wire::EncodeError({StatusCodeName(s.code()), s.message(), request_id, std::nullopt});
+  r.body = wire::EncodeError({StatusCodeName(s.code()), s.message(), request_id, std::nullopt, std::nullopt,
+                              std::nullopt});
   return r;
 }
 
@@ -105,6 +107,25 @@ bool IsMapWrite(const Route& r) {
          (r.tmpl.rfind("/v1/maps", 0) == 0 || r.tmpl == "/v1/admin/backups");
 }
 
+// A map write on a group member that is not the writer: 409 naming it.
+HttpResponse NotTheWriter(const GroupView& g, const std::string& request_id) {
+  const GroupStatus st = g.status();
+  std::string msg = "this node (" + st.node + ") is a " + st.role + " of replica group '" + st.group + "'; ";
+  msg += st.writer.empty() ? "no writer is elected right now: retry in a few seconds"
+                           : "send map writes to its writer '" + st.writer + "' at " + st.writer_address;
+  HttpResponse r;
+  r.status = 409;
+  wire::ErrorBody e{StatusCodeName(StatusCode::kFailedPrecondition), msg, request_id, std::nullopt, std::nullopt,
+                    std::nullopt};
+  if (!st.writer.empty()) {
+    e.writer = st.writer;
+    e.writer_address = st.writer_address;
+    r.headers.emplace_back("X-Deltamap-Writer", st.writer_address);
+  }
+  r.body = wire::EncodeError(e);
+  return r;
+}
+
 std::string ReadOnlyReason(const Follower& f) {
   return "this server is a read-only follower of the backups in '" + f.backup_dir() +
          "'; send map writes to the writer that makes them";
@@ -137,7 +158,9 @@ std::optional<HttpResponse> RestApi::Refusal(const HttpRequest& req, const Route
                          req.request_id, m.path_known ? 405 : 404);
   }
   if (Status s = Authorize(req, m.route->role, opts_); !s.ok()) return ErrorResponse(s, req.request_id);
-  if (opts_.follower && IsMapWrite(*m.route)) {
+  if (opts_.group) {
+    if (IsMapWrite(*m.route) && !opts_.group->may_write()) return NotTheWriter(*opts_.group, req.request_id);
+  } else if (opts_.follower && IsMapWrite(*m.route)) {
     return ErrorResponse(Status::FailedPrecondition(ReadOnlyReason(*opts_.follower)), req.request_id);
   }
   return std::nullopt;

@@ -5,6 +5,7 @@
 
 #include "deltamap/api/backups.h"
 #include "deltamap/api/follower.h"
+#include "deltamap/api/group.h"
 #include "handler_util.h"
 #include "router.h"
 
@@ -30,6 +31,10 @@ Json FollowerJson(const Follower& f) {
 
 HttpResponse CreateBackupRoute(const Call& c) {
   const RestOptions& o = c.svc.opts;
+  if (o.group) {
+    auto m = o.group->BackupNow();
+    return m.ok() ? JsonResponse(201, BackupManifestJson(*m)) : Fail(c, m.status());
+  }
   if (o.backup_dir.empty()) {
     return Fail(c, Status::FailedPrecondition("backups are off: start deltamapd with --backup-dir DIR"));
   }
@@ -55,6 +60,22 @@ HttpResponse ListBackupsRoute(const Call& c) {
   return JsonResponse(200, j.dump(-1, ' ', false, Json::error_handler_t::replace));
 }
 
+// A replica group member's view: its role, the writer and its term, what
+// it serves.
+HttpResponse GroupRoute(const Call& c) {
+  if (!c.svc.opts.group) {
+    return Fail(c, Status::NotFound("this node is not in a replica group: start it with --group G --etcd URL"));
+  }
+  const GroupStatus s = c.svc.opts.group->status();
+  Json maps = Json::object();
+  for (const auto& [name, gen] : s.maps) maps[name] = gen;
+  const Json j = {{"group", s.group},   {"node", s.node},
+                  {"role", s.role},     {"term", s.term},
+                  {"writer", s.writer}, {"writer_address", s.writer_address},
+                  {"serving_backup", s.serving_backup}, {"maps", maps}};
+  return JsonResponse(200, j.dump(-1, ' ', false, Json::error_handler_t::replace));
+}
+
 // Draining: /readyz answers 503 "draining", so proxies send this node no new
 // sessions, while its open sessions and every other route go on.
 HttpResponse Drain(const Call& c) {
@@ -73,6 +94,7 @@ std::vector<Route> AdminRoutes() {
   return {
       {"POST", "/v1/admin/backups", Role::kAdmin, BodySize::kSmall, CreateBackupRoute},
       {"GET", "/v1/admin/backups", Role::kAdmin, BodySize::kSmall, ListBackupsRoute},
+      {"GET", "/v1/admin/group", Role::kAdmin, BodySize::kSmall, GroupRoute},
       {"PUT", "/v1/admin/drain", Role::kAdmin, BodySize::kSmall, Drain},
       {"DELETE", "/v1/admin/drain", Role::kAdmin, BodySize::kSmall, Undrain},
   };

@@ -1,4 +1,5 @@
 // Maps: create, list, status, delete; the traverses of a map.
+#include "deltamap/api/group.h"
 #include "deltamap/api/wire.h"
 #include "handler_util.h"
 #include "router.h"
@@ -11,6 +12,7 @@ namespace {
 // never mistakes the previous generation for it.
 MapStatus WithQueue(const Call& c, MapStatus s) {
   s.builds_queued = c.svc.builds.queued(s.name);
+  if (c.svc.opts.group) s.replicas = c.svc.opts.group->Replicas(s.name, s.generation);
   if (c.svc.builds.pending(s.name) > 0 && s.state != MapState::kFailed && s.state != MapState::kBuilding) {
     s.state = MapState::kBuilding;
     s.phase = "queued";

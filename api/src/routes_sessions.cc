@@ -64,7 +64,7 @@ Result<uint64_t> BatchSeq(const HttpRequest& req, const std::optional<uint64_t>&
 HttpResponse FailBatch(const Call& c, const Status& s, uint64_t expected) {
   const int http = s.code() == StatusCode::kResourceExhausted ? 413 : 0;
   if (s.code() != StatusCode::kFailedPrecondition) return Fail(c, s, http);
-  wire::ErrorBody e{StatusCodeName(s.code()), s.message(), c.rid(), expected};
+  wire::ErrorBody e{StatusCodeName(s.code()), s.message(), c.rid(), expected, std::nullopt, std::nullopt};
   return JsonResponse(HttpStatusFor(s.code()), wire::EncodeError(e));
 }
 

@@ -145,7 +145,7 @@ OJson MapStatusJson(const MapStatus& s) {
   for (const auto& x : s.traverses) t.push_back(TraverseJson(x));
   OJson staging = OJson::array();
   for (const auto& [name, n] : s.staging) staging.push_back({{"traverse", name}, {"contiguous_frames", n}});
-  return {{"name", s.name},
+  OJson j = {{"name", s.name},
           {"state", MapStateName(s.state)},
           {"progress", s.progress},
           {"phase", s.phase},
@@ -160,6 +160,8 @@ OJson MapStatusJson(const MapStatus& s) {
           {"index", s.index_description},
           {"builds_queued", s.builds_queued},
           {"storage_error", s.storage_error}};
+  if (s.replicas) j["replicas"] = *s.replicas;
+  return j;
 }
 
 Result<MapState> ParseMapState(const std::string& s) {
@@ -217,6 +219,11 @@ Result<MapStatus> MapStatusFromJson(const Json& j) {
   DELTAMAP_RETURN_IF_ERROR(ReadString(j, "index", &s.index_description));
   DELTAMAP_RETURN_IF_ERROR(ReadUint(j, "builds_queued", &s.builds_queued));
   DELTAMAP_RETURN_IF_ERROR(ReadString(j, "storage_error", &s.storage_error));
+  if (j.contains("replicas")) {
+    uint32_t r = 0;
+    DELTAMAP_RETURN_IF_ERROR(ReadIntAs(j, "replicas", 0, UINT32_MAX, &r));
+    s.replicas = r;
+  }
   if (j.contains("config")) DELTAMAP_RETURN_IF_ERROR(MapConfigFromJson(j["config"], &s.config));
   if (j.contains("traverses")) {
     if (!j["traverses"].is_array()) return Status::InvalidArgument("'traverses' must be an array");
@@ -290,6 +297,8 @@ Result<MapConfig> DecodeMapConfig(std::string_view body) {
 std::string EncodeError(const ErrorBody& e) {
   OJson err = {{"code", e.code}, {"message", e.message}, {"request_id", e.request_id}};
   if (e.expected_seq) err["expected_seq"] = *e.expected_seq;
+  if (e.writer) err["writer"] = *e.writer;
+  if (e.writer_address) err["writer_address"] = *e.writer_address;
   return Dump(OJson{{"error", err}});
 }
 

@@ -25,6 +25,7 @@
 #include "deltamap/server/http_server.h"
 #include "deltamap/server/metrics.h"
 #include "deltamap/server/version.h"
+#include "group_member.h"
 
 namespace {
 
@@ -78,6 +79,10 @@ const Flag kFlags[] = {
     {"backup-every", "0",
      "seconds between automatic backups into --backup-dir when a map changed (0 = on request only)", false},
     {"follow", "", "follow the backups in this directory: serve the newest, read-only (empty = a writer)", false},
+    {"group", "", "join replica group G: members elect their writer through --etcd and share --backup-dir", false},
+    {"etcd", "", "etcd endpoints of the replica group, http://HOST:PORT[,http://HOST:PORT...]", false},
+    {"lease-ttl", "5", "seconds a group writer's etcd lease lasts unrenewed (failover takes about this long)", false},
+    {"advertise", "", "HOST:PORT other members and proxies reach this node at (default: --listen's)", false},
     {"follow-interval", "5", "seconds between looks for a newer backup when following", false},
 };
 
@@ -235,6 +240,15 @@ struct Serving {
 
 Serving OpenStore(const Config& cfg) {
   Serving s;
+  if (!cfg.at("group").empty()) {
+    if (!cfg.at("follow").empty()) Die("--group and --follow are both set: a group member follows by itself");
+    if (cfg.at("backup-dir").empty() || cfg.at("etcd").empty()) Die("--group needs --etcd and a shared --backup-dir");
+    deltamap::api::Follower::Options fo{cfg.at("backup-dir"), cfg.at("data-dir"), StoreOptionsOf(cfg)};
+    auto f = deltamap::api::Follower::Open(std::move(fo));
+    if (!f.ok()) Die(f.status().ToString());
+    s.follower = std::move(f).value();
+    return s;
+  }
   if (!cfg.at("follow").empty()) {
     if (!cfg.at("backup-dir").empty()) Die("--follow and --backup-dir are both set: a follower makes no backups");
     deltamap::api::Follower::Options fo{cfg.at("follow"), cfg.at("data-dir"), StoreOptionsOf(cfg)};
@@ -352,6 +366,43 @@ void AutoBackup(const std::atomic<bool>& stop, deltamap::api::MapStore& store, c
   }
 }
 
+std::string ListenHost(const Config& cfg) {
+  const std::string& listen = cfg.at("listen");
+  return listen.substr(0, listen.rfind(':'));
+}
+
+std::vector<std::string> SplitCommas(const std::string& s) {
+  std::vector<std::string> out;
+  size_t start = 0;
+  while (start <= s.size()) {
+    const size_t comma = std::min(s.find(',', start), s.size());
+    if (comma > start) out.push_back(s.substr(start, comma - start));
+    start = comma + 1;
+  }
+  return out;
+}
+
+std::unique_ptr<deltamap::server::GroupMember> JoinGroup(const Config& cfg, deltamap::api::Follower& follower,
+                                                         const std::string& node, uint16_t port) {
+  deltamap::server::GroupOptions go;
+  go.group = cfg.at("group");
+  if (!deltamap::api::CheckName("group", go.group).ok()) Die("--group must be a name of [A-Za-z0-9_.-]");
+  go.node = node;
+  go.address = cfg.at("advertise");
+  if (go.address.empty() && port != 0) go.address = ListenHost(cfg) + ":" + std::to_string(port);
+  go.backup_dir = cfg.at("backup-dir");
+  go.etcd = SplitCommas(cfg.at("etcd"));
+  go.lease_ttl_s = Num(cfg, "lease-ttl");
+  go.backup_keep = static_cast<uint32_t>(Num(cfg, "backup-keep"));
+  if (const double every = Num(cfg, "backup-every"); every > 0) go.backup_every_s = every;
+  auto m = deltamap::server::GroupMember::Create(
+      std::move(go), follower, [](const std::string& level, const std::string& msg, const std::string& detail) {
+        Log(level, msg, {{"detail", detail}});
+      });
+  if (!m.ok()) Die(m.status().ToString());
+  return std::move(m).value();
+}
+
 // FLANN's k-means search reserves a heap of one 16-byte entry per point of
 // the index it searches, on every query: 80 MB for a 5M-row shard. Above
 // glibc's largest dynamic mmap threshold (32 MiB) every such reserve was an
@@ -396,20 +447,26 @@ int main(int argc, char** argv) {
   deltamap::api::RestOptions ro = RestOptionsOf(cfg, &metrics);
   ro.node_id = lim.node_id;
   ro.follower = serving.follower.get();
+  std::unique_ptr<deltamap::server::GroupMember> member;
+  if (!cfg.at("group").empty()) member = JoinGroup(cfg, *serving.follower, lim.node_id, so.port);
+  ro.group = member.get();
   deltamap::api::RestApi api(*store, sessions, ro);
   deltamap::server::HttpServer server(api, &metrics, so);
   if (auto s = server.Start(); !s.ok()) Die(s.ToString());
+  if (member && member->address().empty()) member->SetAddress(ListenHost(cfg) + ":" + std::to_string(server.port()));
   Log("info", "serving", {{"listen", so.host + ":" + std::to_string(server.port())}, {"data_dir", cfg.at("data-dir")}});
 
   std::atomic<bool> stop{false};
   std::thread housekeeping([&] { Housekeeping(stop, sessions, *store, cfg.at("data-dir"), metrics); });
-  std::thread follow, backups;
-  if (const double every = Num(cfg, "backup-every"); every > 0) {
+  std::thread follow, backups, group;
+  if (member) {
+    group = std::thread([&stop, &member] { member->Run(stop); });
+  } else if (const double every = Num(cfg, "backup-every"); every > 0) {
     if (ro.backup_dir.empty()) Die("--backup-every needs --backup-dir");
     const deltamap::api::BackupOptions bo{ro.backup_dir, ro.backup_keep, ro.node_id};
     backups = std::thread([&stop, store, &api, bo, every] { AutoBackup(stop, *store, api, bo, every); });
   }
-  if (serving.follower) {
+  if (serving.follower && !member) {
     const double interval = Num(cfg, "follow-interval");
     if (interval < 0.1) Die("--follow-interval must be at least 0.1 seconds");
     follow = std::thread([&serving, &stop, &metrics, interval] { Follow(stop, *serving.follower, interval, metrics); });
@@ -422,6 +479,8 @@ int main(int argc, char** argv) {
   housekeeping.join();
   if (follow.joinable()) follow.join();
   if (backups.joinable()) backups.join();
+  if (group.joinable()) group.join();
+  if (member) member->Resign();
   store->CancelBuilds();  // each stops at its next step; its map serves its last generation
   if (api.builds_running()) Log("info", "cancelling builds", {{"builds", api.builds_running()}});
   api.WaitForBuilds();  // a build must never run under a closed store

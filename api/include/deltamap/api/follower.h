@@ -47,6 +47,7 @@ class Follower {
     uint64_t serving = 0;         // backup id served; 0 = none yet (not ready)
     uint64_t serving_term = 0;    // the term of the backup served
     uint64_t newest = 0;          // newest backup id seen in backup_dir
+    bool current = false;         // the last Poll() found no newer backup it could take
     uint64_t refused = 0;         // manifests refused since Open()
     std::string refusal;          // why the last one was refused
     std::vector<std::string> damaged;  // manifests of backup_dir that cannot be read, as of the last Poll()

@@ -111,6 +111,9 @@ struct MapStatus {
   uint64_t builds_queued = 0;  // builds of this map waiting for the build pool
   // Empty while its database takes writes; else why not (e.g. "disk full: ...").
   std::string storage_error;
+  // In a replica group: the followers serving this generation (a commit is
+  // durable once it is at least 1); absent outside a group.
+  std::optional<uint32_t> replicas;
 };
 
 struct ChunkResult {

@@ -31,6 +31,7 @@
 namespace deltamap::api {
 
 class Follower;
+class GroupView;
 
 struct HttpRequest {
   std::string method;  // "GET", "PUT", ...
@@ -110,6 +111,13 @@ struct RestOptions {
   // answers 409 naming the directory it follows), /readyz is 503 until the
   // first backup is served, and GET /v1/admin/backups shows what it serves.
   const Follower* follower = nullptr;
+  // Set on a replica group's member (not owned; docs/scaling.md): map
+  // writes are taken only while group->may_write(), else 409 naming the
+  // writer ("writer", "writer_address" in the error, and the
+  // X-Deltamap-Writer header); map status says "replicas"; GET
+  // /v1/admin/group answers the member's view. `follower` is then the
+  // member's copy (readiness and /v1/admin/backups), not a read-only mark.
+  GroupView* group = nullptr;
   ApiObserver* observer = nullptr;  // not owned; may be null
   // One line per failure the caller did not cause (an exception in a handler
   // or a build, a build that failed); stderr when unset.

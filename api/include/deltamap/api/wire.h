@@ -31,6 +31,8 @@ struct ErrorBody {
   std::string message;
   std::string request_id;
   std::optional<uint64_t> expected_seq;  // on a session sequence gap
+  // On a write sent to a replica group's follower: who takes it.
+  std::optional<std::string> writer, writer_address;
 };
 std::string EncodeError(const ErrorBody& e);
 Result<ErrorBody> DecodeError(std::string_view body);
