@@ -42,10 +42,13 @@ default http://127.0.0.1:8080; --key KEY or DELTAMAP_API_KEY for a bearer key):
   maps create MAP --dim D [--op delta] [-L 4] [--pca 128] [--seqmatch 10] [--index auto|exact|flann]
                   [--sequence seqmatch|filter] [--whiten]  (sessions' default method; PCA whitening)
   maps delete MAP
-  upload MAP TRAVERSE frames.npy [--chunk-frames 1000] [--positions P.npy] [--no-wait]
+  upload MAP TRAVERSE frames.npy [--chunk-frames 1000] [--positions P.npy] [--no-wait] [--min-replicas K]
+         [--failover-seconds 120]
          [--create [--op delta] [-L 4] [--pca 128] [--seqmatch 10] [--index auto] [--sequence seqmatch]]
       chunked upload with a progress bar (frames/s, ETA), then the build with its
-      progress; an interrupted upload resumes where the server's staged frames end
+      progress; an interrupted upload resumes where the server's staged frames end;
+      in a replica group it follows the writer through a failover, and with
+      --min-replicas K returns once K followers serve the new generation
   stream MAP query.npy [--batch 10] [--fps F] [--session-json '{...}'] [--answers out.jsonl] [--quiet]
       replays a traverse through a session as a vehicle would; one line per answer:
       seq, status, centre, traverse, frame, score, ratio, current_frame_estimate
@@ -421,7 +424,8 @@ int Maps(int argc, char** argv) {
 int Upload(int argc, char** argv) {
   Args a = deltamap::cli::Parse(
       argc, argv, 2, "upload",
-      With({"--chunk-frames", "--positions", "--op", "-L", "--pca", "--seqmatch", "--index", "--sequence"}),
+      With({"--chunk-frames", "--positions", "--op", "-L", "--pca", "--seqmatch", "--index", "--sequence",
+            "--min-replicas", "--failover-seconds"}),
       {"--no-wait", "--create", "--whiten"});
   if (a.positional.size() != 3) Fail("usage: deltamap upload MAP TRAVERSE frames.npy [options]");
   auto c = Connect(a);
@@ -429,15 +433,18 @@ int Upload(int argc, char** argv) {
   o.chunk_frames = PositiveOr(a, "--chunk-frames", o.chunk_frames);
   if (a.values.count("--positions")) o.positions = a.values.at("--positions");
   o.wait = !a.flags.count("--no-wait");
+  if (a.values.count("--min-replicas")) o.min_replicas = static_cast<uint32_t>(ToInt("--min-replicas", a.values.at("--min-replicas")));
+  if (a.values.count("--failover-seconds")) o.failover_s = ToInt("--failover-seconds", a.values.at("--failover-seconds"));
   if (a.flags.count("--create")) o.create = MapConfigFromFlags(a, 0);  // dim from the file
   auto r = dc::Upload(*c, a.positional[0], a.positional[1], a.positional[2], o, Term());
   FailIf(r.status());
   std::printf(
       "{\"map\": \"%s\", \"traverse\": \"%s\", \"frames\": %llu, \"resumed_from\": %llu, "
-      "\"chunks_sent\": %llu, \"upload_seconds\": %.3f, \"build_seconds\": %.3f, \"state\": \"%s\"}\n",
+      "\"chunks_sent\": %llu, \"upload_seconds\": %.3f, \"build_seconds\": %.3f, \"state\": \"%s\", "
+      "\"generation\": %llu, \"replicas\": %u, \"resumptions\": %u}\n",
       a.positional[0].c_str(), a.positional[1].c_str(), static_cast<unsigned long long>(r->frames),
       static_cast<unsigned long long>(r->resumed_from), static_cast<unsigned long long>(r->chunks_sent), r->upload_s,
-      r->build_s, r->state.c_str());
+      r->build_s, r->state.c_str(), static_cast<unsigned long long>(r->generation), r->replicas, r->resumptions);
   return 0;
 }
 

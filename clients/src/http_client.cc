@@ -20,6 +20,7 @@ using tcp = net::ip::tcp;
 
 struct HttpClient::Impl {
   std::string host, port, key;
+  std::string base_host, base_port;  // base_url's; host and port may be a writer a 409 named
   double timeout_s = 300;
   net::io_context ioc;
   std::unique_ptr<beast::tcp_stream> stream;
@@ -56,6 +57,8 @@ Result<std::unique_ptr<HttpClient>> HttpClient::Create(const std::string& base_u
   c->impl_->host = colon == std::string::npos ? u : u.substr(0, colon);
   c->impl_->port = colon == std::string::npos ? "80" : u.substr(colon + 1);
   if (c->impl_->host.empty()) return Status::InvalidArgument("server URL has no host: '" + base_url + "'");
+  c->impl_->base_host = c->impl_->host;
+  c->impl_->base_port = c->impl_->port;
   c->impl_->key = std::move(api_key);
   c->impl_->timeout_s = timeout_s;
   c->base_url_ = "http://" + c->impl_->host + ":" + c->impl_->port;
@@ -64,8 +67,31 @@ Result<std::unique_ptr<HttpClient>> HttpClient::Create(const std::string& base_u
 
 HttpClient::~HttpClient() = default;
 
+std::string HttpClient::current_url() const { return "http://" + impl_->host + ":" + impl_->port; }
+
 Result<HttpReply> HttpClient::Request(const std::string& method, const std::string& target, const std::string& body,
                                       const std::string& content_type, const Headers& headers) {
+  for (int hop = 0;; ++hop) {
+    auto r = RequestHere(method, target, body, content_type, headers);
+    Impl& I = *impl_;
+    if (!r.ok() && (I.host != I.base_host || I.port != I.base_port)) {
+      I.stream.reset();  // the writer it followed is gone: back to the base for the next request
+      I.host = I.base_host;
+      I.port = I.base_port;
+      return r;
+    }
+    if (!r.ok() || r->status != 409 || r->writer.empty() || hop >= 2) return r;
+    const size_t colon = r->writer.rfind(':');
+    if (colon == std::string::npos || r->writer == I.host + ":" + I.port) return r;
+    I.stream.reset();
+    I.host = r->writer.substr(0, colon);
+    I.port = r->writer.substr(colon + 1);
+  }
+}
+
+Result<HttpReply> HttpClient::RequestHere(const std::string& method, const std::string& target,
+                                          const std::string& body, const std::string& content_type,
+                                          const Headers& headers) {
   Impl& I = *impl_;
   // One transparent reconnect: a keep-alive connection the server closed
   // while idle fails on first use.
@@ -94,11 +120,13 @@ Result<HttpReply> HttpClient::Request(const std::string& method, const std::stri
       r.content_type = std::string(res[http::field::content_type]);
       r.request_id = std::string(res["X-Request-Id"]);
       r.retry_after = std::string(res[http::field::retry_after]);
+      r.writer = std::string(res["X-Deltamap-Writer"]);
       if (!res.keep_alive()) I.stream.reset();
       return r;
     } catch (const std::exception& e) {
       I.stream.reset();
-      if (fresh || attempt == 1) return Status::Unavailable(method + " " + base_url_ + target + " failed: " + e.what());
+      if (fresh || attempt == 1)
+        return Status::Unavailable(method + " " + current_url() + target + " failed: " + e.what());
     }
   }
   return Status::Unavailable("unreachable");

@@ -73,9 +73,26 @@ std::string Bar(double frac, int width = 24) {
 
 Status Expect2xx(const Result<HttpReply>& r) { return r.ok() ? ReplyStatus(*r) : r.status(); }
 
+// A request whose repetition is harmless (a read, a create with the same
+// config, a delete), sent again through a writer's restart or a failover:
+// a lost connection, 502/503/504, 429 or a group with no writer elected yet
+// is retried with backoff for up to `patience_s` seconds.
+Result<HttpReply> RequestRiding(HttpClient& c, const std::string& method, const std::string& target,
+                                const std::string& body = "", const std::string& content_type = "",
+                                double patience_s = 30) {
+  const double deadline = Now() + patience_s;
+  for (int attempt = 0;; ++attempt) {
+    auto r = c.Request(method, target, body, content_type);
+    const bool again = !r.ok() || r->status == 429 || r->status == 502 || r->status == 503 || r->status == 504 ||
+                       (r->status == 409 && ReplyError(*r).find("no writer is elected") != std::string::npos);
+    if (!again || Now() > deadline) return r;
+    std::this_thread::sleep_for(std::chrono::milliseconds(std::min(2000, 100 << std::min(attempt, 5))));
+  }
+}
+
 Result<api::MapStatus> GetMapStatus(HttpClient& c, const std::string& map) {
   const std::string target = "/v1/maps/" + Esc(map);
-  auto r = c.Request("GET", target);
+  auto r = RequestRiding(c, "GET", target);
   DELTAMAP_RETURN_IF_ERROR(Expect2xx(r));
   auto s = wire::DecodeMapStatus(r->body);
   if (!s.ok())
@@ -123,7 +140,7 @@ void PrintFrame(const FrameAnswer& f, std::ostream& out) {
 }  // namespace
 
 Status MapsList(HttpClient& c, bool as_json, std::ostream& out) {
-  auto r = c.Request("GET", "/v1/maps");
+  auto r = RequestRiding(c, "GET", "/v1/maps");
   DELTAMAP_RETURN_IF_ERROR(Expect2xx(r));
   if (as_json) {
     out << wire::PrettyJson(r->body) << "\n";
@@ -139,21 +156,21 @@ Status MapsList(HttpClient& c, bool as_json, std::ostream& out) {
 }
 
 Status MapsStatus(HttpClient& c, const std::string& map, std::ostream& out) {
-  auto r = c.Request("GET", "/v1/maps/" + Esc(map));
+  auto r = RequestRiding(c, "GET", "/v1/maps/" + Esc(map));
   DELTAMAP_RETURN_IF_ERROR(Expect2xx(r));
   out << wire::PrettyJson(r->body) << "\n";
   return Status::Ok();
 }
 
 Status MapsCreate(HttpClient& c, const std::string& map, const api::MapConfig& config, std::ostream& out) {
-  auto r = c.Request("PUT", "/v1/maps/" + Esc(map), wire::EncodeMapConfig(config), "application/json");
+  auto r = RequestRiding(c, "PUT", "/v1/maps/" + Esc(map), wire::EncodeMapConfig(config), "application/json");
   DELTAMAP_RETURN_IF_ERROR(Expect2xx(r));
   out << (r->status == 201 ? "created" : "exists with the same configuration:") << " map " << map << "\n";
   return Status::Ok();
 }
 
 Status MapsDelete(HttpClient& c, const std::string& map, std::ostream& out) {
-  DELTAMAP_RETURN_IF_ERROR(Expect2xx(c.Request("DELETE", "/v1/maps/" + Esc(map))));
+  DELTAMAP_RETURN_IF_ERROR(Expect2xx(RequestRiding(c, "DELETE", "/v1/maps/" + Esc(map))));
   out << "deleted map " << map << "\n";
   return Status::Ok();
 }
@@ -184,8 +201,49 @@ Result<std::string> WaitForBuild(HttpClient& c, const std::string& map, const Te
   }
 }
 
-Result<UploadResult> Upload(HttpClient& c, const std::string& map, const std::string& traverse, const std::string& npy,
-                            const UploadOptions& opts, const Terminal& term) {
+namespace {
+
+// What a failover looks like from a client: the connection is lost, a proxy
+// answers 502/503/504, the server 429, or a group member says it has no
+// writer yet (a 409 naming a writer was already followed by HttpClient).
+bool Transient(const Status& s) {
+  return s.code() == StatusCode::kUnavailable || s.message().rfind("HTTP 429", 0) == 0 ||
+         (s.code() == StatusCode::kFailedPrecondition && s.message().find("replica group") != std::string::npos);
+}
+
+bool HasTraverse(const api::MapStatus& s, const std::string& traverse) {
+  return std::any_of(s.traverses.begin(), s.traverses.end(), [&](const auto& t) { return t.name == traverse; });
+}
+
+// Polls the map until `min` followers serve its generation.
+Status WaitForReplicas(HttpClient& c, const std::string& map, const std::string& traverse, uint32_t min,
+                       double poll_s, double deadline, UploadResult* res) {
+  while (true) {
+    DELTAMAP_ASSIGN_OR_RETURN(api::MapStatus s, GetMapStatus(c, map));
+    if (!s.replicas) {
+      return Status::InvalidArgument("--min-replicas needs a replica group, and " + c.current_url() +
+                                     " reports no replicas (start deltamapd with --group)");
+    }
+    if (!HasTraverse(s, traverse)) return Status::Unavailable("the writer lost the commit of '" + traverse + "'");
+    res->replicas = *s.replicas;
+    res->generation = s.generation;
+    if (*s.replicas >= min) return Status::Ok();
+    if (Now() > deadline) {
+      return Status::Unavailable("map '" + map + "' generation " + std::to_string(s.generation) + " has " +
+                                 std::to_string(*s.replicas) + " replicas, not " + std::to_string(min));
+    }
+    std::this_thread::sleep_for(std::chrono::duration<double>(poll_s));
+  }
+}
+
+
+Result<UploadResult> AfterCommit(HttpClient& c, const std::string& map, const std::string& traverse,
+                                 const UploadOptions& opts, const Terminal& term, double deadline, UploadResult res);
+
+// One pass of Upload: from what the server holds now to the end.
+Result<UploadResult> UploadOnce(HttpClient& c, const std::string& map, const std::string& traverse,
+                                const std::string& npy, const UploadOptions& opts, const Terminal& term,
+                                double deadline, bool* committed) {
   if (opts.chunk_frames == 0) return Status::InvalidArgument("--chunk-frames must be positive");
   DELTAMAP_ASSIGN_OR_RETURN(auto reader, NpyRowReader::Open(npy));
   const std::string base = "/v1/maps/" + Esc(map);
@@ -205,13 +263,12 @@ Result<UploadResult> Upload(HttpClient& c, const std::string& map, const std::st
     return Status::InvalidArgument("map '" + map + "' takes " + std::to_string(st.config.dim) + "-D descriptors, " +
                                    npy + " has " + std::to_string(reader->dim()));
   }
-  for (const auto& t : st.traverses) {
-    if (t.name == traverse) {
-      return Status::AlreadyExists("traverse '" + traverse + "' is already committed to map '" + map +
-                                   "' (delete it first: DELETE " + base + "/traverses/" + traverse + ")");
-    }
-  }
   UploadResult res;
+  if (HasTraverse(st, traverse)) {
+    if (*committed) return AfterCommit(c, map, traverse, opts, term, deadline, res);  // ours, acknowledged earlier
+    return Status::AlreadyExists("traverse '" + traverse + "' is already committed to map '" + map +
+                                 "' (delete it first: DELETE " + base + "/traverses/" + traverse + ")");
+  }
   res.frames = reader->rows();
   for (const auto& [name, contiguous] : st.staging) {
     if (name == traverse) res.resumed_from = std::min<uint64_t>(contiguous, res.frames);
@@ -242,12 +299,29 @@ Result<UploadResult> Upload(HttpClient& c, const std::string& map, const std::st
   }
   ProgressEnd(term);
   res.upload_s = Now() - t0;
-  DELTAMAP_RETURN_IF_ERROR(Expect2xx(c.Request("POST", base + "/traverses/" + Esc(traverse) + "/commit", "")));
+  const Status commit = Expect2xx(c.Request("POST", base + "/traverses/" + Esc(traverse) + "/commit", ""));
+  // A commit sent again while the first one builds is refused as building: it is ours.
+  if (!commit.ok() && !(*committed && commit.message().find("building") != std::string::npos)) return commit;
+  *committed = true;
+  return AfterCommit(c, map, traverse, opts, term, deadline, res);
+}
+
+Result<UploadResult> AfterCommit(HttpClient& c, const std::string& map, const std::string& traverse,
+                                 const UploadOptions& opts, const Terminal& term, double deadline, UploadResult res) {
+  const std::string base = "/v1/maps/" + Esc(map);
   const double tb = Now();
   res.state = "building";
-  if (opts.wait) {
+  if (opts.wait || opts.min_replicas > 0) {
     DELTAMAP_ASSIGN_OR_RETURN(res.state, WaitForBuild(c, map, term, opts.poll_s));
     res.build_s = Now() - tb;
+    DELTAMAP_ASSIGN_OR_RETURN(api::MapStatus s, GetMapStatus(c, map));
+    // A writer that died after acknowledging the commit, before any follower
+    // served it: the new writer never had it, so it is sent again.
+    if (!HasTraverse(s, traverse)) return Status::Unavailable("the writer lost the commit of '" + traverse + "'");
+    res.generation = s.generation;
+  }
+  if (opts.min_replicas > 0) {
+    DELTAMAP_RETURN_IF_ERROR(WaitForReplicas(c, map, traverse, opts.min_replicas, opts.poll_s, deadline, &res));
   }
   if (!opts.positions.empty()) {
     DELTAMAP_ASSIGN_OR_RETURN(std::string pos, ReadFile(opts.positions));
@@ -255,6 +329,24 @@ Result<UploadResult> Upload(HttpClient& c, const std::string& map, const std::st
         Expect2xx(c.Request("PUT", base + "/traverses/" + Esc(traverse) + "/positions", pos, "application/x-npy")));
   }
   return res;
+}
+
+}  // namespace
+
+Result<UploadResult> Upload(HttpClient& c, const std::string& map, const std::string& traverse, const std::string& npy,
+                            const UploadOptions& opts, const Terminal& term) {
+  const double deadline = Now() + opts.failover_s;
+  bool committed = false;
+  uint32_t resumptions = 0;
+  for (int attempt = 0;; ++attempt) {
+    auto r = UploadOnce(c, map, traverse, npy, opts, term, deadline, &committed);
+    if (r.ok()) r->resumptions = resumptions;
+    if (r.ok() || !Transient(r.status()) || Now() > deadline) return r;
+    ++resumptions;
+    (opts.log ? *opts.log : std::cerr) << "deltamap: " << r.status().message() << "; resuming the upload of " << map
+                                       << "/" << traverse << "\n";
+    std::this_thread::sleep_for(std::chrono::milliseconds(std::min(4000, 250 << std::min(attempt, 4))));
+  }
 }
 
 namespace {
@@ -270,7 +362,7 @@ Result<std::string> OpenSession(HttpClient& c, const std::string& map, const std
 // The session is gone (its node restarted, or it expired) or its node cannot
 // be reached behind a proxy: reopen (docs/scaling.md, "Client contract").
 bool SessionLost(const Result<HttpReply>& r) {
-  return r.ok() && (r->status == 404 || r->status == 502 || r->status == 503 || r->status == 504);
+  return r.ok() && (r->status == 404 || r->status == 410 || r->status == 502 || r->status == 503 || r->status == 504);
 }
 
 // A vehicle's session as the stream sees it: the server's session and the

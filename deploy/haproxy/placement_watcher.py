@@ -11,6 +11,19 @@ each change. The map file is rewritten too (atomically), so an HAProxy
 restart starts from the latest placement. If etcd is down, HAProxy keeps
 routing with the last placement it has.
 
+Guards: a sync that would unplace more than ``--max-unplace`` of the placed
+maps (default 0.5), or every one, is refused and retried, so an etcd that
+comes back empty or half-restored does not unroute the fleet (a deliberate
+mass removal goes through the watch, one delete at a time, or with a larger
+``--max-unplace``); ``--file-only`` keeps the last map file when etcd cannot
+be reached, so HAProxy starts with the last placement.
+
+Writers: replica groups elect their writer in etcd
+(``/deltamap/groups/{group}/writer``, docs/scaling.md). Every
+``--writer-every`` seconds the watcher reads those keys and points each
+``writer_{group}`` backend's one server at the elected writer (``set server
+... addr``), so writes follow a failover without a reload.
+
 Only the Python 3 standard library: etcd's JSON gateway (v3 API, etcd 3.4)
 and HAProxy's stats socket.
 
@@ -28,6 +41,7 @@ import re
 import socket
 import sys
 import tempfile
+import threading
 import time
 import urllib.error
 import urllib.request
@@ -163,8 +177,14 @@ def write_file(path: str, placement: Dict[str, str]) -> None:
     os.replace(tmp, path)
 
 
-def sync(etcd: Etcd, hap: HAProxyMap, write: bool) -> Tuple[Dict[str, str], int]:
-    """Makes HAProxy's map equal to etcd's placement; returns it and its revision."""
+class Refused(RuntimeError):
+    """A sync the guard would not apply."""
+
+
+def sync(etcd: Etcd, hap: HAProxyMap, write: bool, max_unplace: float = 0.5) -> Tuple[Dict[str, str], int]:
+    """Makes HAProxy's map equal to etcd's placement; returns it and its revision.
+    Refuses (Refused) when that would unplace more than max_unplace of the
+    placed maps, or all of them."""
     want, rev = etcd.placement()
     groups = hap.groups()
     for name, group in sorted(want.items()):
@@ -172,6 +192,11 @@ def sync(etcd: Etcd, hap: HAProxyMap, write: bool) -> Tuple[Dict[str, str], int]
             log("ignored a placement entry: bad name or a group without a backend", map=name, group=group)
     want = {k: v for k, v in want.items() if valid(k, v, groups)}
     have = hap.entries()
+    gone = [k for k in have if k not in want]
+    if have and gone and (len(gone) == len(have) or len(gone) > max_unplace * len(have)):
+        raise Refused("etcd's placement (revision %d) would unplace %d of %d maps; kept the current one "
+                      "(a deliberate removal: delete the keys one by one, or raise --max-unplace)"
+                      % (rev, len(gone), len(have)))
     for name, group in want.items():
         if have.get(name) != group:
             hap.put(name, group)
@@ -184,8 +209,49 @@ def sync(etcd: Etcd, hap: HAProxyMap, write: bool) -> Tuple[Dict[str, str], int]
     return want, rev
 
 
-def follow(etcd: Etcd, hap: HAProxyMap, write: bool) -> None:
-    placement, rev = sync(etcd, hap, write)
+def writers(etcd: Etcd) -> Dict[str, str]:
+    """group -> HOST:PORT of its elected writer, from /deltamap/groups/*/writer."""
+    prefix = "/deltamap/groups/"
+    with etcd._post("/v3/kv/range", {"key": b64(prefix), "range_end": b64(prefix_end(prefix))}, etcd.timeout) as r:
+        data = json.load(r)
+    out = {}
+    for kv in data.get("kvs", []):
+        key = unb64(kv["key"])[len(prefix):]
+        group, _, leaf = key.partition("/")
+        if leaf != "writer" or not NAME.match(group):
+            continue
+        try:
+            addr = json.loads(unb64(kv.get("value", ""))).get("address", "")
+        except ValueError:
+            continue
+        if addr:
+            out[group] = addr
+    return out
+
+
+def point_writers(etcd: Etcd, hap: HAProxyMap, pointed: Dict[str, str]) -> None:
+    """Points writer_{group}'s server at each group's elected writer (pointed:
+    what was set already, updated)."""
+    backends = set(hap.command("show backend").split())
+    for group, addr in writers(etcd).items():
+        backend = "writer_" + group
+        if backend not in backends or pointed.get(group) == addr:
+            continue
+        host, _, port = addr.rpartition(":")
+        ip = socket.gethostbyname(host)
+        servers = [ln.split()[3] for ln in hap.command("show servers state " + backend).splitlines()[2:]
+                   if len(ln.split()) > 3]
+        for server in servers[:1]:  # the backend's one server slot
+            r = hap.command("set server %s/%s addr %s port %s" % (backend, server, ip, port))
+            if "not" in r.lower() and "changed" not in r.lower():
+                raise RuntimeError("HAProxy refused the writer of %s (%s): %s" % (group, addr, r.strip()))
+            hap.command("enable server %s/%s" % (backend, server))
+            pointed[group] = addr
+            log("writer pointed", group=group, writer=addr, backend=backend)
+
+
+def follow(etcd: Etcd, hap: HAProxyMap, write: bool, max_unplace: float = 0.5) -> None:
+    placement, rev = sync(etcd, hap, write, max_unplace)
     groups = hap.groups()
     for kind, name, group in etcd.watch(rev + 1):
         if not valid(name, group, groups):
@@ -213,23 +279,51 @@ def main(argv: Optional[list] = None) -> int:
     p.add_argument("--file-only", action="store_true",
                    help="only write the map file from etcd and exit (before HAProxy starts, e.g. an init container)")
     p.add_argument("--retry", type=float, default=1.0, help="seconds between attempts while etcd or HAProxy is down")
+    p.add_argument("--max-unplace", type=float, default=0.5,
+                   help="refuse a sync that would unplace more than this share of the placed maps (or all)")
+    p.add_argument("--writer-every", type=float, default=0.25,
+                   help="seconds between looks at the groups' elected writers (0 = do not point writer_ backends)")
     a = p.parse_args(argv)
     etcd, hap = Etcd(a.etcd, a.prefix), HAProxyMap(a.socket, a.map_file)
     if a.file_only:
-        placement, rev = etcd.placement()
+        try:
+            placement, rev = etcd.placement()
+        except (OSError, urllib.error.URLError, ValueError, KeyError) as e:
+            # HAProxy starts from the last placement written; it is refreshed once etcd is back.
+            log("etcd unreachable: kept the last map file", error=str(e), file=a.map_file,
+                exists=os.path.exists(a.map_file))
+            if not os.path.exists(a.map_file):
+                write_file(a.map_file, {})
+            return 0
         write_file(a.map_file, {k: v for k, v in placement.items() if valid(k, v)})
         log("placement file written", maps=len(placement), revision=rev)
         return 0
     if a.once:
-        sync(etcd, hap, not a.no_write_file)
+        sync(etcd, hap, not a.no_write_file, a.max_unplace)
         return 0
+    if a.writer_every > 0:
+        threading.Thread(target=writer_loop, args=(etcd, hap, a.writer_every), daemon=True).start()
     while True:
         try:
-            follow(etcd, hap, not a.no_write_file)
+            follow(etcd, hap, not a.no_write_file, a.max_unplace)
             log("the watch ended; reading the placement again")
         except (OSError, urllib.error.URLError, RuntimeError, ValueError, KeyError) as e:
             log("placement not applied; retrying", error=str(e), retry_s=a.retry)
             time.sleep(a.retry)
+
+
+def writer_loop(etcd: Etcd, hap: HAProxyMap, every: float) -> None:
+    pointed: Dict[str, str] = {}
+    last_error = ""
+    while True:
+        try:
+            point_writers(etcd, hap, pointed)
+            last_error = ""
+        except (OSError, urllib.error.URLError, RuntimeError, ValueError, KeyError) as e:
+            if str(e) != last_error:
+                log("writers not pointed; retrying", error=str(e))
+            last_error = str(e)
+        time.sleep(every)
 
 
 if __name__ == "__main__":

@@ -26,103 +26,26 @@ deadline.
 
 from __future__ import annotations
 
-import json
 import os
-import re
-import shutil
 import signal
-import socket
 import statistics
 import subprocess
 import sys
-import tempfile
 import time
 
 DELTAMAPD, CLI, REPO = sys.argv[1], sys.argv[2], sys.argv[3]
 MEASURE = int(sys.argv[sys.argv.index("--measure") + 1]) if "--measure" in sys.argv else 0
 sys.path.insert(0, os.path.join(REPO, "clients", "python"))
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "testing"))
-from loopback_http import http  # noqa: E402
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import harness  # noqa: E402
+from harness import RUN, Node, Proc, check, etcdctl, free_port, http, jget, start_etcd  # noqa: E402
 from deltamap_client import Client, DeltamapError, NpyFile  # noqa: E402
 
-RUN = tempfile.mkdtemp(prefix="deltamap_cluster_")
-PROCS = []
-CHECKS = 0
-T0 = time.time()
-
-
-def check(cond, what):
-    global CHECKS
-    if not cond:
-        raise AssertionError(what)
-    CHECKS += 1
-    print("ok %2d  %5.1fs  %s" % (CHECKS, time.time() - T0, what), flush=True)
-
-
-class Proc:
-    def __init__(self, name, cmd, env=None):
-        self.name, self.log = name, os.path.join(RUN, name + ".log")
-        with open(self.log, "wb") as out:
-            self.p = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=env, start_new_session=True)
-        PROCS.append(self)
-
-    def stop(self, sig=signal.SIGTERM):
-        if self.p.poll() is None:
-            self.p.send_signal(sig)
-            try:
-                self.p.wait(10)
-            except subprocess.TimeoutExpired:
-                self.p.kill()
-                self.p.wait()
-
-    def text(self):
-        with open(self.log, errors="replace") as f:
-            return f.read()
-
-
-def stop_all(*_):
-    for p in reversed(PROCS):
-        p.stop()
-    shutil.rmtree(RUN, ignore_errors=True)
-
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+harness.DELTAMAPD[0] = DELTAMAPD
 
 
 def wait_until(fn, what, timeout=20.0, every=0.05):
-    end = time.time() + timeout
-    while time.time() < end:
-        try:
-            v = fn()
-            if v:
-                return v
-        except (OSError, ValueError, KeyError, DeltamapError):
-            pass
-        time.sleep(every)
-    raise AssertionError("timed out after %.0f s waiting for %s" % (timeout, what))
-
-
-def jget(url):
-    s, b = http("GET", url)
-    return s, (json.loads(b) if b[:1] == b"{" else {})
-
-
-class Node:
-    def __init__(self, name, *flags):
-        self.name = name
-        self.proc = Proc(name, [DELTAMAPD, "--data-dir", os.path.join(RUN, name), "--listen", "127.0.0.1:0",
-                                "--node-id", name, "--workers", "1"] + list(flags))
-        port = wait_until(lambda: re.search(r'"listen":"127\.0\.0\.1:(\d+)","msg":"serving"', self.proc.text()),
-                          name + " to listen")
-        self.port = int(port.group(1))
-        self.addr = "127.0.0.1:%d" % self.port
-        self.url = "http://" + self.addr
-
-    def has(self, m):
-        return http("GET", "%s/v1/maps/%s" % (self.url, m))[0] == 200
+    return harness.wait_until(fn, what, timeout, every, (OSError, ValueError, KeyError, DeltamapError))
 
 
 def stream(client, m, frames, count=None, batch=10):
@@ -244,22 +167,11 @@ def ring_stage(ref, query):
         n.proc.stop()
 
 
-def etcdctl(endpoint, *args):
-    env = dict(os.environ, ETCDCTL_API="3")
-    subprocess.run(["etcdctl", "--endpoints", endpoint] + list(args), check=True, env=env, stdout=subprocess.DEVNULL)
-
-
 def group_stage(ref, query):
     backups = os.path.join(RUN, "backups")
     writer = Node("g1-0", "--backup-dir", backups, "--backup-every", "1")
     follower = Node("g1-1", "--follow", backups, "--follow-interval", "1")
-    cport, pport = free_port(), free_port()
-    endpoint = "127.0.0.1:%d" % cport
-    Proc("etcd", ["etcd", "--data-dir", os.path.join(RUN, "etcd"), "--listen-client-urls", "http://" + endpoint,
-                  "--advertise-client-urls", "http://" + endpoint, "--listen-peer-urls", "http://127.0.0.1:%d" % pport,
-                  "--initial-advertise-peer-urls", "http://127.0.0.1:%d" % pport,
-                  "--initial-cluster", "default=http://127.0.0.1:%d" % pport])
-    wait_until(lambda: http("GET", "http://%s/health" % endpoint)[0] == 200, "etcd")
+    endpoint = start_etcd()
     placement, sock, bind = os.path.join(RUN, "placement.map"), os.path.join(RUN, "haproxy.sock"), free_port()
     open(placement, "w").close()
     env = dict(os.environ, DELTAMAP_PROXY_BIND="127.0.0.1:%d" % bind, DELTAMAP_HAPROXY_SOCKET=sock,
@@ -350,22 +262,11 @@ def group_stage(ref, query):
 
 
 def main():
-    for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGALRM):
-        signal.signal(sig, lambda *_: sys.exit("cluster test: stopped by signal"))
-    signal.alarm(240)  # the whole test, bounded
-    try:
+    def body():
         ref, query = make_data()
         ring_stage(ref, query)
         group_stage(ref, query)
-        print("PASS: %d checks in %.1f s" % (CHECKS, time.time() - T0))
-        return 0
-    except BaseException as e:
-        print("FAIL: %s" % e, flush=True)
-        for p in PROCS:
-            print("---- %s (%s)\n%s" % (p.name, p.log, p.text()[-3000:]))
-        return 1
-    finally:
-        stop_all()
+    return harness.run_main(body, 240)
 
 
 if __name__ == "__main__":

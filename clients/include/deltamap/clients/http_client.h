@@ -23,6 +23,7 @@ struct HttpReply {
   std::string content_type;
   std::string request_id;
   std::string retry_after;
+  std::string writer;  // X-Deltamap-Writer: HOST:PORT of a replica group's writer (on a 409)
 };
 
 class HttpClient {
@@ -34,12 +35,20 @@ class HttpClient {
   ~HttpClient();
   // kUnavailable when the server cannot be reached or the connection drops
   // (the request may or may not have been applied); any HTTP status is a reply.
+  // A 409 from a replica group's member that names its writer
+  // (X-Deltamap-Writer: HOST:PORT) is sent again to that writer, and later
+  // requests go there too; when the writer cannot be reached the client goes
+  // back to base_url (a proxy, or another member) for the next request.
   Result<HttpReply> Request(const std::string& method, const std::string& target, const std::string& body = "",
                             const std::string& content_type = "", const Headers& headers = {});
   const std::string& base_url() const { return base_url_; }
+  // Where requests go now: base_url, or the writer a 409 named.
+  std::string current_url() const;
 
  private:
   HttpClient() = default;
+  Result<HttpReply> RequestHere(const std::string& method, const std::string& target, const std::string& body,
+                                const std::string& content_type, const Headers& headers);
   struct Impl;
   std::unique_ptr<Impl> impl_;
   std::string base_url_;

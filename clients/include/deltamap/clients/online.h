@@ -38,6 +38,15 @@ struct UploadOptions {
   // use it to kill an upload at a known point).
   std::function<void(uint64_t chunks_sent)> after_chunk;
   double poll_s = 0.25;
+  // In a replica group: once built, wait until at least this many followers
+  // serve the new generation (the commit is then durable through a failover).
+  uint32_t min_replicas = 0;
+  // How long to ride through a writer going away (a restart, a failover):
+  // lost connections, 502/503/504/429 and a group with no writer yet are
+  // retried with backoff, and the upload resumes from what the (new)
+  // writer holds; a commit its writer lost is sent again.
+  double failover_s = 120;
+  std::ostream* log = nullptr;  // one line per resumption; null = stderr
 };
 struct UploadResult {
   uint64_t frames = 0;
@@ -45,10 +54,15 @@ struct UploadResult {
   uint64_t chunks_sent = 0;
   double upload_s = 0, build_s = 0;
   std::string state;  // the map's state at the end
+  uint64_t generation = 0;
+  uint32_t replicas = 0;  // followers serving it at the end (with min_replicas)
+  uint32_t resumptions = 0;  // times the upload went on after its writer went away
 };
 // Chunked upload of a traverse, resumable: frames the server already holds
 // staged for this traverse (from an interrupted run) are not sent again.
-// Then the commit, and (with wait) the build, with its phase and progress.
+// Then the commit, and (with wait) the build, with its phase and progress,
+// and (with min_replicas) its replication. Rides through a failover
+// (UploadOptions::failover_s).
 Result<UploadResult> Upload(HttpClient& c, const std::string& map, const std::string& traverse, const std::string& npy,
                             const UploadOptions& opts, const Terminal& term);
 // Polls GET /v1/maps/{map} until the map is ready or failed; returns the state.
