@@ -341,7 +341,10 @@ Result<UploadResult> Upload(HttpClient& c, const std::string& map, const std::st
   for (int attempt = 0;; ++attempt) {
     auto r = UploadOnce(c, map, traverse, npy, opts, term, deadline, &committed);
     if (r.ok()) r->resumptions = resumptions;
-    if (r.ok() || !Transient(r.status()) || Now() > deadline) return r;
+    // A map this upload creates may be missing on a new writer (its creation
+    // was not replicated yet): the next pass creates it again.
+    const bool recreate = opts.create && r.status().code() == StatusCode::kNotFound;
+    if (r.ok() || !(Transient(r.status()) || recreate) || Now() > deadline) return r;
     ++resumptions;
     (opts.log ? *opts.log : std::cerr) << "deltamap: " << r.status().message() << "; resuming the upload of " << map
                                        << "/" << traverse << "\n";

@@ -131,6 +131,8 @@ void GroupMember::BecomeWriter(int64_t term) {
     return;
   }
   last_signature_ = api::BackupSignature(follower_.store());
+  write_until_ns_ = Ns(renewed_ + std::chrono::duration_cast<Clock::duration>(
+                                      std::chrono::duration<double>(0.8 * opts_.lease_ttl_s)));
   writable_ = true;
   ++elections_won_;
   log_("info", "elected writer",

@@ -175,7 +175,8 @@ def group_stage(ref, query):
     placement, sock, bind = os.path.join(RUN, "placement.map"), os.path.join(RUN, "haproxy.sock"), free_port()
     open(placement, "w").close()
     env = dict(os.environ, DELTAMAP_PROXY_BIND="127.0.0.1:%d" % bind, DELTAMAP_HAPROXY_SOCKET=sock,
-               DELTAMAP_PLACEMENT=placement, DELTAMAP_G1_0=writer.addr, DELTAMAP_G1_1=follower.addr)
+               DELTAMAP_PLACEMENT=placement, DELTAMAP_G1_0=writer.addr, DELTAMAP_G1_1=follower.addr,
+               DELTAMAP_G1_2="127.0.0.1:%d" % free_port())  # a third node that is down
     haproxy = Proc("haproxy", ["haproxy", "-db", "-f", os.path.join(REPO, "deploy/haproxy/haproxy.cfg"),
                                "-f", os.path.join(REPO, "deploy/haproxy/groups.cfg")], env=env)
     proxy = "http://127.0.0.1:%d" % bind

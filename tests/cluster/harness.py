@@ -59,7 +59,10 @@ class Proc:
 def stop_all(*_):
     for p in reversed(PROCS):
         p.stop()
-    shutil.rmtree(RUN, ignore_errors=True)
+    if os.environ.get("DELTAMAP_KEEP_RUN"):
+        print("kept %s" % RUN)
+    else:
+        shutil.rmtree(RUN, ignore_errors=True)
 
 
 def free_port():

@@ -13,7 +13,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Type, Union
 from .errors import DeltamapError
 from .npy import FramesLike, PathLike, as_frames, decode_npy, numpy_available
 from .session import Session
-from .transport import Transport, with_retries
+from .transport import Transport, riding, transient, with_retries
 
 log = logging.getLogger("deltamap_client")
 
@@ -34,6 +34,11 @@ class Client:
         timeout: seconds per request.
         ssl_context: for https, e.g. ``ssl.create_default_context(cafile=...)``
             (default: the system's trust store).
+        failover: seconds to ride through a writer's restart or a replica
+            group's failover: map reads, creates and deletes are sent again
+            on a lost connection, 429, 502, 503, 504 or "no writer is
+            elected", and ``upload_traverse`` resumes from what the (new)
+            writer holds. Writes follow a 409's writer (``X-Deltamap-Writer``).
 
     Every failed request raises DeltamapError: the server's status, code and
     message, or status 0 (DeltamapConnectionError) when there was no answer.
@@ -41,8 +46,9 @@ class Client:
     """
 
     def __init__(self, base_url: str, api_key: Optional[str] = None, timeout: float = 60.0,
-                 ssl_context: Optional[ssl.SSLContext] = None) -> None:
+                 ssl_context: Optional[ssl.SSLContext] = None, failover: float = 120.0) -> None:
         self._t = Transport(base_url, api_key, timeout, ssl_context)
+        self.failover = failover
         self.base_url: str = self._t.base_url
 
     def __enter__(self) -> "Client":
@@ -63,7 +69,7 @@ class Client:
     # -- maps ------------------------------------------------------------
     def list_maps(self) -> List[Json]:
         """Every map's status (as map_status())."""
-        return self._t.json("GET", "/v1/maps")["maps"]
+        return riding(lambda: self._t.json("GET", "/v1/maps"), self.failover)["maps"]
 
     def create_map(self, name: str, dim: int, descriptor: str = "delta", delta_length: int = 4,
                    pca_components: int = 128, seqmatch_length: int = 10, index: str = "auto",
@@ -87,15 +93,15 @@ class Client:
             cfg["sequence"] = sequence
         if whiten:
             cfg["whiten"] = True
-        return self._t.json("PUT", "/v1/maps/" + self._q(name), cfg)
+        return riding(lambda: self._t.json("PUT", "/v1/maps/" + self._q(name), cfg), self.failover)
 
     def map_status(self, name: str) -> Json:
         """The map's state, build progress, traverses (with ``frames_crc32``) and configuration."""
-        return self._t.json("GET", "/v1/maps/" + self._q(name))
+        return riding(lambda: self._t.json("GET", "/v1/maps/" + self._q(name)), self.failover)
 
     def delete_map(self, name: str) -> Json:
         """Deletes the map and everything in it."""
-        return self._t.json("DELETE", "/v1/maps/" + self._q(name))
+        return riding(lambda: self._t.json("DELETE", "/v1/maps/" + self._q(name)), self.failover)
 
     def wait_ready(self, name: str, timeout: float = 3600.0, poll: float = 0.2,
                    progress: Optional[Callable[[Json], None]] = None) -> Json:
@@ -134,7 +140,7 @@ class Client:
     # -- traverses -------------------------------------------------------
     def upload_traverse(self, map_name: str, traverse: str, frames: FramesLike, chunk_frames: int = 1000,
                         wait: bool = True, positions: Any = None, progress: Optional[Progress] = None,
-                        retries: int = 5, replace: bool = False) -> Json:
+                        retries: int = 5, replace: bool = False, min_replicas: int = 0) -> Json:
         """Uploads a reference traverse in chunks, commits it and (with
         ``wait``) waits for the build. Returns the map's status.
 
@@ -150,8 +156,32 @@ class Client:
                 or list of rows.
             positions: an N x 2 ``.npy`` path, array or list of (x, y) to store
                 with the traverse.
+            min_replicas: in a replica group, return once at least this many
+                followers serve the new generation (the commit is then
+                durable through a failover; docs/scaling.md).
+
+        Rides through a failover (``Client(failover=...)``): a writer that
+        goes away mid-upload is followed to the next one, the upload resumes
+        from what that writer holds, and a commit the old writer lost is
+        sent again.
         """
         f = as_frames(frames)
+        deadline = time.monotonic() + self.failover
+        attempt = 0
+        while True:
+            try:
+                return self._upload_once(map_name, traverse, f, chunk_frames, wait, positions, progress, retries,
+                                         replace, min_replicas, deadline)
+            except DeltamapError as e:
+                if not transient(e) or time.monotonic() > deadline:
+                    raise
+                log.warning("upload of %s/%s: %s; resuming", map_name, traverse, e)
+            time.sleep(min(4.0, 0.25 * (2 ** attempt)))
+            attempt += 1
+
+    def _upload_once(self, map_name: str, traverse: str, f: Any, chunk_frames: int, wait: bool, positions: Any,
+                     progress: Optional[Progress], retries: int, replace: bool, min_replicas: int,
+                     deadline: float) -> Json:
         st = self.map_status(map_name)
         existing = next((t for t in st.get("traverses", []) if t["name"] == traverse), None)
         if existing is not None:
@@ -159,7 +189,7 @@ class Client:
                 log.info("traverse %s/%s already holds these %d frames; nothing sent", map_name, traverse, f.n)
                 if positions is not None:
                     self.put_positions(map_name, traverse, positions)
-                return self.wait_ready(map_name) if wait else self.map_status(map_name)
+                return self._settle(map_name, traverse, wait, min_replicas, deadline)
             if not replace:
                 raise DeltamapError(409, "Conflict", self._differs(map_name, traverse, existing, f),
                                     url=self.base_url + "/v1/maps/%s/traverses/%s" % (self._q(map_name),
@@ -168,10 +198,33 @@ class Client:
             st = self._wait_settled(map_name)
         self._send_chunks(map_name, traverse, f, st, chunk_frames, progress, retries)
         self._t.json("POST", "/v1/maps/%s/traverses/%s/commit" % (self._q(map_name), self._q(traverse)))
-        status = self.wait_ready(map_name) if wait else self.map_status(map_name)
+        status = self._settle(map_name, traverse, wait, min_replicas, deadline)
         if positions is not None:
             self.put_positions(map_name, traverse, positions)
         return status
+
+    def _settle(self, map_name: str, traverse: str, wait: bool, min_replicas: int, deadline: float) -> Json:
+        """The map's status after a commit: built (wait), and served by
+        min_replicas followers. A commit the writer lost before any follower
+        served it is a 503 here, so the upload starts again."""
+        if not wait and not min_replicas:
+            return self.map_status(map_name)
+        while True:
+            s = self.wait_ready(map_name)
+            if not any(t["name"] == traverse for t in s.get("traverses", [])):
+                raise DeltamapError(503, "CommitLost", "the writer lost the commit of %s/%s" % (map_name, traverse),
+                                    body=s, url=self.base_url)
+            if min_replicas <= 0:
+                return s
+            if "replicas" not in s:
+                raise DeltamapError(400, "NotAGroup", "min_replicas needs a replica group; %s reports no replicas "
+                                    "(start deltamapd with --group)" % self.base_url, body=s, url=self.base_url)
+            if s["replicas"] >= min_replicas:
+                return s
+            if time.monotonic() > deadline:
+                raise TimeoutError("map %s generation %d has %d replicas, not %d"
+                                   % (map_name, s["generation"], s["replicas"], min_replicas))
+            time.sleep(0.2)
 
     @staticmethod
     def _same_frames(existing: Json, f: Any) -> bool:

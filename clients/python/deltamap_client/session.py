@@ -13,9 +13,10 @@ if TYPE_CHECKING:  # pragma: no cover - the import would be circular at run time
     from .client import Client
 
 #: Statuses on which a session is reopened (docs/scaling.md, "Client
-#: contract"): the session is gone (404: its node restarted, or it expired),
-#: or the proxy cannot reach its node (502, 503, 504).
-REOPEN_STATUS = (404, 502, 503, 504)
+#: contract"): the session is gone (404: its node restarted, or it expired;
+#: 410: it was closed or evicted), or the proxy cannot reach its node (502,
+#: 503, 504).
+REOPEN_STATUS = (404, 410, 502, 503, 504)
 
 log = logging.getLogger("deltamap_client")
 

@@ -14,12 +14,25 @@ from .errors import DeltamapConnectionError, DeltamapError
 T = TypeVar("T")
 
 RETRY_STATUS = (429, 503)
+#: What a writer's restart or a replica group's failover looks like: the
+#: proxy cannot reach it (502, 503, 504), the server sheds load (429), or a
+#: group member has no writer yet (409 saying so).
+FAILOVER_STATUS = (429, 502, 503, 504)
+
+
+def transient(e: DeltamapError) -> bool:
+    """Whether waiting and sending again can help (a failover in progress)."""
+    return (e.status == 0 or e.status in FAILOVER_STATUS or
+            (e.status == 409 and "no writer is elected" in (e.message or "")))
 
 
 class Transport:
     """Requests over one connection; reconnects once for a stale keep-alive
     connection and raises DeltamapConnectionError when the server cannot be
-    reached (the cause and the URL in the message)."""
+    reached (the cause and the URL in the message). A 409 from a replica
+    group's member naming its writer (``X-Deltamap-Writer: HOST:PORT``) is
+    sent again to that writer, and later requests go there too, until it
+    cannot be reached: then back to the base URL."""
 
     def __init__(self, base_url: str, api_key: Optional[str], timeout: float,
                  ssl_context: Optional[ssl.SSLContext]) -> None:
@@ -30,6 +43,7 @@ class Transport:
         self.host = u.hostname or "127.0.0.1"
         self.port = u.port or (443 if u.scheme == "https" else 80)
         self.base_url = "%s://%s:%d" % (self.scheme, self.host, self.port)
+        self.base_host, self.base_port = self.host, self.port
         self.api_key = api_key
         self.timeout = timeout
         self.ssl_context = ssl_context
@@ -51,6 +65,23 @@ class Transport:
         if self.api_key:
             h["Authorization"] = "Bearer " + self.api_key
         h.update(headers or {})
+        for _hop in range(3):
+            try:
+                status, data, r = self._request_here(method, path, body, h)
+            except DeltamapConnectionError:
+                if (self.host, self.port) != (self.base_host, self.base_port):
+                    self.host, self.port = self.base_host, self.base_port  # the writer it followed is gone
+                raise
+            writer = r.getheader("X-Deltamap-Writer", "") if status == 409 else ""
+            host, _, port = writer.rpartition(":")
+            if not host or not port.isdigit() or (host, int(port)) == (self.host, self.port):
+                return status, data, r
+            self.close()
+            self.host, self.port = host, int(port)
+        return status, data, r
+
+    def _request_here(self, method: str, path: str, body: Optional[bytes],
+                      h: Dict[str, str]) -> Tuple[int, bytes, http.client.HTTPResponse]:
         for attempt in (0, 1):
             fresh = self._conn is None
             if fresh:
@@ -65,7 +96,7 @@ class Transport:
             except (http.client.HTTPException, OSError) as e:
                 self.close()
                 if fresh or attempt == 1:
-                    raise DeltamapConnectionError(self.base_url + path, e) from e
+                    raise DeltamapConnectionError("%s://%s:%d%s" % (self.scheme, self.host, self.port, path), e) from e
         raise AssertionError("unreachable")
 
     def json(self, method: str, path: str, obj: Any = None, params: Optional[Dict[str, Any]] = None,
@@ -101,6 +132,21 @@ class Transport:
         if self._conn is not None:
             self._conn.close()
             self._conn = None
+
+
+def riding(fn: Callable[[], T], patience: float, backoff: float = 0.1) -> T:
+    """fn() sent again through a failover (``transient`` errors) with
+    exponential backoff (at most 2 s apart) for up to ``patience`` seconds."""
+    deadline = time.monotonic() + patience
+    attempt = 0
+    while True:
+        try:
+            return fn()
+        except DeltamapError as e:
+            if not transient(e) or time.monotonic() > deadline:
+                raise
+        time.sleep(min(2.0, backoff * (2 ** attempt)))
+        attempt += 1
 
 
 def with_retries(fn: Callable[[], T], retries: int, backoff: float = 0.1) -> T:
