@@ -35,6 +35,8 @@ components:
             message: {type: string}
             request_id: {type: string}
             expected_seq: {type: integer, description: "on a session sequence gap (409)"}
+            writer: {type: string, description: "on a map write sent to a replica group member that is not the writer (409): the writer's node id"}
+            writer_address: {type: string, description: "and its HOST:PORT (also the X-Deltamap-Writer header)"}
     FlannParams:
       type: object
       additionalProperties: false
@@ -96,6 +98,7 @@ components:
         explained_variance: {type: number}
         index: {type: string}
         builds_queued: {type: integer}
+        replicas: {type: integer, description: "in a replica group: followers serving this generation (a commit is durable once >= 1); absent outside a group"}
         storage_error:
           type: string
           description: "empty while the map's database takes writes; else why not (\"disk full: ...\"); writes resume by themselves when space returns"
@@ -275,8 +278,9 @@ components:
       additionalProperties: false
       required: [status, maps]
       properties:
-        status: {type: string, enum: [ready, loading, shutting_down, waiting_for_backup, draining]}
+        status: {type: string, enum: [ready, degraded, loading, shutting_down, waiting_for_backup, draining]}
         maps: {type: object, additionalProperties: {type: string}}
+        reason: {type: string, description: "why the node is degraded (200): its backups have failed for longer than --backup-degraded-after"}
     BackupManifest:
       type: object
       additionalProperties: false
@@ -286,6 +290,8 @@ components:
         id: {type: integer, description: "the backup's number in its directory, 1, 2, ..."}
         created: {type: integer, description: seconds since the epoch}
         node: {type: string, description: "the writer's --node-id"}
+        term: {type: integer, description: "the writer's election term in a replica group (0 outside one); followers refuse an older term"}
+        deleted: {type: array, items: {type: integer}, description: "ids of the maps deleted on purpose (a later backup may lack only these)"}
         catalog_backup: {type: integer, description: "BackupEngine backup id of the catalog's database"}
         maps:
           type: array
@@ -303,6 +309,19 @@ components:
         size: {type: integer, description: "bytes of every file the backup needs, shared with earlier ones or not"}
         bytes_added: {type: integer, description: bytes this backup added to the directory}
         seconds: {type: number}
+    GroupStatus:
+      type: object
+      additionalProperties: false
+      required: [group, node, role, term, writer, writer_address, serving_backup, maps]
+      properties:
+        group: {type: string}
+        node: {type: string}
+        role: {type: string, enum: [writer, follower, candidate]}
+        term: {type: integer, description: "the writer's term (the create revision of its etcd election key)"}
+        writer: {type: string, description: "the writer's node id; empty while none is elected"}
+        writer_address: {type: string}
+        serving_backup: {type: integer}
+        maps: {type: object, additionalProperties: {type: integer}, description: "map -> generation this node serves"}
     Drain:
       type: object
       additionalProperties: false
@@ -316,15 +335,19 @@ components:
       properties:
         backup_dir: {type: string}
         backups: {type: array, items: {$ref: "#/components/schemas/BackupManifest"}, description: oldest first}
+        damaged: {type: array, items: {type: string}, description: "manifests that cannot be read, skipped: the file and what is wrong"}
         follower:
           type: object
-          description: only on a follower (--follow)
+          description: only on a follower (--follow) or a replica group member
           additionalProperties: false
-          required: [backup_dir, serving, newest, last_poll, error, last_restore_seconds]
+          required: [backup_dir, serving, serving_term, newest, refused, refusal, last_poll, error, last_restore_seconds]
           properties:
             backup_dir: {type: string}
             serving: {type: integer, description: "backup id served; 0 = none yet"}
+            serving_term: {type: integer}
             newest: {type: integer}
+            refused: {type: integer, description: "manifests refused since start (an older id or term, maps lost without a recorded delete)"}
+            refusal: {type: string, description: "why the last one was refused"}
             last_poll: {type: integer}
             error: {type: string, description: "why the last look failed; empty when it worked"}
             last_restore_seconds: {type: number}
@@ -581,6 +604,15 @@ paths:
         "200":
           description: backups
           content: {application/json: {schema: {$ref: "#/components/schemas/BackupList"}}}
+        default: {$ref: "#/components/responses/Error"}
+  /v1/admin/group:
+    get:
+      operationId: getGroup
+      summary: "(admin key) this replica group member's view: its role, the writer and its term, what it serves (404 outside a group)"
+      responses:
+        "200":
+          description: the member's view
+          content: {application/json: {schema: {$ref: "#/components/schemas/GroupStatus"}}}
         default: {$ref: "#/components/responses/Error"}
   /v1/admin/drain:
     put:

@@ -137,6 +137,14 @@ Status Retain(const std::string& dir, uint32_t keep) {
   return Status::Ok();
 }
 
+// The entry of map db in backup `prev` when it holds db's generation.
+const BackupManifest::Map* SameGeneration(const BackupManifest* prev, const MapStore::DatabaseRef& db) {
+  if (!prev) return nullptr;
+  for (const auto& e : prev->maps)
+    if (e.id == db.id && e.generation == db.generation) return &e;
+  return nullptr;
+}
+
 }  // namespace
 
 std::string BackupManifestJson(const BackupManifest& m) {
@@ -246,7 +254,16 @@ Result<BackupManifest> CreateBackup(MapStore& store, const BackupOptions& opts, 
   m.term = opts.term;
   m.created =
       std::chrono::duration_cast<std::chrono::seconds>(std::chrono::system_clock::now().time_since_epoch()).count();
+  DELTAMAP_ASSIGN_OR_RETURN(std::vector<BackupManifest> listed, ListBackups(opts.dir));
+  const BackupManifest* prev = listed.empty() ? nullptr : &listed.back();
   DELTAMAP_RETURN_IF_ERROR(store.VisitDatabases([&](const MapStore::DatabaseRef& db) -> Status {
+    // A map being built serves the generation the last backup holds: that
+    // backup's copy stands for it, so a long build holds up only its own map.
+    if (const BackupManifest::Map* same = db.building ? SameGeneration(prev, db) : nullptr) {
+      m.maps.push_back(*same);
+      m.size += same->size;
+      return Status::Ok();
+    }
     const std::string to = db.id == 0 ? opts.dir + "/catalog" : MapBackupDir(opts.dir, db.id);
     DELTAMAP_ASSIGN_OR_RETURN(storage::BackupInfo info, db.kv->Backup(to));
     m.size += info.size;
@@ -261,9 +278,8 @@ Result<BackupManifest> CreateBackup(MapStore& store, const BackupOptions& opts, 
   const uint64_t after = DirectoryBytes(opts.dir);
   m.bytes_added = after > before ? after - before : 0;
   m.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  DELTAMAP_ASSIGN_OR_RETURN(std::vector<BackupManifest> listed, ListBackups(opts.dir));
-  if (!listed.empty()) {
-    if (Status s = CheckSuccession(listed.back(), m); !s.ok()) {
+  if (prev) {
+    if (Status s = CheckSuccession(*prev, m); !s.ok()) {
       return Status::FailedPrecondition(
           "not backing up into '" + opts.dir + "': " + s.message() +
           "; restore the newest backup first (deltamap store restore), or delete the map on purpose");

@@ -23,11 +23,16 @@ Status MapStore::VisitDatabases(const std::function<Status(const DatabaseRef&)>&
             [](const auto& a, const auto& b) { return a.second->record.id < b.second->record.id; });
   const auto& gone = I.catalog->deleted();
   DELTAMAP_RETURN_IF_ERROR(
-      fn(DatabaseRef{"", 0, 0, 0, &I.catalog->kv(), std::vector<uint32_t>(gone.begin(), gone.end())}));
+      fn(DatabaseRef{"", 0, 0, 0, &I.catalog->kv(), std::vector<uint32_t>(gone.begin(), gone.end()), false}));
   for (const auto& [name, e] : entries) {
     std::lock_guard<std::mutex> w(e->write_mu);
     if (!e->kv || e->deleted) continue;
-    DatabaseRef ref{name, e->record.id, e->record.generation, 0, e->kv.get(), {}};
+    bool building = false;
+    {
+      std::lock_guard<std::mutex> l(I.mu);
+      building = e->state == MapState::kBuilding;
+    }
+    DatabaseRef ref{name, e->record.id, e->record.generation, 0, e->kv.get(), {}, building};
     for (const auto& t : e->record.traverses) ref.frames += t.rows;
     DELTAMAP_RETURN_IF_ERROR(fn(ref));
   }

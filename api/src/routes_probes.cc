@@ -29,7 +29,10 @@ HttpResponse Readyz(const Call& c) {
     if (show) maps.emplace_back(s.name, MapStateName(s.state));
     ready &= s.state != MapState::kBuilding || s.generation > 0;
   }
-  return JsonResponse(ready ? 200 : 503, wire::EncodeReadiness(ready ? "ready" : "loading", maps));
+  if (!ready) return JsonResponse(503, wire::EncodeReadiness("loading", maps));
+  // Ready, but backups have failed for long: still serving (200), and saying so.
+  const std::string degraded = c.svc.opts.degraded ? c.svc.opts.degraded() : "";
+  return JsonResponse(200, wire::EncodeReadiness(degraded.empty() ? "ready" : "degraded", maps, degraded));
 }
 
 HttpResponse Metrics(const Call& c) { return Fail(c, Status::NotFound("metrics are served by deltamapd")); }

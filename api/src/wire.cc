@@ -417,10 +417,13 @@ std::string EncodeVersion(std::string_view version) {
   return Dump(OJson{{"version", std::string(version)}, {"api", "v1"}});
 }
 
-std::string EncodeReadiness(std::string_view status, const std::vector<std::pair<std::string, std::string>>& maps) {
+std::string EncodeReadiness(std::string_view status, const std::vector<std::pair<std::string, std::string>>& maps,
+                            std::string_view reason) {
   OJson m = OJson::object();
   for (const auto& [name, state] : maps) m[name] = state;
-  return Dump(OJson{{"status", std::string(status)}, {"maps", m}});
+  OJson j = {{"status", std::string(status)}, {"maps", m}};
+  if (!reason.empty()) j["reason"] = std::string(reason);
+  return Dump(j);
 }
 
 }  // namespace deltamap::api::wire

@@ -73,6 +73,7 @@ Result<HttpReply> HttpClient::Request(const std::string& method, const std::stri
                                       const std::string& content_type, const Headers& headers) {
   for (int hop = 0;; ++hop) {
     auto r = RequestHere(method, target, body, content_type, headers);
+    answered_once_ |= r.ok();
     Impl& I = *impl_;
     if (!r.ok() && (I.host != I.base_host || I.port != I.base_port)) {
       I.stream.reset();  // the writer it followed is gone: back to the base for the next request

@@ -75,15 +75,16 @@ Status Expect2xx(const Result<HttpReply>& r) { return r.ok() ? ReplyStatus(*r) :
 
 // A request whose repetition is harmless (a read, a create with the same
 // config, a delete), sent again through a writer's restart or a failover:
-// a lost connection, 502/503/504, 429 or a group with no writer elected yet
-// is retried with backoff for up to `patience_s` seconds.
+// a lost connection (once some server has answered: before that it is a
+// wrong URL, said at once), 502/503/504, 429 or a group with no writer
+// elected yet is retried with backoff for up to `patience_s` seconds.
 Result<HttpReply> RequestRiding(HttpClient& c, const std::string& method, const std::string& target,
                                 const std::string& body = "", const std::string& content_type = "",
                                 double patience_s = 30) {
   const double deadline = Now() + patience_s;
   for (int attempt = 0;; ++attempt) {
     auto r = c.Request(method, target, body, content_type);
-    const bool again = !r.ok() || r->status == 429 || r->status == 502 || r->status == 503 || r->status == 504 ||
+    const bool again = (!r.ok() && c.answered_once()) || (r.ok() && r->status == 429) || r->status == 502 || r->status == 503 || r->status == 504 ||
                        (r->status == 409 && ReplyError(*r).find("no writer is elected") != std::string::npos);
     if (!again || Now() > deadline) return r;
     std::this_thread::sleep_for(std::chrono::milliseconds(std::min(2000, 100 << std::min(attempt, 5))));
@@ -206,8 +207,8 @@ namespace {
 // What a failover looks like from a client: the connection is lost, a proxy
 // answers 502/503/504, the server 429, or a group member says it has no
 // writer yet (a 409 naming a writer was already followed by HttpClient).
-bool Transient(const Status& s) {
-  return s.code() == StatusCode::kUnavailable || s.message().rfind("HTTP 429", 0) == 0 ||
+bool Transient(const Status& s, const HttpClient& c) {
+  return (s.code() == StatusCode::kUnavailable && (c.answered_once() || s.message().rfind("cannot connect", 0) != 0)) || s.message().rfind("HTTP 429", 0) == 0 ||
          (s.code() == StatusCode::kFailedPrecondition && s.message().find("replica group") != std::string::npos);
 }
 
@@ -344,7 +345,7 @@ Result<UploadResult> Upload(HttpClient& c, const std::string& map, const std::st
     // A map this upload creates may be missing on a new writer (its creation
     // was not replicated yet): the next pass creates it again.
     const bool recreate = opts.create && r.status().code() == StatusCode::kNotFound;
-    if (r.ok() || !(Transient(r.status()) || recreate) || Now() > deadline) return r;
+    if (r.ok() || !(Transient(r.status(), c) || recreate) || Now() > deadline) return r;
     ++resumptions;
     (opts.log ? *opts.log : std::cerr) << "deltamap: " << r.status().message() << "; resuming the upload of " << map
                                        << "/" << traverse << "\n";

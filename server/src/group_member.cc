@@ -22,19 +22,27 @@ std::string Str(const Json& j, const char* k) { return j.contains(k) && j[k].is_
 
 }  // namespace
 
-GroupMember::GroupMember(GroupOptions opts, api::Follower& follower, LogFn log, std::unique_ptr<EtcdClient> etcd)
-    : opts_(std::move(opts)), follower_(follower), log_(std::move(log)), etcd_(std::move(etcd)), address_(opts_.address) {}
+GroupMember::GroupMember(GroupOptions opts, api::Follower& follower, LogFn log, std::unique_ptr<EtcdClient> etcd,
+                         BackupHealth* health)
+    : opts_(std::move(opts)),
+      follower_(follower),
+      log_(std::move(log)),
+      etcd_(std::move(etcd)),
+      health_(health),
+      address_(opts_.address) {}
 
 GroupMember::~GroupMember() = default;
 
-Result<std::unique_ptr<GroupMember>> GroupMember::Create(GroupOptions opts, api::Follower& follower, LogFn log) {
+Result<std::unique_ptr<GroupMember>> GroupMember::Create(GroupOptions opts, api::Follower& follower, LogFn log,
+                                                         BackupHealth* health) {
   if (opts.group.empty()) return Status::InvalidArgument("a replica group needs a name (--group)");
   if (opts.backup_dir.empty()) return Status::InvalidArgument("a replica group needs --backup-dir, shared by its members");
   if (opts.lease_ttl_s < 2) return Status::InvalidArgument("--lease-ttl must be at least 2 seconds");
   // An etcd call may take at most a fifth of the TTL, so a writer cut off
   // from etcd still learns it in time to stop writing before the lease ends.
   DELTAMAP_ASSIGN_OR_RETURN(auto etcd, EtcdClient::Create(opts.etcd, std::max(0.2, opts.lease_ttl_s / 5)));
-  return std::unique_ptr<GroupMember>(new GroupMember(std::move(opts), follower, std::move(log), std::move(etcd)));
+  return std::unique_ptr<GroupMember>(
+      new GroupMember(std::move(opts), follower, std::move(log), std::move(etcd), health));
 }
 
 void GroupMember::Run(const std::atomic<bool>& stop) {
@@ -178,6 +186,8 @@ Result<api::BackupManifest> GroupMember::Publish(uint64_t term) {
                              &retention_error);
   if (!retention_error.empty()) log_("error", "backup retention failed", retention_error);
   if (m.ok()) follower_.Published(*m);
+  if (health_ && m.ok()) health_->Succeeded(m->id, m->term);
+  if (health_ && !m.ok()) health_->Failed(m.status().ToString());
   return m;
 }
 
@@ -189,9 +199,11 @@ void GroupMember::BackupIfChanged() {
   if (sig == last_signature_) return;
   auto m = Publish(status().term);
   if (!m.ok()) {
-    log_("error", "automatic backup failed", m.status().ToString());
+    if (m.status().ToString() != last_backup_error_) log_("error", "automatic backup failed", m.status().ToString());
+    last_backup_error_ = m.status().ToString();
     return;
   }
+  last_backup_error_.clear();
   last_signature_ = sig;
   log_("info", "backup",
        Json{{"backup", m->id}, {"term", m->term}, {"maps", m->maps.size()}, {"seconds", m->seconds}}.dump());

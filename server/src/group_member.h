@@ -33,6 +33,7 @@
 
 #include "deltamap/api/follower.h"
 #include "deltamap/api/group.h"
+#include "backup_health.h"
 #include "etcd_client.h"
 
 namespace deltamap::server {
@@ -51,7 +52,9 @@ struct GroupOptions {
 class GroupMember final : public api::GroupView {
  public:
   using LogFn = std::function<void(const std::string& level, const std::string& msg, const std::string& detail)>;
-  static Result<std::unique_ptr<GroupMember>> Create(GroupOptions opts, api::Follower& follower, LogFn log);
+  // `health` (not owned, may be null) gets every backup's outcome.
+  static Result<std::unique_ptr<GroupMember>> Create(GroupOptions opts, api::Follower& follower, LogFn log,
+                                                     BackupHealth* health = nullptr);
   ~GroupMember() override;
 
   // HOST:PORT others reach this node at; set before Run() when the options
@@ -78,7 +81,8 @@ class GroupMember final : public api::GroupView {
     std::string node, role;
     std::map<std::string, uint64_t> maps;
   };
-  GroupMember(GroupOptions opts, api::Follower& follower, LogFn log, std::unique_ptr<EtcdClient> etcd);
+  GroupMember(GroupOptions opts, api::Follower& follower, LogFn log, std::unique_ptr<EtcdClient> etcd,
+              BackupHealth* health);
   void Tick();
   bool RenewLease();
   void Campaign();
@@ -96,6 +100,7 @@ class GroupMember final : public api::GroupView {
   api::Follower& follower_;
   const LogFn log_;
   std::unique_ptr<EtcdClient> etcd_;  // Run()'s thread only
+  BackupHealth* const health_;
 
   // Run()'s thread only.
   std::string address_;
@@ -103,6 +108,7 @@ class GroupMember final : public api::GroupView {
   Clock::time_point renewed_{};
   Clock::time_point last_backup_look_{};
   std::string last_signature_;
+  std::string last_backup_error_;  // logged once until it changes or a backup works
   std::string last_report_;
   int ticks_since_report_ = 0;
 

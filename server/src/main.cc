@@ -25,6 +25,7 @@
 #include "deltamap/server/http_server.h"
 #include "deltamap/server/metrics.h"
 #include "deltamap/server/version.h"
+#include "backup_health.h"
 #include "group_member.h"
 
 namespace {
@@ -84,6 +85,8 @@ const Flag kFlags[] = {
     {"lease-ttl", "5", "seconds a group writer's etcd lease lasts unrenewed (failover takes about this long)", false},
     {"advertise", "", "HOST:PORT other members and proxies reach this node at (default: --listen's)", false},
     {"follow-interval", "5", "seconds between looks for a newer backup when following", false},
+    {"backup-degraded-after", "600",
+     "seconds of failing backups after which /readyz says degraded (it stays 200; the alert fires)", false},
 };
 
 [[noreturn]] void Die(const std::string& msg) {
@@ -272,13 +275,11 @@ void SleepUnless(const std::atomic<bool>& stop, double seconds) {
 
 // A follower looks for a newer backup every --follow-interval seconds until
 // *stop, logging each swap and each new error once.
-void Follow(const std::atomic<bool>& stop, deltamap::api::Follower& f, double interval_s,
-            deltamap::server::Metrics& metrics) {
+void Follow(const std::atomic<bool>& stop, deltamap::api::Follower& f, double interval_s) {
   std::string last_error;
   while (!stop) {
     auto swapped = f.Poll();
     const auto st = f.state();
-    metrics.SetFollower(static_cast<double>(st.serving), static_cast<double>(st.newest), !st.error.empty());
     if (swapped.ok() && *swapped) {
       Log("info", "serving backup", {{"backup", st.serving}, {"restore_s", st.last_restore_s}});
     }
@@ -342,10 +343,36 @@ void Housekeeping(const std::atomic<bool>& stop, deltamap::api::SessionManager& 
   }
 }
 
+// The backup and replication gauges, once a second until *stop: a writer's
+// backups, a follower's (or group member's) copy, a group member's role.
+void ReplicationGauges(const std::atomic<bool>& stop, const deltamap::server::BackupHealth& health,
+                       const deltamap::api::Follower* follower, const deltamap::server::GroupMember* member,
+                       deltamap::server::Metrics& metrics) {
+  while (!stop) {
+    const auto b = health.state();
+    const double now = std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+    metrics.SetBackups(static_cast<double>(b.last_success), b.failing_since ? now - b.failing_since : 0,
+                       static_cast<double>(b.failures), static_cast<double>(b.manifest_id),
+                       static_cast<double>(b.manifest_term));
+    if (follower) {
+      const auto f = follower->state();
+      metrics.SetFollower(static_cast<double>(f.serving), static_cast<double>(f.newest), !f.error.empty(),
+                          static_cast<double>(f.refused), static_cast<double>(f.damaged.size()));
+    }
+    if (member) {
+      const auto g = member->status();
+      metrics.SetGroup(g.role, static_cast<double>(g.term));
+    }
+    SleepUnless(stop, 1.0);
+  }
+}
+
 // A writer with --backup-every backs up once every interval in which a map
-// changed (a commit, a deletion) and no build runs, until *stop.
-void AutoBackup(const std::atomic<bool>& stop, deltamap::api::MapStore& store, const deltamap::api::RestApi& api,
-                const deltamap::api::BackupOptions& opts, double interval_s) {
+// changed (a commit, a deletion, a build's start or end), until *stop. A map
+// being built is backed up as the generation it serves (CreateBackup reuses
+// its last copy), so a build holds up no other map's backup.
+void AutoBackup(const std::atomic<bool>& stop, deltamap::api::MapStore& store,
+                const deltamap::api::BackupOptions& opts, double interval_s, deltamap::server::BackupHealth& health) {
   std::string last =
       deltamap::api::BackupSignature(store);  // what the store held at start is backed up at the first change
   bool first = true;
@@ -353,12 +380,16 @@ void AutoBackup(const std::atomic<bool>& stop, deltamap::api::MapStore& store, c
     SleepUnless(stop, interval_s);
     if (stop) break;
     const std::string sig = deltamap::api::BackupSignature(store);
-    if ((sig == last && !first) || api.builds_running() > 0) continue;
-    auto m = deltamap::api::CreateBackup(store, opts);
+    if (sig == last && !first) continue;
+    std::string retention_error;
+    auto m = deltamap::api::CreateBackup(store, opts, &retention_error);
+    if (!retention_error.empty()) Log("error", "backup retention failed", {{"detail", retention_error}});
     if (!m.ok()) {
-      Log("error", "automatic backup failed", {{"detail", m.status().ToString()}});
+      if (health.Failed(m.status().ToString()))
+        Log("error", "automatic backup failed", {{"detail", m.status().ToString()}});
       continue;
     }
+    health.Succeeded(m->id, m->term);
     Log("info", "backup",
         {{"backup", m->id}, {"maps", m->maps.size()}, {"seconds", m->seconds}, {"bytes_added", m->bytes_added}});
     last = sig;
@@ -383,7 +414,8 @@ std::vector<std::string> SplitCommas(const std::string& s) {
 }
 
 std::unique_ptr<deltamap::server::GroupMember> JoinGroup(const Config& cfg, deltamap::api::Follower& follower,
-                                                         const std::string& node, uint16_t port) {
+                                                         const std::string& node, uint16_t port,
+                                                         deltamap::server::BackupHealth* health) {
   deltamap::server::GroupOptions go;
   go.group = cfg.at("group");
   if (!deltamap::api::CheckName("group", go.group).ok()) Die("--group must be a name of [A-Za-z0-9_.-]");
@@ -398,7 +430,8 @@ std::unique_ptr<deltamap::server::GroupMember> JoinGroup(const Config& cfg, delt
   auto m = deltamap::server::GroupMember::Create(
       std::move(go), follower, [](const std::string& level, const std::string& msg, const std::string& detail) {
         Log(level, msg, {{"detail", detail}});
-      });
+      },
+      health);
   if (!m.ok()) Die(m.status().ToString());
   return std::move(m).value();
 }
@@ -447,9 +480,11 @@ int main(int argc, char** argv) {
   deltamap::api::RestOptions ro = RestOptionsOf(cfg, &metrics);
   ro.node_id = lim.node_id;
   ro.follower = serving.follower.get();
+  deltamap::server::BackupHealth health;
   std::unique_ptr<deltamap::server::GroupMember> member;
-  if (!cfg.at("group").empty()) member = JoinGroup(cfg, *serving.follower, lim.node_id, so.port);
+  if (!cfg.at("group").empty()) member = JoinGroup(cfg, *serving.follower, lim.node_id, so.port, &health);
   ro.group = member.get();
+  ro.degraded = [&health, after = Num(cfg, "backup-degraded-after")] { return health.Degraded(after); };
   deltamap::api::RestApi api(*store, sessions, ro);
   deltamap::server::HttpServer server(api, &metrics, so);
   if (auto s = server.Start(); !s.ok()) Die(s.ToString());
@@ -458,18 +493,19 @@ int main(int argc, char** argv) {
 
   std::atomic<bool> stop{false};
   std::thread housekeeping([&] { Housekeeping(stop, sessions, *store, cfg.at("data-dir"), metrics); });
+  std::thread replication([&] { ReplicationGauges(stop, health, serving.follower.get(), member.get(), metrics); });
   std::thread follow, backups, group;
   if (member) {
     group = std::thread([&stop, &member] { member->Run(stop); });
   } else if (const double every = Num(cfg, "backup-every"); every > 0) {
     if (ro.backup_dir.empty()) Die("--backup-every needs --backup-dir");
     const deltamap::api::BackupOptions bo{ro.backup_dir, ro.backup_keep, ro.node_id};
-    backups = std::thread([&stop, store, &api, bo, every] { AutoBackup(stop, *store, api, bo, every); });
+    backups = std::thread([&stop, store, bo, every, &health] { AutoBackup(stop, *store, bo, every, health); });
   }
   if (serving.follower && !member) {
     const double interval = Num(cfg, "follow-interval");
     if (interval < 0.1) Die("--follow-interval must be at least 0.1 seconds");
-    follow = std::thread([&serving, &stop, &metrics, interval] { Follow(stop, *serving.follower, interval, metrics); });
+    follow = std::thread([&serving, &stop, interval] { Follow(stop, *serving.follower, interval); });
   }
   int sig = 0;
   sigwait(&set, &sig);
@@ -477,6 +513,7 @@ int main(int argc, char** argv) {
   server.Shutdown(Num(cfg, "shutdown-grace"));
   stop = true;
   housekeeping.join();
+  replication.join();
   if (follow.joinable()) follow.join();
   if (backups.joinable()) backups.join();
   if (group.joinable()) group.join();

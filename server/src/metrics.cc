@@ -113,6 +113,39 @@ struct Metrics::Impl {
                               .Help("1 while a follower's last look for a newer backup failed, else 0")
                               .Register(*reg)
                               .Add({});
+  Gauge& follower_refused = prometheus::BuildGauge()
+                                .Name("deltamap_follower_refused_manifests")
+                                .Help("Backup manifests a follower refused since start (an older term or id, maps lost "
+                                      "without a recorded delete); GET /v1/admin/backups says why")
+                                .Register(*reg)
+                                .Add({});
+  Gauge& follower_damaged = prometheus::BuildGauge()
+                                .Name("deltamap_follower_damaged_manifests")
+                                .Help("Manifests of the backup directory that cannot be read, skipped")
+                                .Register(*reg)
+                                .Add({});
+  Family<Gauge>& backups = prometheus::BuildGauge()
+                               .Name("deltamap_backup")
+                               .Help("A writer's backups: last_success (seconds since the epoch, 0 none), failing_seconds "
+                                     "(0 when the last worked), failures since start, the last manifest's id and term")
+                               .Register(*reg);
+  Gauge& backup_last = backups.Add({{"kind", "last_success"}});
+  Gauge& backup_failing = backups.Add({{"kind", "failing_seconds"}});
+  Gauge& backup_failures = backups.Add({{"kind", "failures"}});
+  Gauge& backup_id = backups.Add({{"kind", "manifest_id"}});
+  Gauge& backup_term = backups.Add({{"kind", "term"}});
+  Family<Gauge>& group_role = prometheus::BuildGauge()
+                                  .Name("deltamap_group_role")
+                                  .Help("1 for this replica group member's role (writer, follower, candidate), else 0")
+                                  .Register(*reg);
+  Gauge& role_writer = group_role.Add({{"role", "writer"}});
+  Gauge& role_follower = group_role.Add({{"role", "follower"}});
+  Gauge& role_candidate = group_role.Add({{"role", "candidate"}});
+  Gauge& group_term = prometheus::BuildGauge()
+                          .Name("deltamap_group_term")
+                          .Help("The term of the replica group's writer as this member knows it (0 outside a group)")
+                          .Register(*reg)
+                          .Add({});
   Gauge& data_free = data_dir.Add({{"kind", "free"}});
   Gauge& data_total = data_dir.Add({{"kind", "total"}});
   Gauge& data_floor = data_dir.Add({{"kind", "reserve"}});
@@ -261,10 +294,27 @@ void Metrics::SetDiskReserve(double floor_bytes, double ballast_bytes, double ta
   impl_->writable.Set(writable ? 1 : 0);
 }
 
-void Metrics::SetFollower(double serving, double newest, bool failing) {
+void Metrics::SetFollower(double serving, double newest, bool failing, double refused, double damaged) {
   impl_->follower_serving.Set(serving);
   impl_->follower_newest.Set(newest);
   impl_->follower_error.Set(failing ? 1 : 0);
+  impl_->follower_refused.Set(refused);
+  impl_->follower_damaged.Set(damaged);
+}
+
+void Metrics::SetBackups(double last_success, double failing_s, double failures, double manifest_id, double term) {
+  impl_->backup_last.Set(last_success);
+  impl_->backup_failing.Set(failing_s);
+  impl_->backup_failures.Set(failures);
+  impl_->backup_id.Set(manifest_id);
+  impl_->backup_term.Set(term);
+}
+
+void Metrics::SetGroup(const std::string& role, double term) {
+  impl_->role_writer.Set(role == "writer" ? 1 : 0);
+  impl_->role_follower.Set(role == "follower" ? 1 : 0);
+  impl_->role_candidate.Set(role == "candidate" ? 1 : 0);
+  impl_->group_term.Set(term);
 }
 
 void Metrics::OnFrames(api::MatchKind kind, const api::FrameOutcomes& f, double seconds) {

@@ -69,7 +69,7 @@ class Client:
     # -- maps ------------------------------------------------------------
     def list_maps(self) -> List[Json]:
         """Every map's status (as map_status())."""
-        return riding(lambda: self._t.json("GET", "/v1/maps"), self.failover)["maps"]
+        return riding(lambda: self._t.json("GET", "/v1/maps"), self.failover, self._t)["maps"]
 
     def create_map(self, name: str, dim: int, descriptor: str = "delta", delta_length: int = 4,
                    pca_components: int = 128, seqmatch_length: int = 10, index: str = "auto",
@@ -93,15 +93,15 @@ class Client:
             cfg["sequence"] = sequence
         if whiten:
             cfg["whiten"] = True
-        return riding(lambda: self._t.json("PUT", "/v1/maps/" + self._q(name), cfg), self.failover)
+        return riding(lambda: self._t.json("PUT", "/v1/maps/" + self._q(name), cfg), self.failover, self._t)
 
     def map_status(self, name: str) -> Json:
         """The map's state, build progress, traverses (with ``frames_crc32``) and configuration."""
-        return riding(lambda: self._t.json("GET", "/v1/maps/" + self._q(name)), self.failover)
+        return riding(lambda: self._t.json("GET", "/v1/maps/" + self._q(name)), self.failover, self._t)
 
     def delete_map(self, name: str) -> Json:
         """Deletes the map and everything in it."""
-        return riding(lambda: self._t.json("DELETE", "/v1/maps/" + self._q(name)), self.failover)
+        return riding(lambda: self._t.json("DELETE", "/v1/maps/" + self._q(name)), self.failover, self._t)
 
     def wait_ready(self, name: str, timeout: float = 3600.0, poll: float = 0.2,
                    progress: Optional[Callable[[Json], None]] = None) -> Json:
@@ -173,7 +173,7 @@ class Client:
                 return self._upload_once(map_name, traverse, f, chunk_frames, wait, positions, progress, retries,
                                          replace, min_replicas, deadline)
             except DeltamapError as e:
-                if not transient(e) or time.monotonic() > deadline:
+                if not transient(e, self._t.answered_once) or time.monotonic() > deadline:
                     raise
                 log.warning("upload of %s/%s: %s; resuming", map_name, traverse, e)
             time.sleep(min(4.0, 0.25 * (2 ** attempt)))

@@ -20,9 +20,11 @@ RETRY_STATUS = (429, 503)
 FAILOVER_STATUS = (429, 502, 503, 504)
 
 
-def transient(e: DeltamapError) -> bool:
-    """Whether waiting and sending again can help (a failover in progress)."""
-    return (e.status == 0 or e.status in FAILOVER_STATUS or
+def transient(e: DeltamapError, answered_once: bool = True) -> bool:
+    """Whether waiting and sending again can help (a failover in progress).
+    A connection failure counts only once some server has answered: before
+    that it is a wrong URL or a server that is not up, said at once."""
+    return ((e.status == 0 and answered_once) or e.status in FAILOVER_STATUS or
             (e.status == 409 and "no writer is elected" in (e.message or "")))
 
 
@@ -48,6 +50,7 @@ class Transport:
         self.timeout = timeout
         self.ssl_context = ssl_context
         self._conn: Optional[http.client.HTTPConnection] = None
+        self.answered_once = False
 
     def _connect(self) -> http.client.HTTPConnection:
         if self.scheme == "https":
@@ -68,6 +71,7 @@ class Transport:
         for _hop in range(3):
             try:
                 status, data, r = self._request_here(method, path, body, h)
+                self.answered_once = True
             except DeltamapConnectionError:
                 if (self.host, self.port) != (self.base_host, self.base_port):
                     self.host, self.port = self.base_host, self.base_port  # the writer it followed is gone
@@ -134,7 +138,7 @@ class Transport:
             self._conn = None
 
 
-def riding(fn: Callable[[], T], patience: float, backoff: float = 0.1) -> T:
+def riding(fn: Callable[[], T], patience: float, transport: Optional["Transport"] = None, backoff: float = 0.1) -> T:
     """fn() sent again through a failover (``transient`` errors) with
     exponential backoff (at most 2 s apart) for up to ``patience`` seconds."""
     deadline = time.monotonic() + patience
@@ -143,7 +147,7 @@ def riding(fn: Callable[[], T], patience: float, backoff: float = 0.1) -> T:
         try:
             return fn()
         except DeltamapError as e:
-            if not transient(e) or time.monotonic() > deadline:
+            if not transient(e, transport is None or transport.answered_once) or time.monotonic() > deadline:
                 raise
         time.sleep(min(2.0, backoff * (2 ** attempt)))
         attempt += 1

@@ -1,5 +1,5 @@
 add_executable(deltamap_api_tests backup_test.cc build_claim_test.cc build_pool_test.cc crash_test.cc disk_full_test.cc hardening_test.cc map_store_test.cc rest_test.cc session_test.cc session_filter_test.cc stage_test.cc
-               spec_test.cc succession_test.cc traverse_build_test.cc vector_records_test.cc wire_test.cc)
+               spec_test.cc group_rest_test.cc succession_test.cc traverse_build_test.cc vector_records_test.cc wire_test.cc)
 # The internal headers of api/src, for the tests of its pure pieces.
 target_include_directories(deltamap_api_tests PRIVATE ${PROJECT_SOURCE_DIR}/api/src)
 find_package(nlohmann_json 3.11 CONFIG REQUIRED)

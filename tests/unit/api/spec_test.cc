@@ -13,6 +13,7 @@
 
 #include "deltamap/api/rest.h"
 #include "deltamap/index/npy.h"
+#include "fake_group.h"
 #include "rest_test_util.h"
 
 namespace deltamap::api {
@@ -130,13 +131,15 @@ void Check(const Seen& s, std::vector<std::string>* errs) {
 
 class SpecDriver {
  public:
-  SpecDriver() {
+  explicit SpecDriver(GroupView* group = nullptr) {
     MapStoreOptions so;
     so.path = dir_.path();
     store_ = std::move(MapStore::Open(so)).value();
     sessions_ = std::make_unique<SessionManager>(*store_, SessionLimits{});
     RestOptions ro;
     ro.backup_dir = dir_.path("backups");
+    ro.group = group;
+    if (group) ro.degraded = [] { return std::string("backups have failed for 700 s: disk full"); };
     api_ = std::make_unique<RestApi>(*store_, *sessions_, ro);
   }
   json Call(const std::string& method, const std::string& path, std::string body = "",
@@ -244,12 +247,28 @@ TEST(SpecTest, RouterAndOpenApiListTheSameRoutesWithUniqueOperationIds) {
   for (const auto& r : spec) EXPECT_TRUE(router.count(r)) << r << " is in docs/openapi.yaml but not served";
 }
 
+// A replica group member's answers: its view, a write refused naming the
+// writer, a map's replicas, a degraded readiness.
+void DriveAGroupMember(SpecDriver& d, testing::FakeGroup& g) {
+  d.Call("GET", "/v1/admin/group");
+  d.Call("PUT", "/v1/maps/g", R"({"dim": 16})");  // 409: not the writer
+  g.writer = true;
+  d.Call("PUT", "/v1/maps/g", R"({"dim": 16})");
+  d.Call("GET", "/v1/maps/g");
+  d.Call("GET", "/readyz");  // 200 degraded
+}
+
 TEST(SpecTest, RealAnswersOfEveryRouteMatchTheirSchemas) {
   SpecDriver d;
   DriveEveryRoute(d);
+  testing::FakeGroup group;
+  SpecDriver member(&group);
+  DriveAGroupMember(member, group);
+  std::vector<Seen> seen = d.seen();
+  seen.insert(seen.end(), member.seen().begin(), member.seen().end());
   std::vector<std::string> errs;
   std::set<std::string> ok_routes, statuses;
-  for (const auto& s : d.seen()) {
+  for (const auto& s : seen) {
     try {
       Check(s, &errs);
     } catch (const std::exception& e) {

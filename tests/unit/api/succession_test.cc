@@ -210,5 +210,37 @@ TEST(SuccessionTest, RetentionNeverDeletesAFileAListedBackupNeeds) {
   }
 }
 
+TEST(SuccessionTest, ABuildHoldsUpOnlyItsOwnMapsBackup) {
+  Group g;
+  const BackupManifest first = *g.Backup(*g.store);
+  ASSERT_OK(Upload(*g.store, "b", "second", g.b.query, 300));  // b changes: it must be backed up anew
+  // Stage a second traverse of a and back up while its build runs.
+  for (uint64_t off = 0; off < g.a.query.rows(); off += 300) {
+    const size_t n = std::min<size_t>(300, g.a.query.rows() - off);
+    ASSERT_OK(g.store->PutChunk("a", "second", off, g.a.query.view().Slice(off, n)).status());
+  }
+  Result<BackupManifest> during = Status::Internal("no backup ran during the build");
+  bool once = false;
+  ASSERT_OK(g.store
+                ->Commit("a", "second",
+                         [&](const std::string&, double) {
+                           if (!once) during = g.Backup(*g.store);
+                           once = true;
+                         })
+                .status());
+  ASSERT_OK(during.status());
+  ASSERT_EQ(during->maps.size(), 2u);
+  EXPECT_EQ(during->maps[0].name, "a");
+  EXPECT_EQ(during->maps[0].generation, first.maps[0].generation);  // the generation a serves during its build
+  EXPECT_EQ(during->maps[0].backup, first.maps[0].backup);          // its last copy, not a new one
+  EXPECT_EQ(during->maps[1].generation, first.maps[1].generation + 1);
+  EXPECT_NE(during->maps[1].backup, first.maps[1].backup);
+  // It restores, and the next backup takes a's new generation.
+  ASSERT_OK(RestoreBackup(g.backups, *during, g.dir.path("copy")));
+  EXPECT_EQ(OpenAt(g.dir.path("copy"))->GetStatus("a")->generation, first.maps[0].generation);
+  const BackupManifest after = *g.Backup(*g.store);
+  EXPECT_EQ(after.maps[0].generation, first.maps[0].generation + 1);
+}
+
 }  // namespace
 }  // namespace deltamap::api

@@ -135,6 +135,7 @@ class MapStore {
     uint64_t frames = 0;
     storage::KvStore* kv = nullptr;
     std::vector<uint32_t> deleted;
+    bool building = false;  // a build of this map is running (its database holds vectors no record names yet)
   };
   // Calls `fn` with the catalog's database, then with each map's, in id
   // order, for consistent copies (checkpoints, backups): the catalog lock is

@@ -118,6 +118,9 @@ struct RestOptions {
   // /v1/admin/group answers the member's view. `follower` is then the
   // member's copy (readiness and /v1/admin/backups), not a read-only mark.
   GroupView* group = nullptr;
+  // Why this node is degraded (backups failing for long), or empty: /readyz
+  // then answers 200 with "status": "degraded" and the reason. May be unset.
+  std::function<std::string()> degraded;
   ApiObserver* observer = nullptr;  // not owned; may be null
   // One line per failure the caller did not cause (an exception in a handler
   // or a build, a build that failed); stderr when unset.

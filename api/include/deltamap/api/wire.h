@@ -113,7 +113,9 @@ std::string EncodeMapTraverse(std::string_view map, std::string_view traverse);
 // GET /livez {"status": "ok"}; GET /version {"version", "api"}.
 std::string EncodeLiveness();
 std::string EncodeVersion(std::string_view version);
-// GET /readyz: {"status": "ready"|"loading"|"shutting_down", "maps": {name: state}}.
-std::string EncodeReadiness(std::string_view status, const std::vector<std::pair<std::string, std::string>>& maps);
+// GET /readyz: {"status": "ready"|"degraded"|"loading"|"shutting_down"|..., "maps": {name: state}}
+// and, when there is one, "reason".
+std::string EncodeReadiness(std::string_view status, const std::vector<std::pair<std::string, std::string>>& maps,
+                            std::string_view reason = {});
 
 }  // namespace deltamap::api::wire

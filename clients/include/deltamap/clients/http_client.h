@@ -44,6 +44,10 @@ class HttpClient {
   const std::string& base_url() const { return base_url_; }
   // Where requests go now: base_url, or the writer a 409 named.
   std::string current_url() const;
+  // Whether any request has been answered (by any server): a connection that
+  // fails after that is a restart or a failover to ride through; one that
+  // fails before it is a wrong URL or a server that is not up, said at once.
+  bool answered_once() const { return answered_once_; }
 
  private:
   HttpClient() = default;
@@ -52,6 +56,7 @@ class HttpClient {
   struct Impl;
   std::unique_ptr<Impl> impl_;
   std::string base_url_;
+  bool answered_once_ = false;
 };
 
 // The error message of a deltamapd error body ({"error": {"code", "message"}}),

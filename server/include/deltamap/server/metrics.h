@@ -33,8 +33,15 @@ class Metrics : public api::ApiObserver {
   // a released ballast, that too), the ballast held, and whether writes
   // are admitted now.
   void SetDiskReserve(double floor_bytes, double ballast_bytes, double table_bytes, bool writable);
-  // A follower's backup ids (serving, newest seen) and whether its last poll failed.
-  void SetFollower(double serving, double newest, bool failing);
+  // A follower's backup ids (serving, newest seen), whether its last poll
+  // failed, the manifests it refused since start and the damaged ones it skips.
+  void SetFollower(double serving, double newest, bool failing, double refused = 0, double damaged = 0);
+  // A writer's backups: the last success (seconds since the epoch, 0 none),
+  // seconds they have been failing (0 when the last worked), failures since
+  // start, and the last manifest published (id, term).
+  void SetBackups(double last_success, double failing_s, double failures, double manifest_id, double term);
+  // A replica group member's role ("writer", "follower", "candidate") and the writer's term.
+  void SetGroup(const std::string& role, double term);
   // api::ApiObserver
   void OnFrames(api::MatchKind kind, const api::FrameOutcomes& frames, double seconds) override;
   void OnBuildSeconds(double seconds) override;
