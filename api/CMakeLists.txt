@@ -12,6 +12,7 @@ target_link_libraries(deltamap_api_wire PUBLIC deltamap_index PRIVATE nlohmann_j
 
 add_library(deltamap_api STATIC
   src/backups.cc
+  src/backup_files.cc
   src/build_pool.cc
   src/candidate_search.cc
   src/catalog.cc

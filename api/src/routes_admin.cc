@@ -3,6 +3,7 @@
 // on a follower what it serves) and draining (PUT/DELETE /v1/admin/drain).
 #include <nlohmann/json.hpp>
 
+#include "deltamap/api/backup_files.h"
 #include "deltamap/api/backups.h"
 #include "deltamap/api/follower.h"
 #include "deltamap/api/group.h"
@@ -60,6 +61,35 @@ HttpResponse ListBackupsRoute(const Call& c) {
   return JsonResponse(200, j.dump(-1, ' ', false, Json::error_handler_t::replace));
 }
 
+// The backup directory's files, for a follower that keeps its own copy.
+HttpResponse BackupFilesRoute(const Call& c) {
+  const std::string& dir = c.svc.opts.backup_dir;
+  if (dir.empty()) return Fail(c, Status::FailedPrecondition("backups are off: start deltamapd with --backup-dir DIR"));
+  auto files = ListBackupFiles(dir);
+  if (!files.ok()) return Fail(c, files.status());
+  Json list = Json::array();
+  for (const auto& f : *files) list.push_back({{"path", f.path}, {"size", f.size}});
+  return JsonResponse(200, Json({{"files", list}}).dump());
+}
+
+// Bytes of one backup file: ?path=P&offset=O&length=L (at most 8 MiB).
+HttpResponse BackupFileRoute(const Call& c) {
+  const std::string& dir = c.svc.opts.backup_dir;
+  if (dir.empty()) return Fail(c, Status::FailedPrecondition("backups are off: start deltamapd with --backup-dir DIR"));
+  const auto p = c.req.query.find("path");
+  if (p == c.req.query.end()) return Fail(c, Status::InvalidArgument("query parameter 'path' is required"));
+  auto offset = QueryInt(c.req, "offset", false, 0);
+  if (!offset.ok()) return Fail(c, offset.status());
+  auto length = QueryInt(c.req, "length", false, kMaxBackupFilePiece);
+  if (!length.ok()) return Fail(c, length.status());
+  auto bytes = ReadBackupFile(dir, p->second, *offset, *length);
+  if (!bytes.ok()) return Fail(c, bytes.status());
+  HttpResponse r;
+  r.content_type = "application/octet-stream";
+  r.body = std::move(bytes).value();
+  return r;
+}
+
 // A replica group member's view: its role, the writer and its term, what
 // it serves.
 HttpResponse GroupRoute(const Call& c) {
@@ -95,6 +125,8 @@ std::vector<Route> AdminRoutes() {
       {"POST", "/v1/admin/backups", Role::kAdmin, BodySize::kSmall, CreateBackupRoute},
       {"GET", "/v1/admin/backups", Role::kAdmin, BodySize::kSmall, ListBackupsRoute},
       {"GET", "/v1/admin/group", Role::kAdmin, BodySize::kSmall, GroupRoute},
+      {"GET", "/v1/admin/backup-files", Role::kAdmin, BodySize::kSmall, BackupFilesRoute},
+      {"GET", "/v1/admin/backup-file", Role::kAdmin, BodySize::kSmall, BackupFileRoute},
       {"PUT", "/v1/admin/drain", Role::kAdmin, BodySize::kSmall, Drain},
       {"DELETE", "/v1/admin/drain", Role::kAdmin, BodySize::kSmall, Undrain},
   };

@@ -91,3 +91,26 @@ groups:
         labels: {severity: warning}
         annotations:
           summary: "deltamapd {{ $labels.instance }}: the data directory's disk fills within 4 hours at the last hour's rate"
+
+      - alert: DeltamapBackupsFailing
+        expr: deltamap_backup{kind="failing_seconds"} > 600
+        for: 1m
+        labels: {severity: critical}
+        annotations:
+          summary: "deltamapd {{ $labels.instance }}: backups have failed for {{ $value | humanizeDuration }}"
+          description: "The writer's backups fail (a full, read-only or unmounted backup directory; the log and /readyz say why): followers fall behind and a failover would lose every commit since the last backup."
+
+      - alert: DeltamapFollowerRefusedBackup
+        expr: changes(deltamap_follower_refused_manifests[15m]) > 0
+        labels: {severity: warning}
+        annotations:
+          summary: "deltamapd {{ $labels.instance }} refused a backup manifest in the last 15 minutes"
+          description: "A manifest went back in id or term, or lost maps without a recorded delete; the follower keeps serving its copy. GET /v1/admin/backups on it says why (docs/scaling.md, Replica groups on etcd)."
+
+      - alert: DeltamapGroupHasNoWriter
+        expr: max by (group) (deltamap_group_role{role="writer"}) == 0
+        for: 1m
+        labels: {severity: critical}
+        annotations:
+          summary: "replica group {{ $labels.group }} has had no writer for a minute"
+          description: "No member holds the writer's lease: uploads and commits answer 409 'no writer is elected'. Check etcd, and that a member serves the newest backup (only it may campaign)."

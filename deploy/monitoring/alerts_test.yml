@@ -192,3 +192,58 @@ tests:
             exp_annotations:
               summary: "deltamapd a:8080: the build of map big has not moved for 30 minutes"
               description: "Its progress has stayed at 0.4; a 1M-frame build takes about 83 s in all."
+
+  - name: replication
+    interval: 1m
+    input_series:
+      # a writer whose backups fail from minute 5 on; another whose work
+      - series: 'deltamap_backup{job="deltamapd", instance="a:8080", kind="failing_seconds"}'
+        values: '0x4 60+60x20'
+      - series: 'deltamap_backup{job="deltamapd", instance="b:8080", kind="failing_seconds"}'
+        values: '0x25'
+      # a follower that refused one manifest at minute 3
+      - series: 'deltamap_follower_refused_manifests{job="deltamapd", instance="c:8080"}'
+        values: '0x2 1x30'
+      - series: 'deltamap_follower_refused_manifests{job="deltamapd", instance="d:8080"}'
+        values: '0x32'
+      # group g1 loses its writer at minute 3; g2 keeps one
+      - series: 'deltamap_group_role{job="deltamapd", instance="a:8080", group="g1", role="writer"}'
+        values: '1x2 0x10'
+      - series: 'deltamap_group_role{job="deltamapd", instance="c:8080", group="g1", role="writer"}'
+        values: '0x12'
+      - series: 'deltamap_group_role{job="deltamapd", instance="e:8080", group="g2", role="writer"}'
+        values: '1x12'
+    alert_rule_test:
+      - eval_time: 10m
+        alertname: DeltamapBackupsFailing
+        exp_alerts: []
+      - eval_time: 16m
+        alertname: DeltamapBackupsFailing
+        exp_alerts:
+          - exp_labels: {severity: critical, job: deltamapd, instance: "a:8080", kind: failing_seconds}
+            exp_annotations:
+              summary: "deltamapd a:8080: backups have failed for 12m 0s"
+              description: "The writer's backups fail (a full, read-only or unmounted backup directory; the log and /readyz say why): followers fall behind and a failover would lose every commit since the last backup."
+      - eval_time: 2m
+        alertname: DeltamapFollowerRefusedBackup
+        exp_alerts: []
+      - eval_time: 5m
+        alertname: DeltamapFollowerRefusedBackup
+        exp_alerts:
+          - exp_labels: {severity: warning, job: deltamapd, instance: "c:8080"}
+            exp_annotations:
+              summary: "deltamapd c:8080 refused a backup manifest in the last 15 minutes"
+              description: "A manifest went back in id or term, or lost maps without a recorded delete; the follower keeps serving its copy. GET /v1/admin/backups on it says why (docs/scaling.md, Replica groups on etcd)."
+      - eval_time: 25m
+        alertname: DeltamapFollowerRefusedBackup
+        exp_alerts: []
+      - eval_time: 3m
+        alertname: DeltamapGroupHasNoWriter
+        exp_alerts: []
+      - eval_time: 6m
+        alertname: DeltamapGroupHasNoWriter
+        exp_alerts:
+          - exp_labels: {severity: critical, group: g1}
+            exp_annotations:
+              summary: "replica group g1 has had no writer for a minute"
+              description: "No member holds the writer's lease: uploads and commits answer 409 'no writer is elected'. Check etcd, and that a member serves the newest backup (only it may campaign)."

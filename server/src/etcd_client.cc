@@ -2,21 +2,13 @@
 // and values are base64 on the wire, 64-bit numbers are decimal strings.
 #include "etcd_client.h"
 
-#include <utility>  // before Asio: Boost 1.74 awaitable.hpp uses std::exchange
-
-#include <boost/asio/connect.hpp>
-#include <boost/asio/ip/tcp.hpp>
-#include <boost/beast/core.hpp>
-#include <boost/beast/http.hpp>
-#include <chrono>
+#include <cstring>
 #include <nlohmann/json.hpp>
+
+#include "http_call.h"
 
 namespace deltamap::server {
 
-namespace beast = boost::beast;
-namespace http = beast::http;
-namespace net = boost::asio;
-using tcp = net::ip::tcp;
 using Json = nlohmann::json;
 
 namespace {
@@ -108,36 +100,16 @@ struct EtcdClient::Impl {
   std::vector<std::pair<std::string, std::string>> endpoints;  // host, port
   size_t current = 0;
   double timeout_s = 2;
-  net::io_context ioc;
 
   Result<std::string> Post(const std::pair<std::string, std::string>& ep, const std::string& path,
                            const std::string& body) {
-    try {
-      tcp::resolver resolver(ioc);
-      beast::tcp_stream stream(ioc);
-      stream.expires_after(std::chrono::milliseconds(static_cast<int64_t>(timeout_s * 1000)));
-      stream.connect(resolver.resolve(ep.first, ep.second));
-      http::request<http::string_body> req{http::verb::post, path, 11};
-      req.set(http::field::host, ep.first + ":" + ep.second);
-      req.set(http::field::content_type, "application/json");
-      req.body() = body;
-      req.prepare_payload();
-      http::write(stream, req);
-      beast::flat_buffer buf;
-      http::response_parser<http::string_body> parser;
-      parser.body_limit(16 << 20);
-      http::read(stream, buf, parser);
-      beast::error_code ec;
-      stream.socket().shutdown(tcp::socket::shutdown_both, ec);
-      const auto& res = parser.get();
-      if (res.result_int() != 200) {
-        return Status::Unavailable("etcd at " + ep.first + ":" + ep.second + " answered " +
-                                   std::to_string(res.result_int()) + " to " + path + ": " + res.body().substr(0, 200));
-      }
-      return res.body();
-    } catch (const std::exception& e) {
-      return Status::Unavailable("etcd at " + ep.first + ":" + ep.second + ": " + e.what());
+    DELTAMAP_ASSIGN_OR_RETURN(HttpCallReply r, HttpCall(ep.first, ep.second, "POST", path, body,
+                                                        {{"Content-Type", "application/json"}}, timeout_s, 16 << 20));
+    if (r.status != 200) {
+      return Status::Unavailable("etcd at " + ep.first + ":" + ep.second + " answered " + std::to_string(r.status) +
+                                 " to " + path + ": " + r.body.substr(0, 200));
     }
+    return std::move(r.body);
   }
 };
 

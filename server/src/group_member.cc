@@ -29,7 +29,9 @@ GroupMember::GroupMember(GroupOptions opts, api::Follower& follower, LogFn log, 
       log_(std::move(log)),
       etcd_(std::move(etcd)),
       health_(health),
-      address_(opts_.address) {}
+      address_(opts_.address) {
+  if (opts_.pull) puller_ = std::make_unique<BackupPuller>(opts_.backup_dir, opts_.admin_key, 30.0);
+}
 
 GroupMember::~GroupMember() = default;
 
@@ -111,9 +113,22 @@ bool GroupMember::RenewLease() {
   return true;
 }
 
+bool GroupMember::HoldsTheNewestCopy() {
+  ReadMembers();
+  const api::BackupManifest mine = follower_.serving_manifest();
+  std::lock_guard<std::mutex> l(mu_);
+  for (const auto& m : members_) {
+    if (std::make_pair(m.serving_term, m.serving_backup) > std::make_pair(mine.term, mine.id)) return false;
+  }
+  return true;
+}
+
 void GroupMember::Campaign() {
   const api::Follower::State st = follower_.state();
-  if (!st.error.empty() || !st.current) return;  // only the newest copy may win
+  // Only the newest copy may win: the newest this member may take from its
+  // backup directory, and no older than any live member reports (with
+  // --backup-transfer http each member's directory is its own copy).
+  if (!st.error.empty() || !st.current || !HoldsTheNewestCopy()) return;
   const std::string value = Json{{"node", opts_.node}, {"address", address_}}.dump();
   auto r = etcd_->CreateIfAbsent(Key("writer"), value, lease_);
   if (!r.ok()) return;
@@ -169,6 +184,18 @@ void GroupMember::FollowWriter(const EtcdClient::Kv& key) {
 }
 
 void GroupMember::PollBackups() {
+  std::string writer;
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    writer = writer_address_;
+  }
+  if (puller_ && !writer.empty() && writer != address_) {
+    auto pass = puller_->Mirror(writer);
+    const std::string err = pass.ok() ? "" : pass.status().ToString();
+    if (!err.empty() && err != last_pull_error_) log_("error", "copying the writer's backups failed", err);
+    last_pull_error_ = err;
+    if (!pass.ok()) return;
+  }
   const uint64_t before = follower_.state().serving;
   auto swapped = follower_.Poll();
   const auto st = follower_.state();
@@ -216,7 +243,11 @@ void GroupMember::ReadMembers() {
   for (const auto& kv : *all) {
     const Json v = Json::parse(kv.value, nullptr, false);
     if (!v.is_object() || Str(v, "node") == opts_.node) continue;
-    Member m{Str(v, "node"), Str(v, "role"), {}};
+    Member m{Str(v, "node"), Str(v, "role"), 0, 0, {}};
+    if (v.contains("serving_backup") && v["serving_backup"].is_number_unsigned())
+      m.serving_backup = v["serving_backup"].get<uint64_t>();
+    if (v.contains("serving_term") && v["serving_term"].is_number_unsigned())
+      m.serving_term = v["serving_term"].get<uint64_t>();
     if (v.contains("maps") && v["maps"].is_object()) {
       for (const auto& [name, gen] : v["maps"].items())
         if (gen.is_number_unsigned()) m.maps[name] = gen.get<uint64_t>();
@@ -237,6 +268,7 @@ void GroupMember::Report() {
                                  {"role", s.role},
                                  {"term", s.term},
                                  {"serving_backup", s.serving_backup},
+                                 {"serving_term", follower_.serving_manifest().term},
                                  {"maps", maps}}
                                 .dump();
   if (value == last_report_ && ++ticks_since_report_ < 10) return;

@@ -34,6 +34,7 @@
 #include "deltamap/api/follower.h"
 #include "deltamap/api/group.h"
 #include "backup_health.h"
+#include "backup_puller.h"
 #include "etcd_client.h"
 
 namespace deltamap::server {
@@ -47,6 +48,11 @@ struct GroupOptions {
   double lease_ttl_s = 5;
   uint32_t backup_keep = 4;
   double backup_every_s = 1;  // the writer looks for changes to back up this often
+  // --backup-transfer http: backup_dir is this member's own, and as a
+  // follower it copies the writer's backup files into it over HTTP with
+  // admin_key (BackupPuller) before each look for a newer backup.
+  bool pull = false;
+  std::string admin_key;
 };
 
 class GroupMember final : public api::GroupView {
@@ -79,6 +85,7 @@ class GroupMember final : public api::GroupView {
   using Clock = std::chrono::steady_clock;
   struct Member {
     std::string node, role;
+    uint64_t serving_backup = 0, serving_term = 0;
     std::map<std::string, uint64_t> maps;
   };
   GroupMember(GroupOptions opts, api::Follower& follower, LogFn log, std::unique_ptr<EtcdClient> etcd,
@@ -90,6 +97,8 @@ class GroupMember final : public api::GroupView {
   void StepDown(const std::string& why);
   void FollowWriter(const EtcdClient::Kv& key);
   void PollBackups();
+  // Whether no live member reports a newer backup than the one this serves.
+  bool HoldsTheNewestCopy();
   void BackupIfChanged();
   void ReadMembers();
   void Report();
@@ -100,6 +109,7 @@ class GroupMember final : public api::GroupView {
   api::Follower& follower_;
   const LogFn log_;
   std::unique_ptr<EtcdClient> etcd_;  // Run()'s thread only
+  std::unique_ptr<BackupPuller> puller_;  // with pull; Run()'s thread only
   BackupHealth* const health_;
 
   // Run()'s thread only.
@@ -109,6 +119,7 @@ class GroupMember final : public api::GroupView {
   Clock::time_point last_backup_look_{};
   std::string last_signature_;
   std::string last_backup_error_;  // logged once until it changes or a backup works
+  std::string last_pull_error_;
   std::string last_report_;
   int ticks_since_report_ = 0;
 

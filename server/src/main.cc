@@ -84,6 +84,10 @@ const Flag kFlags[] = {
     {"etcd", "", "etcd endpoints of the replica group, http://HOST:PORT[,http://HOST:PORT...]", false},
     {"lease-ttl", "5", "seconds a group writer's etcd lease lasts unrenewed (failover takes about this long)", false},
     {"advertise", "", "HOST:PORT other members and proxies reach this node at (default: --listen's)", false},
+    {"backup-transfer", "shared",
+     "how a group's backups reach its followers: shared (--backup-dir is one directory every member mounts) or http "
+     "(each member's --backup-dir is its own; followers copy the writer's files over HTTP with the admin key)",
+     false},
     {"follow-interval", "5", "seconds between looks for a newer backup when following", false},
     {"backup-degraded-after", "600",
      "seconds of failing backups after which /readyz says degraded (it stays 200; the alert fires)", false},
@@ -361,7 +365,7 @@ void ReplicationGauges(const std::atomic<bool>& stop, const deltamap::server::Ba
     }
     if (member) {
       const auto g = member->status();
-      metrics.SetGroup(g.role, static_cast<double>(g.term));
+      metrics.SetGroup(g.group, g.role, static_cast<double>(g.term));
     }
     SleepUnless(stop, 1.0);
   }
@@ -423,6 +427,10 @@ std::unique_ptr<deltamap::server::GroupMember> JoinGroup(const Config& cfg, delt
   go.address = cfg.at("advertise");
   if (go.address.empty() && port != 0) go.address = ListenHost(cfg) + ":" + std::to_string(port);
   go.backup_dir = cfg.at("backup-dir");
+  const std::string& transfer = cfg.at("backup-transfer");
+  if (transfer != "shared" && transfer != "http") Die("--backup-transfer must be shared or http, got '" + transfer + "'");
+  go.pull = transfer == "http";
+  go.admin_key = cfg.at("admin-key");
   go.etcd = SplitCommas(cfg.at("etcd"));
   go.lease_ttl_s = Num(cfg, "lease-ttl");
   go.backup_keep = static_cast<uint32_t>(Num(cfg, "backup-keep"));

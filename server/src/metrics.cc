@@ -138,14 +138,15 @@ struct Metrics::Impl {
                                   .Name("deltamap_group_role")
                                   .Help("1 for this replica group member's role (writer, follower, candidate), else 0")
                                   .Register(*reg);
-  Gauge& role_writer = group_role.Add({{"role", "writer"}});
-  Gauge& role_follower = group_role.Add({{"role", "follower"}});
-  Gauge& role_candidate = group_role.Add({{"role", "candidate"}});
-  Gauge& group_term = prometheus::BuildGauge()
-                          .Name("deltamap_group_term")
-                          .Help("The term of the replica group's writer as this member knows it (0 outside a group)")
-                          .Register(*reg)
-                          .Add({});
+  Family<Gauge>& group_term = prometheus::BuildGauge()
+                                  .Name("deltamap_group_term")
+                                  .Help("The term of the replica group's writer as this member knows it")
+                                  .Register(*reg);
+  // Made at the first SetGroup (a member's group is fixed): none outside a group.
+  Gauge* role_writer = nullptr;
+  Gauge* role_follower = nullptr;
+  Gauge* role_candidate = nullptr;
+  Gauge* term = nullptr;
   Gauge& data_free = data_dir.Add({{"kind", "free"}});
   Gauge& data_total = data_dir.Add({{"kind", "total"}});
   Gauge& data_floor = data_dir.Add({{"kind", "reserve"}});
@@ -310,11 +311,18 @@ void Metrics::SetBackups(double last_success, double failing_s, double failures,
   impl_->backup_term.Set(term);
 }
 
-void Metrics::SetGroup(const std::string& role, double term) {
-  impl_->role_writer.Set(role == "writer" ? 1 : 0);
-  impl_->role_follower.Set(role == "follower" ? 1 : 0);
-  impl_->role_candidate.Set(role == "candidate" ? 1 : 0);
-  impl_->group_term.Set(term);
+void Metrics::SetGroup(const std::string& group, const std::string& role, double term) {
+  Impl& m = *impl_;
+  if (!m.term) {
+    m.role_writer = &m.group_role.Add({{"group", group}, {"role", "writer"}});
+    m.role_follower = &m.group_role.Add({{"group", group}, {"role", "follower"}});
+    m.role_candidate = &m.group_role.Add({{"group", group}, {"role", "candidate"}});
+    m.term = &m.group_term.Add({{"group", group}});
+  }
+  m.role_writer->Set(role == "writer" ? 1 : 0);
+  m.role_follower->Set(role == "follower" ? 1 : 0);
+  m.role_candidate->Set(role == "candidate" ? 1 : 0);
+  m.term->Set(term);
 }
 
 void Metrics::OnFrames(api::MatchKind kind, const api::FrameOutcomes& f, double seconds) {

@@ -18,3 +18,9 @@ add_test(NAME group_failover
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/group_test.py $<TARGET_FILE:deltamapd>
                  $<TARGET_FILE:deltamap> ${PROJECT_SOURCE_DIR})
 set_tests_properties(group_failover PROPERTIES TIMEOUT 300 ENVIRONMENT "PATH=/usr/sbin:/usr/bin:/bin")
+# The same with --backup-transfer http: each member keeps its own backup
+# directory and followers copy the writer's over HTTP (no shared volume).
+add_test(NAME group_failover_http
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/group_test.py $<TARGET_FILE:deltamapd>
+                 $<TARGET_FILE:deltamap> ${PROJECT_SOURCE_DIR} --transfer http)
+set_tests_properties(group_failover_http PROPERTIES TIMEOUT 300 ENVIRONMENT "PATH=/usr/sbin:/usr/bin:/bin")

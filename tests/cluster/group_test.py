@@ -20,7 +20,7 @@ pointing writer_g1 at the elected writer. It checks that:
 - a writer whose etcd lease is revoked (a partition) stops taking writes,
   and another member takes over.
 
-    group_test.py DELTAMAPD DELTAMAP REPO [--measure]
+    group_test.py DELTAMAPD DELTAMAP REPO [--transfer shared|http] [--measure]
 
 --measure prints the failover times and the follower's memory.
 Bounded: 240 s (measured about 40 s).
@@ -39,6 +39,9 @@ import time
 
 DELTAMAPD, CLI, REPO = sys.argv[1], sys.argv[2], sys.argv[3]
 MEASURE = "--measure" in sys.argv
+# --transfer http: each member keeps its own backup directory and followers
+# copy the writer's over HTTP (--backup-transfer http); default: one shared.
+HTTP = "--transfer" in sys.argv and sys.argv[sys.argv.index("--transfer") + 1] == "http"
 sys.path.insert(0, os.path.join(REPO, "clients", "python"))
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import harness  # noqa: E402
@@ -135,12 +138,17 @@ def body():
     ref, query_npy = os.path.join(data, "ref.npy"), os.path.join(data, "query.npy")
     query = NpyFile(query_npy)
     endpoint = start_etcd()
-    flags = ["--group", "g1", "--etcd", "http://" + endpoint, "--backup-dir", os.path.join(RUN, "backups"),
-             "--lease-ttl", str(TTL), "--backup-every", "0.2", "--disk-reserve", "0"]
-    nodes = [Node("g1-%d" % i, *flags) for i in range(3)]
+    flags = ["--group", "g1", "--etcd", "http://" + endpoint, "--lease-ttl", str(TTL), "--backup-every", "0.2",
+             "--disk-reserve", "0"]
+
+    def backup_dir(i):
+        return os.path.join(RUN, "g1-%d" % i, "backups") if HTTP else os.path.join(RUN, "backups")
+    transfer = ["--backup-transfer", "http"] if HTTP else []
+    nodes = [Node("g1-%d" % i, *(flags + transfer + ["--backup-dir", backup_dir(i)])) for i in range(3)]
     writer = wait_until(lambda: elected(nodes), "one writer", timeout=3 * TTL + 5)
     term = group_view(writer)["term"]
-    check(True, "one writer elected (%s, term %d); all three members agree" % (writer.name, term))
+    check(True, "one writer elected (%s, term %d); all three members agree (backups %s)"
+          % (writer.name, term, "copied over HTTP" if HTTP else "in one shared directory"))
     proxy = start_proxy(nodes, endpoint)
     etcdctl(endpoint, "put", "/deltamap/placement/a", "g1")
     etcdctl(endpoint, "put", "/deltamap/placement/b", "g1")

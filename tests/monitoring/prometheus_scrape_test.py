@@ -204,7 +204,7 @@ class PrometheusScrapeTest(unittest.TestCase):
     def test_03_rules_loaded_and_quiet_on_a_healthy_server(self):
         groups = json.loads(get(self.prom + "/api/v1/rules")[1])["data"]["groups"]
         rules = [r for g in groups for r in g["rules"]]
-        self.assertEqual(len(rules), 9)  # deploy/monitoring/alerts.yml
+        self.assertEqual(len(rules), 12)  # deploy/monitoring/alerts.yml
         self.assertTrue(all(r["health"] == "ok" for r in rules), rules)
         alerts = json.loads(get(self.prom + "/api/v1/alerts")[1])["data"]["alerts"]
         self.assertEqual(alerts, [])

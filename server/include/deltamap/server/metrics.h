@@ -40,8 +40,9 @@ class Metrics : public api::ApiObserver {
   // seconds they have been failing (0 when the last worked), failures since
   // start, and the last manifest published (id, term).
   void SetBackups(double last_success, double failing_s, double failures, double manifest_id, double term);
-  // A replica group member's role ("writer", "follower", "candidate") and the writer's term.
-  void SetGroup(const std::string& role, double term);
+  // A replica group member's group, role ("writer", "follower",
+  // "candidate") and the writer's term. One thread calls it (housekeeping).
+  void SetGroup(const std::string& group, const std::string& role, double term);
   // api::ApiObserver
   void OnFrames(api::MatchKind kind, const api::FrameOutcomes& frames, double seconds) override;
   void OnBuildSeconds(double seconds) override;
