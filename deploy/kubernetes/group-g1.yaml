@@ -1,13 +1,24 @@
-# One replica group (docs/scaling.md, stage 2): a StatefulSet whose pod 0 is
-# the writer (uploads, builds, a backup every 5 s after a change) and whose
-# other pods are followers serving those backups, read-only; a headless
-# Service giving each pod a stable DNS name (deltamap-g1-0.deltamap-g1),
-# which is how HAProxy and session ids name nodes; a PodDisruptionBudget
-# and anti-affinity so a drain or a lost host never takes the whole group.
+# One replica group (docs/scaling.md, "Replica groups on etcd"): a
+# StatefulSet whose pods all run the same arguments and elect their writer
+# through etcd (the role comes from the lease, never from the ordinal; a
+# killed writer is replaced by a follower within about the lease TTL, 5 s);
+# a headless Service giving each pod a stable DNS name, which is how
+# HAProxy, the other members and session ids name nodes; a
+# PodDisruptionBudget and anti-affinity so a drain or a lost host never
+# takes the whole group.
 #
-# The backups live on a volume every pod of the group mounts (ReadWriteMany:
-# an NFS or CSI share, or an object-store bucket mounted with rclone or
-# s3fs; see docs/scaling.md). Copy this file per group (g2, g3, ...).
+# No shared volume: each pod keeps its backups on its own volume
+# (--backup-transfer http) and followers copy the writer's over HTTP with
+# the admin key, so any ReadWriteOnce storage class works. Copy this file
+# per group (g2, g3, ...).
+#
+# Memory (the sizing rule of docs/scaling.md): the maps held (about 0.82 GB
+# per 1M frames at 128 dimensions), twice while a follower swaps in a newer
+# backup (the old copy serves until the new one is open), plus
+# --session-memory, --work-memory and 1 GiB for the rest. Here: up to 8M
+# frames (6.6 GB, 13.2 GB during a swap) + 4 GiB sessions + 1 GiB batch
+# work + 1 GiB = about 19.5 GiB; the limit leaves room above that on 24 GB
+# nodes.
 apiVersion: v1
 kind: Service
 metadata:
@@ -20,15 +31,6 @@ spec:
   ports:
     - {name: http, port: 8080, targetPort: http}
 ---
-apiVersion: v1
-kind: PersistentVolumeClaim
-metadata:
-  name: deltamap-g1-backups
-  labels: {app: deltamap, group: g1}
-spec:
-  accessModes: [ReadWriteMany]
-  resources: {requests: {storage: 200Gi}}
----
 apiVersion: apps/v1
 kind: StatefulSet
 metadata:
@@ -36,7 +38,7 @@ metadata:
   labels: {app: deltamap, group: g1}
 spec:
   serviceName: deltamap-g1
-  replicas: 2
+  replicas: 3
   podManagementPolicy: Parallel
   selector:
     matchLabels: {app: deltamap, group: g1}
@@ -44,8 +46,9 @@ spec:
     metadata:
       labels: {app: deltamap, group: g1}
     spec:
-      # Above --shutdown-grace (25 s): requests in flight finish, then the
-      # store closes cleanly before the kubelet's SIGKILL.
+      # Above the preStop drain (5 s) + --shutdown-grace (25 s): requests in
+      # flight finish, a writer hands its role over, then the store closes
+      # cleanly before the kubelet's SIGKILL.
       terminationGracePeriodSeconds: 40
       affinity:
         podAntiAffinity:
@@ -53,31 +56,52 @@ spec:
             - labelSelector:
                 matchLabels: {app: deltamap, group: g1}
               topologyKey: kubernetes.io/hostname
-      securityContext: {runAsNonRoot: true, runAsUser: 999, fsGroup: 999}
+      # Pod Security "restricted": non-root, no privilege escalation, no
+      # capabilities, the runtime's seccomp profile.
+      securityContext:
+        runAsNonRoot: true
+        runAsUser: 999
+        runAsGroup: 999
+        fsGroup: 999
+        seccompProfile: {type: RuntimeDefault}
       containers:
         - name: deltamapd
           image: deltamapd:latest  # docker build -f deploy/Dockerfile -t deltamapd .
-          command: ["/bin/sh", "-c"]
-          # Pod 0 writes; the others follow its backups.
-          args:
-            - |
-              if [ "${DELTAMAP_NODE_ID##*-}" = 0 ]; then
-                export DELTAMAP_BACKUP_DIR=/backups DELTAMAP_BACKUP_EVERY=5
-              else
-                export DELTAMAP_FOLLOW=/backups DELTAMAP_FOLLOW_INTERVAL=5
-              fi
-              exec /usr/local/bin/deltamapd
+          command: ["/usr/local/bin/deltamapd"]
+          securityContext:
+            allowPrivilegeEscalation: false
+            readOnlyRootFilesystem: true
+            capabilities: {drop: [ALL]}
           env:
-            - name: DELTAMAP_NODE_ID
+            - name: POD_NAME
               valueFrom: {fieldRef: {fieldPath: metadata.name}}
+            - name: POD_NAMESPACE
+              valueFrom: {fieldRef: {fieldPath: metadata.namespace}}
+            - {name: DELTAMAP_NODE_ID, value: "$(POD_NAME)"}
+            - {name: DELTAMAP_GROUP, value: g1}
+            - {name: DELTAMAP_ETCD, value: "http://etcd:2379"}
+            - {name: DELTAMAP_LEASE_TTL, value: "5"}
+            - {name: DELTAMAP_BACKUP_DIR, value: /var/lib/deltamap/backups}
+            - {name: DELTAMAP_BACKUP_TRANSFER, value: http}
+            - {name: DELTAMAP_BACKUP_EVERY, value: "1"}
+            # Fully qualified: the other members' and HAProxy's resolvers use no search domains.
+            - {name: DELTAMAP_ADVERTISE, value: "$(POD_NAME).deltamap-g1.$(POD_NAMESPACE).svc.cluster.local:8080"}
             - {name: DELTAMAP_LISTEN, value: "0.0.0.0:8080"}
             - {name: DELTAMAP_DATA_DIR, value: /var/lib/deltamap}
             - {name: DELTAMAP_SHUTDOWN_GRACE, value: "25"}
             - {name: DELTAMAP_WORKERS, value: "2"}
+            - {name: DELTAMAP_SESSION_MEMORY, value: "4294967296"}
+            - {name: DELTAMAP_WORK_MEMORY, value: "1073741824"}
             - {name: DELTAMAP_ADMIN_KEY_FILE, value: /etc/deltamap/admin-key}
             - {name: DELTAMAP_VEHICLE_KEY_FILE, value: /etc/deltamap/vehicle-key}
           ports:
             - {name: http, containerPort: 8080}
+          # Drain before SIGTERM: /readyz 503 at once, so HAProxy (checks
+          # every 250 ms) opens no new session here while the open ones go on.
+          lifecycle:
+            preStop:
+              exec:
+                command: ["/bin/sh", "-c", "curl -fsS -X PUT -H \"Authorization: Bearer $(cat /etc/deltamap/admin-key)\" http://127.0.0.1:8080/v1/admin/drain >/dev/null; sleep 5"]
           # Ready: the maps are loaded (a follower: its first backup served)
           # and the node is not draining or shutting down.
           readinessProbe:
@@ -99,19 +123,19 @@ spec:
             limits: {memory: 22Gi}
           volumeMounts:
             - {name: data, mountPath: /var/lib/deltamap}
-            - {name: backups, mountPath: /backups}
             - {name: keys, mountPath: /etc/deltamap, readOnly: true}
+            - {name: tmp, mountPath: /tmp}
       volumes:
-        - name: backups
-          persistentVolumeClaim: {claimName: deltamap-g1-backups}
         - name: keys
           secret: {secretName: deltamap-keys}
+        - name: tmp
+          emptyDir: {}
   volumeClaimTemplates:
     - metadata:
         name: data
       spec:
         accessModes: [ReadWriteOnce]
-        resources: {requests: {storage: 100Gi}}
+        resources: {requests: {storage: 200Gi}}
 ---
 apiVersion: policy/v1
 kind: PodDisruptionBudget

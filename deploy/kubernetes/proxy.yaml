@@ -35,9 +35,17 @@ spec:
                 labelSelector:
                   matchLabels: {app: deltamap-proxy}
                 topologyKey: kubernetes.io/hostname
+      # Pod Security "restricted" (the haproxy image runs as its user 99).
+      securityContext:
+        runAsNonRoot: true
+        runAsUser: 99
+        runAsGroup: 99
+        fsGroup: 99
+        seccompProfile: {type: RuntimeDefault}
       initContainers:
         - name: placement-file
           image: python:3.11-slim
+          securityContext: {allowPrivilegeEscalation: false, capabilities: {drop: [ALL]}}
           # The placement as etcd holds it, before HAProxy loads the map file.
           command: ["python3", "/etc/deltamap-proxy/placement_watcher.py", "--file-only",
                     "--etcd", "$(ETCD_URL)", "--socket", "/run/deltamap/haproxy.sock", "--map-file", "/run/deltamap/placement.map"]
@@ -49,13 +57,18 @@ spec:
       containers:
         - name: haproxy
           image: haproxy:2.6
+          securityContext: {allowPrivilegeEscalation: false, capabilities: {drop: [ALL]}}
           args: ["-db", "-f", "/etc/deltamap-proxy/haproxy.cfg", "-f", "/etc/deltamap-proxy/groups.cfg"]
           env:
             - {name: DELTAMAP_PROXY_BIND, value: "0.0.0.0:8080"}
             - {name: DELTAMAP_HAPROXY_SOCKET, value: /run/deltamap/haproxy.sock}
             - {name: DELTAMAP_PLACEMENT, value: /run/deltamap/placement.map}
-            - {name: DELTAMAP_G1_0, value: "deltamap-g1-0.deltamap-g1:8080"}
-            - {name: DELTAMAP_G1_1, value: "deltamap-g1-1.deltamap-g1:8080"}
+            - name: POD_NAMESPACE
+              valueFrom: {fieldRef: {fieldPath: metadata.namespace}}
+            # Fully qualified: HAProxy's resolvers use no search domains.
+            - {name: DELTAMAP_G1_0, value: "deltamap-g1-0.deltamap-g1.$(POD_NAMESPACE).svc.cluster.local:8080"}
+            - {name: DELTAMAP_G1_1, value: "deltamap-g1-1.deltamap-g1.$(POD_NAMESPACE).svc.cluster.local:8080"}
+            - {name: DELTAMAP_G1_2, value: "deltamap-g1-2.deltamap-g1.$(POD_NAMESPACE).svc.cluster.local:8080"}
           ports:
             - {name: http, containerPort: 8080}
           readinessProbe:
@@ -66,6 +79,7 @@ spec:
             - {name: run, mountPath: /run/deltamap}
         - name: placement-watcher
           image: python:3.11-slim
+          securityContext: {allowPrivilegeEscalation: false, capabilities: {drop: [ALL]}}
           command: ["python3", "/etc/deltamap-proxy/placement_watcher.py", "--etcd", "$(ETCD_URL)",
                     "--socket", "/run/deltamap/haproxy.sock", "--map-file", "/run/deltamap/placement.map"]
           env:

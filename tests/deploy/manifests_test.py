@@ -95,14 +95,31 @@ def test_group():
     pod = sts["spec"]["template"]["spec"]
     c = pod["containers"][0]
     env = env_of(c)
-    script = " ".join(c.get("args", []))
-    used = set(env) | set(re.findall(r"(DELTAMAP_[A-Z_]+)=", script))
-    for v in sorted(used):
+    for v in sorted(k for k in env if k.startswith("DELTAMAP_")):
         check(v in ENV_VARS, "%s is a deltamapd setting (deltamapd --help)" % v)
-    check(env["DELTAMAP_NODE_ID"].get("valueFrom", {}).get("fieldRef", {}).get("fieldPath") == "metadata.name",
+    fields = {k: e.get("valueFrom", {}).get("fieldRef", {}).get("fieldPath") for k, e in env.items()}
+    check(fields.get("POD_NAME") == "metadata.name" and env["DELTAMAP_NODE_ID"].get("value") == "$(POD_NAME)",
           "DELTAMAP_NODE_ID is the pod name (session ids name the pod)")
-    check("DELTAMAP_BACKUP_DIR=/backups" in script and "DELTAMAP_FOLLOW=/backups" in script,
-          "pod 0 backs up into /backups, the others follow it")
+    check(c.get("command") == ["/usr/local/bin/deltamapd"] and not c.get("args")
+          and "DELTAMAP_FOLLOW" not in env and env["DELTAMAP_GROUP"]["value"] == sts["metadata"]["labels"]["group"],
+          "every pod runs the same arguments: a member of group %s, its role from the etcd lease, not the ordinal"
+          % env["DELTAMAP_GROUP"]["value"])
+    check(env["DELTAMAP_ADVERTISE"]["value"] == "$(POD_NAME).%s.$(POD_NAMESPACE).svc.cluster.local:8080"
+          % svc["metadata"]["name"] and fields.get("POD_NAMESPACE") == "metadata.namespace",
+          "each pod advertises its fully qualified name (no search domains needed)")
+    check(env["DELTAMAP_BACKUP_TRANSFER"]["value"] == "http"
+          and env["DELTAMAP_BACKUP_DIR"]["value"].startswith(env["DELTAMAP_DATA_DIR"]["value"] + "/"),
+          "backups live on each pod's own volume and reach followers over HTTP (no ReadWriteMany)")
+    pre = " ".join(c["lifecycle"]["preStop"]["exec"]["command"])
+    check("PUT" in pre and "/v1/admin/drain" in pre and "PUT" in SAMPLES.get("/v1/admin/drain", ()),
+          "preStop drains the pod (PUT /v1/admin/drain) before SIGTERM")
+    psc, csc = pod["securityContext"], c["securityContext"]
+    check(psc.get("runAsNonRoot") and psc.get("seccompProfile", {}).get("type") == "RuntimeDefault"
+          and csc.get("allowPrivilegeEscalation") is False and csc.get("capabilities", {}).get("drop") == ["ALL"],
+          "the security context meets Pod Security restricted")
+    lim = c["resources"]["limits"]["memory"]
+    check(lim.endswith("Gi") and int(lim[:-2]) >= int(c["resources"]["requests"]["memory"][:-2]),
+          "a memory limit at or above the request (%s)" % lim)
     port = int(env["DELTAMAP_LISTEN"]["value"].rsplit(":", 1)[1])
     ports = {p["name"]: p["containerPort"] for p in c["ports"]}
     check(ports.get("http") == port, "the container port is the port deltamapd listens on (%d)" % port)
@@ -117,11 +134,9 @@ def test_group():
     claims = [t["metadata"]["name"] for t in sts["spec"]["volumeClaimTemplates"]]
     check("data" in claims and mounts.get("data") == env["DELTAMAP_DATA_DIR"]["value"],
           "each pod has its own volume at its data directory")
-    vols = {v["name"]: v for v in pod["volumes"]}
-    pvc = by_kind["PersistentVolumeClaim"]
-    check(vols["backups"]["persistentVolumeClaim"]["claimName"] == pvc["metadata"]["name"]
-          and "ReadWriteMany" in pvc["spec"]["accessModes"] and mounts.get("backups") == "/backups",
-          "every pod of the group mounts one shared backup volume")
+    check("PersistentVolumeClaim" not in by_kind
+          and all("ReadWriteMany" not in t["spec"]["accessModes"] for t in sts["spec"]["volumeClaimTemplates"]),
+          "no volume needs ReadWriteMany")
     return sts, svc
 
 
@@ -150,21 +165,22 @@ def test_proxy(sts, svc):
     hap = [c for c in pod["containers"] if c["name"] == "haproxy"][0]
     env = {e["name"]: e.get("value", "") for e in hap["env"]}
     used, _ = haproxy_vars()
-    check(used == set(env), "HAProxy's environment sets exactly the variables its files use: %s" % sorted(used))
+    check(used == set(env) - {"POD_NAMESPACE"},
+          "HAProxy's environment sets exactly the variables its files use: %s" % sorted(used))
     name, replicas = sts["metadata"]["name"], sts["spec"]["replicas"]
     for i in range(replicas):
-        want = "%s-%d.%s:8080" % (name, i, svc["metadata"]["name"])
-        check(want in env.values(), "HAProxy reaches pod %d as %s" % (i, want))
+        want = "%s-%d.%s.$(POD_NAMESPACE).svc.cluster.local:8080" % (name, i, svc["metadata"]["name"])
+        check(want in env.values(), "HAProxy reaches pod %d by its fully qualified name %s" % (i, want))
     comp = load_all(os.path.join(D, "compose.yaml"))[0]["services"]
     check(set(comp["haproxy"]["environment"]) == used, "compose sets HAProxy's variables too")
-    w, f = comp["writer"]["environment"], comp["follower"]["environment"]
-    check(w["DELTAMAP_BACKUP_DIR"] == f["DELTAMAP_FOLLOW"] == "/backups"
-          and any(v.startswith("backups:/backups") for v in comp["follower"]["volumes"])
-          and "backups:/backups" in comp["writer"]["volumes"],
-          "compose: the follower follows the writer's backup volume")
-    for s in ("writer", "follower"):
-        for v in comp[s]["environment"]:
-            check(v in ENV_VARS, "compose %s: %s is a deltamapd setting" % (s, v))
+    members = [s for s in comp if s.startswith("g1-")]
+    envs = [comp[m]["environment"] for m in members]
+    check(len(members) == 3 and all(e["DELTAMAP_GROUP"] == "g1" and e["DELTAMAP_NODE_ID"] == m
+                                    for m, e in zip(members, envs)),
+          "compose: three members of group g1 with the same settings but their names")
+    for m, e in zip(members, envs):
+        for v in e:
+            check(v in ENV_VARS, "compose %s: %s is a deltamapd setting" % (m, v))
 
 
 def test_routes():
