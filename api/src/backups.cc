@@ -334,6 +334,14 @@ Status RestoreInto(const std::string& dir, const BackupManifest& m, const std::s
 
 }  // namespace
 
+Status RestoreMapBackup(const std::string& dir, const BackupManifest::Map& map, const std::string& db_dir) {
+  std::error_code ec;
+  if (fs::exists(db_dir, ec)) return Status::AlreadyExists("restore target '" + db_dir + "' exists");
+  Status s = storage::KvStore::RestoreBackup(MapBackupDir(dir, map.id), map.backup, db_dir);
+  if (!s.ok()) fs::remove_all(db_dir, ec);
+  return s;
+}
+
 Status RestoreBackup(const std::string& dir, const BackupManifest& m, const std::string& target) {
   std::error_code ec;
   if (fs::exists(target, ec)) return Status::AlreadyExists("restore target '" + target + "' exists");

@@ -154,6 +154,24 @@ Status Catalog::Remove(const std::string& name, uint32_t id, const std::function
   return Status::Ok();
 }
 
+Status Catalog::AddTombstones(const std::vector<uint32_t>& ids) {
+  KvStore::Batch b;
+  uint32_t next = next_id_;
+  for (uint32_t id : ids) {
+    if (deleted_.count(id)) continue;
+    b.Put(Cf::kMeta, keys::Tombstone(id), std::string());
+    next = std::max(next, id + 1);
+  }
+  if (b.Count() == 0) return Status::Ok();
+  std::string v;
+  storage::AppendBe32(&v, next);
+  b.Put(Cf::kMeta, keys::Counter(keys::kNextMapId), v);
+  DELTAMAP_RETURN_IF_ERROR(kv_->Write(b, true));
+  deleted_.insert(ids.begin(), ids.end());
+  next_id_ = next;
+  return Status::Ok();
+}
+
 Status Catalog::Close() { return kv_ ? kv_->Close() : Status::Ok(); }
 
 }  // namespace deltamap::api

@@ -19,6 +19,7 @@
 #include <map>
 #include <memory>
 #include <set>
+#include <vector>
 #include <string>
 
 #include "deltamap/base/status.h"
@@ -51,6 +52,9 @@ class Catalog {
   // goes. Ok once the rename is done; a failure after it is finished by the
   // next Open().
   Status Remove(const std::string& name, uint32_t id, const std::function<void(const std::string&)>& log);
+  // Records maps deleted elsewhere (a backup's `deleted` list a follower
+  // takes): tombstones only, no directory is touched. Durable.
+  Status AddTombstones(const std::vector<uint32_t>& ids);
   // The catalog's own database.
   storage::KvStore& kv() { return *kv_; }
   Status Close();

@@ -144,27 +144,7 @@ Result<bool> Follower::PollLocked(State* st) {
   }
   const BackupManifest newest = *pick;
   const auto t0 = std::chrono::steady_clock::now();
-  const std::string target = opts_.data_dir + "/replica/" + std::to_string(newest.id);
-  std::error_code ec;
-  fs::remove_all(target, ec);  // an earlier attempt that did not finish
-  if (Status s = RestoreBackup(opts_.backup_dir, newest, target); !s.ok()) {
-    fs::remove_all(target, ec);
-    return s;
-  }
-  if (Status s = WriteMarker(target, newest); !s.ok()) {
-    fs::remove_all(target, ec);
-    return s;
-  }
-  MapStoreOptions mo = opts_.store;
-  mo.path = target;
-  auto fresh = MapStore::Open(mo);
-  if (!fresh.ok()) {
-    fs::remove_all(target, ec);
-    return fresh.status();
-  }
-  const Status closed = store_->Replace(std::move(fresh).value());
-  fs::remove_all(serving_dir_, ec);  // closed now; sessions on it hold snapshots, not files
-  serving_dir_ = target;
+  DELTAMAP_RETURN_IF_ERROR(TakeMapByMap(newest, st));
   {
     std::lock_guard<std::mutex> l(mu_);
     served_ = newest;
@@ -173,8 +153,32 @@ Result<bool> Follower::PollLocked(State* st) {
   st->serving_term = newest.term;
   st->current = Choose(backups, newest, st) == nullptr;
   st->last_restore_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  if (!closed.ok() && opts_.store.log) opts_.store.log("replica_close_failed", "", closed.message());
   return true;
+}
+
+Status Follower::TakeMapByMap(const BackupManifest& next, State* st) {
+  std::set<std::string> named;
+  for (const auto& m : next.maps) {
+    named.insert(m.name);
+    auto have = store_->GetStatus(m.name);
+    auto id = store_->MapId(m.name);
+    if (have.ok() && id.ok() && *id == m.id && have->generation == m.generation && have->state != MapState::kFailed)
+      continue;  // the copy served is this one
+    const std::string incoming = serving_dir_ + "/maps/" + std::to_string(m.id) + ".incoming";
+    std::error_code ec;
+    fs::remove_all(incoming, ec);  // an earlier attempt that did not finish
+    DELTAMAP_RETURN_IF_ERROR(RestoreMapBackup(opts_.backup_dir, m, incoming));
+    DELTAMAP_RETURN_IF_ERROR(store_->InstallMap(m.name, m.id, incoming));
+    ++st->maps_restored;
+  }
+  // Maps served that the backup lacks: deleted on purpose (CheckSuccession
+  // let it through), or written here and never published (a writer that
+  // stepped down).
+  for (const auto& s : store_->List()) {
+    if (!named.count(s.name)) DELTAMAP_RETURN_IF_ERROR(store_->DeleteMap(s.name));
+  }
+  DELTAMAP_RETURN_IF_ERROR(store_->RecordDeletions(next.deleted));
+  return WriteMarker(serving_dir_, next);
 }
 
 BackupManifest Follower::serving_manifest() const {

@@ -1,7 +1,8 @@
-// MapStore: whole-store copies. VisitDatabases hands each database to a
-// copier under the locks that keep it consistent; Backup makes checkpoints
-// with it (api/backups.cc makes BackupEngine backups with it); Replace swaps
-// in a store opened elsewhere (a follower's newer backup).
+// MapStore: copies. VisitDatabases hands each database to a copier under
+// the locks that keep it consistent; Backup makes checkpoints with it
+// (api/backups.cc makes BackupEngine backups with it); Replace swaps in a
+// store opened elsewhere; InstallMap swaps in one map's restored database
+// (a follower taking a newer backup map by map).
 #include <algorithm>
 #include <filesystem>
 #include <mutex>
@@ -61,6 +62,71 @@ Status MapStore::Replace(std::unique_ptr<MapStore> fresh) {
     F.staged_bytes = staged;
   }
   return fresh->Close();  // the old databases, now fresh's
+}
+
+}  // namespace deltamap::api
+
+namespace deltamap::api {
+
+Status MapStore::InstallMap(const std::string& name, uint32_t id, const std::string& db_dir) {
+  namespace fs = std::filesystem;
+  Impl& I = *impl_;
+  std::error_code ec;
+  const auto drop = [&](Status s) {
+    fs::remove_all(db_dir, ec);
+    return s;
+  };
+  DELTAMAP_RETURN_IF_ERROR(CheckName("map", name));
+  std::lock_guard<std::mutex> c(I.catalog_mu);
+  if (!I.catalog) return drop(Status::Unavailable("store is closed"));
+  std::shared_ptr<Impl::Entry> old;
+  {
+    std::lock_guard<std::mutex> l(I.mu);
+    if (auto it = I.maps.find(name); it != I.maps.end()) old = it->second;
+  }
+  std::unique_lock<std::mutex> w;
+  if (old) w = std::unique_lock<std::mutex>(old->write_mu);
+  const std::string dir = I.catalog->MapDir(id), aside = dir + ".replaced";
+  fs::remove_all(aside, ec);
+  const bool same = old && old->record.id == id;
+  if (same && old->kv) DELTAMAP_RETURN_IF_ERROR(old->kv->Close());  // readers need snapshots, not the database
+  if (fs::exists(dir, ec)) fs::rename(dir, aside, ec);
+  if (!ec) fs::rename(db_dir, dir, ec);
+  if (ec) {
+    if (fs::exists(aside)) fs::rename(aside, dir, ec);
+    return drop(Status::Internal("moving map '" + name + "' into place: " + ec.message()));
+  }
+  auto fresh = I.LoadMap(name, id);
+  if (fresh->state == MapState::kFailed) {
+    // Put the copy being served back (its database reopened), drop the new one.
+    fs::remove_all(dir, ec);
+    if (fs::exists(aside)) fs::rename(aside, dir, ec);
+    if (same) {
+      if (auto kv = I.catalog->OpenMap(id, false); kv.ok()) old->kv = std::move(kv).value();
+    }
+    return Status::Corruption("the backup of map '" + name + "' did not load: " + fresh->message);
+  }
+  if (!same) {
+    if (old) {
+      if (old->kv) (void)old->kv->Close();
+      DELTAMAP_RETURN_IF_ERROR(I.catalog->Remove(name, old->record.id, nullptr));  // with its tombstone
+    }
+    DELTAMAP_RETURN_IF_ERROR(I.catalog->Add(name, id));
+  }
+  {
+    std::lock_guard<std::mutex> l(I.mu);
+    if (old) old->deleted = true;
+    I.maps[name] = std::move(fresh);
+  }
+  fs::remove_all(aside, ec);
+  return Status::Ok();
+}
+
+Status MapStore::RecordDeletions(const std::vector<uint32_t>& ids) {
+  Impl& I = *impl_;
+  std::lock_guard<std::mutex> c(I.catalog_mu);
+  if (!I.catalog) return Status::Unavailable("store is closed");
+  return I.catalog->AddTombstones(ids);
 }
 
 }  // namespace deltamap::api

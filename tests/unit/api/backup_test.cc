@@ -307,6 +307,7 @@ TEST(FollowerTest, AFailedRestoreKeepsServingTheOldCopyAndSaysWhy) {
   w.Backup();
   auto f = std::move(Follower::Open(FollowOpts(w, w.dir.path("follower")))).value();
   ASSERT_TRUE(*f->Poll());
+  ASSERT_OK(Upload(*w.store, "a", "second", w.a.query, 256));  // a changes: the next backup must restore it
   const BackupManifest second = w.Backup();
   fs::remove_all(w.dir.path("backups") + "/maps/" + std::to_string(second.maps[0].id));  // its files are gone
   auto r = f->Poll();
@@ -314,8 +315,41 @@ TEST(FollowerTest, AFailedRestoreKeepsServingTheOldCopyAndSaysWhy) {
   EXPECT_EQ(f->state().serving, 1u);
   EXPECT_FALSE(f->state().error.empty());
   EXPECT_EQ(f->state().newest, 2u);
+  EXPECT_EQ(f->store().GetStatus("a")->generation, 1u);  // still the copy it served
+  EXPECT_EQ(f->store().GetStatus("a")->state, MapState::kReady);
   EXPECT_EQ(f->store().GetStatus("b")->state, MapState::kReady);
-  EXPECT_FALSE(fs::exists(w.dir.path("follower") + "/replica/2"));
+  for (const auto& e : fs::recursive_directory_iterator(w.dir.path("follower")))
+    EXPECT_EQ(e.path().string().find(".incoming"), std::string::npos) << e.path();  // nothing left behind
+}
+
+TEST(FollowerTest, ANewerBackupRestoresOnlyTheMapsThatChanged) {
+  Writer w;
+  w.Backup();
+  auto f = std::move(Follower::Open(FollowOpts(w, w.dir.path("follower")))).value();
+  ASSERT_TRUE(*f->Poll());
+  EXPECT_EQ(f->state().maps_restored, 2u);
+  const auto a_before = f->store().Snapshot("a");
+  ASSERT_OK(Upload(*w.store, "b", "second", w.b.query, 256));
+  bool created = false;
+  ASSERT_OK(w.store->CreateMap("c", SmallConfig(32), &created));
+  w.Backup();
+  ASSERT_TRUE(*f->Poll());
+  EXPECT_EQ(f->state().maps_restored, 4u);               // b and c, not a
+  EXPECT_EQ(f->store().Snapshot("a"), a_before);          // a's copy untouched: the same snapshot serves
+  EXPECT_EQ(f->store().GetStatus("b")->generation, 2u);
+  EXPECT_TRUE(f->store().GetStatus("c").ok());
+  ASSERT_OK(w.store->DeleteMap("c"));
+  w.Backup();
+  ASSERT_TRUE(*f->Poll());
+  EXPECT_EQ(f->state().maps_restored, 4u);
+  EXPECT_FALSE(f->store().GetStatus("c").ok());  // the recorded delete is taken
+  // A restart serves the store as it is, with nothing to restore.
+  f.reset();
+  f = std::move(Follower::Open(FollowOpts(w, w.dir.path("follower")))).value();
+  EXPECT_EQ(f->state().serving, 3u);
+  EXPECT_FALSE(*f->Poll());
+  EXPECT_EQ(f->store().GetStatus("b")->generation, 2u);
+  EXPECT_EQ(FirstNeighbours(f->store(), "a"), FirstNeighbours(*w.store, "a"));
 }
 
 TEST(BackupRestTest, TheWriterBacksUpOnlyWithTheAdminKeyAndADirectory) {

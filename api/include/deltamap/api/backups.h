@@ -100,6 +100,9 @@ Result<std::vector<BackupManifest>> ListBackups(const std::string& dir, std::vec
 // is renamed into place at the end: when it fails, neither exists after it.
 inline constexpr const char* kRestoringSuffix = ".restoring";
 Status RestoreBackup(const std::string& dir, const BackupManifest& m, const std::string& target);
+// Restores one map of a backup of `dir` into `db_dir` (which must not
+// exist): that map's database, checksums verified; for MapStore::InstallMap.
+Status RestoreMapBackup(const std::string& dir, const BackupManifest::Map& map, const std::string& db_dir);
 
 // The manifest's JSON (the file, and the answers of /v1/admin/backups).
 std::string BackupManifestJson(const BackupManifest& m);

@@ -1,9 +1,11 @@
 // Follower: serves the newest backup of a backup directory (api/backups.h)
-// and takes each newer one as it appears, without dropping sessions: the new
-// copy is restored and opened beside the one being served, then swapped in
-// (MapStore::Replace); sessions already open keep the snapshot they pinned,
-// new ones get the new generation. The index blobs come with each backup, so
-// no index is ever rebuilt. The REST layer serves a follower read-only.
+// and takes each newer one as it appears, map by map, without dropping
+// sessions: only the maps whose generation changed are restored, each alone,
+// opened beside the copy being served and swapped in (MapStore::InstallMap),
+// so a change costs the store's memory plus the changed map's, not twice
+// the store; sessions already open keep the snapshot they pinned, new ones
+// get the new generation. The index blobs come with each backup, so no
+// index is ever rebuilt. The REST layer serves a follower read-only.
 //
 // A backup is taken only when it may follow the one served
 // (CheckSuccession): its id and term are newer or equal, and every map
@@ -14,9 +16,11 @@
 //
 // Local layout, under the follower's own data directory:
 //
-//   <data_dir>/replica/<n>/          backup n restored: a data directory
-//   <data_dir>/replica/<n>/RESTORED  written once the restore is complete:
-//                                    the manifest of what the copy holds
+//   <data_dir>/replica/<n>/          the store served: a data directory
+//                                    (n: the first backup it held; 0 when
+//                                    it started empty)
+//   <data_dir>/replica/<n>/RESTORED  the manifest of what it holds,
+//                                    rewritten after each backup taken
 //
 // At Open() the newest complete copy is served at once (a restart needs no
 // restore when no newer backup exists); incomplete and older copies are
@@ -53,6 +57,7 @@ class Follower {
     std::vector<std::string> damaged;  // manifests of backup_dir that cannot be read, as of the last Poll()
     int64_t last_poll = 0;        // seconds since the epoch of the last Poll()
     double last_restore_s = 0.0;  // restore + open time of the last swap
+    uint64_t maps_restored = 0;   // maps restored and swapped in since Open() (only changed ones are)
     std::string error;            // why the last Poll() failed; empty when it worked
   };
 
@@ -78,6 +83,10 @@ class Follower {
  private:
   Follower() = default;
   Result<bool> PollLocked(State* st);
+  // Makes the store served hold backup `next`: each map whose copy differs
+  // is restored alone and swapped in (MapStore::InstallMap), maps it lacks
+  // are removed, its deletions recorded, and the marker rewritten last.
+  Status TakeMapByMap(const BackupManifest& next, State* st);
   // The newest backup of `backups` that may follow `served`, or null; every
   // newer one is refused into *st.
   const BackupManifest* Choose(const std::vector<BackupManifest>& backups, const BackupManifest& served, State* st);

@@ -151,6 +151,18 @@ class MapStore {
   // database). `fresh` must share this store's Engine and take no writes
   // meanwhile. Returns the old databases' close status.
   Status Replace(std::unique_ptr<MapStore> fresh);
+  // A follower taking a newer backup map by map (api/follower.h): the
+  // database at `db_dir` (a restored backup of map `name`, id `id`, on this
+  // store's file system) becomes that map. It is moved under the store,
+  // opened and loaded beside the copy being served, then swapped in for
+  // readers at once; the map it replaces (same id, an older generation; or
+  // another id under that name, then deleted with a tombstone) is closed
+  // and removed. Sessions and searches already holding a snapshot keep it.
+  // The store must take no other writes meanwhile. On failure the map
+  // served is unchanged and `db_dir` is removed.
+  Status InstallMap(const std::string& name, uint32_t id, const std::string& db_dir);
+  // Records maps deleted elsewhere (tombstones; api/backups.h, `deleted`).
+  Status RecordDeletions(const std::vector<uint32_t>& ids);
   Status Close();
   uint64_t staged_bytes() const;  // float32 payload of every staged chunk
   // Databases (maps and the catalog) whose writes are stopped by a storage
