@@ -292,6 +292,19 @@ components:
         node: {type: string, description: "the writer's --node-id"}
         term: {type: integer, description: "the writer's election term in a replica group (0 outside one); followers refuse an older term"}
         deleted: {type: array, items: {type: integer}, description: "ids of the maps deleted on purpose (a later backup may lack only these)"}
+        pending:
+          type: array
+          description: "commits acknowledged and building when the backup was taken; their staged frames are kept in `file` so the next writer builds them"
+          items:
+            type: object
+            additionalProperties: false
+            required: [map, id, traverse, frames, file]
+            properties:
+              map: {type: string}
+              id: {type: integer}
+              traverse: {type: string}
+              frames: {type: integer}
+              file: {type: string, description: "raw float32 rows, relative to the backup directory (pending/<id>/<traverse>.f32)"}
         catalog_backup: {type: integer, description: "BackupEngine backup id of the catalog's database"}
         maps:
           type: array
@@ -613,6 +626,41 @@ paths:
         "200":
           description: the member's view
           content: {application/json: {schema: {$ref: "#/components/schemas/GroupStatus"}}}
+        default: {$ref: "#/components/responses/Error"}
+  /v1/admin/backup-files:
+    get:
+      operationId: listBackupFiles
+      summary: "(admin key) the backup directory's files, for followers that copy them (--backup-transfer http)"
+      responses:
+        "200":
+          description: the files
+          content:
+            application/json:
+              schema:
+                type: object
+                additionalProperties: false
+                required: [files]
+                properties:
+                  files:
+                    type: array
+                    items:
+                      type: object
+                      additionalProperties: false
+                      required: [path, size]
+                      properties:
+                        path: {type: string, description: "relative to the backup directory"}
+                        size: {type: integer}
+        default: {$ref: "#/components/responses/Error"}
+  /v1/admin/backup-file:
+    get:
+      operationId: readBackupFile
+      summary: "(admin key) bytes [offset, offset + length) of one backup file, length at most 8 MiB"
+      parameters:
+        - {name: path, in: query, required: true, schema: {type: string}}
+        - {name: offset, in: query, schema: {type: integer, minimum: 0}}
+        - {name: length, in: query, schema: {type: integer, minimum: 1, maximum: 8388608}}
+      responses:
+        "200": {description: the bytes, content: {application/octet-stream: {}}}
         default: {$ref: "#/components/responses/Error"}
   /v1/admin/drain:
     put:

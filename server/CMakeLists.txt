@@ -15,7 +15,7 @@ add_custom_command(
           -DFILES=${ui_files} -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/embed_ui.cmake
   DEPENDS ${ui_deps} ${CMAKE_CURRENT_SOURCE_DIR}/cmake/embed_ui.cmake
   COMMENT "Embedding the web console (server/ui)")
-add_library(deltamap_server STATIC src/version.cc src/http_server.cc src/address_ledger.cc src/work_pool.cc src/request_parts.cc src/http_call.cc src/etcd_client.cc src/backup_puller.cc src/group_member.cc src/backup_health.cc src/metrics.cc src/process_stats.cc src/ui.cc
+add_library(deltamap_server STATIC src/version.cc src/http_server.cc src/address_ledger.cc src/work_pool.cc src/request_parts.cc src/http_call.cc src/etcd_client.cc src/backup_puller.cc src/group_member.cc src/build_resume.cc src/backup_health.cc src/metrics.cc src/process_stats.cc src/ui.cc
                                    ${CMAKE_CURRENT_BINARY_DIR}/ui_assets.cc)
 target_include_directories(deltamap_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(deltamap_server PUBLIC deltamap_api

@@ -119,9 +119,17 @@ Status Retain(const std::string& dir, uint32_t keep) {
   }
   std::set<uint32_t> catalogs;
   std::map<std::string, std::set<uint32_t>> maps;
+  std::set<std::string> pending;
   for (const auto& m : all) {
     catalogs.insert(m.catalog_backup);
     for (const auto& e : m.maps) maps[std::to_string(e.id)].insert(e.backup);
+    for (const auto& p : m.pending) pending.insert(p.file);
+  }
+  std::error_code pec;
+  for (fs::recursive_directory_iterator it(dir + "/pending", pec), end; !pec && it != end; it.increment(pec)) {
+    std::error_code rec;
+    if (it->is_regular_file(rec) && !pending.count(fs::relative(it->path(), dir, rec).generic_string()))
+      fs::remove(it->path(), rec);  // a build that was published: no kept backup names its frames
   }
   DELTAMAP_RETURN_IF_ERROR(storage::KvStore::KeepBackups(dir + "/catalog", catalogs));
   std::error_code ec;
@@ -137,6 +145,30 @@ Status Retain(const std::string& dir, uint32_t keep) {
   return Status::Ok();
 }
 
+// A commit building: its staged frames into <dir>/pending/<id>/<traverse>.f32
+// (once: a file of the right size is there from an earlier backup), and an
+// entry in the manifest.
+Status KeepPending(const MapStore& store, const std::string& dir, const MapStore::DatabaseRef& db,
+                   BackupManifest* m) {
+  const std::string file = "pending/" + std::to_string(db.id) + "/" + db.committing + ".f32";
+  const std::string path = dir + "/" + file;
+  auto status = store.GetStatus(db.map);
+  if (!status.ok()) return status.status();
+  uint64_t frames = 0;
+  for (const auto& [t, n] : status->staging) frames = t == db.committing ? n : frames;
+  std::error_code ec;
+  const uint64_t want = frames * status->config.dim * sizeof(float);
+  if (frames == 0) return Status::Ok();  // published meanwhile
+  if (!fs::exists(path, ec) || fs::file_size(path, ec) != want) {
+    auto rows = store.ExportStaged(db.map, db.committing, path);
+    if (!rows.ok() && rows.status().code() == StatusCode::kNotFound) return Status::Ok();  // published meanwhile
+    if (!rows.ok()) return rows.status();
+    frames = *rows;
+  }
+  m->pending.push_back({db.map, db.id, db.committing, frames, file});
+  return Status::Ok();
+}
+
 // The entry of map db in backup `prev` when it holds db's generation.
 const BackupManifest::Map* SameGeneration(const BackupManifest* prev, const MapStore::DatabaseRef& db) {
   if (!prev) return nullptr;
@@ -146,6 +178,31 @@ const BackupManifest::Map* SameGeneration(const BackupManifest* prev, const MapS
 }
 
 }  // namespace
+
+OJson PendingJson(const std::vector<BackupManifest::Pending>& pending) {
+  OJson out = OJson::array();
+  for (const auto& p : pending) {
+    out.push_back({{"map", p.map}, {"id", p.id}, {"traverse", p.traverse}, {"frames", p.frames}, {"file", p.file}});
+  }
+  return out;
+}
+
+Status ParsePending(const Json& j, std::vector<BackupManifest::Pending>* out) {
+  if (!j.is_array()) return Status::InvalidArgument("'pending' is not an array");
+  for (const Json& e : j) {
+    if (!e.is_object()) return Status::InvalidArgument("a 'pending' entry is not an object");
+    BackupManifest::Pending p;
+    DELTAMAP_RETURN_IF_ERROR(wire::ReadString(e, "map", &p.map));
+    DELTAMAP_RETURN_IF_ERROR(wire::ReadIntAs(e, "id", 1, UINT32_MAX, &p.id));
+    DELTAMAP_RETURN_IF_ERROR(wire::ReadString(e, "traverse", &p.traverse));
+    DELTAMAP_RETURN_IF_ERROR(wire::ReadUint(e, "frames", &p.frames));
+    DELTAMAP_RETURN_IF_ERROR(wire::ReadString(e, "file", &p.file));
+    if (p.map.empty() || p.traverse.empty() || p.file.rfind("pending/", 0) != 0 || p.file.find("..") != std::string::npos)
+      return Status::InvalidArgument("a 'pending' entry lacks its map or traverse, or names a file outside pending/");
+    out->push_back(std::move(p));
+  }
+  return Status::Ok();
+}
 
 std::string BackupManifestJson(const BackupManifest& m) {
   OJson maps = OJson::array();
@@ -163,6 +220,7 @@ std::string BackupManifestJson(const BackupManifest& m) {
              {"node", m.node},
              {"term", m.term},
              {"deleted", m.deleted},
+             {"pending", PendingJson(m.pending)},
              {"catalog_backup", m.catalog_backup},
              {"maps", maps},
              {"size", m.size},
@@ -181,6 +239,7 @@ Result<BackupManifest> ParseBackupManifest(std::string_view text) {
   DELTAMAP_RETURN_IF_ERROR(wire::ReadInt(j, "created", 0, INT64_MAX, &m.created));
   DELTAMAP_RETURN_IF_ERROR(wire::ReadString(j, "node", &m.node));
   if (j.contains("term")) DELTAMAP_RETURN_IF_ERROR(wire::ReadUint(j, "term", &m.term));
+  if (j.contains("pending")) DELTAMAP_RETURN_IF_ERROR(ParsePending(j["pending"], &m.pending));
   if (j.contains("deleted")) {
     if (!j["deleted"].is_array()) return Status::InvalidArgument("'deleted' is not an array");
     for (const Json& d : j["deleted"]) {
@@ -259,6 +318,7 @@ Result<BackupManifest> CreateBackup(MapStore& store, const BackupOptions& opts, 
   DELTAMAP_RETURN_IF_ERROR(store.VisitDatabases([&](const MapStore::DatabaseRef& db) -> Status {
     // A map being built serves the generation the last backup holds: that
     // backup's copy stands for it, so a long build holds up only its own map.
+    if (!db.committing.empty()) DELTAMAP_RETURN_IF_ERROR(KeepPending(store, opts.dir, db, &m));
     if (const BackupManifest::Map* same = db.building ? SameGeneration(prev, db) : nullptr) {
       m.maps.push_back(*same);
       m.size += same->size;
@@ -278,6 +338,10 @@ Result<BackupManifest> CreateBackup(MapStore& store, const BackupOptions& opts, 
   const uint64_t after = DirectoryBytes(opts.dir);
   m.bytes_added = after > before ? after - before : 0;
   m.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  for (const auto& c : opts.carry) {
+    const bool listed = std::any_of(m.pending.begin(), m.pending.end(), [&](const auto& p) { return p.file == c.file; });
+    if (!listed) m.pending.push_back(c);
+  }
   if (prev) {
     if (Status s = CheckSuccession(*prev, m); !s.ok()) {
       return Status::FailedPrecondition(

@@ -40,8 +40,14 @@ Status ParseDescriptorsInto(const HttpRequest& req, uint32_t dim, index::Matrix*
 // not ready: 409 naming its state).
 Result<std::shared_ptr<const MapSnapshot>> ReadySnapshot(const MapStore& store, const std::string& map);
 
-// Reports one matched batch or request to the observer, if any.
 // Reports one session batch or batch match to the observer, if any.
 void ObserveFrames(const RestOptions& opts, MatchKind kind, const FrameOutcomes& frames, double seconds);
+
+class BuildPool;
+// Queues the build of a staged traverse's commit on `builds` (the caller
+// has checked MapStore::CheckCommit); the builds queued ahead of it.
+// Defined in routes_traverses.cc.
+size_t SubmitCommit(BuildPool& builds, MapStore& store, const RestOptions& opts, const std::string& map,
+                    const std::string& traverse);
 
 }  // namespace deltamap::api

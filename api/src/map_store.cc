@@ -302,6 +302,7 @@ Result<MapStatus> MapStore::Commit(const std::string& map, const std::string& tr
     std::lock_guard<std::mutex> l(I.mu);
     in.old = e->snapshot;
     I.Claim(*e, "starting");
+    e->committing = traverse;
   }
   const ProgressFn phase = [&](const std::string& p, double f) {
     I.SetPhase(*e, p, f);

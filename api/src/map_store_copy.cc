@@ -4,6 +4,7 @@
 // store opened elsewhere; InstallMap swaps in one map's restored database
 // (a follower taking a newer backup map by map).
 #include <algorithm>
+#include <cstdio>
 #include <filesystem>
 #include <mutex>
 
@@ -24,16 +25,18 @@ Status MapStore::VisitDatabases(const std::function<Status(const DatabaseRef&)>&
             [](const auto& a, const auto& b) { return a.second->record.id < b.second->record.id; });
   const auto& gone = I.catalog->deleted();
   DELTAMAP_RETURN_IF_ERROR(
-      fn(DatabaseRef{"", 0, 0, 0, &I.catalog->kv(), std::vector<uint32_t>(gone.begin(), gone.end()), false}));
+      fn(DatabaseRef{"", 0, 0, 0, &I.catalog->kv(), std::vector<uint32_t>(gone.begin(), gone.end()), false, ""}));
   for (const auto& [name, e] : entries) {
     std::lock_guard<std::mutex> w(e->write_mu);
     if (!e->kv || e->deleted) continue;
     bool building = false;
+    std::string committing;
     {
       std::lock_guard<std::mutex> l(I.mu);
       building = e->state == MapState::kBuilding;
+      committing = e->committing;
     }
-    DatabaseRef ref{name, e->record.id, e->record.generation, 0, e->kv.get(), {}, building};
+    DatabaseRef ref{name, e->record.id, e->record.generation, 0, e->kv.get(), {}, building, committing};
     for (const auto& t : e->record.traverses) ref.frames += t.rows;
     DELTAMAP_RETURN_IF_ERROR(fn(ref));
   }
@@ -127,6 +130,49 @@ Status MapStore::RecordDeletions(const std::vector<uint32_t>& ids) {
   std::lock_guard<std::mutex> c(I.catalog_mu);
   if (!I.catalog) return Status::Unavailable("store is closed");
   return I.catalog->AddTombstones(ids);
+}
+
+}  // namespace deltamap::api
+
+namespace deltamap::api {
+
+Result<uint64_t> MapStore::ExportStaged(const std::string& map, const std::string& traverse,
+                                        const std::string& path) const {
+  const Impl& I = *impl_;
+  DELTAMAP_ASSIGN_OR_RETURN(auto e, I.Require(map));
+  Manifest manifest;
+  uint32_t dim = 0;
+  {
+    std::lock_guard<std::mutex> l(I.mu);
+    auto it = e->staging.find(traverse);
+    if (it == e->staging.end()) return Status::NotFound("no frames staged for " + map + "/" + traverse);
+    manifest = it->second;
+    dim = e->record.config.dim;
+  }
+  const std::string tmp = path + ".tmp";
+  std::error_code ec;
+  std::filesystem::create_directories(std::filesystem::path(path).parent_path(), ec);
+  std::FILE* out = std::fopen(tmp.c_str(), "wb");
+  if (!out) return Status::Internal("cannot write '" + tmp + "'");
+  uint64_t rows = 0;
+  const ChunkReader reader(StagingPath(e->dir, traverse), dim, manifest);
+  Status s = reader.ForEach([&](uint64_t offset, const index::Matrix& chunk) -> Status {
+    if (offset != rows) return Status::FailedPrecondition("a gap in the staged frames at " + std::to_string(rows));
+    const size_t n = chunk.rows() * chunk.dim();
+    if (std::fwrite(chunk.data(), sizeof(float), n, out) != n) return Status::Internal("cannot write '" + tmp + "'");
+    rows += chunk.rows();
+    return Status::Ok();
+  });
+  if (std::fclose(out) != 0 && s.ok()) s = Status::Internal("cannot write '" + tmp + "'");
+  if (s.ok()) {
+    std::filesystem::rename(tmp, path, ec);
+    if (ec) s = Status::Internal("renaming '" + tmp + "': " + ec.message());
+  }
+  if (!s.ok()) {
+    std::filesystem::remove(tmp, ec);
+    return s;
+  }
+  return rows;
 }
 
 }  // namespace deltamap::api

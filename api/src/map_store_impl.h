@@ -44,6 +44,7 @@ struct MapStore::Impl {
     std::shared_ptr<storage::KvStore> kv;  // the map's database; null when it could not be opened
     std::string dir;                       // its directory (the database and staging/)
     std::string staging_error;             // why the last staging file write failed, if it did
+    std::string committing;                // the traverse a running commit builds ("" otherwise)
   };
 
   MapStoreOptions opts;
@@ -158,6 +159,7 @@ struct MapStore::Impl {
   // the map serves again, with the error if any.
   static void FinishBuild(Entry& e, const Status& st) {
     e.state = MapState::kReady;  // refined by StateOf
+    e.committing.clear();
     e.phase.clear();
     e.progress = st.ok() ? 1.0 : 0.0;
     e.message = st.ok() ? "" : st.message();

@@ -8,6 +8,7 @@
 #include "deltamap/api/build_pool.h"
 #include "deltamap/api/follower.h"
 #include "deltamap/api/group.h"
+#include "handler_util.h"
 #include "deltamap/api/wire.h"
 #include "router.h"
 
@@ -150,6 +151,12 @@ RestApi::~RestApi() = default;  // the pool's destructor waits for its builds
 size_t RestApi::builds_running() const { return builds_->running() + builds_->queued(); }
 
 void RestApi::WaitForBuilds() { builds_->WaitIdle(); }
+
+Status RestApi::ResumeCommit(const std::string& map, const std::string& traverse) {
+  DELTAMAP_RETURN_IF_ERROR(store_.CheckCommit(map, traverse));
+  SubmitCommit(*builds_, store_, opts_, map, traverse);
+  return Status::Ok();
+}
 
 std::optional<HttpResponse> RestApi::Refusal(const HttpRequest& req, const RouteMatch& m) const {
   if (!m.route) {

@@ -41,7 +41,7 @@ HttpResponse CreateBackupRoute(const Call& c) {
   }
   if (c.svc.shutting_down) return Fail(c, Status::Unavailable("the server is shutting down"));
   std::string retention_error;
-  auto m = CreateBackup(c.svc.store, BackupOptions{o.backup_dir, o.backup_keep, o.node_id, 0}, &retention_error);
+  auto m = CreateBackup(c.svc.store, BackupOptions{o.backup_dir, o.backup_keep, o.node_id, 0, {}}, &retention_error);
   if (!m.ok()) return Fail(c, m.status());
   if (!retention_error.empty() && o.log_error) o.log_error("backup retention failed", retention_error);
   return JsonResponse(201, BackupManifestJson(*m));

@@ -43,19 +43,7 @@ void RunBuild(const RestOptions& opts, const std::string& what, const std::funct
 
 // Queues the commit of a staged traverse; the caller has checked CheckCommit.
 HttpResponse QueueCommit(const Call& c, wire::BuildAccepted accepted) {
-  MapStore& store = c.svc.store;
-  const RestOptions& opts = c.svc.opts;
-  const std::string map = accepted.map, traverse = accepted.traverse;
-  accepted.queued = c.svc.builds.Submit(map, [&store, &opts, map, traverse] {
-    RunBuild(opts, "commit of " + map + "/" + traverse, [&]() -> Status {
-      const auto t0 = std::chrono::steady_clock::now();
-      DELTAMAP_RETURN_IF_ERROR(store.Commit(map, traverse).status());
-      if (opts.observer) {
-        opts.observer->OnBuildSeconds(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
-      }
-      return Status::Ok();
-    });
-  });
+  accepted.queued = SubmitCommit(c.svc.builds, c.svc.store, c.svc.opts, accepted.map, accepted.traverse);
   return JsonResponse(202, wire::EncodeBuildAccepted(accepted));
 }
 
@@ -175,6 +163,20 @@ HttpResponse GetPositions(const Call& c) {
 }
 
 }  // namespace
+
+size_t SubmitCommit(BuildPool& builds, MapStore& store, const RestOptions& opts, const std::string& map,
+                    const std::string& traverse) {
+  return builds.Submit(map, [&store, &opts, map, traverse] {
+    RunBuild(opts, "commit of " + map + "/" + traverse, [&]() -> Status {
+      const auto t0 = std::chrono::steady_clock::now();
+      DELTAMAP_RETURN_IF_ERROR(store.Commit(map, traverse).status());
+      if (opts.observer) {
+        opts.observer->OnBuildSeconds(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+      }
+      return Status::Ok();
+    });
+  });
+}
 
 std::vector<Route> TraverseRoutes() {
   return {

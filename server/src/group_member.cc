@@ -140,6 +140,18 @@ void GroupMember::Campaign() {
 }
 
 void GroupMember::BecomeWriter(int64_t term) {
+  const api::BackupManifest before = follower_.serving_manifest();
+  {
+    std::lock_guard<std::mutex> b(backup_mu_);
+    resuming_.clear();
+    for (const auto& p : before.pending) {
+      auto s = follower_.store().GetStatus(p.map);
+      auto id = follower_.store().MapId(p.map);
+      const bool built = s.ok() && std::any_of(s->traverses.begin(), s->traverses.end(),
+                                               [&](const auto& t) { return t.name == p.traverse; });
+      if (s.ok() && id.ok() && *id == p.id && !built) resuming_.push_back(p);
+    }
+  }
   {
     std::lock_guard<std::mutex> l(mu_);
     role_ = "writer";
@@ -160,6 +172,15 @@ void GroupMember::BecomeWriter(int64_t term) {
   ++elections_won_;
   log_("info", "elected writer",
        Json{{"term", term}, {"backup", m->id}, {"maps", m->maps.size()}}.dump());
+  std::vector<api::BackupManifest::Pending> resume;
+  {
+    std::lock_guard<std::mutex> b(backup_mu_);
+    resume = resuming_;
+  }
+  for (const auto& p : resume) {
+    log_("info", "resuming an acknowledged build", Json{{"map", p.map}, {"traverse", p.traverse}}.dump());
+    if (resume_) resume_(p, opts_.backup_dir + "/" + p.file);
+  }
 }
 
 void GroupMember::StepDown(const std::string& why) {
@@ -208,8 +229,14 @@ void GroupMember::PollBackups() {
 
 Result<api::BackupManifest> GroupMember::Publish(uint64_t term) {
   std::lock_guard<std::mutex> b(backup_mu_);
+  // Resumed builds stay listed until this store has committed them.
+  std::erase_if(resuming_, [this](const api::BackupManifest::Pending& p) {
+    auto s = follower_.store().GetStatus(p.map);
+    return !s.ok() || std::any_of(s->traverses.begin(), s->traverses.end(),
+                                  [&](const auto& t) { return t.name == p.traverse; });
+  });
   std::string retention_error;
-  auto m = api::CreateBackup(follower_.store(), {opts_.backup_dir, opts_.backup_keep, opts_.node, term},
+  auto m = api::CreateBackup(follower_.store(), {opts_.backup_dir, opts_.backup_keep, opts_.node, term, resuming_},
                              &retention_error);
   if (!retention_error.empty()) log_("error", "backup retention failed", retention_error);
   if (m.ok()) follower_.Published(*m);

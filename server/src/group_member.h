@@ -80,6 +80,11 @@ class GroupMember final : public api::GroupView {
 
   // For metrics: elections this node won, and manifests the writer published.
   uint64_t elections_won() const { return elections_won_; }
+  // What a new writer does with a commit its predecessor acknowledged and
+  // was building (a manifest's `pending`): `file` holds its staged frames.
+  // Called on Run()'s thread: it must return at once (start the work apart).
+  using ResumeFn = std::function<void(const api::BackupManifest::Pending& p, const std::string& file)>;
+  void SetResume(ResumeFn fn) { resume_ = std::move(fn); }
 
  private:
   using Clock = std::chrono::steady_clock;
@@ -129,6 +134,8 @@ class GroupMember final : public api::GroupView {
   std::string writer_, writer_address_;
   std::vector<Member> members_;
   std::mutex backup_mu_;  // one Publish() at a time
+  ResumeFn resume_;
+  std::vector<api::BackupManifest::Pending> resuming_;  // guarded by backup_mu_: listed until built
 
   std::atomic<bool> writable_{false};          // writer with its term's first backup published
   std::atomic<int64_t> write_until_ns_{0};     // steady clock: writes stop here unless renewed

@@ -12,8 +12,10 @@
 #include <fstream>
 #include <iterator>
 #include <map>
+#include <mutex>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -26,6 +28,7 @@
 #include "deltamap/server/metrics.h"
 #include "deltamap/server/version.h"
 #include "backup_health.h"
+#include "build_resume.h"
 #include "group_member.h"
 
 namespace {
@@ -497,6 +500,18 @@ int main(int argc, char** argv) {
   deltamap::server::HttpServer server(api, &metrics, so);
   if (auto s = server.Start(); !s.ok()) Die(s.ToString());
   if (member && member->address().empty()) member->SetAddress(ListenHost(cfg) + ":" + std::to_string(server.port()));
+  std::mutex resumes_mu;
+  std::vector<std::thread> resumes;  // builds a new writer resumes, joined at shutdown
+  if (member) {
+    member->SetResume([&](const deltamap::api::BackupManifest::Pending& p, const std::string& file) {
+      std::lock_guard<std::mutex> l(resumes_mu);
+      resumes.emplace_back([&api, store, p, file] {
+        const auto s = deltamap::server::ResumeBuild(*store, api, p, file);
+        Log(s.ok() ? "info" : "error", s.ok() ? "resumed build queued" : "resuming a build failed",
+            {{"map", p.map}, {"traverse", p.traverse}, {"detail", s.ToString()}});
+      });
+    });
+  }
   Log("info", "serving", {{"listen", so.host + ":" + std::to_string(server.port())}, {"data_dir", cfg.at("data-dir")}});
 
   std::atomic<bool> stop{false};
@@ -525,6 +540,7 @@ int main(int argc, char** argv) {
   if (follow.joinable()) follow.join();
   if (backups.joinable()) backups.join();
   if (group.joinable()) group.join();
+  for (auto& t : resumes) t.join();
   if (member) member->Resign();
   store->CancelBuilds();  // each stops at its next step; its map serves its last generation
   if (api.builds_running()) Log("info", "cancelling builds", {{"builds", api.builds_running()}});

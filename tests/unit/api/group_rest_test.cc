@@ -1,6 +1,9 @@
 // The REST surface of a replica group's member (api/group.h): writes only on
 // the writer, a 409 that names it, "replicas" in map status, GET
 // /v1/admin/group, and backups of the writer's term.
+#include <fstream>
+#include <iterator>
+
 #include "fake_group.h"
 #include "rest_test_util.h"
 
@@ -71,6 +74,38 @@ TEST(GroupRestTest, ABackupOnTheWriterIsOfItsTerm) {
   ASSERT_EQ(r.status, 201) << r.body;
   EXPECT_EQ(Body(r)["term"], 42);
   EXPECT_EQ(g.backups, 1);
+}
+
+TEST(GroupRestTest, BackupFilesAreListedAndReadInBoundedPiecesOnlyUnderTheDirectory) {
+  testing::TempDir bk;
+  RestOptions o;
+  o.backup_dir = bk.path("b");
+  testing::Fixture f(o);
+  f.CreateAndUpload();
+  ASSERT_EQ(f.Call(Req("POST", "/v1/admin/backups")).status, 201);
+  auto list = f.Call(Req("GET", "/v1/admin/backup-files"));
+  ASSERT_EQ(list.status, 200) << list.body;
+  bool manifest = false;
+  const auto files = Body(list);
+  for (const auto& e : files["files"]) {
+    EXPECT_NE(e["path"].get<std::string>(), "LOCK");
+    manifest |= e["path"] == "manifests/1.json";
+  }
+  ASSERT_TRUE(manifest) << list.body.substr(0, 3000);
+  std::ifstream in(bk.path("b") + "/manifests/1.json", std::ios::binary);
+  const std::string whole((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  auto piece = f.Call(Req("GET", "/v1/admin/backup-file", "", {{"path", "manifests/1.json"}, {"offset", "5"},
+                                                              {"length", "20"}}));
+  ASSERT_EQ(piece.status, 200) << piece.body;
+  EXPECT_EQ(piece.content_type, "application/octet-stream");
+  EXPECT_EQ(piece.body, whole.substr(5, 20));
+  for (const char* bad : {"../b/manifests/1.json", "/etc/passwd", "manifests/../../x", "manifests//1.json", ""}) {
+    EXPECT_EQ(f.Call(Req("GET", "/v1/admin/backup-file", "", {{"path", bad}})).status, 400) << bad;
+  }
+  EXPECT_EQ(f.Call(Req("GET", "/v1/admin/backup-file", "", {{"path", "manifests/9.json"}})).status, 404);
+  EXPECT_EQ(f.Call(Req("GET", "/v1/admin/backup-file", "", {{"path", "manifests/1.json"}, {"length", "9000000"}}))
+                .status,
+            400);  // more than 8 MiB at once
 }
 
 }  // namespace

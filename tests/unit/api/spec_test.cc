@@ -212,6 +212,9 @@ void DriveEveryRoute(SpecDriver& d) {
   d.Call("POST", "/v1/maps/m/match", index::EncodeNpy(pair.query.view()), {{"sequence", "raw"}});
   d.Call("POST", "/v1/admin/backups");
   d.Call("GET", "/v1/admin/backups");
+  d.Call("GET", "/v1/admin/backup-files");
+  d.Call("GET", "/v1/admin/backup-file", "", {{"path", "manifests/1.json"}, {"length", "64"}});
+  d.Call("GET", "/v1/admin/backup-file", "", {{"path", "../etc/passwd"}});  // 400
   d.Call("PUT", "/v1/admin/drain");
   d.Call("GET", "/readyz");  // 503 draining
   d.Call("DELETE", "/v1/admin/drain");

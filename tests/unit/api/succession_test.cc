@@ -242,5 +242,42 @@ TEST(SuccessionTest, ABuildHoldsUpOnlyItsOwnMapsBackup) {
   EXPECT_EQ(after.maps[0].generation, first.maps[0].generation + 1);
 }
 
+TEST(SuccessionTest, ABuildingCommitIsKeptWithTheBackupsUntilItIsPublished) {
+  Group g;
+  ASSERT_OK(g.Backup(*g.store).status());
+  for (uint64_t off = 0; off < g.a.query.rows(); off += 128) {
+    const size_t n = std::min<size_t>(128, g.a.query.rows() - off);
+    ASSERT_OK(g.store->PutChunk("a", "second", off, g.a.query.view().Slice(off, n)).status());
+  }
+  Result<BackupManifest> during = Status::Internal("no backup ran during the build");
+  bool once = false;
+  ASSERT_OK(g.store->Commit("a", "second", [&](const std::string&, double) {
+                     if (!once) during = g.Backup(*g.store);
+                     once = true;
+                   })
+                .status());
+  ASSERT_OK(during.status());
+  ASSERT_EQ(during->pending.size(), 1u);
+  const auto& p = during->pending[0];
+  EXPECT_EQ(p.map, "a");
+  EXPECT_EQ(p.traverse, "second");
+  EXPECT_EQ(p.frames, g.a.query.rows());
+  // The file holds the staged frames, in order, as raw float32 rows.
+  std::ifstream in(g.backups + "/" + p.file, std::ios::binary);
+  std::vector<float> got(g.a.query.rows() * g.a.query.dim());
+  ASSERT_TRUE(in.read(reinterpret_cast<char*>(got.data()), static_cast<std::streamsize>(got.size() * sizeof(float))));
+  EXPECT_TRUE(std::equal(got.begin(), got.end(), g.a.query.data()));
+  EXPECT_EQ(ParseBackupManifest(BackupManifestJson(*during))->pending[0].file, p.file);  // the manifest keeps it
+  // Once the build is published, later backups list no pending commit, and
+  // retention removes its file when no kept backup names it.
+  for (int i = 0; i < 4; ++i) {
+    ASSERT_OK(Upload(*g.store, "b", "t" + std::to_string(i), g.b.query, 300));
+    auto m = g.Backup(*g.store, 0, /*keep=*/2);
+    ASSERT_OK(m.status());
+    EXPECT_TRUE(m->pending.empty());
+  }
+  EXPECT_FALSE(fs::exists(g.backups + "/" + p.file));
+}
+
 }  // namespace
 }  // namespace deltamap::api

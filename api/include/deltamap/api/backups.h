@@ -7,6 +7,8 @@
 //   <dir>/manifests/<n>.json backup n: the BackupEngine backup of every
 //                            database and each map's generation; written
 //                            last, so a backup without its manifest does not exist
+//   <dir>/pending/<id>/<traverse>.f32  the staged frames of a commit that was
+//                            building (raw float32 rows), for the next writer
 //   <dir>/LOCK               held (flock) while a backup is written
 //
 // Incremental: each BackupEngine directory shares table and blob files
@@ -46,6 +48,17 @@ struct BackupManifest {
   // Ids of the maps deleted on purpose (the catalog's tombstones): a map a
   // later backup lacks must be one of them.
   std::vector<uint32_t> deleted;
+  // Commits acknowledged and building when the backup was taken: their
+  // staged frames are in `file` (raw float32 rows, relative to the backup
+  // directory), so the next writer can build them if this one dies.
+  struct Pending {
+    std::string map;
+    uint32_t id = 0;
+    std::string traverse;
+    uint64_t frames = 0;
+    std::string file;
+  };
+  std::vector<Pending> pending;
   uint32_t catalog_backup = 0;
   std::vector<Map> maps;
   uint64_t size = 0;         // bytes every file of this backup holds, shared with others or not
@@ -61,6 +74,9 @@ struct BackupOptions {
   uint32_t keep = 4;
   std::string node;  // recorded in the manifest
   uint64_t term = 0;  // recorded in the manifest; a directory whose newest manifest has a larger one refuses
+  // Pending commits to list even though this store does not build them (yet):
+  // a new writer resuming its predecessor's, until its own build of them runs.
+  std::vector<BackupManifest::Pending> carry;
 };
 
 // Whether `next` may follow `prev` (a backup taken or served before it): its

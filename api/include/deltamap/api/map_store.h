@@ -136,6 +136,7 @@ class MapStore {
     storage::KvStore* kv = nullptr;
     std::vector<uint32_t> deleted;
     bool building = false;  // a build of this map is running (its database holds vectors no record names yet)
+    std::string committing;  // the traverse a running commit builds, if one does
   };
   // Calls `fn` with the catalog's database, then with each map's, in id
   // order, for consistent copies (checkpoints, backups): the catalog lock is
@@ -161,6 +162,12 @@ class MapStore {
   // The store must take no other writes meanwhile. On failure the map
   // served is unchanged and `db_dir` is removed.
   Status InstallMap(const std::string& name, uint32_t id, const std::string& db_dir);
+  // Writes the frames staged for `traverse` of `map`, [0, N) in offset
+  // order, as raw float32 rows to `path` (through a temporary file, so the
+  // file is whole or absent); returns N. Takes no write lock: callable while
+  // the traverse's commit builds (its staging stays until the publish), and
+  // from VisitDatabases. kNotFound when nothing is staged.
+  Result<uint64_t> ExportStaged(const std::string& map, const std::string& traverse, const std::string& path) const;
   // Records maps deleted elsewhere (tombstones; api/backups.h, `deleted`).
   Status RecordDeletions(const std::vector<uint32_t>& ids);
   Status Close();

@@ -175,6 +175,11 @@ class RestApi {
   static std::string RouteOf(const std::string& method, const std::string& path, Lane* lane = nullptr);
 
   void SetShuttingDown() { shutting_down_ = true; }
+  // Queues the commit of `traverse`, staged on `map`, as POST .../commit
+  // would (a new writer resuming a build its predecessor acknowledged):
+  // kAlreadyExists when it is committed, the reasons of
+  // MapStore::CheckCommit otherwise.
+  Status ResumeCommit(const std::string& map, const std::string& traverse);
   size_t builds_running() const;  // running or queued
   // Blocks until every queued and running build has finished (before the
   // store is closed at shutdown).
