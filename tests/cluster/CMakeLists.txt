@@ -13,7 +13,8 @@ add_test(NAME cluster
 set_tests_properties(cluster PROPERTIES TIMEOUT 300 ENVIRONMENT "PATH=/usr/sbin:/usr/bin:/bin")
 # A replica group on etcd: three members elect their writer, kill -9 of the
 # writer during streaming and during an upload, rejoins on empty disks, a
-# revoked lease (tests/cluster/group_test.py). Bounded: 240 s (measured 25 s).
+# revoked lease, a build killed with its writer (tests/cluster/group_test.py).
+# Bounded: 240 s (measured 41-47 s).
 add_test(NAME group_failover
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/group_test.py $<TARGET_FILE:deltamapd>
                  $<TARGET_FILE:deltamap> ${PROJECT_SOURCE_DIR})

@@ -18,12 +18,14 @@ pointing writer_g1 at the elected writer. It checks that:
 - the killed member back on an empty disk joins as a follower and restores,
   and the group keeps every map;
 - a writer whose etcd lease is revoked (a partition) stops taking writes,
-  and another member takes over.
+  and another member takes over;
+- a commit acknowledged and building when its writer dies is built by the
+  next writer, with no client sending it again.
 
     group_test.py DELTAMAPD DELTAMAP REPO [--transfer shared|http] [--measure]
 
 --measure prints the failover times and the follower's memory.
-Bounded: 240 s (measured about 40 s).
+Bounded: 240 s (measured about 45 s).
 """
 
 from __future__ import annotations
@@ -245,6 +247,39 @@ def body():
     fourth = wait_until(lambda: elected(nodes, term3), "a writer after the revoke", timeout=3 * TTL + 5, every=0.05)
     check(stopped < TTL, "a writer whose etcd lease was revoked stopped taking writes %.2f s later; %s was elected "
           "with term %d" % (stopped, fourth.name, group_view(fourth)["term"]))
+    # A commit acknowledged and building when its writer dies: the next
+    # writer builds it, with no client left to send it again.
+    slow = os.path.join(RUN, "slow")
+    subprocess.run([CLI, "synth", "--out-dir", slow, "--frames", "200000", "--dim", "64", "--seed", "11"], check=True,
+                   stdout=subprocess.DEVNULL)
+    builder = fourth
+    up = subprocess.run([CLI, "upload", "d", "ref", os.path.join(slow, "ref.npy"), "--server", builder.url, "--create",
+                         "--chunk-frames", "5000", "--no-wait"], capture_output=True)
+    check(up.returncode == 0, "a 200,000-frame commit acknowledged on %s (--no-wait)" % builder.name)
+
+    def pending_listed():
+        backups = jget(builder.url + "/v1/admin/backups")[1].get("backups", [])
+        return backups[-1]["id"] if backups and any(p["map"] == "d" for p in backups[-1].get("pending", [])) else 0
+    listed = wait_until(pending_listed, "a backup to list the building commit", timeout=30, every=0.05)
+    # Replicated: the other members serve that backup (with --transfer http
+    # they copied it, pending frames included).
+    wait_until(lambda: all(group_view(n).get("serving_backup", 0) >= listed for n in nodes if n is not builder),
+               "the followers to take it", timeout=30, every=0.05)
+    check(jget(builder.url + "/v1/maps/d")[1].get("state") == "building", "killed while it builds")
+    builder.proc.stop(signal.SIGKILL)
+    others = [n for n in nodes if n is not builder]
+    term4 = max(group_view(n).get("term", 0) for n in others)
+    fifth = wait_until(lambda: elected(others, term4 - 1), "a writer after the builder's death", timeout=3 * TTL + 5,
+                       every=0.05)
+    t_res = time.time()
+    done = wait_until(lambda: [j for j in [jget(fifth.url + "/v1/maps/d")[1]] if j.get("state") == "ready"
+                               and [t["name"] for t in j.get("traverses", [])] == ["ref"]], "the resumed build",
+                      timeout=120, every=0.2)[0]
+    want = 200000 - done["config"]["delta_length"] + 1  # one delta descriptor per centre frame
+    check(done["frames"] == want, "the next writer %s resumed and published the build (%d descriptors of 200,000 "
+          "frames) %.1f s after its election, with no client resending it" % (fifth.name, done["frames"],
+                                                                               time.time() - t_res))
+
     if MEASURE:
         print("MEASURE failover during streaming %.2f s, during an upload %.2f s, writes stopped %.2f s after a "
               "revoke (TTL %d s)" % (failover, failover2, stopped, TTL))
