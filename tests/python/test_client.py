@@ -8,6 +8,8 @@ absent.
 """
 
 import http.client
+import http.server
+import json
 import inspect
 import math
 import os
@@ -147,6 +149,48 @@ class DroppingProxy:
 
     def close(self):
         self.sock.close()
+
+
+class NotTheWriter:
+    """A replica group member that is not the writer, as deltamapd answers
+    map writes there: 409 naming the writer (X-Deltamap-Writer), after
+    `elections` answers of 409 "no writer is elected right now"."""
+
+    def __init__(self, writer_addr, elections=0):
+        member = self
+
+        class Handler(http.server.BaseHTTPRequestHandler):
+            def _answer(self):
+                n = int(self.headers.get("Content-Length") or 0)
+                self.rfile.read(n)
+                member.seen.append(self.command + " " + self.path)
+                if member.elections > 0:
+                    member.elections -= 1
+                    msg, hdr = "this node (n1) is a candidate of replica group 'g1'; no writer is elected right now", {}
+                else:
+                    msg, hdr = "send map writes to its writer", {"X-Deltamap-Writer": writer_addr}
+                body = json.dumps({"error": {"code": "FailedPrecondition", "message": msg, "request_id": "r"}}).encode()
+                self.send_response(409)
+                for k, v in hdr.items():
+                    self.send_header(k, v)
+                self.send_header("Content-Type", "application/json")
+                self.send_header("Content-Length", str(len(body)))
+                self.end_headers()
+                self.wfile.write(body)
+
+            do_GET = do_PUT = do_POST = do_DELETE = _answer
+
+            def log_message(self, *args):
+                pass
+
+        self.seen, self.elections = [], elections
+        self.httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self.url = "http://127.0.0.1:%d" % self.httpd.server_address[1]
+        threading.Thread(target=self.httpd.serve_forever, daemon=True).start()
+
+    def close(self):
+        self.httpd.shutdown()
+        self.httpd.server_close()
 
 
 class ClientTest(unittest.TestCase):
@@ -408,6 +452,32 @@ class ClientTest(unittest.TestCase):
         self.assertIn("https://127.0.0.1:%d/v1/maps" % self.server.port, str(e.exception))
         with self.assertRaises(ValueError):
             Client("ftp://127.0.0.1:1")
+
+    def test_writes_follow_the_writer_a_group_member_names(self):
+        member = NotTheWriter("127.0.0.1:%d" % self.server.port, elections=2)
+        self.addCleanup(member.close)
+        c = Client(member.url, failover=10)
+        self.addCleanup(c.close)
+        st = c.create_map("followed", dim=24, delta_length=8, pca_components=0)  # rode through 2 "no writer" answers
+        self.assertEqual(st["name"], "followed")
+        self.assertEqual(len(member.seen), 3)
+        st = c.upload_traverse("followed", "ref", self.ref, chunk_frames=200)  # to the writer from now on
+        self.assertEqual(st["state"], "ready")
+        self.assertEqual(len(member.seen), 3)
+        self.assertNotIn("replicas", st)
+        with self.assertRaises(DeltamapError) as e:  # outside a group there are no replicas to wait for
+            c.upload_traverse("followed", "ref", self.ref, min_replicas=1)
+        self.assertEqual(e.exception.status, 400)
+        self.assertIn("replica group", str(e.exception))
+        # A wrong URL still fails at once: nothing answered yet, so no failover to ride through.
+        s = socket.socket()
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+        s.close()
+        t0 = time.time()
+        with self.assertRaises(DeltamapConnectionError):
+            Client("http://127.0.0.1:%d" % port, failover=30).map_status("followed")
+        self.assertLess(time.time() - t0, 5)
 
     def test_every_public_name_has_a_docstring_and_type_hints(self):
         for name in deltamap_client.__all__:
