@@ -650,6 +650,7 @@ paths:
                       properties:
                         path: {type: string, description: "relative to the backup directory"}
                         size: {type: integer}
+                        hash: {type: string, description: "Hash64 of the content (decimal) for files of at most 1 MiB"}
         default: {$ref: "#/components/responses/Error"}
   /v1/admin/backup-file:
     get:

@@ -3,9 +3,23 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
+
+#include "deltamap/base/bytes.h"
 
 namespace deltamap::api {
 namespace fs = std::filesystem;
+
+namespace {
+
+// Hash64 of a small file's content (1 for one that cannot be read, so it is never taken as the same).
+uint64_t HashFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  return in.bad() ? 1 : Hash64(bytes.data(), bytes.size()) | 1;
+}
+
+}  // namespace
 
 Status CheckBackupPath(const std::string& path) {
   if (path.empty() || path.size() > 512) return Status::InvalidArgument("a backup file path must be 1-512 bytes");
@@ -32,9 +46,12 @@ Result<std::vector<BackupFile>> ListBackupFiles(const std::string& dir) {
     std::error_code fec;
     if (!it->is_regular_file(fec)) continue;
     const std::string rel = fs::relative(it->path(), dir, fec).generic_string();
-    if (fec || rel == "LOCK" || rel.ends_with(".tmp") || rel.ends_with(".part") || !CheckBackupPath(rel).ok()) continue;
+    // Not the lock, nor anything being written: a *.tmp file or a file in a
+    // *.tmp directory (BackupEngine's backup in progress), a *.part copy.
+    const bool writing = rel.ends_with(".tmp") || rel.find(".tmp/") != std::string::npos || rel.ends_with(".part");
+    if (fec || rel == "LOCK" || writing || !CheckBackupPath(rel).ok()) continue;
     const uint64_t size = it->file_size(fec);
-    if (!fec) out.push_back({rel, size});
+    if (!fec) out.push_back({rel, size, size <= kHashedFileBytes ? HashFile(it->path().string()) : 0});
   }
   if (ec) return Status::Internal("listing '" + dir + "': " + ec.message());
   std::sort(out.begin(), out.end(), [](const BackupFile& a, const BackupFile& b) { return a.path < b.path; });

@@ -68,7 +68,11 @@ HttpResponse BackupFilesRoute(const Call& c) {
   auto files = ListBackupFiles(dir);
   if (!files.ok()) return Fail(c, files.status());
   Json list = Json::array();
-  for (const auto& f : *files) list.push_back({{"path", f.path}, {"size", f.size}});
+  for (const auto& f : *files) {
+    Json e = {{"path", f.path}, {"size", f.size}};
+    if (f.hash) e["hash"] = std::to_string(f.hash);  // a decimal string: JSON numbers lose 64-bit precision
+    list.push_back(std::move(e));
+  }
   return JsonResponse(200, Json({{"files", list}}).dump());
 }
 

@@ -76,29 +76,37 @@ Result<BackupPuller::Pass> BackupPuller::Mirror(const std::string& address) {
   const Json j = Json::parse(list.body, nullptr, false);
   if (!j.is_object() || !j.contains("files") || !j["files"].is_array())
     return Status::Unavailable("the writer's backup listing is not JSON");
-  std::map<std::string, uint64_t> remote;
+  struct Remote {
+    uint64_t size = 0;
+    std::string hash;
+  };
+  std::map<std::string, Remote> remote;
   for (const Json& f : j["files"]) {
     if (!f.is_object() || !f.contains("path") || !f["path"].is_string() || !f.contains("size") ||
         !f["size"].is_number_unsigned())
       return Status::Unavailable("the writer's backup listing has a malformed entry");
     const std::string path = f["path"].get<std::string>();
     DELTAMAP_RETURN_IF_ERROR(api::CheckBackupPath(path));
-    remote[path] = f["size"].get<uint64_t>();
+    remote[path] = {f["size"].get<uint64_t>(), f.contains("hash") && f["hash"].is_string() ? f["hash"].get<std::string>() : ""};
   }
   DELTAMAP_ASSIGN_OR_RETURN(std::vector<api::BackupFile> have, api::ListBackupFiles(dir_));
-  std::map<std::string, uint64_t> local;
-  for (const auto& f : have) local[f.path] = f.size;
+  std::map<std::string, api::BackupFile> local;
+  for (const auto& f : have) local[f.path] = f;
   Pass pass;
   for (int manifests = 0; manifests < 2; ++manifests) {  // data files first, the manifests last
-    for (const auto& [path, size] : remote) {
+    for (const auto& [path, r] : remote) {
       if (IsManifest(path) != (manifests == 1)) continue;
+      // The same file: the same size, and for a small one the same content
+      // (another writer may have written another one under this name).
       const auto it = local.find(path);
-      if (it != local.end() && it->second == size) continue;
-      DELTAMAP_RETURN_IF_ERROR(Fetch(host, port, path, size, &pass));
+      if (it != local.end() && it->second.size == r.size &&
+          (r.hash.empty() || (it->second.hash && std::to_string(it->second.hash) == r.hash)))
+        continue;
+      DELTAMAP_RETURN_IF_ERROR(Fetch(host, port, path, r.size, &pass));
     }
   }
   for (int manifests = 1; manifests >= 0; --manifests) {  // the manifests first, then what only they named
-    for (const auto& [path, size] : local) {
+    for (const auto& [path, f] : local) {
       if (remote.count(path) || IsManifest(path) != (manifests == 1)) continue;
       std::error_code ec;
       if (fs::remove(dir_ + "/" + path, ec)) ++pass.files_removed;

@@ -7,7 +7,9 @@
 //
 // Mirror(): GET /v1/admin/backup-files, then every file the copy lacks, or
 // holds at another size, in pieces of at most 8 MiB (GET
-// /v1/admin/backup-file) into <path>.part, renamed when whole; the
+// /v1/admin/backup-file) into <path>.part, renamed when whole (small files
+// are compared by content too: two writers may have written different ones
+// under one name, e.g. a deposed writer's unreplicated manifest); the
 // manifests last, so a manifest is there only once every file it names is;
 // then the files the writer no longer lists are removed. BackupEngine's
 // files never change once written, so a name and a size identify one; the

@@ -15,13 +15,18 @@ set_tests_properties(cluster PROPERTIES TIMEOUT 300 ENVIRONMENT "PATH=/usr/sbin:
 # writer during streaming and during an upload, rejoins on empty disks, a
 # revoked lease, a build killed with its writer (tests/cluster/group_test.py).
 # Bounded: 240 s (measured 41-47 s).
+# A sanitizer build runs it with smaller uploads and builds (--sanitizer).
+set(group_test_args "")
+if(DELTAMAP_SANITIZE)
+  set(group_test_args --sanitizer)
+endif()
 add_test(NAME group_failover
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/group_test.py $<TARGET_FILE:deltamapd>
-                 $<TARGET_FILE:deltamap> ${PROJECT_SOURCE_DIR})
-set_tests_properties(group_failover PROPERTIES TIMEOUT 300 ENVIRONMENT "PATH=/usr/sbin:/usr/bin:/bin")
+                 $<TARGET_FILE:deltamap> ${PROJECT_SOURCE_DIR} ${group_test_args})
+set_tests_properties(group_failover PROPERTIES TIMEOUT 500 ENVIRONMENT "PATH=/usr/sbin:/usr/bin:/bin")
 # The same with --backup-transfer http: each member keeps its own backup
 # directory and followers copy the writer's over HTTP (no shared volume).
 add_test(NAME group_failover_http
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/group_test.py $<TARGET_FILE:deltamapd>
-                 $<TARGET_FILE:deltamap> ${PROJECT_SOURCE_DIR} --transfer http)
-set_tests_properties(group_failover_http PROPERTIES TIMEOUT 300 ENVIRONMENT "PATH=/usr/sbin:/usr/bin:/bin")
+                 $<TARGET_FILE:deltamap> ${PROJECT_SOURCE_DIR} --transfer http ${group_test_args})
+set_tests_properties(group_failover_http PROPERTIES TIMEOUT 500 ENVIRONMENT "PATH=/usr/sbin:/usr/bin:/bin")

@@ -22,10 +22,10 @@ pointing writer_g1 at the elected writer. It checks that:
 - a commit acknowledged and building when its writer dies is built by the
   next writer, with no client sending it again.
 
-    group_test.py DELTAMAPD DELTAMAP REPO [--transfer shared|http] [--measure]
+    group_test.py DELTAMAPD DELTAMAP REPO [--transfer shared|http] [--sanitizer] [--measure]
 
 --measure prints the failover times and the follower's memory.
-Bounded: 240 s (measured about 45 s).
+Bounded: 240 s (measured about 45 s); 420 s with --sanitizer.
 """
 
 from __future__ import annotations
@@ -44,6 +44,10 @@ MEASURE = "--measure" in sys.argv
 # --transfer http: each member keeps its own backup directory and followers
 # copy the writer's over HTTP (--backup-transfer http); default: one shared.
 HTTP = "--transfer" in sys.argv and sys.argv[sys.argv.index("--transfer") + 1] == "http"
+# --sanitizer: the binaries are a sanitizer build, several times slower:
+# smaller uploads and builds (still long enough to kill one mid-way).
+SANITIZER = "--sanitizer" in sys.argv
+BIG_FRAMES, SLOW_FRAMES, STREAM_FRAMES = (10000, 30000, 300) if SANITIZER else (40000, 200000, 600)
 sys.path.insert(0, os.path.join(REPO, "clients", "python"))
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import harness  # noqa: E402
@@ -71,8 +75,10 @@ def elected(nodes, above=0):
 
 
 def match_body(node, m, query):
-    with open(query, "rb") as f:
-        s, b = http("POST", "%s/v1/maps/%s/match" % (node.url, m), f.read(), {"Content-Type": "application/x-npy"})
+    """The batch match answer of the query's first 300 frames (a sanitizer
+    build takes seconds per request: few frames, and a long timeout)."""
+    body, headers = query.frames().raw(0, 300)
+    s, b = http("POST", "%s/v1/maps/%s/match" % (node.url, m), body, headers, timeout=120)
     return b if s == 200 else None
 
 
@@ -135,7 +141,7 @@ def body():
     subprocess.run([CLI, "synth", "--out-dir", data, "--frames", "1500", "--dim", "32"], check=True,
                    stdout=subprocess.DEVNULL)
     big = os.path.join(RUN, "big")
-    subprocess.run([CLI, "synth", "--out-dir", big, "--frames", "40000", "--dim", "32", "--seed", "9"], check=True,
+    subprocess.run([CLI, "synth", "--out-dir", big, "--frames", str(BIG_FRAMES), "--dim", "32", "--seed", "9"], check=True,
                    stdout=subprocess.DEVNULL)
     ref, query_npy = os.path.join(data, "ref.npy"), os.path.join(data, "query.npy")
     query = NpyFile(query_npy)
@@ -168,12 +174,12 @@ def body():
           "a write on a follower is a 409 naming the writer (%s)" % json.loads(b)["error"].get("writer_address"))
     wait_until(lambda: all(jget(n.url + "/v1/maps/a")[1].get("generation") == res["generation"] for n in nodes),
                "every member to serve a")
-    baseline = match_body(writer, "a", query_npy)
-    check(baseline is not None and all(match_body(n, "a", query_npy) == baseline for n in nodes),
+    baseline = match_body(writer, "a", query)
+    check(baseline is not None and all(match_body(n, "a", query) == baseline for n in nodes),
           "every member answers a batch match on a byte for byte alike (%d bytes)" % len(baseline))
 
     # kill -9 the writer while six vehicles stream through HAProxy.
-    vehicles = [Vehicle(proxy, "a", query, 600) for _ in range(6)]
+    vehicles = [Vehicle(proxy, "a", query, STREAM_FRAMES) for _ in range(6)]
     for v in vehicles:
         v.start()
     wait_until(lambda: all(len(v.answers) >= 50 for v in vehicles), "the vehicles to stream")
@@ -187,11 +193,11 @@ def body():
           "(lease TTL %d s; at most 3 x TTL)" % (second.name, term2, term, failover, TTL))
     for v in vehicles:
         v.join(60)
-    check(all(v.error is None and v.seqs() == list(range(600)) for v in vehicles),
-          "six vehicles streamed on through it: 600 frames answered once each, numbered 0..599 (%d reopened)"
-          % sum(v.session.reopens for v in vehicles if v.session))
+    check(all(v.error is None and v.seqs() == list(range(STREAM_FRAMES)) for v in vehicles),
+          "six vehicles streamed on through it: %d frames answered once each, numbered 0..%d (%d reopened)"
+          % (STREAM_FRAMES, STREAM_FRAMES - 1, sum(v.session.reopens for v in vehicles if v.session)))
     check(all(jget(n.url + "/v1/maps/a")[1].get("generation") == res["generation"] for n in alive)
-          and all(match_body(n, "a", query_npy) == baseline for n in alive),
+          and all(match_body(n, "a", query) == baseline for n in alive),
           "the replicated map is served at its generation by both survivors, answering byte for byte as before")
 
     # The killed member comes back on an empty disk: a follower, restored.
@@ -205,7 +211,8 @@ def body():
 
     # kill -9 the (new) writer during an upload through HAProxy.
     up = cli_upload("b", "ref", os.path.join(big, "ref.npy"), proxy, "--failover-seconds", "60")
-    wait_until(lambda: any(s["contiguous_frames"] >= 5000 for s in jget(second.url + "/v1/maps/b")[1].get("staging", [])),
+    wait_until(lambda: any(s["contiguous_frames"] >= BIG_FRAMES // 8
+                           for s in jget(second.url + "/v1/maps/b")[1].get("staging", [])),
                "the upload to be under way", timeout=30, every=0.02)
     second.proc.stop(signal.SIGKILL)
     t_kill = time.time()
@@ -250,12 +257,12 @@ def body():
     # A commit acknowledged and building when its writer dies: the next
     # writer builds it, with no client left to send it again.
     slow = os.path.join(RUN, "slow")
-    subprocess.run([CLI, "synth", "--out-dir", slow, "--frames", "200000", "--dim", "64", "--seed", "11"], check=True,
-                   stdout=subprocess.DEVNULL)
+    subprocess.run([CLI, "synth", "--out-dir", slow, "--frames", str(SLOW_FRAMES), "--dim", "64", "--seed", "11"],
+                   check=True, stdout=subprocess.DEVNULL)
     builder = fourth
     up = subprocess.run([CLI, "upload", "d", "ref", os.path.join(slow, "ref.npy"), "--server", builder.url, "--create",
                          "--chunk-frames", "5000", "--no-wait"], capture_output=True)
-    check(up.returncode == 0, "a 200,000-frame commit acknowledged on %s (--no-wait)" % builder.name)
+    check(up.returncode == 0, "a %d-frame commit acknowledged on %s (--no-wait)" % (SLOW_FRAMES, builder.name))
 
     def pending_listed():
         backups = jget(builder.url + "/v1/admin/backups")[1].get("backups", [])
@@ -275,9 +282,9 @@ def body():
     done = wait_until(lambda: [j for j in [jget(fifth.url + "/v1/maps/d")[1]] if j.get("state") == "ready"
                                and [t["name"] for t in j.get("traverses", [])] == ["ref"]], "the resumed build",
                       timeout=120, every=0.2)[0]
-    want = 200000 - done["config"]["delta_length"] + 1  # one delta descriptor per centre frame
-    check(done["frames"] == want, "the next writer %s resumed and published the build (%d descriptors of 200,000 "
-          "frames) %.1f s after its election, with no client resending it" % (fifth.name, done["frames"],
+    want = SLOW_FRAMES - done["config"]["delta_length"] + 1  # one delta descriptor per centre frame
+    check(done["frames"] == want, "the next writer %s resumed and published the build (%d descriptors of %d "
+          "frames) %.1f s after its election, with no client resending it" % (fifth.name, done["frames"], SLOW_FRAMES,
                                                                                time.time() - t_res))
 
     if MEASURE:
@@ -286,7 +293,7 @@ def body():
 
 
 def main():
-    return harness.run_main(body, 240)
+    return harness.run_main(body, 420 if SANITIZER else 240)
 
 
 if __name__ == "__main__":

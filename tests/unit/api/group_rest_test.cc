@@ -89,7 +89,7 @@ TEST(GroupRestTest, BackupFilesAreListedAndReadInBoundedPiecesOnlyUnderTheDirect
   const auto files = Body(list);
   for (const auto& e : files["files"]) {
     EXPECT_NE(e["path"].get<std::string>(), "LOCK");
-    manifest |= e["path"] == "manifests/1.json";
+    if (e["path"] == "manifests/1.json") manifest = e.contains("hash") && e["hash"].is_string();  // small: hashed
   }
   ASSERT_TRUE(manifest) << list.body.substr(0, 3000);
   std::ifstream in(bk.path("b") + "/manifests/1.json", std::ios::binary);

@@ -16,7 +16,13 @@ namespace deltamap::api {
 struct BackupFile {
   std::string path;  // relative, '/'-separated, e.g. "maps/3/shared_checksum/000012_1234_567.sst"
   uint64_t size = 0;
+  // Hash64 of the content, for files of at most kHashedFileBytes (0 for
+  // larger ones). BackupEngine's shared files carry their checksum and size
+  // in their names; the small ones (manifests, meta, private) do not, and
+  // two writers can write different ones under one name.
+  uint64_t hash = 0;
 };
+inline constexpr uint64_t kHashedFileBytes = uint64_t{1} << 20;
 
 // The most bytes ReadBackupFile returns at once (a follower copies a large
 // table file in pieces, so a request never holds more than this).
