@@ -47,7 +47,7 @@ HTTP = "--transfer" in sys.argv and sys.argv[sys.argv.index("--transfer") + 1] =
 # --sanitizer: the binaries are a sanitizer build, several times slower:
 # smaller uploads and builds (still long enough to kill one mid-way).
 SANITIZER = "--sanitizer" in sys.argv
-BIG_FRAMES, SLOW_FRAMES, STREAM_FRAMES = (10000, 30000, 300) if SANITIZER else (40000, 200000, 600)
+BIG_FRAMES, SLOW_FRAMES, STREAM_FRAMES = (10000, 120000, 300) if SANITIZER else (40000, 200000, 600)
 sys.path.insert(0, os.path.join(REPO, "clients", "python"))
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import harness  # noqa: E402
