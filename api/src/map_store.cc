@@ -489,8 +489,8 @@ Status MapStore::Close() {
   for (auto& [name, e] : maps) {
     std::lock_guard<std::mutex> w(e->write_mu);
     if (!e->kv) continue;
-    // Closed, not reset: a request that found this entry before a Replace()
-    // may still read its storage_error() (a closed store answers it).
+    // Closed, not reset: a request that found this entry before an
+    // InstallMap() may still read its storage_error() (a closed store answers it).
     if (Status st = e->kv->Close(); !st.ok() && s.ok()) s = st;
   }
   if (Status st = impl_->catalog->Close(); !st.ok() && s.ok()) s = st;

@@ -1,7 +1,7 @@
 // MapStore: copies. VisitDatabases hands each database to a copier under
 // the locks that keep it consistent; Backup makes checkpoints with it
-// (api/backups.cc makes BackupEngine backups with it); Replace swaps in a
-// store opened elsewhere; InstallMap swaps in one map's restored database
+// (api/backups.cc makes BackupEngine backups with it); InstallMap swaps in
+// one map's restored database
 // (a follower taking a newer backup map by map).
 #include <algorithm>
 #include <cstdio>
@@ -50,21 +50,6 @@ Status MapStore::Backup(const std::string& dir) {
   return VisitDatabases([&dir](const DatabaseRef& db) {
     return db.kv->Checkpoint(db.id == 0 ? dir + "/catalog" : dir + "/maps/" + std::to_string(db.id));
   });
-}
-
-Status MapStore::Replace(std::unique_ptr<MapStore> fresh) {
-  Impl& I = *impl_;
-  Impl& F = *fresh->impl_;
-  {
-    std::scoped_lock c(I.catalog_mu, F.catalog_mu);
-    std::scoped_lock l(I.mu, F.mu);
-    std::swap(I.catalog, F.catalog);
-    std::swap(I.maps, F.maps);
-    std::swap(I.opts.path, F.opts.path);
-    const uint64_t staged = I.staged_bytes.exchange(F.staged_bytes);
-    F.staged_bytes = staged;
-  }
-  return fresh->Close();  // the old databases, now fresh's
 }
 
 }  // namespace deltamap::api

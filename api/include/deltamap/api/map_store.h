@@ -145,13 +145,6 @@ class MapStore {
   // invisible vectors, which the copy's Open() removes as orphans). Maps
   // whose database could not be opened are skipped. Stops at the first error.
   Status VisitDatabases(const std::function<Status(const DatabaseRef&)>& fn);
-  // Serves what `fresh` holds from now on (a follower taking a newer
-  // backup): its catalog and maps replace this store's, atomically for
-  // readers, and this store's old databases are closed. Sessions and
-  // searches already holding a snapshot keep it (snapshots need no
-  // database). `fresh` must share this store's Engine and take no writes
-  // meanwhile. Returns the old databases' close status.
-  Status Replace(std::unique_ptr<MapStore> fresh);
   // A follower taking a newer backup map by map (api/follower.h): the
   // database at `db_dir` (a restored backup of map `name`, id `id`, on this
   // store's file system) becomes that map. It is moved under the store,
